@@ -1,0 +1,121 @@
+//! Raw row-major little-endian `.f32` elevations with a `.json` sidecar.
+//!
+//! The sidecar (same stem, `.json`) gives `rows`, `cols`, the cell size (`cell_size`, or
+//! `cell_size_x` = `cell_size_y`) and the top-left corner (`x_origin_top_left_corner`,
+//! `y_origin_top_left_corner`, or `origin_x` / `origin_y`); optional `nodata`. This is the layout
+//! of the DEMs in `shared/data/`. Unknown keys are allowed (those files carry provenance).
+
+use std::path::Path;
+
+use super::TerrainError;
+use crate::engine::grid::{Grid, GridGeometry};
+
+#[derive(Debug, serde::Deserialize)]
+struct Sidecar {
+    rows: usize,
+    cols: usize,
+    cell_size: Option<f64>,
+    cell_size_x: Option<f64>,
+    cell_size_y: Option<f64>,
+    #[serde(alias = "origin_x")]
+    x_origin_top_left_corner: Option<f64>,
+    #[serde(alias = "origin_y")]
+    y_origin_top_left_corner: Option<f64>,
+    nodata: Option<f64>,
+    dtype: Option<String>,
+    byte_order: Option<String>,
+}
+
+/// Reads `path` (`.f32`) and its sidecar `path.with_extension("json")`.
+pub fn read_raw_f32(path: &Path) -> Result<Grid<f32>, TerrainError> {
+    let sidecar_path = path.with_extension("json");
+    let text = std::fs::read_to_string(&sidecar_path).map_err(|e| TerrainError::io(&sidecar_path, e))?;
+    let sc: Sidecar = serde_json::from_str(&text)
+        .map_err(|e| TerrainError::format(&sidecar_path, format!("sidecar is not valid: {e}")))?;
+    if let Some(d) = &sc.dtype
+        && d != "float32"
+    {
+        return Err(TerrainError::format(&sidecar_path, format!("dtype is {d:?}, only \"float32\" is supported")));
+    }
+    if let Some(b) = &sc.byte_order
+        && b != "little"
+    {
+        return Err(TerrainError::format(&sidecar_path, format!("byte_order is {b:?}, only \"little\" is supported")));
+    }
+    let cell = match (sc.cell_size, sc.cell_size_x, sc.cell_size_y) {
+        (Some(s), _, _) => s,
+        (None, Some(x), Some(y)) if x == y => x,
+        (None, Some(x), Some(y)) => {
+            return Err(TerrainError::format(
+                &sidecar_path,
+                format!("cells are not square ({x} x {y}); resample the DEM first"),
+            ));
+        }
+        (None, Some(x), None) | (None, None, Some(x)) => x,
+        (None, None, None) => {
+            return Err(TerrainError::format(&sidecar_path, "no cell_size (or cell_size_x / cell_size_y)"));
+        }
+    };
+    let (Some(x0), Some(y0)) = (sc.x_origin_top_left_corner, sc.y_origin_top_left_corner) else {
+        return Err(TerrainError::format(
+            &sidecar_path,
+            "no top-left origin (x_origin_top_left_corner / y_origin_top_left_corner)",
+        ));
+    };
+    let geometry = GridGeometry::new(sc.rows, sc.cols, cell, x0, y0)
+        .map_err(|e| TerrainError::Grid { path: sidecar_path.clone(), source: e })?;
+    let bytes = std::fs::read(path).map_err(|e| TerrainError::io(path, e))?;
+    let expected = geometry.len() * 4;
+    if bytes.len() != expected {
+        return Err(TerrainError::format(
+            path,
+            format!(
+                "holds {} bytes but the sidecar's {} x {} float32 grid needs {expected}",
+                bytes.len(),
+                geometry.rows,
+                geometry.cols
+            ),
+        ));
+    }
+    let nodata = sc.nodata.map(|v| v as f32);
+    let data = bytes
+        .chunks_exact(4)
+        .map(|b| {
+            let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            if Some(v) == nodata || !v.is_finite() { f32::NAN } else { v }
+        })
+        .collect();
+    Grid::from_vec(geometry, data).map_err(|e| TerrainError::Grid { path: path.to_path_buf(), source: e })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_the_shared_volcano() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/volcano_maungawhau_10m.f32");
+        let g = read_raw_f32(&p).expect("volcano reads");
+        assert_eq!((g.rows(), g.cols()), (87, 61));
+        assert_eq!(g.geometry().cell_size, 10.0);
+        assert_eq!((g.geometry().origin_x, g.geometry().origin_y), (0.0, 870.0));
+        let max = g.data().iter().cloned().fold(f32::MIN, f32::max);
+        assert_eq!(max, 195.0);
+    }
+
+    #[test]
+    fn a_sidecar_that_does_not_match_the_data_is_refused() {
+        let dir = std::env::temp_dir().join(format!("covrank-raw-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let p = dir.join("short.f32");
+        std::fs::write(&p, [0u8; 12]).expect("write");
+        std::fs::write(
+            p.with_extension("json"),
+            r#"{"rows": 2, "cols": 2, "cell_size": 1.0, "x_origin_top_left_corner": 0.0, "y_origin_top_left_corner": 2.0}"#,
+        )
+        .expect("write");
+        let err = read_raw_f32(&p).expect_err("12 bytes is not 2 x 2 floats");
+        assert!(err.to_string().contains("holds 12 bytes"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,2 @@
+//! covrank wire contract (filled in by the IPC issue).
+#![forbid(unsafe_code)]

@@ -1,0 +1,26 @@
+//! The covrank command line: `serve | demo | viewshed | rank | experiment`.
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the version of the wire contract and exit.
+    Version,
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Version => {
+            eprintln!("covrank {}", env!("CARGO_PKG_VERSION"));
+            Ok(())
+        }
+    }
+}
