@@ -3,14 +3,58 @@
 //! Every reader returns a [`Grid<f32>`] in the map frame of [`crate::engine::grid`] with NaN for
 //! unknown cells (nodata). Readers check everything they are given and fail with a
 //! [`TerrainError`] naming the problem; nothing is half-read.
+//!
+//! * [`load_dem`]: a DEM file chosen by extension: `.tif` / `.tiff` ([`geotiff`]), `.asc`
+//!   ([`ascii`]), `.f32` with a `.json` sidecar ([`raw`]).
+//! * [`open`]: what a scenario's `terrain.dem` names: such a path (relative to the scenario's
+//!   directory) or a built-in synthetic site (`"synthetic:craters?seed=7&size=512&cell=0.5"`,
+//!   [`synthetic`]).
+//! * [`downsample`]: the paper's resolution knob k (block means of known cells).
+//! * [`HeightFrame`]: z-up or z-down heights.
 
 use std::path::{Path, PathBuf};
 
 use super::grid::{Grid, GridError};
 
+pub mod ascii;
+mod downsample;
+pub mod geotiff;
 pub mod raw;
+pub mod synthetic;
 
+pub use ascii::read_ascii_grid;
+pub use downsample::downsample;
+pub use geotiff::{read_geotiff, write_geotiff_f32, write_geotiff_u8};
 pub use raw::read_raw_f32;
+pub use synthetic::SyntheticSite;
+
+/// Prefix of a synthetic terrain spec in [`open`].
+pub const SYNTHETIC_PREFIX: &str = "synthetic:";
+
+/// Reads a DEM file, choosing the reader by extension (case-insensitive): `.tif` / `.tiff`
+/// GeoTIFF float32, `.asc` ESRI ASCII grid, `.f32` raw with a `.json` sidecar.
+pub fn load_dem(path: &Path) -> Result<Grid<f32>, TerrainError> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("tif" | "tiff") => geotiff::read_geotiff(path),
+        Some("asc") => ascii::read_ascii_grid(path),
+        Some("f32") => raw::read_raw_f32(path),
+        _ => Err(TerrainError::UnsupportedFormat(path.to_path_buf())),
+    }
+}
+
+/// Opens the terrain a scenario names: a synthetic spec (starting with `synthetic:`, see
+/// [`SyntheticSite::parse`]) or a DEM path for [`load_dem`], relative to `base_dir` unless absolute.
+pub fn open(dem: &str, base_dir: &Path) -> Result<Grid<f32>, TerrainError> {
+    if dem.starts_with(SYNTHETIC_PREFIX) {
+        let site = SyntheticSite::parse(dem)?;
+        return Ok(site.generate());
+    }
+    if dem.trim().is_empty() {
+        return Err(TerrainError::Parameter("the DEM path is empty".into()));
+    }
+    load_dem(&base_dir.join(dem))
+}
 
 /// How a DEM's heights are signed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -78,5 +122,53 @@ impl TerrainError {
     }
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         TerrainError::Io { path: path.to_path_buf(), source }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data_dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+    }
+
+    #[test]
+    fn load_dem_chooses_the_reader_by_extension() {
+        let tif = load_dem(&data_dir().join("volcano_maungawhau_10m.tif")).expect("tif reads");
+        let raw = load_dem(&data_dir().join("volcano_maungawhau_10m.f32")).expect("f32 reads");
+        assert_eq!(tif.geometry(), raw.geometry());
+        let err = load_dem(&data_dir().join("volcano_maungawhau_10m.json")).expect_err("json is no DEM");
+        assert!(matches!(err, TerrainError::UnsupportedFormat(_)), "{err}");
+        let err = load_dem(Path::new("no_extension")).expect_err("no extension");
+        assert!(matches!(err, TerrainError::UnsupportedFormat(_)), "{err}");
+    }
+
+    #[test]
+    fn open_resolves_paths_against_the_base_dir_and_builds_synthetic_sites() {
+        let g = open("volcano_maungawhau_10m.TIF", &data_dir());
+        // the extension match is case-insensitive, but the file system is not
+        assert!(matches!(g, Err(TerrainError::Io { .. })), "{g:?}");
+        let g = open("volcano_maungawhau_10m.tif", &data_dir()).expect("relative path");
+        assert_eq!((g.rows(), g.cols()), (87, 61));
+        let abs = data_dir().join("bci_bei_elev_5m.tif");
+        let abs = abs.to_str().expect("utf-8 path");
+        let g = open(abs, Path::new("/nonexistent")).expect("absolute path ignores base_dir");
+        assert_eq!((g.rows(), g.cols()), (101, 201));
+        let s = open("synthetic:craters?seed=3&size=64&cell=0.5", Path::new("/nonexistent")).expect("synthetic");
+        assert_eq!((s.rows(), s.cols(), s.geometry().cell_size), (64, 64, 0.5));
+        assert!(matches!(open("synthetic:craters?sede=3", &data_dir()), Err(TerrainError::Parameter(_))));
+        assert!(matches!(open("  ", &data_dir()), Err(TerrainError::Parameter(_))));
+    }
+
+    #[test]
+    fn z_down_heights_are_negated() {
+        let geo = crate::engine::grid::GridGeometry::new(1, 2, 1.0, 0.0, 1.0).expect("geometry");
+        let mut g = Grid::from_vec(geo, vec![1.5, f32::NAN]).expect("grid");
+        HeightFrame::ZDown.to_z_up(&mut g);
+        assert_eq!(g.at(0, 0), -1.5);
+        assert!(g.at(0, 1).is_nan());
+        HeightFrame::ZUp.to_z_up(&mut g);
+        assert_eq!(g.at(0, 0), -1.5);
     }
 }

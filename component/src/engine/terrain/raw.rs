@@ -104,6 +104,15 @@ mod tests {
     }
 
     #[test]
+    fn sidecar_origins_are_read_exactly() {
+        // needs serde_json's float_roundtrip: its default parser is off by one ulp here
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/jacksboro_tm_90m_330x330.f32");
+        let g = read_raw_f32(&p).expect("jacksboro reads");
+        assert_eq!(g.geometry().origin_x, -14877.224834043453);
+        assert_eq!(g.geometry().origin_y.to_bits(), 15017.187665411559f64.to_bits());
+    }
+
+    #[test]
     fn a_sidecar_that_does_not_match_the_data_is_refused() {
         let dir = std::env::temp_dir().join(format!("covrank-raw-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");

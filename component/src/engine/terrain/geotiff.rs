@@ -1,0 +1,861 @@
+//! GeoTIFF: a float32 DEM reader and float32 / u8 writers.
+//!
+//! # Reading
+//!
+//! [`read_geotiff`] accepts single-band float32 GeoTIFFs, striped or tiled, uncompressed, DEFLATE
+//! (codes 8 and 32946), LZW or PackBits, with or without a horizontal / floating-point predictor,
+//! in either byte order (the decoding is the `tiff` crate's). Georeferencing comes from
+//! `ModelPixelScaleTag` (33550) + `ModelTiepointTag` (33922), or from `ModelTransformationTag`
+//! (34264). `GDAL_NODATA` (42113) values and non-finite values become NaN. When the
+//! `GeoKeyDirectoryTag` (34735) says `GTRasterTypeGeoKey` (1025) = 2 (PixelIsPoint), the tie point
+//! names a cell centre, so the top-left corner is half a cell further north-west (what GDAL does).
+//!
+//! Refused, each with a message that names what was found:
+//! * sample formats other than 32-bit IEEE float (uint8, int16, float64, ...);
+//! * more than one sample per pixel (multi-band);
+//! * files whose strips or tiles run past the end of the file (truncated);
+//! * non-square pixels, rotated or sheared transforms, rows that run south to north;
+//! * geographic (latitude / longitude) models and projected units other than metres, since the
+//!   engine measures distances in metres;
+//! * **no georeferencing at all.** A DEM without a cell size cannot be placed in metres, and a
+//!   guessed cell size of 1 would silently scale every instrument range, so the reader refuses
+//!   rather than guess. Add the tags (`gdal_edit.py -a_ullr ...`, or `gdal_translate -a_ullr`), or
+//!   use a raw `.f32` with a `.json` sidecar.
+//!
+//! Only the first image (IFD) is read: later ones are overviews or masks in GDAL's files.
+//!
+//! # Writing
+//!
+//! [`write_geotiff_f32`] and [`write_geotiff_u8`] write one striped band, DEFLATE-compressed by
+//! default ([`GeoTiffCompression`]), with `ModelPixelScaleTag` and `ModelTiepointTag` (PixelIsArea)
+//! so GDAL and QGIS place them, and no CRS (the map frame is local). The float32 writer adds
+//! `GDAL_NODATA = "nan"` so NaN cells read back as nodata. Files are encoded in memory and written
+//! in one call, so an encoding error never leaves a half-written file behind.
+
+use std::fs::File;
+use std::io::{BufReader, Cursor};
+use std::path::Path;
+
+use tiff::decoder::{ChunkType, Decoder, DecodingResult, Limits};
+use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, colortype};
+use tiff::tags::Tag;
+
+use super::TerrainError;
+use crate::engine::grid::{Grid, GridGeometry, MAX_CELLS};
+use crate::engine::math::Real;
+
+/// `ModelPixelScaleTag`: (sx, sy, sz).
+const TAG_PIXEL_SCALE: u16 = 33550;
+/// `ModelTiepointTag`: (i, j, k, x, y, z) per tie point.
+const TAG_TIEPOINT: u16 = 33922;
+/// `ModelTransformationTag`: a row-major 4 x 4 matrix.
+const TAG_TRANSFORMATION: u16 = 34264;
+/// `GeoKeyDirectoryTag`.
+const TAG_GEOKEYS: u16 = 34735;
+/// `GDAL_NODATA`: the nodata value as ASCII.
+const TAG_GDAL_NODATA: u16 = 42113;
+
+/// `GTModelTypeGeoKey`: 1 projected, 2 geographic, 3 geocentric.
+const KEY_MODEL_TYPE: u16 = 1024;
+/// `GTRasterTypeGeoKey`: 1 PixelIsArea, 2 PixelIsPoint.
+const KEY_RASTER_TYPE: u16 = 1025;
+/// `ProjLinearUnitsGeoKey`: 9001 is the metre.
+const KEY_PROJ_LINEAR_UNITS: u16 = 3076;
+/// EPSG unit code of the metre.
+const UNIT_METRE: u16 = 9001;
+
+/// Relative tolerance when comparing the x and y cell sizes (GDAL round-trips sizes through
+/// decimal text, so exactly square pixels can differ in the last bits).
+const SQUARE_TOLERANCE: Real = 1e-9;
+
+/// How [`write_geotiff_f32_with`] and [`write_geotiff_u8_with`] compress the strips.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GeoTiffCompression {
+    /// No compression: the most widely readable layout.
+    None,
+    /// DEFLATE (TIFF compression 8), default level: read by GDAL, QGIS and libtiff.
+    #[default]
+    Deflate,
+}
+
+/// Reads a single-band float32 GeoTIFF DEM (see the module documentation for what is accepted).
+pub fn read_geotiff(path: &Path) -> Result<Grid<f32>, TerrainError> {
+    let file = File::open(path).map_err(|e| TerrainError::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| TerrainError::io(path, e))?.len();
+    let tiff_err = |what: &str, e: tiff::TiffError| TerrainError::format(path, format!("{what}: {e}"));
+    let mut limits = Limits::default();
+    limits.decoding_buffer_size = MAX_CELLS.saturating_mul(4);
+    let mut dec = Decoder::new(BufReader::new(file))
+        .map_err(|e| tiff_err("not a readable TIFF (or truncated before its first directory)", e))?
+        .with_limits(limits);
+
+    let (width, height) = dec.dimensions().map_err(|e| tiff_err("no image size", e))?;
+    check_samples(path, &mut dec)?;
+    check_chunks_inside(path, &mut dec, file_len)?;
+
+    let geo = read_georeferencing(path, &mut dec)?;
+    let geometry = GridGeometry::new(height as usize, width as usize, geo.cell_size, geo.origin_x, geo.origin_y)
+        .map_err(|e| TerrainError::Grid { path: path.to_path_buf(), source: e })?;
+
+    let nodata = read_nodata(path, &mut dec)?;
+    let mut data = match dec.read_image().map_err(|e| tiff_err("cannot decode the image data", e))? {
+        DecodingResult::F32(v) => v,
+        other => {
+            return Err(TerrainError::format(
+                path,
+                format!("decoded to {} samples, expected float32", result_name(&other)),
+            ));
+        }
+    };
+    if data.len() != geometry.len() {
+        return Err(TerrainError::format(
+            path,
+            format!("decoded {} values but the {height} x {width} image needs {}", data.len(), geometry.len()),
+        ));
+    }
+    let mut unknown = 0usize;
+    for v in &mut data {
+        if !v.is_finite() || Some(*v) == nodata {
+            *v = f32::NAN;
+            unknown += 1;
+        }
+    }
+    tracing::debug!(path = %path.display(), rows = height, cols = width, cell = geo.cell_size, unknown, "read GeoTIFF DEM");
+    Grid::from_vec(geometry, data).map_err(|e| TerrainError::Grid { path: path.to_path_buf(), source: e })
+}
+
+/// Name of a decoded buffer's sample type.
+fn result_name(r: &DecodingResult) -> &'static str {
+    match r {
+        DecodingResult::U8(_) => "uint8",
+        DecodingResult::U16(_) => "uint16",
+        DecodingResult::U32(_) => "uint32",
+        DecodingResult::U64(_) => "uint64",
+        DecodingResult::F16(_) => "float16",
+        DecodingResult::F32(_) => "float32",
+        DecodingResult::F64(_) => "float64",
+        DecodingResult::I8(_) => "int8",
+        DecodingResult::I16(_) => "int16",
+        DecodingResult::I32(_) => "int32",
+        DecodingResult::I64(_) => "int64",
+    }
+}
+
+/// Human name of a TIFF (SampleFormat, BitsPerSample) pair.
+fn sample_name(format: u16, bits: u16) -> String {
+    match format {
+        1 => format!("uint{bits}"),
+        2 => format!("int{bits}"),
+        3 => format!("float{bits}"),
+        4 => format!("untyped {bits}-bit"),
+        5 => format!("complex int{bits}"),
+        6 => format!("complex float{bits}"),
+        f => format!("{bits}-bit samples of unknown SampleFormat {f}"),
+    }
+}
+
+/// One band, float32.
+fn check_samples<R: std::io::Read + std::io::Seek>(path: &Path, dec: &mut Decoder<R>) -> Result<(), TerrainError> {
+    let tag_err = |tag: &str, e: tiff::TiffError| TerrainError::format(path, format!("bad {tag} tag: {e}"));
+    let samples: u16 =
+        dec.find_tag_unsigned(Tag::SamplesPerPixel).map_err(|e| tag_err("SamplesPerPixel", e))?.unwrap_or(1);
+    if samples != 1 {
+        return Err(TerrainError::format(
+            path,
+            format!(
+                "has {samples} bands (samples per pixel); a DEM must be a single band (extract one with gdal_translate -b 1)"
+            ),
+        ));
+    }
+    let bits: Vec<u16> =
+        dec.find_tag_unsigned_vec(Tag::BitsPerSample).map_err(|e| tag_err("BitsPerSample", e))?.unwrap_or(vec![1]);
+    let formats: Vec<u16> =
+        dec.find_tag_unsigned_vec(Tag::SampleFormat).map_err(|e| tag_err("SampleFormat", e))?.unwrap_or(vec![1]);
+    let (bits, format) = (bits.first().copied().unwrap_or(1), formats.first().copied().unwrap_or(1));
+    if (format, bits) != (3, 32) {
+        return Err(TerrainError::format(
+            path,
+            format!(
+                "samples are {}; only float32 DEMs are read (convert with gdal_translate -ot Float32)",
+                sample_name(format, bits)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Every strip or tile lies inside the file: a truncated file is named as such, not as a
+/// decoding error deep inside a decompressor.
+fn check_chunks_inside<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+    file_len: u64,
+) -> Result<(), TerrainError> {
+    let (kind, offsets_tag, counts_tag, expected) = match dec.get_chunk_type() {
+        ChunkType::Strip => {
+            let n = dec.strip_count().map_err(|e| TerrainError::format(path, format!("bad strip layout: {e}")))?;
+            ("strip", Tag::StripOffsets, Tag::StripByteCounts, n)
+        }
+        ChunkType::Tile => {
+            let n = dec.tile_count().map_err(|e| TerrainError::format(path, format!("bad tile layout: {e}")))?;
+            ("tile", Tag::TileOffsets, Tag::TileByteCounts, n)
+        }
+    };
+    let offsets = dec
+        .get_tag_u64_vec(offsets_tag)
+        .map_err(|e| TerrainError::format(path, format!("no usable {kind} offsets: {e}")))?;
+    let counts = dec
+        .get_tag_u64_vec(counts_tag)
+        .map_err(|e| TerrainError::format(path, format!("no usable {kind} byte counts: {e}")))?;
+    if offsets.len() != counts.len() || (offsets.len() as u64) < u64::from(expected) {
+        return Err(TerrainError::format(
+            path,
+            format!(
+                "lists {} {kind} offsets and {} byte counts but the image has {expected} {kind}s",
+                offsets.len(),
+                counts.len()
+            ),
+        ));
+    }
+    for (i, (&off, &count)) in offsets.iter().zip(&counts).enumerate() {
+        let end = off.saturating_add(count);
+        if end > file_len {
+            return Err(TerrainError::format(
+                path,
+                format!(
+                    "is truncated: {kind} {i} of {} occupies bytes {off}..{end} but the file holds {file_len} bytes",
+                    offsets.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Top-left corner and cell size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Georef {
+    cell_size: Real,
+    origin_x: Real,
+    origin_y: Real,
+}
+
+fn find_f64s<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+    tag: u16,
+    name: &str,
+) -> Result<Option<Vec<f64>>, TerrainError> {
+    let bad = |e: tiff::TiffError| TerrainError::format(path, format!("bad {name} ({tag}): {e}"));
+    match dec.find_tag(Tag::Unknown(tag)).map_err(bad)? {
+        Some(v) => Ok(Some(v.into_f64_vec().map_err(bad)?)),
+        None => Ok(None),
+    }
+}
+
+/// The GeoKeyDirectory as (key, value) pairs of the keys stored inline (location 0).
+fn read_geokeys<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+) -> Result<Vec<(u16, u16)>, TerrainError> {
+    let bad = |e: tiff::TiffError| TerrainError::format(path, format!("bad GeoKeyDirectoryTag: {e}"));
+    let Some(v) = dec.find_tag(Tag::Unknown(TAG_GEOKEYS)).map_err(bad)? else {
+        return Ok(Vec::new());
+    };
+    let raw = v.into_u16_vec().map_err(bad)?;
+    let Some(&n) = raw.get(3) else {
+        return Err(TerrainError::format(path, "GeoKeyDirectoryTag is shorter than its 4-value header"));
+    };
+    let n = usize::from(n);
+    if raw.len() < 4 + 4 * n {
+        return Err(TerrainError::format(
+            path,
+            format!("GeoKeyDirectoryTag announces {n} keys but holds only {} values", raw.len()),
+        ));
+    }
+    Ok(raw[4..4 + 4 * n].chunks_exact(4).filter(|k| k[1] == 0).map(|k| (k[0], k[3])).collect())
+}
+
+fn read_georeferencing<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+) -> Result<Georef, TerrainError> {
+    let keys = read_geokeys(path, dec)?;
+    let key = |id: u16| keys.iter().find(|k| k.0 == id).map(|k| k.1);
+    if key(KEY_MODEL_TYPE) == Some(2) {
+        return Err(TerrainError::format(
+            path,
+            "is in geographic coordinates (degrees); distances must be in metres: reproject it (gdalwarp -t_srs <a metric CRS>)",
+        ));
+    }
+    if let Some(unit) = key(KEY_PROJ_LINEAR_UNITS)
+        && unit != UNIT_METRE
+    {
+        return Err(TerrainError::format(
+            path,
+            format!("projected units are EPSG unit {unit}, not metres (9001): reproject or rescale it"),
+        ));
+    }
+    let pixel_is_point = key(KEY_RASTER_TYPE) == Some(2);
+
+    let scale = find_f64s(path, dec, TAG_PIXEL_SCALE, "ModelPixelScaleTag")?;
+    let tie = find_f64s(path, dec, TAG_TIEPOINT, "ModelTiepointTag")?;
+    let transform = find_f64s(path, dec, TAG_TRANSFORMATION, "ModelTransformationTag")?;
+
+    // (x of the top-left corner of cell (0,0) or, for PixelIsPoint, of its centre; same for y; sx; sy)
+    let (x, y, sx, sy) = match (transform, scale, tie) {
+        (Some(m), _, _) => {
+            if m.len() < 16 {
+                return Err(TerrainError::format(
+                    path,
+                    format!("ModelTransformationTag holds {} values, a 4 x 4 matrix needs 16", m.len()),
+                ));
+            }
+            let (a, b, d, e, f, h) = (m[0], m[1], m[3], m[4], m[5], m[7]);
+            if b != 0.0 || e != 0.0 {
+                return Err(TerrainError::format(
+                    path,
+                    format!(
+                        "the ModelTransformationTag rotates or shears the grid (terms {b}, {e}); resample it north-up (gdalwarp)"
+                    ),
+                ));
+            }
+            (d, h, a, -f)
+        }
+        (None, Some(s), Some(t)) => {
+            if s.len() < 2 {
+                return Err(TerrainError::format(
+                    path,
+                    format!("ModelPixelScaleTag holds {} values, needs 3", s.len()),
+                ));
+            }
+            if t.len() < 6 || t.len() % 6 != 0 {
+                return Err(TerrainError::format(
+                    path,
+                    format!("ModelTiepointTag holds {} values, needs 6 per tie point", t.len()),
+                ));
+            }
+            if t.len() > 6 {
+                tracing::warn!(path = %path.display(), points = t.len() / 6, "several tie points with a pixel scale; using the first");
+            }
+            let (i, j, x, y) = (t[0], t[1], t[3], t[4]);
+            (x - i * s[0], y + j * s[1], s[0], s[1])
+        }
+        (None, Some(_), None) => {
+            return Err(TerrainError::format(
+                path,
+                "has a ModelPixelScaleTag but no ModelTiepointTag: the grid cannot be placed",
+            ));
+        }
+        (None, None, Some(t)) => {
+            return Err(TerrainError::format(
+                path,
+                format!(
+                    "has {} tie points but no ModelPixelScaleTag: tie-point grids (warped rasters) are not supported; \
+                     warp it to a regular grid (gdalwarp)",
+                    t.len() / 6
+                ),
+            ));
+        }
+        (None, None, None) => {
+            return Err(TerrainError::format(
+                path,
+                "has no georeferencing (no ModelPixelScaleTag + ModelTiepointTag nor ModelTransformationTag); \
+                 the cell size in metres is unknown: add it (gdal_translate -a_ullr ...) or use a .f32 with a .json sidecar",
+            ));
+        }
+    };
+    if !(sx.is_finite() && sy.is_finite() && x.is_finite() && y.is_finite()) {
+        return Err(TerrainError::format(
+            path,
+            format!("georeferencing is not finite (origin {x}, {y}; cell {sx} x {sy})"),
+        ));
+    }
+    if sy < 0.0 && sx > 0.0 {
+        return Err(TerrainError::format(
+            path,
+            "rows run south to north (negative y pixel size); flip it north-up first (gdalwarp)",
+        ));
+    }
+    if !(sx > 0.0 && sy > 0.0) {
+        return Err(TerrainError::format(path, format!("cell size {sx} x {sy} is not positive")));
+    }
+    if (sx - sy).abs() > SQUARE_TOLERANCE * sx.max(sy) {
+        return Err(TerrainError::format(
+            path,
+            format!("pixels are not square ({sx} x {sy}); resample it (gdalwarp -tr S S)"),
+        ));
+    }
+    let s = sx;
+    let (origin_x, origin_y) = if pixel_is_point { (x - 0.5 * s, y + 0.5 * s) } else { (x, y) };
+    Ok(Georef { cell_size: s, origin_x, origin_y })
+}
+
+/// `GDAL_NODATA` as an f32 (the value samples are compared with), if present.
+fn read_nodata<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+) -> Result<Option<f32>, TerrainError> {
+    let bad = |e: tiff::TiffError| TerrainError::format(path, format!("bad GDAL_NODATA tag: {e}"));
+    let Some(v) = dec.find_tag(Tag::Unknown(TAG_GDAL_NODATA)).map_err(bad)? else {
+        return Ok(None);
+    };
+    let text = v.into_string().map_err(bad)?;
+    let text = text.trim_matches(|c: char| c == '\0' || c.is_whitespace());
+    let value: f64 =
+        text.parse().map_err(|_| TerrainError::format(path, format!("GDAL_NODATA {text:?} is not a number")))?;
+    // NaN nodata needs no comparison: non-finite samples become NaN anyway.
+    Ok(value.is_finite().then_some(value as f32))
+}
+
+/// Writes a float32 GeoTIFF (DEFLATE) that [`read_geotiff`], GDAL and QGIS read back in place;
+/// NaN cells are marked nodata.
+pub fn write_geotiff_f32(path: &Path, grid: &Grid<f32>) -> Result<(), TerrainError> {
+    write_geotiff_f32_with(path, grid, GeoTiffCompression::default())
+}
+
+/// [`write_geotiff_f32`] with a choice of compression.
+pub fn write_geotiff_f32_with(
+    path: &Path,
+    grid: &Grid<f32>,
+    compression: GeoTiffCompression,
+) -> Result<(), TerrainError> {
+    let bytes = encode(path, grid.geometry(), compression, |enc, w, h| {
+        let mut image = enc.new_image::<colortype::Gray32Float>(w, h)?;
+        write_georef_tags(image.encoder(), grid.geometry())?;
+        image.encoder().write_tag(Tag::Unknown(TAG_GDAL_NODATA), "nan")?;
+        image.write_data(grid.data())
+    })?;
+    std::fs::write(path, bytes).map_err(|e| TerrainError::io(path, e))
+}
+
+/// Writes a u8 GeoTIFF (DEFLATE) of `values` (row-major, `geometry.len()` of them), e.g. a
+/// viewshed (0 hidden, 1 visible, 2 beyond range).
+pub fn write_geotiff_u8(path: &Path, geometry: &GridGeometry, values: &[u8]) -> Result<(), TerrainError> {
+    write_geotiff_u8_with(path, geometry, values, GeoTiffCompression::default())
+}
+
+/// [`write_geotiff_u8`] with a choice of compression.
+pub fn write_geotiff_u8_with(
+    path: &Path,
+    geometry: &GridGeometry,
+    values: &[u8],
+    compression: GeoTiffCompression,
+) -> Result<(), TerrainError> {
+    if values.len() != geometry.len() {
+        return Err(TerrainError::Parameter(format!(
+            "{}: {} values given for a {} x {} grid ({} cells)",
+            path.display(),
+            values.len(),
+            geometry.rows,
+            geometry.cols,
+            geometry.len()
+        )));
+    }
+    let bytes = encode(path, geometry, compression, |enc, w, h| {
+        let mut image = enc.new_image::<colortype::Gray8>(w, h)?;
+        write_georef_tags(image.encoder(), geometry)?;
+        image.write_data(values)
+    })?;
+    std::fs::write(path, bytes).map_err(|e| TerrainError::io(path, e))
+}
+
+type MemEncoder<'a> = TiffEncoder<&'a mut Cursor<Vec<u8>>>;
+
+/// Encodes into memory with `body`, which writes the image with the given width and height.
+fn encode(
+    path: &Path,
+    geometry: &GridGeometry,
+    compression: GeoTiffCompression,
+    body: impl FnOnce(&mut MemEncoder<'_>, u32, u32) -> tiff::TiffResult<()>,
+) -> Result<Vec<u8>, TerrainError> {
+    let (Ok(w), Ok(h)) = (u32::try_from(geometry.cols), u32::try_from(geometry.rows)) else {
+        return Err(TerrainError::Parameter(format!(
+            "{}: a {} x {} grid is too large for a TIFF",
+            path.display(),
+            geometry.rows,
+            geometry.cols
+        )));
+    };
+    let compression = match compression {
+        GeoTiffCompression::None => Compression::Uncompressed,
+        GeoTiffCompression::Deflate => Compression::Deflate(DeflateLevel::default()),
+    };
+    let mut cursor = Cursor::new(Vec::new());
+    let fail = |e: tiff::TiffError| TerrainError::format(path, format!("cannot encode the GeoTIFF: {e}"));
+    {
+        let mut enc = TiffEncoder::new(&mut cursor).map_err(fail)?.with_compression(compression);
+        body(&mut enc, w, h).map_err(fail)?;
+    }
+    Ok(cursor.into_inner())
+}
+
+/// ModelPixelScale + ModelTiepoint (PixelIsArea: cell (0, 0)'s top-left corner).
+fn write_georef_tags<W: std::io::Write + std::io::Seek, K: tiff::encoder::TiffKind>(
+    enc: &mut tiff::encoder::DirectoryEncoder<'_, W, K>,
+    g: &GridGeometry,
+) -> tiff::TiffResult<()> {
+    enc.write_tag(Tag::Unknown(TAG_PIXEL_SCALE), &[g.cell_size, g.cell_size, 0.0][..])?;
+    enc.write_tag(Tag::Unknown(TAG_TIEPOINT), &[0.0, 0.0, 0.0, g.origin_x, g.origin_y, 0.0][..])?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use tiff::encoder::compression::{CompressionAlgorithm, Deflate, Lzw};
+
+    use super::*;
+    use crate::engine::terrain::raw::read_raw_f32;
+
+    fn data_dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+    }
+
+    /// A per-test temporary directory, removed on drop.
+    struct TempDir(PathBuf);
+    impl TempDir {
+        fn new(name: &str) -> Self {
+            let p = std::env::temp_dir().join(format!("covrank-geotiff-{name}-{}", std::process::id()));
+            std::fs::create_dir_all(&p).expect("temp dir");
+            TempDir(p)
+        }
+        fn join(&self, f: &str) -> PathBuf {
+            self.0.join(f)
+        }
+    }
+    impl Drop for TempDir {
+        fn drop(&mut self) {
+            std::fs::remove_dir_all(&self.0).ok();
+        }
+    }
+
+    fn bits_equal(a: &[f32], b: &[f32]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+    }
+
+    fn volcano() -> Grid<f32> {
+        read_raw_f32(&data_dir().join("volcano_maungawhau_10m.f32")).expect("volcano .f32")
+    }
+
+    /// Georeferencing tags as a test fixture wants them.
+    #[derive(Clone, Copy)]
+    enum Georef2 {
+        ScaleTie { sx: f64, sy: f64, x: f64, y: f64 },
+        Transform([f64; 16]),
+        None,
+    }
+
+    fn scale_tie(g: &GridGeometry) -> Georef2 {
+        Georef2::ScaleTie { sx: g.cell_size, sy: g.cell_size, x: g.origin_x, y: g.origin_y }
+    }
+
+    fn write_fixture_tags<W: std::io::Write + std::io::Seek, K: tiff::encoder::TiffKind>(
+        enc: &mut tiff::encoder::DirectoryEncoder<'_, W, K>,
+        geo: Georef2,
+        geokeys: Option<&[u16]>,
+        nodata: Option<&str>,
+    ) {
+        match geo {
+            Georef2::ScaleTie { sx, sy, x, y } => {
+                enc.write_tag(Tag::Unknown(TAG_PIXEL_SCALE), &[sx, sy, 0.0][..]).expect("scale");
+                enc.write_tag(Tag::Unknown(TAG_TIEPOINT), &[0.0, 0.0, 0.0, x, y, 0.0][..]).expect("tie");
+            }
+            Georef2::Transform(m) => enc.write_tag(Tag::Unknown(TAG_TRANSFORMATION), &m[..]).expect("transform"),
+            Georef2::None => {}
+        }
+        if let Some(k) = geokeys {
+            enc.write_tag(Tag::Unknown(TAG_GEOKEYS), k).expect("geokeys");
+        }
+        if let Some(n) = nodata {
+            enc.write_tag(Tag::Unknown(TAG_GDAL_NODATA), n).expect("nodata");
+        }
+    }
+
+    /// A striped float32 fixture through the `tiff` encoder.
+    fn write_striped(
+        path: &Path,
+        grid: &Grid<f32>,
+        compression: Compression,
+        rows_per_strip: u32,
+        geo: Georef2,
+        geokeys: Option<&[u16]>,
+        nodata: Option<&str>,
+    ) {
+        let mut file = File::create(path).expect("create fixture");
+        let mut enc = TiffEncoder::new(&mut file).expect("encoder").with_compression(compression);
+        let (w, h) = (grid.cols() as u32, grid.rows() as u32);
+        let mut image = enc.new_image::<colortype::Gray32Float>(w, h).expect("image");
+        image.rows_per_strip(rows_per_strip).expect("rows per strip");
+        write_fixture_tags(image.encoder(), geo, geokeys, nodata);
+        image.write_data(grid.data()).expect("data");
+    }
+
+    /// A tiled float32 fixture: tiles compressed here (padded to full tiles, as TIFF requires) and
+    /// written with the `tiff` crate's low-level directory encoder.
+    fn write_tiled(path: &Path, grid: &Grid<f32>, method: u16, tile: u32) {
+        let (w, h) = (grid.cols() as u32, grid.rows() as u32);
+        let mut file = File::create(path).expect("create fixture");
+        let mut enc = TiffEncoder::new(&mut file).expect("encoder");
+        let mut dir = enc.image_directory().expect("directory");
+        let (mut offsets, mut counts) = (Vec::new(), Vec::new());
+        for ty in 0..h.div_ceil(tile) {
+            for tx in 0..w.div_ceil(tile) {
+                let mut raw = Vec::new();
+                for r in ty * tile..(ty + 1) * tile {
+                    for c in tx * tile..(tx + 1) * tile {
+                        let v = if r < h && c < w { grid.at(r as usize, c as usize) } else { -1.0e6 };
+                        raw.extend_from_slice(&v.to_ne_bytes());
+                    }
+                }
+                let mut packed = Vec::new();
+                match method {
+                    1 => packed = raw,
+                    5 => {
+                        Lzw.write_to(&mut packed, &raw).expect("lzw");
+                    }
+                    8 => {
+                        Deflate::default().write_to(&mut packed, &raw).expect("deflate");
+                    }
+                    m => panic!("fixture compression {m}"),
+                }
+                offsets.push(dir.write_data(&packed[..]).expect("tile data") as u32);
+                counts.push(packed.len() as u32);
+            }
+        }
+        dir.write_tag(Tag::ImageWidth, w).expect("tag");
+        dir.write_tag(Tag::ImageLength, h).expect("tag");
+        dir.write_tag(Tag::BitsPerSample, 32u16).expect("tag");
+        dir.write_tag(Tag::Compression, method).expect("tag");
+        dir.write_tag(Tag::PhotometricInterpretation, 1u16).expect("tag");
+        dir.write_tag(Tag::SamplesPerPixel, 1u16).expect("tag");
+        dir.write_tag(Tag::SampleFormat, 3u16).expect("tag");
+        dir.write_tag(Tag::TileWidth, tile).expect("tag");
+        dir.write_tag(Tag::TileLength, tile).expect("tag");
+        dir.write_tag(Tag::TileOffsets, &offsets[..]).expect("tag");
+        dir.write_tag(Tag::TileByteCounts, &counts[..]).expect("tag");
+        write_fixture_tags(&mut dir, scale_tie(grid.geometry()), None, None);
+        dir.finish().expect("finish");
+    }
+
+    #[test]
+    fn the_shared_geotiffs_decode_bit_identical_to_their_f32() {
+        for name in ["volcano_maungawhau_10m", "bci_bei_elev_5m", "jacksboro_tm_90m_330x330"] {
+            let tif = read_geotiff(&data_dir().join(format!("{name}.tif"))).expect(name);
+            let raw = read_raw_f32(&data_dir().join(format!("{name}.f32"))).expect(name);
+            assert_eq!(tif.geometry(), raw.geometry(), "{name}");
+            assert!(bits_equal(tif.data(), raw.data()), "{name}: values differ");
+        }
+    }
+
+    #[test]
+    fn deflate_lzw_and_strip_layouts_decode_exactly() {
+        let dir = TempDir::new("strips");
+        let v = volcano();
+        let layouts = [
+            ("none.tif", Compression::Uncompressed, 1),
+            ("deflate.tif", Compression::Deflate(DeflateLevel::Best), 10),
+            ("lzw.tif", Compression::Lzw, 7),
+            ("packbits.tif", Compression::Packbits, 1),
+            ("lzw_one_strip.tif", Compression::Lzw, 1000),
+        ];
+        for (name, compression, rps) in layouts {
+            let p = dir.join(name);
+            write_striped(&p, &v, compression, rps, scale_tie(v.geometry()), None, None);
+            let g = read_geotiff(&p).expect(name);
+            assert_eq!(g.geometry(), v.geometry(), "{name}");
+            assert!(bits_equal(g.data(), v.data()), "{name}: values differ");
+        }
+    }
+
+    #[test]
+    fn tiled_layouts_with_partial_edge_tiles_decode_exactly() {
+        let dir = TempDir::new("tiles");
+        let v = volcano(); // 87 x 61: 16-cell tiles leave partial tiles on the south and east edges
+        for (name, method) in [("tiles_none.tif", 1), ("tiles_deflate.tif", 8)] {
+            let p = dir.join(name);
+            write_tiled(&p, &v, method, 16);
+            let g = read_geotiff(&p).expect(name);
+            assert_eq!(g.geometry(), v.geometry(), "{name}");
+            assert!(bits_equal(g.data(), v.data()), "{name}: values differ");
+        }
+    }
+
+    #[test]
+    fn nodata_and_non_finite_values_become_nan() {
+        let dir = TempDir::new("nodata");
+        let geo = GridGeometry::new(2, 3, 1.0, 5.0, 10.0).expect("geometry");
+        let g = Grid::from_vec(geo, vec![1.0, -9999.0, f32::INFINITY, f32::NAN, -9999.5, 3.0]).expect("grid");
+        let p = dir.join("nodata.tif");
+        write_striped(&p, &g, Compression::Uncompressed, 1, scale_tie(&geo), None, Some("-9999"));
+        let r = read_geotiff(&p).expect("reads");
+        assert!(bits_equal(r.data(), &[1.0, f32::NAN, f32::NAN, f32::NAN, -9999.5, 3.0]), "{:?}", r.data());
+        write_striped(&p, &g, Compression::Uncompressed, 1, scale_tie(&geo), None, Some("cheese"));
+        let err = read_geotiff(&p).expect_err("bad nodata");
+        assert!(err.to_string().contains("GDAL_NODATA \"cheese\""), "{err}");
+    }
+
+    #[test]
+    fn pixel_is_point_shifts_the_origin_by_half_a_cell() {
+        let dir = TempDir::new("point");
+        let v = volcano();
+        let g = v.geometry();
+        let p = dir.join("point.tif");
+        // version 1.1.0, 2 keys: GTModelType = projected, GTRasterType = PixelIsPoint
+        let keys = [1, 1, 0, 2, KEY_MODEL_TYPE, 0, 1, 1, KEY_RASTER_TYPE, 0, 1, 2];
+        write_striped(&p, &v, Compression::Uncompressed, 8, scale_tie(g), Some(&keys), None);
+        let r = read_geotiff(&p).expect("reads");
+        assert_eq!(r.geometry().origin_x, g.origin_x - 5.0);
+        assert_eq!(r.geometry().origin_y, g.origin_y + 5.0);
+        let area = [1, 1, 0, 1, KEY_RASTER_TYPE, 0, 1, 1];
+        write_striped(&p, &v, Compression::Uncompressed, 8, scale_tie(g), Some(&area), None);
+        assert_eq!(read_geotiff(&p).expect("reads").geometry(), g);
+    }
+
+    #[test]
+    fn a_model_transformation_places_the_grid_like_scale_and_tiepoint() {
+        let dir = TempDir::new("transform");
+        let v = volcano();
+        let g = v.geometry();
+        let p = dir.join("transform.tif");
+        let s = g.cell_size;
+        #[rustfmt::skip]
+        let m = [s, 0.0, 0.0, g.origin_x,  0.0, -s, 0.0, g.origin_y,  0.0, 0.0, 0.0, 0.0,  0.0, 0.0, 0.0, 1.0];
+        write_striped(&p, &v, Compression::Lzw, 8, Georef2::Transform(m), None, None);
+        let r = read_geotiff(&p).expect("reads");
+        assert_eq!(r.geometry(), g);
+        assert!(bits_equal(r.data(), v.data()));
+
+        let mut rotated = m;
+        rotated[1] = 0.5;
+        write_striped(&p, &v, Compression::Lzw, 8, Georef2::Transform(rotated), None, None);
+        let err = read_geotiff(&p).expect_err("rotated");
+        assert!(err.to_string().contains("rotates or shears"), "{err}");
+
+        let mut south_up = m;
+        south_up[5] = s;
+        write_striped(&p, &v, Compression::Lzw, 8, Georef2::Transform(south_up), None, None);
+        let err = read_geotiff(&p).expect_err("south up");
+        assert!(err.to_string().contains("south to north"), "{err}");
+    }
+
+    #[test]
+    fn bad_georeferencing_is_refused_by_name() {
+        let dir = TempDir::new("georef");
+        let geo = GridGeometry::new(3, 3, 1.0, 0.0, 3.0).expect("geometry");
+        let g = Grid::filled(geo, 1.0f32);
+        let p = dir.join("g.tif");
+        let cases: [(Georef2, Option<&[u16]>, &str); 5] = [
+            (Georef2::ScaleTie { sx: 1.0, sy: 2.0, x: 0.0, y: 3.0 }, None, "not square (1 x 2)"),
+            (Georef2::None, None, "has no georeferencing"),
+            (Georef2::ScaleTie { sx: 0.0, sy: 0.0, x: 0.0, y: 3.0 }, None, "is not positive"),
+            (scale_tie(&geo), Some(&[1, 1, 0, 1, KEY_MODEL_TYPE, 0, 1, 2]), "geographic coordinates"),
+            (scale_tie(&geo), Some(&[1, 1, 0, 1, KEY_PROJ_LINEAR_UNITS, 0, 1, 9002]), "EPSG unit 9002"),
+        ];
+        for (georef, keys, needle) in cases {
+            write_striped(&p, &g, Compression::Uncompressed, 1, georef, keys, None);
+            let err = read_geotiff(&p).expect_err(needle);
+            assert!(err.to_string().contains(needle), "expected {needle:?} in {err}");
+        }
+        // scale without tie point
+        let mut file = File::create(&p).expect("create");
+        let mut enc = TiffEncoder::new(&mut file).expect("encoder");
+        let mut image = enc.new_image::<colortype::Gray32Float>(3, 3).expect("image");
+        image.encoder().write_tag(Tag::Unknown(TAG_PIXEL_SCALE), &[1.0f64, 1.0, 0.0][..]).expect("scale");
+        image.write_data(g.data()).expect("data");
+        drop(file);
+        let err = read_geotiff(&p).expect_err("no tie point");
+        assert!(err.to_string().contains("no ModelTiepointTag"), "{err}");
+    }
+
+    #[test]
+    fn other_sample_formats_and_bands_are_refused_by_name() {
+        let dir = TempDir::new("formats");
+        let geo = GridGeometry::new(2, 2, 1.0, 0.0, 2.0).expect("geometry");
+        let p = dir.join("f.tif");
+        macro_rules! fixture {
+            ($color:ty, $data:expr) => {{
+                let mut file = File::create(&p).expect("create");
+                let mut enc = TiffEncoder::new(&mut file).expect("encoder");
+                let mut image = enc.new_image::<$color>(2, 2).expect("image");
+                write_fixture_tags(image.encoder(), scale_tie(&geo), None, None);
+                image.write_data($data).expect("data");
+            }};
+        }
+        fixture!(colortype::GrayI16, &[1i16, 2, 3, 4]);
+        let err = read_geotiff(&p).expect_err("int16");
+        assert!(err.to_string().contains("samples are int16"), "{err}");
+        fixture!(colortype::Gray64Float, &[1.0f64, 2.0, 3.0, 4.0]);
+        let err = read_geotiff(&p).expect_err("float64");
+        assert!(err.to_string().contains("samples are float64"), "{err}");
+        fixture!(colortype::Gray8, &[1u8, 2, 3, 4]);
+        let err = read_geotiff(&p).expect_err("uint8");
+        assert!(err.to_string().contains("samples are uint8"), "{err}");
+        fixture!(colortype::RGB32Float, &[0.0f32; 12]);
+        let err = read_geotiff(&p).expect_err("rgb");
+        assert!(err.to_string().contains("has 3 bands"), "{err}");
+    }
+
+    #[test]
+    fn a_truncated_file_is_named_truncated() {
+        let dir = TempDir::new("truncated");
+        let bytes = std::fs::read(data_dir().join("volcano_maungawhau_10m.tif")).expect("volcano tif");
+        let p = dir.join("chopped.tif");
+        std::fs::write(&p, &bytes[..bytes.len() / 2]).expect("write");
+        let err = read_geotiff(&p).expect_err("half a file");
+        assert!(err.to_string().contains("is truncated: strip"), "{err}");
+        std::fs::write(&p, &bytes[..bytes.len() - 1]).expect("write");
+        let err = read_geotiff(&p).expect_err("one byte short");
+        assert!(err.to_string().contains("is truncated"), "{err}");
+        std::fs::write(&p, &bytes[..6]).expect("write");
+        let err = read_geotiff(&p).expect_err("header only");
+        assert!(err.to_string().contains("not a readable TIFF"), "{err}");
+        std::fs::write(&p, b"definitely not a tiff").expect("write");
+        assert!(read_geotiff(&p).is_err());
+        let err = read_geotiff(&dir.join("missing.tif")).expect_err("missing");
+        assert!(matches!(err, TerrainError::Io { .. }), "{err}");
+    }
+
+    #[test]
+    fn the_f32_writer_round_trips_through_the_reader() {
+        let dir = TempDir::new("write_f32");
+        let mut v = volcano();
+        v.set(3, 4, f32::NAN);
+        v.set(80, 60, f32::NAN);
+        for (name, compression) in [("d.tif", GeoTiffCompression::Deflate), ("n.tif", GeoTiffCompression::None)] {
+            let p = dir.join(name);
+            write_geotiff_f32_with(&p, &v, compression).expect("write");
+            let r = read_geotiff(&p).expect("read back");
+            assert_eq!(r.geometry(), v.geometry());
+            assert!(bits_equal(r.data(), v.data()), "{name}");
+        }
+        let p = dir.join("default.tif");
+        write_geotiff_f32(&p, &v).expect("write");
+        assert!(std::fs::metadata(&p).expect("written").len() < std::fs::metadata(dir.join("n.tif")).expect("n").len());
+        // the file carries the tags GDAL reads
+        let mut dec = Decoder::new(File::open(&p).expect("open")).expect("decoder");
+        assert_eq!(dec.get_tag_u32(Tag::Compression).expect("compression"), 8);
+        assert_eq!(dec.get_tag_ascii_string(Tag::Unknown(TAG_GDAL_NODATA)).expect("nodata"), "nan");
+    }
+
+    #[test]
+    fn the_u8_writer_places_the_grid_and_keeps_the_values() {
+        let dir = TempDir::new("write_u8");
+        let geo = GridGeometry::new(3, 4, 0.25, -1.5, 7.0).expect("geometry");
+        let values: Vec<u8> = (0..12).map(|i| (i % 3) as u8).collect();
+        let p = dir.join("vs.tif");
+        write_geotiff_u8(&p, &geo, &values).expect("write");
+        let mut dec = Decoder::new(File::open(&p).expect("open")).expect("decoder");
+        assert_eq!(dec.dimensions().expect("size"), (4, 3));
+        let DecodingResult::U8(back) = dec.read_image().expect("decode") else { panic!("not u8") };
+        assert_eq!(back, values);
+        let georef = read_georeferencing(&p, &mut dec).expect("georeferenced");
+        assert_eq!(georef, Georef { cell_size: 0.25, origin_x: -1.5, origin_y: 7.0 });
+        let err = write_geotiff_u8(&p, &geo, &values[..11]).expect_err("short");
+        assert!(err.to_string().contains("11 values given for a 3 x 4 grid"), "{err}");
+        // the reader names what it found
+        let err = read_geotiff(&p).expect_err("u8 is no DEM");
+        assert!(err.to_string().contains("samples are uint8"), "{err}");
+    }
+}
