@@ -4,7 +4,11 @@
 //!
 //! [`read_geotiff`] accepts single-band float32 GeoTIFFs, striped or tiled, uncompressed, DEFLATE
 //! (codes 8 and 32946), LZW or PackBits, with or without a horizontal / floating-point predictor,
-//! in either byte order (the decoding is the `tiff` crate's). Georeferencing comes from
+//! in either byte order. Decoding is the `tiff` crate's, except tiled LZW: `tiff` 0.11.3 fails
+//! on some partial edge tiles ("no lzw end code found", image-rs/image-tiff#395, fixed upstream
+//! after that release), so tiled LZW is decoded here (a small TIFF LZW decoder and the
+//! horizontal / floating-point predictors, both checked against the crate's encoder in the
+//! tests). Georeferencing comes from
 //! `ModelPixelScaleTag` (33550) + `ModelTiepointTag` (33922), or from `ModelTransformationTag`
 //! (34264). `GDAL_NODATA` (42113) values and non-finite values become NaN. When the
 //! `GeoKeyDirectoryTag` (34735) says `GTRasterTypeGeoKey` (1025) = 2 (PixelIsPoint), the tie point
@@ -91,20 +95,36 @@ pub fn read_geotiff(path: &Path) -> Result<Grid<f32>, TerrainError> {
 
     let (width, height) = dec.dimensions().map_err(|e| tiff_err("no image size", e))?;
     check_samples(path, &mut dec)?;
-    check_chunks_inside(path, &mut dec, file_len)?;
+    let chunks = check_chunks_inside(path, &mut dec, file_len)?;
 
     let geo = read_georeferencing(path, &mut dec)?;
     let geometry = GridGeometry::new(height as usize, width as usize, geo.cell_size, geo.origin_x, geo.origin_y)
         .map_err(|e| TerrainError::Grid { path: path.to_path_buf(), source: e })?;
 
     let nodata = read_nodata(path, &mut dec)?;
-    let mut data = match dec.read_image().map_err(|e| tiff_err("cannot decode the image data", e))? {
-        DecodingResult::F32(v) => v,
-        other => {
-            return Err(TerrainError::format(
-                path,
-                format!("decoded to {} samples, expected float32", result_name(&other)),
-            ));
+    let tag_u16 = |dec: &mut Decoder<_>, tag: Tag, name: &str, default: u16| -> Result<u16, TerrainError> {
+        dec.find_tag_unsigned(tag)
+            .map_err(|e| TerrainError::format(path, format!("bad {name} tag: {e}")))
+            .map(|v| v.unwrap_or(default))
+    };
+    let compression = tag_u16(&mut dec, Tag::Compression, "Compression", 1)?;
+    let mut data = if chunks.tiled && compression == COMPRESSION_LZW {
+        // tiff 0.11.3 fails on some LZW edge tiles ("no lzw end code found", image-rs/image-tiff#395,
+        // fixed upstream after 0.11.3); decode tiled LZW here until a fixed release is out.
+        let predictor = tag_u16(&mut dec, Tag::Predictor, "Predictor", 1)?;
+        let tile_w = tag_u16_or_u32(path, &mut dec, Tag::TileWidth, "TileWidth")?;
+        let tile_h = tag_u16_or_u32(path, &mut dec, Tag::TileLength, "TileLength")?;
+        let layout = TileLayout { width: width as usize, height: height as usize, tile_w, tile_h, predictor };
+        read_tiled_lzw(path, &layout, &chunks)?
+    } else {
+        match dec.read_image().map_err(|e| tiff_err("cannot decode the image data", e))? {
+            DecodingResult::F32(v) => v,
+            other => {
+                return Err(TerrainError::format(
+                    path,
+                    format!("decoded to {} samples, expected float32", result_name(&other)),
+                ));
+            }
         }
     };
     if data.len() != geometry.len() {
@@ -190,7 +210,8 @@ fn check_chunks_inside<R: std::io::Read + std::io::Seek>(
     path: &Path,
     dec: &mut Decoder<R>,
     file_len: u64,
-) -> Result<(), TerrainError> {
+) -> Result<Chunks, TerrainError> {
+    let tiled = dec.get_chunk_type() == ChunkType::Tile;
     let (kind, offsets_tag, counts_tag, expected) = match dec.get_chunk_type() {
         ChunkType::Strip => {
             let n = dec.strip_count().map_err(|e| TerrainError::format(path, format!("bad strip layout: {e}")))?;
@@ -229,7 +250,191 @@ fn check_chunks_inside<R: std::io::Read + std::io::Seek>(
             ));
         }
     }
-    Ok(())
+    Ok(Chunks { tiled, offsets, counts })
+}
+
+/// Where the strips or tiles are.
+#[derive(Debug)]
+struct Chunks {
+    tiled: bool,
+    offsets: Vec<u64>,
+    counts: Vec<u64>,
+}
+
+/// TIFF compression code of LZW.
+const COMPRESSION_LZW: u16 = 5;
+
+fn tag_u16_or_u32<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+    tag: Tag,
+    name: &str,
+) -> Result<usize, TerrainError> {
+    match dec.find_tag_unsigned::<u32>(tag) {
+        Ok(Some(v)) if v > 0 => Ok(v as usize),
+        Ok(_) => Err(TerrainError::format(path, format!("no usable {name} tag"))),
+        Err(e) => Err(TerrainError::format(path, format!("bad {name} tag: {e}"))),
+    }
+}
+
+/// The geometry of a tiled image.
+#[derive(Debug)]
+struct TileLayout {
+    width: usize,
+    height: usize,
+    tile_w: usize,
+    tile_h: usize,
+    predictor: u16,
+}
+
+/// Decodes a tiled LZW float32 image (any predictor) into row-major samples.
+fn read_tiled_lzw(path: &Path, l: &TileLayout, chunks: &Chunks) -> Result<Vec<f32>, TerrainError> {
+    use std::io::{Read, Seek, SeekFrom};
+    if !matches!(l.predictor, 1..=3) {
+        return Err(TerrainError::format(path, format!("unknown TIFF predictor {}", l.predictor)));
+    }
+    let tile_bytes = l
+        .tile_w
+        .checked_mul(l.tile_h)
+        .and_then(|n| n.checked_mul(4))
+        .filter(|&n| n <= 1 << 30)
+        .ok_or_else(|| TerrainError::format(path, format!("tiles of {} x {} are too large", l.tile_w, l.tile_h)))?;
+    let mut file = File::open(path).map_err(|e| TerrainError::io(path, e))?;
+    let mut magic = [0u8; 2];
+    file.read_exact(&mut magic).map_err(|e| TerrainError::io(path, e))?;
+    let big_endian = &magic == b"MM";
+    let across = l.width.div_ceil(l.tile_w);
+    let tiles = across * l.height.div_ceil(l.tile_h);
+    let mut out = vec![0.0f32; l.width * l.height];
+    let mut packed = Vec::new();
+    let mut row = vec![0.0f32; l.tile_w];
+    for t in 0..tiles {
+        let (off, count) = (chunks.offsets[t], chunks.counts[t]);
+        packed.resize(count as usize, 0);
+        file.seek(SeekFrom::Start(off)).map_err(|e| TerrainError::io(path, e))?;
+        file.read_exact(&mut packed).map_err(|e| TerrainError::io(path, e))?;
+        let mut bytes = lzw_decode(&packed, tile_bytes)
+            .map_err(|reason| TerrainError::format(path, format!("tile {t}: bad LZW data: {reason}")))?;
+        if bytes.len() < tile_bytes {
+            return Err(TerrainError::format(
+                path,
+                format!("tile {t}: LZW data decodes to {} bytes, a tile needs {tile_bytes}", bytes.len()),
+            ));
+        }
+        let (tx, ty) = (t % across, t / across);
+        let (c0, r0) = (tx * l.tile_w, ty * l.tile_h);
+        for (tr, raw) in
+            bytes.chunks_exact_mut(4 * l.tile_w).enumerate().take(l.height.saturating_sub(r0).min(l.tile_h))
+        {
+            unpredict_row(raw, &mut row, l.predictor, big_endian);
+            let n = l.width.saturating_sub(c0).min(l.tile_w);
+            let dst = (r0 + tr) * l.width + c0;
+            out[dst..dst + n].copy_from_slice(&row[..n]);
+        }
+    }
+    Ok(out)
+}
+
+/// Undoes the predictor on one row of `row.len()` float32 samples held in `raw` (file bytes).
+fn unpredict_row(raw: &mut [u8], row: &mut [f32], predictor: u16, big_endian: bool) {
+    let word = |b: &[u8]| {
+        let b = [b[0], b[1], b[2], b[3]];
+        if big_endian { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) }
+    };
+    match predictor {
+        2 => {
+            let mut acc = 0u32;
+            for (v, b) in row.iter_mut().zip(raw.chunks_exact(4)) {
+                acc = acc.wrapping_add(word(b));
+                *v = f32::from_bits(acc);
+            }
+        }
+        3 => {
+            // byte-wise differencing over the row, then planes most significant byte first
+            for i in 1..raw.len() {
+                raw[i] = raw[i].wrapping_add(raw[i - 1]);
+            }
+            let w = row.len();
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = f32::from_bits(u32::from_be_bytes([raw[i], raw[w + i], raw[2 * w + i], raw[3 * w + i]]));
+            }
+        }
+        _ => {
+            for (v, b) in row.iter_mut().zip(raw.chunks_exact(4)) {
+                *v = f32::from_bits(word(b));
+            }
+        }
+    }
+}
+
+/// TIFF LZW (MSB-first codes of 9 to 12 bits, early change, clear 256, end 257). Stops at the
+/// end code or once `expected` bytes are out (libtiff's rule, so a missing end code is fine).
+fn lzw_decode(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
+    const CLEAR: usize = 256;
+    const END: usize = 257;
+    const MAX_CODES: usize = 4096;
+    // per code: (prefix code, last byte, first byte, length)
+    let mut table: Vec<(u16, u8, u8, u16)> = Vec::with_capacity(MAX_CODES);
+    let reset = |table: &mut Vec<(u16, u8, u8, u16)>| {
+        table.clear();
+        table.extend((0..=255u8).map(|b| (0, b, b, 1)));
+        table.push((0, 0, 0, 0)); // clear
+        table.push((0, 0, 0, 0)); // end
+    };
+    reset(&mut table);
+    let mut out: Vec<u8> = Vec::with_capacity(expected);
+    let (mut bitbuf, mut nbits, mut pos) = (0u32, 0u32, 0usize);
+    let mut width = 9u32;
+    let mut prev: Option<usize> = None;
+    while out.len() < expected {
+        while nbits < width {
+            let Some(&b) = input.get(pos) else {
+                return Ok(out);
+            };
+            bitbuf = (bitbuf << 8) | u32::from(b);
+            nbits += 8;
+            pos += 1;
+        }
+        let code = ((bitbuf >> (nbits - width)) & ((1 << width) - 1)) as usize;
+        nbits -= width;
+        if code == CLEAR {
+            reset(&mut table);
+            width = 9;
+            prev = None;
+            continue;
+        }
+        if code == END {
+            break;
+        }
+        let next = table.len();
+        let first = match (code < next, prev) {
+            (true, _) if !(CLEAR..=END).contains(&code) => table[code].2,
+            (false, Some(p)) if code == next => table[p].2,
+            (_, None) if code >= CLEAR => return Err(format!("code {code} right after a reset")),
+            _ => return Err(format!("code {code} is not yet defined (next is {next})")),
+        };
+        if let Some(p) = prev
+            && next < MAX_CODES
+        {
+            let len = table[p].3.saturating_add(1);
+            table.push((p as u16, first, table[p].2, len));
+        }
+        // emit the string of `code` (now defined), last byte first
+        let len = usize::from(table[code].3);
+        let start = out.len();
+        out.resize(start + len, 0);
+        let mut c = code;
+        for i in (0..len).rev() {
+            out[start + i] = table[c].1;
+            c = usize::from(table[c].0);
+        }
+        prev = Some(code);
+        if table.len() + 1 >= (1 << width) && width < 12 {
+            width += 1;
+        }
+    }
+    out.truncate(expected);
+    Ok(out)
 }
 
 /// Top-left corner and cell size.
@@ -594,7 +799,7 @@ mod tests {
 
     /// A tiled float32 fixture: tiles compressed here (padded to full tiles, as TIFF requires) and
     /// written with the `tiff` crate's low-level directory encoder.
-    fn write_tiled(path: &Path, grid: &Grid<f32>, method: u16, tile: u32) {
+    fn write_tiled(path: &Path, grid: &Grid<f32>, method: u16, tile: u32, predictor: u16) {
         let (w, h) = (grid.cols() as u32, grid.rows() as u32);
         let mut file = File::create(path).expect("create fixture");
         let mut enc = TiffEncoder::new(&mut file).expect("encoder");
@@ -604,10 +809,10 @@ mod tests {
             for tx in 0..w.div_ceil(tile) {
                 let mut raw = Vec::new();
                 for r in ty * tile..(ty + 1) * tile {
-                    for c in tx * tile..(tx + 1) * tile {
-                        let v = if r < h && c < w { grid.at(r as usize, c as usize) } else { -1.0e6 };
-                        raw.extend_from_slice(&v.to_ne_bytes());
-                    }
+                    let row: Vec<f32> = (tx * tile..(tx + 1) * tile)
+                        .map(|c| if r < h && c < w { grid.at(r as usize, c as usize) } else { -1.0e6 })
+                        .collect();
+                    raw.extend_from_slice(&predict_row(&row, predictor));
                 }
                 let mut packed = Vec::new();
                 match method {
@@ -631,12 +836,67 @@ mod tests {
         dir.write_tag(Tag::PhotometricInterpretation, 1u16).expect("tag");
         dir.write_tag(Tag::SamplesPerPixel, 1u16).expect("tag");
         dir.write_tag(Tag::SampleFormat, 3u16).expect("tag");
+        dir.write_tag(Tag::Predictor, predictor).expect("tag");
         dir.write_tag(Tag::TileWidth, tile).expect("tag");
         dir.write_tag(Tag::TileLength, tile).expect("tag");
         dir.write_tag(Tag::TileOffsets, &offsets[..]).expect("tag");
         dir.write_tag(Tag::TileByteCounts, &counts[..]).expect("tag");
         write_fixture_tags(&mut dir, scale_tie(grid.geometry()), None, None);
         dir.finish().expect("finish");
+    }
+
+    /// The forward TIFF predictor (1 none, 2 horizontal on 32-bit words, 3 floating point) of one
+    /// row, in native byte order as the `tiff` encoder writes.
+    fn predict_row(row: &[f32], predictor: u16) -> Vec<u8> {
+        match predictor {
+            1 => row.iter().flat_map(|v| v.to_ne_bytes()).collect(),
+            2 => {
+                let bits: Vec<u32> = row.iter().map(|v| v.to_bits()).collect();
+                let mut d = bits.clone();
+                for j in 1..bits.len() {
+                    d[j] = bits[j].wrapping_sub(bits[j - 1]);
+                }
+                d.iter().flat_map(|v| v.to_ne_bytes()).collect()
+            }
+            3 => {
+                let w = row.len();
+                let mut b = vec![0u8; 4 * w];
+                for (j, v) in row.iter().enumerate() {
+                    for (k, byte) in v.to_be_bytes().into_iter().enumerate() {
+                        b[k * w + j] = byte;
+                    }
+                }
+                for i in (1..b.len()).rev() {
+                    b[i] = b[i].wrapping_sub(b[i - 1]);
+                }
+                b
+            }
+            p => panic!("fixture predictor {p}"),
+        }
+    }
+
+    #[test]
+    fn the_lzw_decoder_handles_resets_long_runs_and_a_missing_end_code() {
+        // compress with the `tiff` crate's encoder (weezl), decode with ours
+        let inputs: Vec<Vec<u8>> = vec![
+            vec![],
+            vec![7],
+            vec![0; 100_000], // KwKwK runs, table fills and resets
+            (0..200_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect(), // noise: many resets
+            b"TOBEORNOTTOBEORTOBEORNOT#".repeat(500),
+        ];
+        for input in inputs {
+            let mut packed = Vec::new();
+            Lzw.write_to(&mut packed, &input).expect("lzw");
+            assert_eq!(lzw_decode(&packed, input.len()).expect("decodes"), input);
+            // asking for less stops early; a stream cut short returns what it has
+            if input.len() > 10 {
+                assert_eq!(lzw_decode(&packed, 10).expect("decodes"), input[..10]);
+                let short = lzw_decode(&packed[..packed.len() / 2], input.len()).expect("partial");
+                assert!(short.len() < input.len() && input.starts_with(&short));
+            }
+        }
+        assert!(lzw_decode(&[0xFF, 0xFF, 0xFF], 10).is_err(), "code 511 right after the start");
     }
 
     #[test]
@@ -673,9 +933,19 @@ mod tests {
     fn tiled_layouts_with_partial_edge_tiles_decode_exactly() {
         let dir = TempDir::new("tiles");
         let v = volcano(); // 87 x 61: 16-cell tiles leave partial tiles on the south and east edges
-        for (name, method) in [("tiles_none.tif", 1), ("tiles_deflate.tif", 8)] {
+        let cases = [
+            ("tiles_none.tif", 1, 16, 1),
+            ("tiles_deflate.tif", 8, 16, 1),
+            ("tiles_deflate_fp.tif", 8, 32, 3),
+            // 16-cell LZW tiles of the volcano trip tiff 0.11.3's LZW reader on an edge tile
+            ("tiles_lzw.tif", 5, 16, 1),
+            ("tiles_lzw_h.tif", 5, 16, 2),
+            ("tiles_lzw_fp.tif", 5, 48, 3),
+            ("tiles_lzw_one.tif", 5, 96, 1),
+        ];
+        for (name, method, tile, predictor) in cases {
             let p = dir.join(name);
-            write_tiled(&p, &v, method, 16);
+            write_tiled(&p, &v, method, tile, predictor);
             let g = read_geotiff(&p).expect(name);
             assert_eq!(g.geometry(), v.geometry(), "{name}");
             assert!(bits_equal(g.data(), v.data()), "{name}: values differ");
