@@ -134,7 +134,8 @@ fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
             let v: f64 = token.parse().map_err(|_| {
                 format!("line {line_no}: {token:?} is not a number (value {} of {expected})", data.len() + 1)
             })?;
-            data.push(if Some(v) == nodata || !v.is_finite() { f32::NAN } else { v as f32 });
+            let z = v as f32; // beyond f32's range becomes infinite, hence unknown
+            data.push(if Some(v) == nodata || !z.is_finite() { f32::NAN } else { z });
         }
         last_line = line_no;
     }
@@ -160,11 +161,11 @@ mod tests {
     #[test]
     fn reads_corner_and_centre_headers_case_insensitively() {
         let text = "NCOLS 3\nnrows 2\nxllcorner 100\nYLLCORNER 200.5\ncellsize 2\nNODATA_value -9999\n\
-                    1 2 3\n4 -9999 6.5\n";
+                    1 2 3\n4 -9999 1e300\n";
         let g = parse_ascii_grid(text).expect("valid grid");
         let geo = g.geometry();
         assert_eq!((geo.rows, geo.cols, geo.cell_size, geo.origin_x, geo.origin_y), (2, 3, 2.0, 100.0, 204.5));
-        assert!(same(g.data(), &[1.0, 2.0, 3.0, 4.0, f32::NAN, 6.5]));
+        assert!(same(g.data(), &[1.0, 2.0, 3.0, 4.0, f32::NAN, f32::NAN]));
 
         let text = "ncols 2\nnrows 2\nXllCenter 1\nyllcenter 1\ncellsize 2\n1 2 3\n4\n";
         let g = parse_ascii_grid(text).expect("wrapped rows are fine");

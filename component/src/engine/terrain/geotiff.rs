@@ -108,6 +108,20 @@ pub fn read_geotiff(path: &Path) -> Result<Grid<f32>, TerrainError> {
             .map(|v| v.unwrap_or(default))
     };
     let compression = tag_u16(&mut dec, Tag::Compression, "Compression", 1)?;
+    if compression == 1 {
+        // uncompressed chunks must hold every sample (tiles are padded, so this is a lower bound)
+        let held: u64 = chunks.counts.iter().fold(0u64, |a, &c| a.saturating_add(c));
+        let needed = geometry.len() as u64 * 4;
+        if held < needed {
+            return Err(TerrainError::format(
+                path,
+                format!(
+                    "is truncated: its uncompressed {}s hold {held} bytes but {height} x {width} float32 samples need {needed}",
+                    if chunks.tiled { "tile" } else { "strip" }
+                ),
+            ));
+        }
+    }
     let mut data = if chunks.tiled && compression == COMPRESSION_LZW {
         // tiff 0.11.3 fails on some LZW edge tiles ("no lzw end code found", image-rs/image-tiff#395,
         // fixed upstream after 0.11.3); decode tiled LZW here until a fixed release is out.
@@ -305,6 +319,17 @@ fn read_tiled_lzw(path: &Path, l: &TileLayout, chunks: &Chunks) -> Result<Vec<f3
     let big_endian = &magic == b"MM";
     let across = l.width.div_ceil(l.tile_w);
     let tiles = across * l.height.div_ceil(l.tile_h);
+    if tiles > chunks.offsets.len() {
+        return Err(TerrainError::format(
+            path,
+            format!(
+                "{} x {} tiles need {tiles} tile offsets, the file lists {}",
+                l.tile_w,
+                l.tile_h,
+                chunks.offsets.len()
+            ),
+        ));
+    }
     let mut out = vec![0.0f32; l.width * l.height];
     let mut packed = Vec::new();
     let mut row = vec![0.0f32; l.tile_w];
@@ -1081,6 +1106,30 @@ mod tests {
         std::fs::write(&p, &bytes[..6]).expect("write");
         let err = read_geotiff(&p).expect_err("header only");
         assert!(err.to_string().contains("not a readable TIFF"), "{err}");
+        // strip byte counts that do not cover the image (the first strip's count halved)
+        let mut lying = bytes.clone();
+        let le16 = |b: &[u8], at: usize| u16::from_le_bytes([b[at], b[at + 1]]) as usize;
+        let le32 = |b: &[u8], at: usize| u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]) as usize;
+        let ifd = le32(&lying, 4);
+        let entry = (0..le16(&lying, ifd)).map(|e| ifd + 2 + 12 * e).find(|&at| le16(&lying, at) == 279);
+        let entry = entry.expect("StripByteCounts");
+        let (ty, count) = (le16(&lying, entry + 2), le32(&lying, entry + 4));
+        assert!(count > 1, "volcano has several strips");
+        let first = le32(&lying, entry + 8); // the values live elsewhere when there are several
+        match ty {
+            3 => {
+                let half = (le16(&lying, first) / 2) as u16;
+                lying[first..first + 2].copy_from_slice(&half.to_le_bytes());
+            }
+            4 => {
+                let half = (le32(&lying, first) / 2) as u32;
+                lying[first..first + 4].copy_from_slice(&half.to_le_bytes());
+            }
+            t => panic!("StripByteCounts of type {t}"),
+        }
+        std::fs::write(&p, &lying).expect("write");
+        let err = read_geotiff(&p).expect_err("too few bytes for the claimed size");
+        assert!(err.to_string().contains("is truncated"), "{err}");
         std::fs::write(&p, b"definitely not a tiff").expect("write");
         assert!(read_geotiff(&p).is_err());
         let err = read_geotiff(&dir.join("missing.tif")).expect_err("missing");

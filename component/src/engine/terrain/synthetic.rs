@@ -9,8 +9,8 @@
 //!
 //! | kind | relief | craters | rocks |
 //! |---|---|---|---|
-//! | `craters` | 2 m | 8 per hectare | 2 per 100 m² |
-//! | `rolling` | 2 m | none | none |
+//! | `craters` | 4 m | 20 per hectare | 2 per 100 m² |
+//! | `rolling` | 4 m | none | none |
 //! | `flat` | none | none | none |
 //!
 //! Keys (each at most once; unknown keys and bad values are errors):
@@ -22,8 +22,8 @@
 //! * `cell` (metres, default 0.5, in (0, 10000]): a 512-cell site is 256 m across, rover scale.
 //! * `relief` (metres, >= 0): amplitude of the rolling relief; heights stay within +-relief.
 //! * `craters` (per hectare, >= 0): simple craters, diameters 2 m (or 3 cells, whichever is
-//!   larger) to 50 m (or a third of the site), cumulative size-frequency N(>D) ~ D^-2, so most are
-//!   small. Each has a parabolic bowl of depth 0.2 D and a raised rim of 0.04 D, both scaled by a
+//!   larger) to 60 m (or a third of the site), cumulative size-frequency N(>D) ~ D^-1.8, so most
+//!   are small and a 256 m site has a few over 20 m. Each has a parabolic bowl of depth 0.2 D and a raised rim of 0.04 D, both scaled by a
 //!   random degradation factor in [0.25, 1], and an ejecta blanket falling off as (r/R)^-3 to 3R.
 //! * `rocks` (per 100 m², >= 0): half-ellipsoid bumps 0.3 to 2 m across (N(>D) ~ D^-2.5, many
 //!   small ones), 0.3 to 0.6 times as high as wide: tens of centimetres. Rocks narrower than a cell
@@ -123,8 +123,8 @@ impl SyntheticSite {
             other => return Err(bad(spec, format!("unknown kind {other:?} (expected craters, rolling or flat)"))),
         };
         let (mut relief, mut craters, mut rocks) = match kind {
-            SiteKind::Craters => (2.0, 8.0, 2.0),
-            SiteKind::Rolling => (2.0, 0.0, 0.0),
+            SiteKind::Craters => (4.0, 20.0, 2.0),
+            SiteKind::Rolling => (4.0, 0.0, 0.0),
             SiteKind::Flat => (0.0, 0.0, 0.0),
         };
         let (mut seed, mut size, mut rows, mut cols, mut cell) = (0u64, None, None, None, DEFAULT_CELL);
@@ -332,32 +332,45 @@ fn fade(t: f64) -> f64 {
     t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 }
 
-/// Value noise in [-1, 1] on a lattice of spacing `wavelength` metres.
+/// SplitMix64's finaliser: a well-mixed 64-bit hash.
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Value noise in [-1, 1] on a lattice of spacing `wavelength` metres, rotated by a random angle
+/// (so the octaves' lattices do not line up into a visible grid). Lattice values are hashed from
+/// the lattice coordinates, so nothing is stored and any site size costs no memory.
 struct ValueNoise {
-    nx: usize,
-    values: Vec<f64>,
+    key: u64,
     wavelength: f64,
+    cos: f64,
+    sin: f64,
     offset: (f64, f64),
 }
 
 impl ValueNoise {
-    fn new(width: f64, height: f64, wavelength: f64, rng: &mut ChaCha8Rng) -> Self {
-        let nx = (width / wavelength).ceil() as usize + 2;
-        let ny = (height / wavelength).ceil() as usize + 2;
-        let values = (0..nx * ny).map(|_| rng.random_range(-1.0..=1.0)).collect();
+    fn new(wavelength: f64, rng: &mut ChaCha8Rng) -> Self {
+        let angle = rng.random::<f64>() * std::f64::consts::TAU;
         let offset = (rng.random::<f64>() * wavelength, rng.random::<f64>() * wavelength);
-        ValueNoise { nx, values, wavelength, offset }
+        ValueNoise { key: rng.random(), wavelength, cos: angle.cos(), sin: angle.sin(), offset }
     }
 
-    /// Noise at (x, y) metres from the site's south-west corner (both in [0, extent]).
+    fn lattice(&self, i: i64, j: i64) -> f64 {
+        let h = mix(self.key ^ mix((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64)));
+        (h >> 11) as f64 * (2.0 / (1u64 << 53) as f64) - 1.0
+    }
+
+    /// Noise at (x, y) metres.
     fn at(&self, x: f64, y: f64) -> f64 {
-        let fx = (x + self.offset.0) / self.wavelength;
-        let fy = (y + self.offset.1) / self.wavelength;
-        let (ix, iy) = (fx.floor() as usize, fy.floor() as usize);
-        let (tx, ty) = (fade(fx - ix as f64), fade(fy - iy as f64));
-        let v = |i: usize, j: usize| self.values[j * self.nx + i];
-        let a = v(ix, iy) + (v(ix + 1, iy) - v(ix, iy)) * tx;
-        let b = v(ix, iy + 1) + (v(ix + 1, iy + 1) - v(ix, iy + 1)) * tx;
+        let fx = (self.cos * x - self.sin * y + self.offset.0) / self.wavelength;
+        let fy = (self.sin * x + self.cos * y + self.offset.1) / self.wavelength;
+        let (x0, y0) = (fx.floor(), fy.floor());
+        let (tx, ty) = (fade(fx - x0), fade(fy - y0));
+        let (i, j) = (x0 as i64, y0 as i64);
+        let a = self.lattice(i, j) + (self.lattice(i + 1, j) - self.lattice(i, j)) * tx;
+        let b = self.lattice(i, j + 1) + (self.lattice(i + 1, j + 1) - self.lattice(i, j + 1)) * tx;
         a + (b - a) * ty
     }
 }
@@ -365,14 +378,14 @@ impl ValueNoise {
 /// Octaves of 128, 64, 32, 16 and 8 m (those at least two cells long), amplitude proportional to
 /// wavelength, summing to `relief`.
 fn add_relief(z: &mut [f64], g: &GridGeometry, relief: f64, rng: &mut ChaCha8Rng) {
-    let (w, h) = (g.cols as f64 * g.cell_size, g.rows as f64 * g.cell_size);
+    let h = g.rows as f64 * g.cell_size;
     let wavelengths: Vec<f64> =
         [128.0, 64.0, 32.0, 16.0, 8.0].into_iter().filter(|&l| l >= 2.0 * g.cell_size).collect();
     // a coarse grid keeps one octave at its own scale
     let wavelengths = if wavelengths.is_empty() { vec![2.0 * g.cell_size] } else { wavelengths };
     let total: f64 = wavelengths.iter().sum();
     for l in wavelengths {
-        let noise = ValueNoise::new(w, h, l, rng);
+        let noise = ValueNoise::new(l, rng);
         let amp = relief * l / total;
         for r in 0..g.rows {
             let y = h - (r as f64 + 0.5) * g.cell_size;
@@ -421,11 +434,11 @@ fn for_cells_within(g: &GridGeometry, cx: f64, cy: f64, radius: f64, mut f: impl
 fn add_craters(z: &mut [f64], g: &GridGeometry, n: usize, rng: &mut ChaCha8Rng) {
     let (w, h) = (g.cols as f64 * g.cell_size, g.rows as f64 * g.cell_size);
     let d_min = (2.0f64).max(3.0 * g.cell_size);
-    let d_max = 50.0f64.min(w.min(h) / 3.0).max(d_min);
+    let d_max = 60.0f64.min(w.min(h) / 3.0).max(d_min);
     const CUTOFF: f64 = 3.0; // ejecta out to 3 radii
     let tail = CUTOFF.powi(-3);
     for _ in 0..n {
-        let d = power_law(rng, d_min, d_max, 2.0);
+        let d = power_law(rng, d_min, d_max, 1.8);
         let (cx, cy) = (rng.random::<f64>() * w, rng.random::<f64>() * h);
         let fresh: f64 = rng.random_range(0.25..=1.0);
         let (depth, rim, radius) = (0.2 * d * fresh, 0.04 * d * fresh, 0.5 * d);
@@ -489,8 +502,8 @@ mod tests {
         assert_eq!(g.geometry(), s.geometry());
         assert!(g.data().iter().all(|v| v.is_finite()));
         let (lo, hi) = g.data().iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-        // relief +-2 m, craters up to 50 m wide (<= 10 m deep), rocks <= 1.2 m
-        assert!(lo > -25.0 && hi < 15.0, "range {lo} .. {hi}");
+        // relief +-4 m, craters up to 60 m wide (<= 12 m deep, rims <= 2.4 m), rocks <= 1.2 m
+        assert!(lo > -30.0 && hi < 20.0, "range {lo} .. {hi}");
         assert!(hi - lo > 1.0, "a crater site is not flat: range {lo} .. {hi}");
 
         let rolling = site("synthetic:rolling?seed=1&size=256&cell=0.5&relief=3").generate();
