@@ -88,7 +88,10 @@ pub fn read_geotiff(path: &Path) -> Result<Grid<f32>, TerrainError> {
     let file_len = file.metadata().map_err(|e| TerrainError::io(path, e))?.len();
     let tiff_err = |what: &str, e: tiff::TiffError| TerrainError::format(path, format!("{what}: {e}"));
     let mut limits = Limits::default();
+    // the grid size is checked against MAX_CELLS before decoding; the defaults (256 MiB image,
+    // 128 MiB strip) would refuse legitimate large DEMs, e.g. one uncompressed strip of 12 000^2
     limits.decoding_buffer_size = MAX_CELLS.saturating_mul(4);
+    limits.intermediate_buffer_size = MAX_CELLS.saturating_mul(4);
     let mut dec = Decoder::new(BufReader::new(file))
         .map_err(|e| tiff_err("not a readable TIFF (or truncated before its first directory)", e))?
         .with_limits(limits);
