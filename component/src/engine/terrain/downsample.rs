@@ -108,4 +108,49 @@ mod tests {
         let coarse: f64 = d.data().iter().map(|&x| f64::from(x)).sum();
         assert!((coarse * 9.0 - total).abs() < 1e-4, "{coarse} * 9 vs {total}");
     }
+
+    /// The definition, cell by cell: the known fine cells whose centres fall inside the coarse
+    /// cell's square.
+    fn oracle(fine: &Grid<f32>, k: usize) -> Vec<f32> {
+        let g = fine.geometry();
+        let s = g.cell_size * k as f64;
+        let (rows, cols) = (g.rows.div_ceil(k), g.cols.div_ceil(k));
+        let mut out = Vec::new();
+        for br in 0..rows {
+            for bc in 0..cols {
+                let (x0, y1) = (g.origin_x + bc as f64 * s, g.origin_y - br as f64 * s);
+                let (mut sum, mut n) = (0.0f64, 0u32);
+                for r in 0..g.rows {
+                    for c in 0..g.cols {
+                        let p = g.cell_center(r, c);
+                        let v = fine.at(r, c);
+                        if p.x > x0 && p.x < x0 + s && p.y < y1 && p.y > y1 - s && !v.is_nan() {
+                            sum += f64::from(v);
+                            n += 1;
+                        }
+                    }
+                }
+                out.push(if n == 0 { f32::NAN } else { (sum / f64::from(n)) as f32 });
+            }
+        }
+        out
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn matches_the_cell_by_cell_definition(
+            rows in 1usize..14,
+            cols in 1usize..14,
+            k in 1usize..6,
+            seed in proptest::collection::vec(proptest::option::weighted(0.8, -100.0f32..100.0), 196),
+        ) {
+            let values: Vec<f32> = seed[..rows * cols].iter().map(|v| v.unwrap_or(f32::NAN)).collect();
+            let fine = grid(rows, cols, values);
+            let d = downsample(&fine, k).expect("k >= 1");
+            proptest::prop_assert_eq!(d.geometry().cell_size, 0.5 * k as f64);
+            proptest::prop_assert_eq!((d.geometry().origin_x, d.geometry().origin_y), (10.0, 20.0));
+            let expected = oracle(&fine, k);
+            proptest::prop_assert!(same(d.data(), &expected), "{:?} vs {:?}", d.data(), expected);
+        }
+    }
 }

@@ -1180,4 +1180,173 @@ mod tests {
         let err = read_geotiff(&p).expect_err("u8 is no DEM");
         assert!(err.to_string().contains("samples are uint8"), "{err}");
     }
+
+    proptest::proptest! {
+        #[test]
+        fn lzw_round_trips_whatever_the_tiff_encoder_writes(
+            input in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..6000),
+            runs in proptest::collection::vec((proptest::prelude::any::<u8>(), 0usize..3000), 0..8),
+        ) {
+            // random bytes with long runs spliced in: literals, KwKwK codes, code-width switches, resets
+            let mut data = input;
+            for (i, (b, n)) in runs.into_iter().enumerate() {
+                let at = (i * 977) % (data.len() + 1);
+                data.splice(at..at, std::iter::repeat_n(b, n));
+            }
+            let mut packed = Vec::new();
+            Lzw.write_to(&mut packed, &data).expect("lzw");
+            proptest::prop_assert_eq!(lzw_decode(&packed, data.len()).expect("decodes"), data);
+        }
+    }
+
+    /// A minimal TIFF writer in either byte order: one IFD of (tag, type, values as u64 or raw
+    /// doubles), chunk data placed after the header. Enough to build big-endian fixtures, which
+    /// the `tiff` encoder (native order only) cannot.
+    struct HandTiff {
+        big_endian: bool,
+        entries: Vec<(u16, u16, Vec<u64>)>,
+        chunks: Vec<Vec<u8>>,
+    }
+
+    impl HandTiff {
+        fn u16b(&self, v: u16) -> [u8; 2] {
+            if self.big_endian { v.to_be_bytes() } else { v.to_le_bytes() }
+        }
+        fn u32b(&self, v: u32) -> [u8; 4] {
+            if self.big_endian { v.to_be_bytes() } else { v.to_le_bytes() }
+        }
+        fn f32b(&self, v: f32) -> [u8; 4] {
+            self.u32b(v.to_bits())
+        }
+        /// type 3 SHORT, 4 LONG, 12 DOUBLE (values are f64 bits), 2 ASCII (values are bytes)
+        fn value_bytes(&self, ty: u16, values: &[u64]) -> Vec<u8> {
+            let mut b = Vec::new();
+            for &v in values {
+                match ty {
+                    2 => b.push(v as u8),
+                    3 => b.extend_from_slice(&self.u16b(v as u16)),
+                    4 => b.extend_from_slice(&self.u32b(v as u32)),
+                    12 => b.extend_from_slice(&if self.big_endian { v.to_be_bytes() } else { v.to_le_bytes() }),
+                    t => panic!("type {t}"),
+                }
+            }
+            b
+        }
+        fn bytes(mut self) -> Vec<u8> {
+            // layout: header (8) | chunks | out-of-line values | IFD; offsets tag 273/324 = 0 placeholder
+            let mut out = Vec::new();
+            out.extend_from_slice(if self.big_endian { b"MM" } else { b"II" });
+            out.extend_from_slice(&self.u16b(42));
+            out.extend_from_slice(&[0; 4]);
+            let mut offsets = Vec::new();
+            for c in &self.chunks {
+                offsets.push(out.len() as u64);
+                out.extend_from_slice(c);
+            }
+            let counts: Vec<u64> = self.chunks.iter().map(|c| c.len() as u64).collect();
+            let tiled = self.entries.iter().any(|e| e.0 == 322);
+            let (off_tag, count_tag) = if tiled { (324, 325) } else { (273, 279) };
+            self.entries.push((off_tag, 4, offsets));
+            self.entries.push((count_tag, 4, counts));
+            self.entries.sort_by_key(|e| e.0);
+            let mut fields = Vec::new();
+            for (tag, ty, values) in &self.entries {
+                let data = self.value_bytes(*ty, values);
+                let inline = if data.len() <= 4 {
+                    let mut d = data.clone();
+                    d.resize(4, 0);
+                    d
+                } else {
+                    if out.len() % 2 == 1 {
+                        out.push(0);
+                    }
+                    let at = out.len() as u32;
+                    out.extend_from_slice(&data);
+                    self.u32b(at).to_vec()
+                };
+                fields.push((*tag, *ty, values.len() as u32, inline));
+            }
+            if out.len() % 2 == 1 {
+                out.push(0);
+            }
+            let ifd = out.len() as u32;
+            out[4..8].copy_from_slice(&self.u32b(ifd));
+            out.extend_from_slice(&self.u16b(fields.len() as u16));
+            for (tag, ty, count, inline) in fields {
+                out.extend_from_slice(&self.u16b(tag));
+                out.extend_from_slice(&self.u16b(ty));
+                out.extend_from_slice(&self.u32b(count));
+                out.extend_from_slice(&inline);
+            }
+            out.extend_from_slice(&[0; 4]);
+            out
+        }
+    }
+
+    /// Big-endian float32 fixtures of the volcano: striped uncompressed (the `tiff` crate's path) and
+    /// tiled LZW with the horizontal predictor (ours: the predictor works on big-endian words).
+    fn big_endian_fixture(grid: &Grid<f32>, tiled_lzw: bool) -> Vec<u8> {
+        let g = grid.geometry();
+        let (w, h) = (g.cols, g.rows);
+        let mut t = HandTiff { big_endian: true, entries: Vec::new(), chunks: Vec::new() };
+        let base = [(256, 4, vec![w as u64]), (257, 4, vec![h as u64]), (258, 3, vec![32]), (262, 3, vec![1])];
+        t.entries.extend(base);
+        t.entries.push((277, 3, vec![1]));
+        t.entries.push((339, 3, vec![3]));
+        t.entries.push((TAG_PIXEL_SCALE, 12, [g.cell_size, g.cell_size, 0.0].map(f64::to_bits).to_vec()));
+        let tie = [0.0, 0.0, 0.0, g.origin_x, g.origin_y, 0.0];
+        t.entries.push((TAG_TIEPOINT, 12, tie.map(f64::to_bits).to_vec()));
+        t.entries.push((TAG_GDAL_NODATA, 2, b"-9999\0".iter().map(|&b| u64::from(b)).collect()));
+        if tiled_lzw {
+            let tile = 32;
+            t.entries.extend([(259, 3, vec![5]), (317, 3, vec![2]), (322, 3, vec![tile]), (323, 3, vec![tile])]);
+            let tile = tile as usize;
+            for ty in 0..h.div_ceil(tile) {
+                for tx in 0..w.div_ceil(tile) {
+                    let mut raw = Vec::new();
+                    for r in ty * tile..(ty + 1) * tile {
+                        let mut prev = 0u32;
+                        for c in tx * tile..(tx + 1) * tile {
+                            let v = if r < h && c < w { grid.at(r, c) } else { 0.0 };
+                            raw.extend_from_slice(&t.u32b(v.to_bits().wrapping_sub(prev)));
+                            prev = v.to_bits();
+                        }
+                    }
+                    let mut packed = Vec::new();
+                    Lzw.write_to(&mut packed, &raw).expect("lzw");
+                    t.chunks.push(packed);
+                }
+            }
+        } else {
+            let rows_per_strip = 10;
+            t.entries.extend([(259, 3, vec![1]), (278, 4, vec![rows_per_strip])]);
+            for r0 in (0..h).step_by(rows_per_strip as usize) {
+                let mut raw = Vec::new();
+                for r in r0..(r0 + rows_per_strip as usize).min(h) {
+                    for c in 0..w {
+                        raw.extend_from_slice(&t.f32b(grid.at(r, c)));
+                    }
+                }
+                t.chunks.push(raw);
+            }
+        }
+        t.bytes()
+    }
+
+    #[test]
+    fn big_endian_files_decode_exactly() {
+        let dir = TempDir::new("big_endian");
+        let mut v = volcano();
+        v.set(10, 10, -9999.0);
+        for tiled_lzw in [false, true] {
+            let p = dir.join(if tiled_lzw { "be_tiled_lzw.tif" } else { "be_strips.tif" });
+            std::fs::write(&p, big_endian_fixture(&v, tiled_lzw)).expect("write");
+            let r = read_geotiff(&p).expect("big-endian reads");
+            assert_eq!(r.geometry(), v.geometry());
+            assert!(r.at(10, 10).is_nan(), "nodata");
+            let mut expected = v.data().to_vec();
+            expected[10 * v.cols() + 10] = f32::NAN;
+            assert!(bits_equal(r.data(), &expected), "tiled_lzw = {tiled_lzw}");
+        }
+    }
 }
