@@ -17,6 +17,7 @@
 //! Refused, each with a message that names what was found:
 //! * sample formats other than 32-bit IEEE float (uint8, int16, float64, ...);
 //! * more than one sample per pixel (multi-band);
+//! * other compressions (JPEG, ZSTD, LERC, WebP, LZMA, fax: named with their code);
 //! * files whose strips or tiles run past the end of the file (truncated);
 //! * non-square pixels, rotated or sheared transforms, rows that run south to north;
 //! * geographic (latitude / longitude) models and projected units other than metres, since the
@@ -111,6 +112,15 @@ pub fn read_geotiff(path: &Path) -> Result<Grid<f32>, TerrainError> {
             .map(|v| v.unwrap_or(default))
     };
     let compression = tag_u16(&mut dec, Tag::Compression, "Compression", 1)?;
+    if !matches!(compression, 1 | 5 | 8 | 32773 | 32946) {
+        return Err(TerrainError::format(
+            path,
+            format!(
+                "compression {} is not supported; use uncompressed, DEFLATE or LZW (gdal_translate -co COMPRESS=DEFLATE)",
+                compression_name(compression)
+            ),
+        ));
+    }
     if compression == 1 {
         // uncompressed chunks must hold every sample (tiles are padded, so this is a lower bound)
         let held: u64 = chunks.counts.iter().fold(0u64, |a, &c| a.saturating_add(c));
@@ -159,6 +169,22 @@ pub fn read_geotiff(path: &Path) -> Result<Grid<f32>, TerrainError> {
     }
     tracing::debug!(path = %path.display(), rows = height, cols = width, cell = geo.cell_size, unknown, "read GeoTIFF DEM");
     Grid::from_vec(geometry, data).map_err(|e| TerrainError::Grid { path: path.to_path_buf(), source: e })
+}
+
+/// Name of a TIFF compression code, for messages.
+fn compression_name(code: u16) -> String {
+    let name = match code {
+        2 => "CCITT RLE",
+        3 => "CCITT Group 3 fax",
+        4 => "CCITT Group 4 fax",
+        6 | 7 => "JPEG",
+        34887 => "LERC",
+        34925 => "LZMA",
+        50000 => "ZSTD",
+        50001 => "WebP",
+        _ => return format!("code {code}"),
+    };
+    format!("{name} (code {code})")
 }
 
 /// Name of a decoded buffer's sample type.
@@ -1331,6 +1357,21 @@ mod tests {
             }
         }
         t.bytes()
+    }
+
+    #[test]
+    fn unsupported_compressions_are_named() {
+        let dir = TempDir::new("zstd");
+        let mut t = HandTiff { big_endian: false, entries: Vec::new(), chunks: vec![vec![0; 16]] };
+        let tags = [(256, 3, 2), (257, 3, 2), (258, 3, 32), (259, 3, 50000), (262, 3, 1), (277, 3, 1), (339, 3, 3)];
+        t.entries.extend(tags.map(|(tag, ty, v)| (tag, ty, vec![v])));
+        t.entries.push((278, 3, vec![2]));
+        t.entries.push((TAG_PIXEL_SCALE, 12, [1.0f64, 1.0, 0.0].map(f64::to_bits).to_vec()));
+        t.entries.push((TAG_TIEPOINT, 12, [0.0f64, 0.0, 0.0, 0.0, 2.0, 0.0].map(f64::to_bits).to_vec()));
+        let p = dir.join("zstd.tif");
+        std::fs::write(&p, t.bytes()).expect("write");
+        let err = read_geotiff(&p).expect_err("zstd");
+        assert!(err.to_string().contains("compression ZSTD (code 50000) is not supported"), "{err}");
     }
 
     #[test]
