@@ -20,11 +20,13 @@
 //! * `size` (cells, default 512) for a square site, or `rows` and `cols` (not with `size`);
 //!   each 1 ..= 16384.
 //! * `cell` (metres, default 0.5, in (0, 10000]): a 512-cell site is 256 m across, rover scale.
-//! * `relief` (metres, >= 0): amplitude of the rolling relief; heights stay within +-relief.
+//! * `relief` (metres, >= 0): amplitude of the rolling relief (value noise, octaves of 128 m down
+//!   to 8 m or two cells, amplitude proportional to wavelength); that layer stays within +-relief.
 //! * `craters` (per hectare, >= 0): simple craters, diameters 2 m (or 3 cells, whichever is
 //!   larger) to 60 m (or a third of the site), cumulative size-frequency N(>D) ~ D^-1.8, so most
-//!   are small and a 256 m site has a few over 20 m. Each has a parabolic bowl of depth 0.2 D and a raised rim of 0.04 D, both scaled by a
-//!   random degradation factor in [0.25, 1], and an ejecta blanket falling off as (r/R)^-3 to 3R.
+//!   are small and a 256 m site has a few over 20 m. Each has a parabolic bowl of depth 0.2 D and
+//!   a raised rim of 0.04 D, both scaled by a random degradation factor in [0.25, 1], and an
+//!   ejecta blanket falling off as (r/R)^-3 to 3R.
 //! * `rocks` (per 100 m², >= 0): half-ellipsoid bumps 0.3 to 2 m across (N(>D) ~ D^-2.5, many
 //!   small ones), 0.3 to 0.6 times as high as wide: tens of centimetres. Rocks narrower than a cell
 //!   may fall between cell centres and vanish, as they do in a real DEM of that resolution.
