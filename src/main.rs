@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod rank;
+
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
 struct Cli {
@@ -13,6 +15,8 @@ struct Cli {
 enum Command {
     /// Print the version of the wire contract and exit.
     Version,
+    /// Print scores, both rankings and the upper bound of a scenario.
+    Rank(rank::RankArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -22,5 +26,6 @@ fn main() -> anyhow::Result<()> {
             eprintln!("covrank {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Rank(args) => rank::run(&args),
     }
 }

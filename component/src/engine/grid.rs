@@ -215,7 +215,7 @@ impl CellWindow {
         let c0 = self.col0.max(other.col0);
         let r1 = self.row_end().min(other.row_end());
         let c1 = self.col_end().min(other.col_end());
-        (r0 < r1 && c0 < c1).then_some(CellWindow { row0: r0, col0: c0, rows: r1 - r0, cols: c1 - c0 })
+        (r0 < r1 && c0 < c1).then(|| CellWindow { row0: r0, col0: c0, rows: r1 - r0, cols: c1 - c0 })
     }
     /// Do the windows share a cell?
     pub fn overlaps(&self, other: &CellWindow) -> bool {

@@ -5,9 +5,35 @@
 //! * [`terrain`]: DEM readers (GeoTIFF, ESRI ASCII, raw `.f32` + `.json`), height frame,
 //!   downsampling, the synthetic site generator.
 //! * [`visibility`]: line of sight, the R3 definition and the production algorithm.
+//! * [`instrument`], [`priority`], [`overlay`], [`coverage`]: the observation model and the
+//!   coverage matrices; [`coverage_engine`]: the façade ([`CoverageEngine`]) with incremental
+//!   updates over a [`spatial_index`]; [`oracle`]: the from-scratch recomputation;
+//!   [`optimum`]: greedy and exact selection; [`scenario`]: the scenario file.
 #![forbid(unsafe_code)]
 
 pub mod grid;
 pub mod math;
 pub mod terrain;
 pub mod visibility;
+
+pub mod coverage;
+pub mod coverage_engine;
+pub mod error;
+pub mod instrument;
+pub mod lifecycle;
+pub mod optimum;
+pub mod oracle;
+pub mod overlay;
+pub mod priority;
+pub mod ranking;
+pub mod scenario;
+pub mod spatial_index;
+
+pub use coverage_engine::{CoverageEngine, EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts};
+pub use error::{EngineError, EngineErrorKind};
+pub use grid::{CellWindow, Grid, GridGeometry, GridPatch};
+pub use instrument::{FieldOfView, Instrument, InstrumentSpec, Knot, QualityProfile};
+pub use lifecycle::ObsState;
+pub use math::{Point2, Real};
+pub use ranking::{EngineConfig, RankBy, RankEntry, ShedMode};
+pub use scenario::{Scenario, ScenarioError};

@@ -1,0 +1,789 @@
+//! The coverage engine façade (the contract of `engine_api.md`): observations, their lifecycle,
+//! overlays, the coverage matrices E and P, scores, contributions and both rankings, all kept
+//! up to date incrementally.
+//!
+//! # Incremental updates
+//!
+//! Every event touches only the observations whose blocks overlap the region it changes, found
+//! through a [`BucketIndex`] over overlay blocks:
+//!
+//! | event | matrices | re-scored |
+//! |---|---|---|
+//! | add | none | the new observation |
+//! | schedule | P = max(P, o) over o's block | requested overlapping o (and pending, removal-loss mode) |
+//! | unschedule, rescind, withdraw (planned) | P rebuilt over o's block from E and the overlapping planned overlays | as schedule |
+//! | commit | none (o stays in P) | o leaves the pending ranking |
+//! | execute | E = max(E, o) over o's block; P unchanged (it already held o) | pending overlapping o |
+//! | terrain patch | overlays whose range reaches the patch recomputed; E and P rebuilt over their blocks | everything overlapping those blocks |
+//! | priority patch | overlays overlapping the patch re-weighted (no visibility); E and P rebuilt over the patch | everything overlapping the patch |
+//!
+//! The rankings are ordered sets keyed by (key, id) and updated for the re-scored entries only.
+//! Scores are kept as f64 running sums of exact per-cell changes. `oracle.rs` recomputes
+//! everything from scratch; property tests compare the two after random event sequences.
+
+use std::cmp::Reverse;
+use std::collections::{BTreeSet, HashMap};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::coverage::{contribution, max_into, max_into_window, write_window};
+use super::error::EngineError;
+use super::grid::{CellWindow, Grid, GridError, GridGeometry, GridPatch};
+use super::instrument::Instrument;
+use super::lifecycle::{ObsState, Transition};
+use super::math::{Point2, Real};
+use super::overlay::{Overlay, OverlayBuilder};
+use super::priority::first_bad_weight;
+use super::ranking::{EngineConfig, Key, RankBy, RankEntry, ShedMode, key_of, pick_add, pick_shed};
+use super::spatial_index::BucketIndex;
+use super::visibility::SweepViewshed;
+
+/// Observation id (host-chosen, unique).
+pub type ObsId = u32;
+/// Index into the engine's instrument list.
+pub type InstrumentId = u16;
+
+/// A new observation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservationSpec {
+    /// unique id
+    pub id: ObsId,
+    /// index into [`CoverageEngine::instruments`]
+    pub instrument: InstrumentId,
+    /// map frame (x east, y north), metres
+    pub position: Point2,
+    /// FOV centre, degrees clockwise from north
+    pub azimuth_deg: Real,
+    /// > 0 and finite; 1.0 when the host gives none
+    pub cost: Real,
+}
+
+/// What the host tells the engine.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// new observation, state requested
+    Add(ObservationSpec),
+    /// requested -> pending
+    Schedule(ObsId),
+    /// pending -> requested
+    Unschedule(ObsId),
+    /// pending -> committed
+    Commit(ObsId),
+    /// committed -> executed
+    Execute(ObsId),
+    /// committed -> requested
+    Rescind(ObsId),
+    /// any state but executed -> gone
+    Withdraw(ObsId),
+    /// new working-grid elevations (NaN allowed = unknown; infinities refused)
+    TerrainPatch(GridPatch<f32>),
+    /// new weights, each in [0, 1]
+    PriorityPatch(GridPatch<f32>),
+}
+
+/// Number of observations per state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StateCounts {
+    /// requested
+    pub requested: usize,
+    /// pending
+    pub pending: usize,
+    /// committed
+    pub committed: usize,
+    /// executed
+    pub executed: usize,
+}
+
+#[derive(Debug, Clone)]
+struct Obs {
+    spec: ObservationSpec,
+    state: ObsState,
+    overlay: Overlay,
+    /// cells whose terrain can change the overlay
+    dep: CellWindow,
+    /// c(o, P) when requested, c(o, E) or removal loss when pending, 0 otherwise
+    contribution: f64,
+}
+
+/// A comparable picture of the whole engine state (for tests and debugging). Equality compares
+/// grids bit for bit, so unknown (NaN) terrain cells compare equal to themselves.
+#[derive(Debug, Clone)]
+pub struct EngineSnapshot {
+    /// terrain
+    pub terrain: Grid<f32>,
+    /// priority
+    pub priority: Grid<f32>,
+    /// E
+    pub executed: Grid<f32>,
+    /// P
+    pub pending: Grid<f32>,
+    /// score(E)
+    pub executed_score: f64,
+    /// score(P)
+    pub pending_score: f64,
+    /// (spec, state, contribution, overlay), by id
+    pub observations: Vec<(ObservationSpec, ObsState, f64, Overlay)>,
+    /// requested ranking
+    pub requested: Vec<RankEntry>,
+    /// pending ranking
+    pub pending_ranking: Vec<RankEntry>,
+}
+
+fn same_bits(a: &Grid<f32>, b: &Grid<f32>) -> bool {
+    a.geometry() == b.geometry() && a.data().iter().zip(b.data()).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+impl PartialEq for EngineSnapshot {
+    fn eq(&self, o: &Self) -> bool {
+        same_bits(&self.terrain, &o.terrain)
+            && same_bits(&self.priority, &o.priority)
+            && same_bits(&self.executed, &o.executed)
+            && same_bits(&self.pending, &o.pending)
+            && self.executed_score.to_bits() == o.executed_score.to_bits()
+            && self.pending_score.to_bits() == o.pending_score.to_bits()
+            && self.observations == o.observations
+            && self.requested == o.requested
+            && self.pending_ranking == o.pending_ranking
+    }
+}
+
+/// The coverage engine.
+#[derive(Debug)]
+pub struct CoverageEngine {
+    terrain: Grid<f32>,
+    priority: Grid<f32>,
+    instruments: Vec<Instrument>,
+    config: EngineConfig,
+    executed: Grid<f32>,
+    pending: Grid<f32>,
+    executed_score: f64,
+    pending_score: f64,
+    obs: HashMap<ObsId, Obs>,
+    index: BucketIndex,
+    requested_rank: BTreeSet<(Reverse<Key>, ObsId)>,
+    requested_raw: BTreeSet<(Reverse<Key>, ObsId)>,
+    pending_rank: BTreeSet<(Key, ObsId)>,
+    counts: StateCounts,
+    builder: OverlayBuilder<SweepViewshed>,
+    rng: ChaCha8Rng,
+    scratch_ids: Vec<ObsId>,
+    scratch_e: Vec<f32>,
+    scratch_p: Vec<f32>,
+}
+
+/// Largest block side a bucket of the spatial index may take, cells.
+const MAX_BUCKET: usize = 256;
+
+fn patch_error(e: GridError, g: &GridGeometry) -> EngineError {
+    match e {
+        GridError::PatchOutside { row0, row_end, col0, col_end, rows, cols } => {
+            let window = CellWindow { row0, col0, rows: row_end - row0, cols: col_end - col0 };
+            let field = if window.rows == 0 {
+                "rows"
+            } else if window.cols == 0 {
+                "cols"
+            } else if row0 >= g.rows {
+                "row0"
+            } else if row_end > g.rows {
+                "rows"
+            } else if col0 >= g.cols {
+                "col0"
+            } else {
+                "cols"
+            };
+            EngineError::PatchOutside { field, window, rows, cols }
+        }
+        GridError::LengthMismatch { rows, cols, expected, actual } => {
+            EngineError::PatchLength { rows, cols, expected, actual }
+        }
+        other => EngineError::Other { field: "window", reason: other.to_string() },
+    }
+}
+
+impl CoverageEngine {
+    /// A new engine over a working grid's terrain and priority (same geometry) and instruments.
+    pub fn new(
+        terrain: Grid<f32>,
+        priority: Grid<f32>,
+        instruments: Vec<Instrument>,
+        config: EngineConfig,
+    ) -> Result<Self, EngineError> {
+        let g = *terrain.geometry();
+        let pg = priority.geometry();
+        if pg.rows != g.rows || pg.cols != g.cols || (pg.cell_size - g.cell_size).abs() > 1e-9 * g.cell_size {
+            return Err(EngineError::Other {
+                field: "priority",
+                reason: format!(
+                    "priority grid is {} x {} (cell {}) but the terrain is {} x {} (cell {})",
+                    pg.rows, pg.cols, pg.cell_size, g.rows, g.cols, g.cell_size
+                ),
+            });
+        }
+        if let Some((index, value)) = first_bad_weight(priority.data()) {
+            return Err(EngineError::PriorityOutOfRange { index, value });
+        }
+        if let Some(v) = terrain.data().iter().find(|v| v.is_infinite()) {
+            return Err(EngineError::NonFinite { field: "terrain", value: *v as Real });
+        }
+        if instruments.len() > InstrumentId::MAX as usize + 1 {
+            return Err(EngineError::Other { field: "instrument", reason: "more than 65536 instruments".into() });
+        }
+        for (i, ins) in instruments.iter().enumerate() {
+            if instruments[..i].iter().any(|o| o.name == ins.name) {
+                return Err(EngineError::Other {
+                    field: "instrument",
+                    reason: format!("instrument name {:?} appears twice", ins.name),
+                });
+            }
+            let ok = ins.mast_height.is_finite()
+                && ins.mast_height >= 0.0
+                && ins.target_height.is_finite()
+                && ins.target_height >= 0.0
+                && ins.fov.width_deg > 0.0
+                && ins.fov.width_deg <= 360.0;
+            if !ok {
+                return Err(EngineError::Other {
+                    field: "instrument",
+                    reason: format!("instrument {:?} has a bad mast height, target height or fov", ins.name),
+                });
+            }
+        }
+        let bucket = if instruments.is_empty() {
+            32
+        } else {
+            let mean: Real = instruments.iter().map(|i| 2.0 * i.max_range() / g.cell_size + 1.0).sum::<Real>()
+                / instruments.len() as Real;
+            (mean.ceil() as usize).clamp(8, MAX_BUCKET)
+        };
+        // The priority takes the terrain's origin (the geometry is the working grid's).
+        let priority = Grid::from_vec(g, priority.into_vec())
+            .map_err(|e| EngineError::Other { field: "priority", reason: e.to_string() })?;
+        Ok(Self {
+            executed: Grid::filled(g, 0.0),
+            pending: Grid::filled(g, 0.0),
+            executed_score: 0.0,
+            pending_score: 0.0,
+            obs: HashMap::new(),
+            index: BucketIndex::new(&g, bucket),
+            requested_rank: BTreeSet::new(),
+            requested_raw: BTreeSet::new(),
+            pending_rank: BTreeSet::new(),
+            counts: StateCounts::default(),
+            builder: OverlayBuilder::new(SweepViewshed::new()),
+            rng: ChaCha8Rng::seed_from_u64(config.seed),
+            scratch_ids: Vec::new(),
+            scratch_e: Vec::new(),
+            scratch_p: Vec::new(),
+            terrain,
+            priority,
+            instruments,
+            config,
+        })
+    }
+
+    /// Applies one event. Atomic: on `Err` nothing changed.
+    pub fn apply(&mut self, event: &Event) -> Result<(), EngineError> {
+        match event {
+            Event::Add(spec) => self.add(spec),
+            Event::Schedule(id) => self.transition(*id, Transition::Schedule),
+            Event::Unschedule(id) => self.transition(*id, Transition::Unschedule),
+            Event::Commit(id) => self.transition(*id, Transition::Commit),
+            Event::Execute(id) => self.transition(*id, Transition::Execute),
+            Event::Rescind(id) => self.transition(*id, Transition::Rescind),
+            Event::Withdraw(id) => self.transition(*id, Transition::Withdraw),
+            Event::TerrainPatch(p) => self.terrain_patch(p),
+            Event::PriorityPatch(p) => self.priority_patch(p),
+        }
+    }
+
+    // ----- validation -----
+
+    fn check_spec(&self, spec: &ObservationSpec) -> Result<(), EngineError> {
+        if self.obs.contains_key(&spec.id) {
+            return Err(EngineError::DuplicateId { id: spec.id });
+        }
+        if spec.instrument as usize >= self.instruments.len() {
+            return Err(EngineError::UnknownInstrument { instrument: spec.instrument, count: self.instruments.len() });
+        }
+        let p = spec.position;
+        for (field, value) in [("x", p.x), ("y", p.y), ("azimuth_deg", spec.azimuth_deg), ("cost", spec.cost)] {
+            if !value.is_finite() {
+                return Err(EngineError::NonFinite { field, value });
+            }
+        }
+        if spec.cost <= 0.0 {
+            return Err(EngineError::BadCost { cost: spec.cost });
+        }
+        let g = self.terrain.geometry();
+        let Some((r, c)) = g.cell_of(&p) else {
+            let x_out = p.x < g.origin_x || p.x >= g.origin_x + g.cols as Real * g.cell_size;
+            return Err(EngineError::OutsideGrid { field: if x_out { "x" } else { "y" }, x: p.x, y: p.y });
+        };
+        if self.terrain.at(r, c).is_nan() {
+            return Err(EngineError::UnknownGround { x: p.x, y: p.y });
+        }
+        Ok(())
+    }
+
+    // ----- events -----
+
+    fn add(&mut self, spec: &ObservationSpec) -> Result<(), EngineError> {
+        self.check_spec(spec)?;
+        let ins = &self.instruments[spec.instrument as usize];
+        let overlay = self.builder.compute(&self.terrain, &self.priority, ins, &spec.position, spec.azimuth_deg);
+        let dep = Overlay::terrain_dependency(self.terrain.geometry(), &spec.position, ins.max_range());
+        self.index.insert(spec.id, overlay.window);
+        self.obs
+            .insert(spec.id, Obs { spec: spec.clone(), state: ObsState::Requested, overlay, dep, contribution: 0.0 });
+        self.counts.requested += 1;
+        self.rank(spec.id);
+        tracing::trace!(id = spec.id, "observation added");
+        Ok(())
+    }
+
+    fn transition(&mut self, id: ObsId, t: Transition) -> Result<(), EngineError> {
+        let o = self.obs.get(&id).ok_or(EngineError::UnknownId { id })?;
+        let from = o.state;
+        let to = t.apply(from).map_err(|()| EngineError::InvalidTransition { id, state: from, event: t.name() })?;
+        let block = o.overlay.window;
+        let removal = self.config.shed_mode == ShedMode::RemovalLoss;
+        self.unrank(id);
+        self.count(from, false);
+        match to {
+            None => {
+                self.index.remove(id, block);
+                self.obs.remove(&id);
+            }
+            Some(s) => {
+                self.count(s, true);
+                if let Some(o) = self.obs.get_mut(&id) {
+                    o.state = s;
+                }
+            }
+        }
+        match (from, to) {
+            (ObsState::Requested, Some(ObsState::Pending)) => {
+                if let Some(o) = self.obs.get(&id) {
+                    self.pending_score += max_into(&mut self.pending, &o.overlay);
+                }
+                self.rescore_window(&block, true, removal);
+            }
+            (ObsState::Pending, Some(ObsState::Committed)) => {}
+            (ObsState::Committed, Some(ObsState::Executed)) => {
+                if let Some(o) = self.obs.get(&id) {
+                    self.executed_score += max_into(&mut self.executed, &o.overlay);
+                }
+                self.rescore_window(&block, false, true);
+            }
+            (ObsState::Requested, None) => {}
+            // Leaving the plan: pending/committed -> requested or gone.
+            _ => {
+                self.rebuild(&block);
+                self.rescore_window(&block, true, removal);
+            }
+        }
+        if self.obs.contains_key(&id) {
+            self.rescore(id);
+        }
+        tracing::trace!(id, event = t.name(), "transition applied");
+        Ok(())
+    }
+
+    fn terrain_patch(&mut self, patch: &GridPatch<f32>) -> Result<(), EngineError> {
+        let g = *self.terrain.geometry();
+        patch.check_against(&g).map_err(|e| patch_error(e, &g))?;
+        if let Some(v) = patch.values.iter().find(|v| v.is_infinite()) {
+            return Err(EngineError::NonFinite { field: "values", value: *v as Real });
+        }
+        self.terrain.write_patch(patch).map_err(|e| patch_error(e, &g))?;
+        let pw = patch.window;
+        // Blocks lie inside dependency windows, which reach at most 3 cells further.
+        let m = 3;
+        let query = CellWindow {
+            row0: pw.row0.saturating_sub(m),
+            col0: pw.col0.saturating_sub(m),
+            rows: (pw.row_end() + m).min(g.rows) - pw.row0.saturating_sub(m),
+            cols: (pw.col_end() + m).min(g.cols) - pw.col0.saturating_sub(m),
+        };
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        ids.clear();
+        self.index.query(&query, &mut ids);
+        ids.retain(|id| self.obs.get(id).is_some_and(|o| o.dep.overlaps(&pw)));
+        ids.sort_unstable();
+        let mut blocks = Vec::with_capacity(ids.len());
+        for id in &ids {
+            let Some(o) = self.obs.get(id) else { continue };
+            let ins = &self.instruments[o.spec.instrument as usize];
+            let ov = self.builder.compute(&self.terrain, &self.priority, ins, &o.spec.position, o.spec.azimuth_deg);
+            let state = o.state;
+            if let Some(o) = self.obs.get_mut(id) {
+                o.overlay = ov;
+                blocks.push((o.overlay.window, state));
+            }
+        }
+        for (b, state) in &blocks {
+            if *state != ObsState::Requested {
+                self.rebuild(b);
+            }
+        }
+        let mut touched = ids.clone();
+        for (b, _) in &blocks {
+            self.index.query(b, &mut touched);
+        }
+        touched.sort_unstable();
+        touched.dedup();
+        for id in &touched {
+            self.rescore(*id);
+        }
+        self.scratch_ids = ids;
+        tracing::debug!(window = ?pw, recomputed = blocks.len(), rescored = touched.len(), "terrain patch applied");
+        Ok(())
+    }
+
+    fn priority_patch(&mut self, patch: &GridPatch<f32>) -> Result<(), EngineError> {
+        let g = *self.priority.geometry();
+        patch.check_against(&g).map_err(|e| patch_error(e, &g))?;
+        if let Some((index, value)) = first_bad_weight(&patch.values) {
+            return Err(EngineError::PriorityOutOfRange { index, value });
+        }
+        self.priority.write_patch(patch).map_err(|e| patch_error(e, &g))?;
+        let pw = patch.window;
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        ids.clear();
+        self.index.query(&pw, &mut ids);
+        for id in &ids {
+            if let Some(o) = self.obs.get_mut(id) {
+                o.overlay.reweight(&self.priority, &pw);
+            }
+        }
+        self.rebuild(&pw);
+        for id in &ids {
+            self.rescore(*id);
+        }
+        tracing::debug!(window = ?pw, reweighted = ids.len(), "priority patch applied");
+        self.scratch_ids = ids;
+        Ok(())
+    }
+
+    // ----- internals -----
+
+    fn count(&mut self, s: ObsState, add: bool) {
+        let c = match s {
+            ObsState::Requested => &mut self.counts.requested,
+            ObsState::Pending => &mut self.counts.pending,
+            ObsState::Committed => &mut self.counts.committed,
+            ObsState::Executed => &mut self.counts.executed,
+        };
+        if add {
+            *c += 1;
+        } else {
+            *c -= 1;
+        }
+    }
+
+    /// Rebuilds E and P over window `w` from the overlays of the executed and planned
+    /// observations that overlap it.
+    fn rebuild(&mut self, w: &CellWindow) {
+        if w.is_empty() {
+            return;
+        }
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        let start = ids.len();
+        self.index.query(w, &mut ids);
+        let mut e = std::mem::take(&mut self.scratch_e);
+        let mut p = std::mem::take(&mut self.scratch_p);
+        e.clear();
+        e.resize(w.len(), 0.0);
+        p.clear();
+        p.resize(w.len(), 0.0);
+        for id in &ids[start..] {
+            let Some(o) = self.obs.get(id) else { continue };
+            match o.state {
+                ObsState::Executed => max_into_window(&mut e, w, &o.overlay),
+                ObsState::Pending | ObsState::Committed => max_into_window(&mut p, w, &o.overlay),
+                ObsState::Requested => {}
+            }
+        }
+        for (pv, &ev) in p.iter_mut().zip(&e) {
+            if ev > *pv {
+                *pv = ev;
+            }
+        }
+        self.executed_score += write_window(&mut self.executed, w, &e);
+        self.pending_score += write_window(&mut self.pending, w, &p);
+        ids.truncate(start);
+        self.scratch_ids = ids;
+        self.scratch_e = e;
+        self.scratch_p = p;
+    }
+
+    /// Re-scores the requested (and/or pending) observations whose blocks overlap `w`.
+    fn rescore_window(&mut self, w: &CellWindow, requested: bool, pending: bool) {
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        let start = ids.len();
+        self.index.query(w, &mut ids);
+        for &id in &ids[start..] {
+            let Some(o) = self.obs.get(&id) else { continue };
+            let go = match o.state {
+                ObsState::Requested => requested,
+                ObsState::Pending => pending,
+                _ => false,
+            };
+            if go {
+                self.rescore(id);
+            }
+        }
+        ids.truncate(start);
+        self.scratch_ids = ids;
+    }
+
+    fn key(&self, o: &Obs) -> f64 {
+        key_of(self.config.rank_by, o.contribution, o.spec.cost)
+    }
+
+    /// Removes `id` from the ranking of its state.
+    fn unrank(&mut self, id: ObsId) {
+        let Some(o) = self.obs.get(&id) else { return };
+        let k = Key::new(self.key(o));
+        match o.state {
+            ObsState::Requested => {
+                self.requested_rank.remove(&(Reverse(k), id));
+                self.requested_raw.remove(&(Reverse(Key::new(o.contribution)), id));
+            }
+            ObsState::Pending => {
+                self.pending_rank.remove(&(k, id));
+            }
+            _ => {}
+        }
+    }
+
+    /// Inserts `id` into the ranking of its state with its stored contribution.
+    fn insert_rank(&mut self, id: ObsId) {
+        let Some(o) = self.obs.get(&id) else { return };
+        let k = Key::new(self.key(o));
+        match o.state {
+            ObsState::Requested => {
+                self.requested_rank.insert((Reverse(k), id));
+                self.requested_raw.insert((Reverse(Key::new(o.contribution)), id));
+            }
+            ObsState::Pending => {
+                self.pending_rank.insert((k, id));
+            }
+            _ => {}
+        }
+    }
+
+    /// Computes the contribution of `id` in its current state and ranks it (it must not be
+    /// ranked yet).
+    fn rank(&mut self, id: ObsId) {
+        let c = self.compute_contribution(id);
+        if let Some(o) = self.obs.get_mut(&id) {
+            o.contribution = c;
+        }
+        self.insert_rank(id);
+    }
+
+    /// Re-scores a ranked observation.
+    fn rescore(&mut self, id: ObsId) {
+        self.unrank(id);
+        self.rank(id);
+    }
+
+    fn compute_contribution(&mut self, id: ObsId) -> f64 {
+        let Some(o) = self.obs.get(&id) else { return 0.0 };
+        match o.state {
+            ObsState::Requested => contribution(&o.overlay, &self.pending),
+            ObsState::Pending => match self.config.shed_mode {
+                ShedMode::Contribution => contribution(&o.overlay, &self.executed),
+                ShedMode::RemovalLoss => self.removal_loss(id),
+            },
+            ObsState::Committed | ObsState::Executed => 0.0,
+        }
+    }
+
+    /// score(P) - score(P without `id`), over `id`'s block.
+    fn removal_loss(&mut self, id: ObsId) -> f64 {
+        let Some(o) = self.obs.get(&id) else { return 0.0 };
+        let w = o.overlay.window;
+        if w.is_empty() {
+            return 0.0;
+        }
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        let start = ids.len();
+        self.index.query(&w, &mut ids);
+        let mut buf = std::mem::take(&mut self.scratch_e);
+        buf.clear();
+        for r in w.row0..w.row_end() {
+            buf.extend_from_slice(&self.executed.row(r)[w.col0..w.col_end()]);
+        }
+        for other in &ids[start..] {
+            if *other == id {
+                continue;
+            }
+            if let Some(x) = self.obs.get(other)
+                && x.state.in_plan()
+            {
+                max_into_window(&mut buf, &w, &x.overlay);
+            }
+        }
+        let mut loss = 0.0f64;
+        for (i, r) in (w.row0..w.row_end()).enumerate() {
+            let prow = &self.pending.row(r)[w.col0..w.col_end()];
+            for (&pv, &bv) in prow.iter().zip(&buf[i * w.cols..(i + 1) * w.cols]) {
+                if pv > bv {
+                    loss += pv as f64 - bv as f64;
+                }
+            }
+        }
+        ids.truncate(start);
+        self.scratch_ids = ids;
+        self.scratch_e = buf;
+        loss
+    }
+
+    fn entry(&self, id: ObsId) -> Option<RankEntry> {
+        self.obs.get(&id).map(|o| RankEntry { id, contribution: o.contribution, state: o.state, cost: o.spec.cost })
+    }
+
+    // ----- queries -----
+
+    /// score(E).
+    pub fn executed_score(&self) -> f64 {
+        self.executed_score
+    }
+
+    /// score(P).
+    pub fn pending_score(&self) -> f64 {
+        self.pending_score
+    }
+
+    /// Requested observations by c(o, P), highest first (ties: lower id first); the ranking key
+    /// is contribution per unit cost under [`RankBy::PerUnitCost`].
+    pub fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
+        self.requested_rank.iter().filter_map(|(_, id)| self.entry(*id))
+    }
+
+    /// Pending (not committed) observations by c(o, E) (or removal loss), lowest first (ties:
+    /// lower id first); per unit cost under [`RankBy::PerUnitCost`].
+    pub fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
+        self.pending_rank.iter().filter_map(|(_, id)| self.entry(*id))
+    }
+
+    /// pending_score + the sum of the k largest requested contributions c(o, P): no set of k
+    /// more observations can raise score(P) above this (monotone submodularity).
+    pub fn upper_bound(&self, k: usize) -> f64 {
+        self.pending_score + self.requested_raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
+    }
+
+    /// A seeded probabilistic pick among the requested observations (formula in
+    /// [`super::ranking`]); `None` when there is none.
+    pub fn suggest_add(&mut self) -> Option<ObsId> {
+        if self.requested_rank.is_empty() {
+            return None;
+        }
+        let keys: Vec<f64> = self.requested_rank.iter().map(|(Reverse(k), _)| k.0).collect();
+        let u: f64 = self.rng.random();
+        let i = pick_add(&keys, u)?;
+        self.requested_rank.iter().nth(i).map(|(_, id)| *id)
+    }
+
+    /// A seeded probabilistic pick among the pending (not committed) observations, favouring
+    /// small contributions (formula in [`super::ranking`]); `None` when there is none.
+    pub fn suggest_shed(&mut self) -> Option<ObsId> {
+        if self.pending_rank.is_empty() {
+            return None;
+        }
+        let keys: Vec<f64> = self.pending_rank.iter().map(|(k, _)| k.0).collect();
+        let u: f64 = self.rng.random();
+        let i = pick_shed(&keys, u)?;
+        self.pending_rank.iter().nth(i).map(|(_, id)| *id)
+    }
+
+    /// E.
+    pub fn executed_matrix(&self) -> &Grid<f32> {
+        &self.executed
+    }
+    /// P.
+    pub fn pending_matrix(&self) -> &Grid<f32> {
+        &self.pending
+    }
+    /// The working grid's terrain.
+    pub fn terrain(&self) -> &Grid<f32> {
+        &self.terrain
+    }
+    /// The priority weights.
+    pub fn priority(&self) -> &Grid<f32> {
+        &self.priority
+    }
+    /// The working grid's geometry.
+    pub fn geometry(&self) -> &GridGeometry {
+        self.terrain.geometry()
+    }
+    /// The instruments (indexed by [`InstrumentId`]).
+    pub fn instruments(&self) -> &[Instrument] {
+        &self.instruments
+    }
+    /// The index of the instrument named `name`.
+    pub fn instrument_id(&self, name: &str) -> Option<InstrumentId> {
+        self.instruments.iter().position(|i| i.name == name).map(|i| i as InstrumentId)
+    }
+    /// The state of an observation.
+    pub fn state(&self, id: ObsId) -> Option<ObsState> {
+        self.obs.get(&id).map(|o| o.state)
+    }
+    /// An observation's spec.
+    pub fn observation(&self, id: ObsId) -> Option<&ObservationSpec> {
+        self.obs.get(&id).map(|o| &o.spec)
+    }
+    /// An observation's overlay.
+    pub fn overlay(&self, id: ObsId) -> Option<&Overlay> {
+        self.obs.get(&id).map(|o| &o.overlay)
+    }
+    /// An observation's current contribution (c(o, P) when requested; c(o, E) or the removal
+    /// loss when pending; 0 when committed or executed).
+    pub fn contribution(&self, id: ObsId) -> Option<f64> {
+        self.obs.get(&id).map(|o| o.contribution)
+    }
+    /// Number of observations per state.
+    pub fn counts(&self) -> StateCounts {
+        self.counts
+    }
+    /// The configuration.
+    pub fn config(&self) -> &EngineConfig {
+        &self.config
+    }
+    /// Every observation with its state, by id.
+    pub fn observations(&self) -> Vec<(ObservationSpec, ObsState)> {
+        let mut v: Vec<_> = self.obs.values().map(|o| (o.spec.clone(), o.state)).collect();
+        v.sort_by_key(|(s, _)| s.id);
+        v
+    }
+    /// A comparable picture of the whole state.
+    pub fn snapshot(&self) -> EngineSnapshot {
+        let mut observations: Vec<_> =
+            self.obs.values().map(|o| (o.spec.clone(), o.state, o.contribution, o.overlay.clone())).collect();
+        observations.sort_by_key(|(s, ..)| s.id);
+        EngineSnapshot {
+            terrain: self.terrain.clone(),
+            priority: self.priority.clone(),
+            executed: self.executed.clone(),
+            pending: self.pending.clone(),
+            executed_score: self.executed_score,
+            pending_score: self.pending_score,
+            observations,
+            requested: self.requested_ranking().collect(),
+            pending_ranking: self.pending_ranking().collect(),
+        }
+    }
+}
+
+impl RankBy {
+    /// The name as used on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RankBy::Contribution => "contribution",
+            RankBy::PerUnitCost => "per_unit_cost",
+        }
+    }
+}

@@ -1,0 +1,502 @@
+//! The scenario file (DESIGN.md section 4): terrain, priority, instruments and observations,
+//! TOML or JSON by extension, unknown keys an error, paths relative to the scenario file.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::coverage_engine::{CoverageEngine, Event, ObsId, ObservationSpec};
+use super::error::EngineError;
+use super::grid::{Grid, GridGeometry};
+use super::instrument::{Instrument, InstrumentError, InstrumentSpec};
+use super::lifecycle::ObsState;
+use super::math::{Point2, Real};
+use super::priority::{self, PriorityError, PriorityRegion};
+use super::ranking::EngineConfig;
+use super::terrain::{self, HeightFrame, TerrainError};
+
+/// Errors of scenario loading and building; each names the file, table or observation.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The scenario file could not be read.
+    #[error("cannot read scenario {path}: {source}")]
+    Io {
+        /// the file
+        path: PathBuf,
+        /// why
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML/JSON for a scenario (unknown keys included).
+    #[error("scenario {origin}: {message}")]
+    Parse {
+        /// the file (or `<string>`)
+        origin: String,
+        /// the parser's message
+        message: String,
+    },
+    /// The extension is neither .toml nor .json.
+    #[error("scenario {0}: unsupported extension (expected .toml or .json)")]
+    UnsupportedExtension(PathBuf),
+    /// The terrain could not be loaded.
+    #[error("scenario terrain: {0}")]
+    Terrain(#[from] TerrainError),
+    /// The priority is not usable.
+    #[error("scenario priority: {0}")]
+    Priority(#[from] PriorityError),
+    /// An instrument table is not valid.
+    #[error("scenario instrument: {0}")]
+    Instrument(#[from] InstrumentError),
+    /// Two instruments share a name.
+    #[error("scenario: instrument name {0:?} appears twice")]
+    DuplicateInstrument(String),
+    /// An observation names an instrument that does not exist.
+    #[error("scenario observation {id}: unknown instrument {name:?}")]
+    UnknownInstrument {
+        /// observation id
+        id: ObsId,
+        /// the name given
+        name: String,
+    },
+    /// An observation was refused by the engine.
+    #[error("scenario observation {id}: {source}")]
+    Observation {
+        /// observation id
+        id: ObsId,
+        /// the engine's reason
+        source: EngineError,
+    },
+    /// The engine refused the terrain, priority or instruments.
+    #[error("scenario: {0}")]
+    Engine(EngineError),
+}
+
+/// `[terrain]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainSection {
+    /// a DEM path (relative to the scenario file) or `synthetic:...`
+    pub dem: String,
+    /// integer downsampling factor k (default 1)
+    #[serde(default = "one")]
+    pub downsample: usize,
+    /// sign convention of the DEM's heights (default z_up)
+    #[serde(default)]
+    pub height_frame: HeightFrame,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// `[priority]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PrioritySection {
+    /// a weight grid with the DEM's geometry (downsampled with it)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid: Option<String>,
+    /// rectangles painted over `default`, later ones winning
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub regions: Vec<PriorityRegion>,
+    /// weight outside the regions (default 1)
+    #[serde(default = "one_f32")]
+    pub default: f32,
+}
+
+fn one_f32() -> f32 {
+    1.0
+}
+fn one_f64() -> f64 {
+    1.0
+}
+
+/// One `[[observation]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationEntry {
+    /// unique id
+    pub id: ObsId,
+    /// instrument name
+    pub instrument: String,
+    /// map x, metres
+    pub x: Real,
+    /// map y, metres
+    pub y: Real,
+    /// FOV centre, degrees clockwise from north (default 0)
+    #[serde(default)]
+    pub azimuth_deg: Real,
+    /// initial state (default requested)
+    #[serde(default = "requested")]
+    pub state: ObsState,
+    /// cost (default 1)
+    #[serde(default = "one_f64")]
+    pub cost: Real,
+    /// host-side resource need, seconds (ignored by the engine)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<Real>,
+    /// host-side resource need, watt-hours (ignored by the engine)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub energy_wh: Option<Real>,
+    /// host-side resource need, megabits (ignored by the engine)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_mbit: Option<Real>,
+}
+
+fn requested() -> ObsState {
+    ObsState::Requested
+}
+
+/// `[mission]`: plain data for the example host; the engine ignores it. Every field is
+/// optional; the defaults are MER-like.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Mission {
+    /// usable battery energy, Wh (default 600: MER's two 8 Ah Li-ion batteries at ~28 V, with margin)
+    pub battery_wh: Real,
+    /// solar array peak output, W (default 140, MER early mission)
+    pub solar_peak_w: Real,
+    /// length of a day, s (default 88 775, a sol)
+    pub day_length_s: Real,
+    /// onboard data capacity per downlink cycle, Mbit (default 200)
+    pub data_capacity_mbit: Real,
+    /// driving speed, m/s (default 0.05)
+    pub drive_speed_mps: Real,
+    /// power while driving, W (default 100)
+    pub drive_power_w: Real,
+    /// power while idle, W (default 20)
+    pub idle_power_w: Real,
+    /// start position x, metres (default: centre of the working grid)
+    pub start_x: Option<Real>,
+    /// start position y, metres (default: centre of the working grid)
+    pub start_y: Option<Real>,
+    /// mission length, s (default one sol, 88 775)
+    pub duration_s: Real,
+}
+
+impl Default for Mission {
+    fn default() -> Self {
+        Self {
+            battery_wh: 600.0,
+            solar_peak_w: 140.0,
+            day_length_s: 88_775.0,
+            data_capacity_mbit: 200.0,
+            drive_speed_mps: 0.05,
+            drive_power_w: 100.0,
+            idle_power_w: 20.0,
+            start_x: None,
+            start_y: None,
+            duration_s: 88_775.0,
+        }
+    }
+}
+
+/// A parsed scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// `[terrain]`
+    pub terrain: TerrainSection,
+    /// `[priority]` (default weight 1 everywhere)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub priority: Option<PrioritySection>,
+    /// `[[instrument]]` (the shipped defaults when empty)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub instrument: Vec<InstrumentSpec>,
+    /// `[[observation]]`
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub observation: Vec<ObservationEntry>,
+    /// `[mission]`
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission: Option<Mission>,
+    /// directory relative paths are resolved against (the scenario file's)
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl Scenario {
+    /// Reads a `.toml` or `.json` scenario.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io { path: path.into(), source: e })?;
+        let origin = path.display().to_string();
+        let mut s = match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("toml") => Self::parse_toml(&text, &origin)?,
+            Some("json") => Self::parse_json(&text, &origin)?,
+            _ => return Err(ScenarioError::UnsupportedExtension(path.into())),
+        };
+        s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(s)
+    }
+
+    fn parse_toml(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        toml::from_str(text).map_err(|e| ScenarioError::Parse { origin: origin.into(), message: e.to_string() })
+    }
+
+    fn parse_json(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        serde_json::from_str(text).map_err(|e| ScenarioError::Parse { origin: origin.into(), message: e.to_string() })
+    }
+
+    /// Parses TOML text (relative paths resolve against the current directory).
+    pub fn from_toml_str(text: &str) -> Result<Self, ScenarioError> {
+        Self::parse_toml(text, "<string>")
+    }
+
+    /// Parses JSON text (relative paths resolve against the current directory).
+    pub fn from_json_str(text: &str) -> Result<Self, ScenarioError> {
+        Self::parse_json(text, "<string>")
+    }
+
+    /// The instruments: the file's tables, or the shipped defaults when it lists none.
+    pub fn instruments(&self) -> Result<Vec<Instrument>, ScenarioError> {
+        if self.instrument.is_empty() {
+            return Ok(Instrument::defaults());
+        }
+        let mut out: Vec<Instrument> = Vec::with_capacity(self.instrument.len());
+        for spec in &self.instrument {
+            let i = spec.build()?;
+            if out.iter().any(|o| o.name == i.name) {
+                return Err(ScenarioError::DuplicateInstrument(i.name));
+            }
+            out.push(i);
+        }
+        Ok(out)
+    }
+
+    /// The working-grid terrain: the DEM in the map frame (z up), downsampled by k.
+    pub fn load_terrain(&self) -> Result<Grid<f32>, ScenarioError> {
+        let mut dem = load_dem(&self.terrain.dem, &self.base_dir)?;
+        self.terrain.height_frame.to_z_up(&mut dem);
+        Ok(downsample(&dem, self.terrain.downsample)?)
+    }
+
+    /// The priority on the working grid `g`.
+    pub fn load_priority(&self, g: &GridGeometry) -> Result<Grid<f32>, ScenarioError> {
+        let Some(p) = &self.priority else { return Ok(priority::uniform(*g, 1.0)?) };
+        if let Some(file) = &p.grid {
+            if !p.regions.is_empty() {
+                return Err(ScenarioError::Parse {
+                    origin: "[priority]".into(),
+                    message: "give either grid or regions, not both".into(),
+                });
+            }
+            let grid = load_dem(file, &self.base_dir)?;
+            let grid = downsample(&grid, self.terrain.downsample)?;
+            return Ok(priority::from_grid(grid, g)?);
+        }
+        Ok(priority::from_regions(*g, p.default, &p.regions)?)
+    }
+
+    /// Builds the engine: terrain, priority, instruments, then every observation in its given
+    /// state (added, then scheduled / committed / executed as needed, in file order).
+    pub fn build(&self, config: &EngineConfig) -> Result<CoverageEngine, ScenarioError> {
+        let terrain = self.load_terrain()?;
+        let g = *terrain.geometry();
+        let priority = self.load_priority(&g)?;
+        let instruments = self.instruments()?;
+        let mut engine = CoverageEngine::new(terrain, priority, instruments, *config).map_err(ScenarioError::Engine)?;
+        for o in &self.observation {
+            let id = o.id;
+            let instrument = engine
+                .instrument_id(&o.instrument)
+                .ok_or_else(|| ScenarioError::UnknownInstrument { id, name: o.instrument.clone() })?;
+            let spec = ObservationSpec {
+                id,
+                instrument,
+                position: Point2::new(o.x, o.y),
+                azimuth_deg: o.azimuth_deg,
+                cost: o.cost,
+            };
+            let mut events = vec![Event::Add(spec)];
+            let steps: &[fn(ObsId) -> Event] = match o.state {
+                ObsState::Requested => &[],
+                ObsState::Pending => &[Event::Schedule],
+                ObsState::Committed => &[Event::Schedule, Event::Commit],
+                ObsState::Executed => &[Event::Schedule, Event::Commit, Event::Execute],
+            };
+            events.extend(steps.iter().map(|f| f(id)));
+            for e in &events {
+                engine.apply(e).map_err(|source| ScenarioError::Observation { id, source })?;
+            }
+        }
+        Ok(engine)
+    }
+}
+
+/// Loads a DEM by path or `synthetic:` spec.
+///
+/// Until the terrain module's `terrain::open` lands, this supports raw `.f32` + `.json` and a
+/// plain built-in synthetic site (`synthetic:<any>?seed=S&size=N&cell=C`).
+fn load_dem(dem: &str, base: &Path) -> Result<Grid<f32>, TerrainError> {
+    if let Some(spec) = dem.strip_prefix("synthetic:") {
+        return synthetic(spec);
+    }
+    let path = base.join(dem);
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("f32") => terrain::read_raw_f32(&path),
+        _ => Err(TerrainError::UnsupportedFormat(path)),
+    }
+}
+
+fn synthetic(spec: &str) -> Result<Grid<f32>, TerrainError> {
+    let (_, query) = spec.split_once('?').unwrap_or((spec, ""));
+    let (mut seed, mut size, mut cell) = (7u64, 128usize, 0.5f64);
+    for kv in query.split('&').filter(|s| !s.is_empty()) {
+        let (k, v) =
+            kv.split_once('=').ok_or_else(|| TerrainError::Parameter(format!("synthetic: {kv:?} is not key=value")))?;
+        let bad = || TerrainError::Parameter(format!("synthetic: bad value {v:?} for {k}"));
+        match k {
+            "seed" => seed = v.parse().map_err(|_| bad())?,
+            "size" => size = v.parse().map_err(|_| bad())?,
+            "cell" => cell = v.parse().map_err(|_| bad())?,
+            _ => return Err(TerrainError::Parameter(format!("synthetic: unknown parameter {k:?}"))),
+        }
+    }
+    if !(2..=8192).contains(&size) {
+        return Err(TerrainError::Parameter(format!("synthetic: size {size} must lie in 2..=8192")));
+    }
+    let g = GridGeometry::new(size, size, cell, 0.0, size as Real * cell)
+        .map_err(|e| TerrainError::Parameter(format!("synthetic: {e}")))?;
+    // Smooth hills and a few craters, deterministic in the seed (splitmix64).
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let extent = size as Real * cell;
+    let features: Vec<(Real, Real, Real, Real)> =
+        (0..12).map(|_| (next() * extent, next() * extent, (0.04 + 0.12 * next()) * extent, next())).collect();
+    let mut data = Vec::with_capacity(g.len());
+    for r in 0..size {
+        for c in 0..size {
+            let p = g.cell_center(r, c);
+            let mut z = 0.0;
+            for (i, &(fx, fy, rad, a)) in features.iter().enumerate() {
+                let d = ((p.x - fx).powi(2) + (p.y - fy).powi(2)).sqrt() / rad;
+                if i % 3 == 0 {
+                    // crater: bowl with a rim
+                    if d < 1.3 {
+                        z += rad * 0.15 * a * if d < 1.0 { d * d - 1.0 } else { (1.3 - d) / 0.3 * 0.3 };
+                    }
+                } else {
+                    z += rad * 0.2 * a * (-d * d).exp();
+                }
+            }
+            data.push(z as f32);
+        }
+    }
+    Grid::from_vec(g, data).map_err(|e| TerrainError::Parameter(format!("synthetic: {e}")))
+}
+
+/// Mean of known fine cells per k x k block (NaN if none); k = 1 returns a copy.
+fn downsample(g: &Grid<f32>, k: usize) -> Result<Grid<f32>, TerrainError> {
+    if k == 0 {
+        return Err(TerrainError::Parameter("downsample factor must be >= 1".into()));
+    }
+    if k == 1 {
+        return Ok(g.clone());
+    }
+    let geo = g.geometry();
+    let (rows, cols) = (geo.rows / k, geo.cols / k);
+    let out = GridGeometry::new(rows, cols, geo.cell_size * k as Real, geo.origin_x, geo.origin_y)
+        .map_err(|e| TerrainError::Parameter(format!("downsample by {k}: {e}")))?;
+    let mut data = Vec::with_capacity(out.len());
+    for r in 0..rows {
+        for c in 0..cols {
+            let (mut s, mut n) = (0.0f64, 0u32);
+            for rr in r * k..(r + 1) * k {
+                for cc in c * k..(c + 1) * k {
+                    let v = g.at(rr, cc);
+                    if !v.is_nan() {
+                        s += v as f64;
+                        n += 1;
+                    }
+                }
+            }
+            data.push(if n == 0 { f32::NAN } else { (s / n as f64) as f32 });
+        }
+    }
+    Grid::from_vec(out, data).map_err(|e| TerrainError::Parameter(format!("downsample: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = r#"
+[terrain]
+dem = "synthetic:craters?seed=3&size=40&cell=0.5"
+[priority]
+regions = [{ x_min = 0.0, y_min = 0.0, x_max = 5.0, y_max = 5.0, weight = 0.2 }]
+default = 1.0
+[[instrument]]
+name = "navcam"
+mast_height = 1.5
+fov_deg = 360.0
+r0 = 0.6
+r1 = 6.0
+q1 = 0.5
+r2 = 9.0
+q_spread = 0.2
+[[observation]]
+id = 1
+instrument = "navcam"
+x = 10.0
+y = 10.0
+[[observation]]
+id = 2
+instrument = "navcam"
+x = 12.0
+y = 10.0
+state = "executed"
+"#;
+
+    #[test]
+    fn a_scenario_builds_with_states() {
+        let s = Scenario::from_toml_str(SMALL).expect("parses");
+        let e = s.build(&EngineConfig::default()).expect("builds");
+        assert_eq!(e.state(1), Some(ObsState::Requested));
+        assert_eq!(e.state(2), Some(ObsState::Executed));
+        assert!(e.executed_score() > 0.0);
+        assert_eq!(e.executed_score(), e.pending_score());
+        assert_eq!(e.priority().at(39, 0), 0.2);
+    }
+
+    #[test]
+    fn unknown_keys_are_errors() {
+        let bad = SMALL.replace("fov_deg", "fov_degs");
+        let err = Scenario::from_toml_str(&bad).expect_err("typo");
+        assert!(err.to_string().contains("fov_degs"), "{err}");
+        let bad = SMALL.replace("[terrain]", "[terrain]\ndownsampel = 2");
+        assert!(Scenario::from_toml_str(&bad).is_err());
+    }
+
+    #[test]
+    fn json_has_the_same_keys() {
+        let s = Scenario::from_toml_str(SMALL).expect("parses");
+        let j = serde_json::to_string(&s).expect("serialises");
+        let back = Scenario::from_json_str(&j).expect("parses back");
+        assert_eq!(back, s);
+    }
+
+    #[test]
+    fn bad_observations_name_their_id() {
+        let bad = SMALL.replace("instrument = \"navcam\"\nx = 12.0", "instrument = \"pancam\"\nx = 12.0");
+        let s = Scenario::from_toml_str(&bad).expect("parses");
+        assert!(matches!(s.build(&EngineConfig::default()), Err(ScenarioError::UnknownInstrument { id: 2, .. })));
+        let bad = SMALL.replace("x = 12.0", "x = 120.0");
+        let s = Scenario::from_toml_str(&bad).expect("parses");
+        assert!(matches!(s.build(&EngineConfig::default()), Err(ScenarioError::Observation { id: 2, .. })));
+    }
+
+    #[test]
+    fn downsampling_averages_known_cells() {
+        let g = GridGeometry::new(2, 2, 1.0, 0.0, 2.0).expect("valid");
+        let grid = Grid::from_vec(g, vec![1.0, f32::NAN, 3.0, 5.0]).expect("sized");
+        let d = downsample(&grid, 2).expect("k = 2");
+        assert_eq!(d.data(), &[3.0]);
+        assert_eq!(d.geometry().cell_size, 2.0);
+    }
+}

@@ -1,0 +1,157 @@
+//! A uniform bucket grid over overlay blocks: which observations' blocks overlap a window?
+//!
+//! Why buckets and not an R-tree (rstar): every block is the bounding box of one instrument's
+//! range disc, so blocks have a few known sizes and live on a bounded grid. A uniform grid with
+//! buckets about one block wide gives O(1) insert and remove (no rebalancing, no tree rebuild on
+//! terrain or state changes) and a query that touches a constant number of buckets, so the cost
+//! of an event does not grow with the number of observations at constant overlap density. Each
+//! result is reported exactly once without a de-duplication pass: an entry is reported only from
+//! the bucket holding the top-left cell of its intersection with the query window.
+
+use super::grid::{CellWindow, GridGeometry};
+
+/// Observation ids by block, bucketed.
+#[derive(Debug, Clone)]
+pub struct BucketIndex {
+    bucket: usize,
+    brows: usize,
+    bcols: usize,
+    buckets: Vec<Vec<(u32, CellWindow)>>,
+    len: usize,
+}
+
+impl BucketIndex {
+    /// An empty index over grid `g` with square buckets of `bucket_cells` cells (>= 1).
+    pub fn new(g: &GridGeometry, bucket_cells: usize) -> Self {
+        let bucket = bucket_cells.max(1);
+        let brows = g.rows.div_ceil(bucket);
+        let bcols = g.cols.div_ceil(bucket);
+        Self { bucket, brows, bcols, buckets: vec![Vec::new(); brows * bcols], len: 0 }
+    }
+
+    /// The bucket side in cells.
+    pub fn bucket_cells(&self) -> usize {
+        self.bucket
+    }
+
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True without entries.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    fn span(&self, w: &CellWindow) -> (usize, usize, usize, usize) {
+        let b = self.bucket;
+        let r0 = (w.row0 / b).min(self.brows - 1);
+        let r1 = ((w.row_end() - 1) / b).min(self.brows - 1);
+        let c0 = (w.col0 / b).min(self.bcols - 1);
+        let c1 = ((w.col_end() - 1) / b).min(self.bcols - 1);
+        (r0, r1, c0, c1)
+    }
+
+    /// Adds `id` with block `w` (an empty block is not indexed: it overlaps nothing).
+    pub fn insert(&mut self, id: u32, w: CellWindow) {
+        if w.is_empty() {
+            return;
+        }
+        let (r0, r1, c0, c1) = self.span(&w);
+        for br in r0..=r1 {
+            for bc in c0..=c1 {
+                self.buckets[br * self.bcols + bc].push((id, w));
+            }
+        }
+        self.len += 1;
+    }
+
+    /// Removes `id` with block `w` (the block it was inserted with).
+    pub fn remove(&mut self, id: u32, w: CellWindow) {
+        if w.is_empty() {
+            return;
+        }
+        let (r0, r1, c0, c1) = self.span(&w);
+        let mut found = false;
+        for br in r0..=r1 {
+            for bc in c0..=c1 {
+                let b = &mut self.buckets[br * self.bcols + bc];
+                if let Some(p) = b.iter().position(|e| e.0 == id) {
+                    b.swap_remove(p);
+                    found = true;
+                }
+            }
+        }
+        if found {
+            self.len -= 1;
+        }
+    }
+
+    /// Appends to `out` the id of every entry whose block shares a cell with `w`, each once.
+    pub fn query(&self, w: &CellWindow, out: &mut Vec<u32>) {
+        if w.is_empty() || self.brows == 0 || self.bcols == 0 {
+            return;
+        }
+        let b = self.bucket;
+        let (r0, r1, c0, c1) = self.span(w);
+        for br in r0..=r1 {
+            for bc in c0..=c1 {
+                for (id, e) in &self.buckets[br * self.bcols + bc] {
+                    if let Some(i) = e.intersection(w)
+                        && (i.row0 / b).min(self.brows - 1) == br
+                        && (i.col0 / b).min(self.bcols - 1) == bc
+                    {
+                        out.push(*id);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn win(r: usize, c: usize, h: usize, w: usize) -> CellWindow {
+        CellWindow { row0: r, col0: c, rows: h, cols: w }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn query_equals_brute_force(
+            bucket in 1usize..12,
+            blocks in proptest::collection::vec((0usize..40, 0usize..30, 1usize..15, 1usize..15), 0..40),
+            q in (0usize..40, 0usize..30, 1usize..20, 1usize..20),
+            removed in proptest::collection::vec(any::<bool>(), 40),
+        ) {
+            let g = GridGeometry::new(40, 30, 1.0, 0.0, 0.0).expect("valid");
+            let mut idx = BucketIndex::new(&g, bucket);
+            let clip = |(r, c, h, w): (usize, usize, usize, usize)| win(r, c, h.min(40 - r), w.min(30 - c));
+            let blocks: Vec<CellWindow> = blocks.into_iter().map(clip).collect();
+            for (i, b) in blocks.iter().enumerate() {
+                idx.insert(i as u32, *b);
+            }
+            for (i, b) in blocks.iter().enumerate() {
+                if removed[i] {
+                    idx.remove(i as u32, *b);
+                }
+            }
+            let qw = clip(q);
+            let mut got = Vec::new();
+            idx.query(&qw, &mut got);
+            got.sort_unstable();
+            let want: Vec<u32> = blocks
+                .iter()
+                .enumerate()
+                .filter(|(i, b)| !removed[*i] && b.overlaps(&qw))
+                .map(|(i, _)| i as u32)
+                .collect();
+            prop_assert_eq!(got, want);
+            prop_assert_eq!(idx.len(), blocks.iter().enumerate().filter(|(i, _)| !removed[*i]).count());
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! `covrank rank --scenario S [--json]`: builds the engine from a scenario and prints the scores,
+//! both rankings and the upper bound.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use covrank_component::engine::{CoverageEngine, EngineConfig, RankBy, Scenario, ShedMode};
+use serde::Serialize;
+
+/// Arguments of `covrank rank`.
+#[derive(Debug, clap::Args)]
+pub struct RankArgs {
+    /// the scenario file (.toml or .json)
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// print JSON instead of text
+    #[arg(long)]
+    pub json: bool,
+    /// k of the upper bound: the best score reachable by adding k more observations
+    #[arg(long, default_value_t = 1)]
+    pub k: usize,
+    /// pending ranking key: contribution (c(o, E), the paper) or removal-loss
+    #[arg(long, value_enum, default_value_t = ShedArg::Contribution)]
+    pub shed_mode: ShedArg,
+    /// rank by contribution or contribution per unit cost
+    #[arg(long, value_enum, default_value_t = RankByArg::Contribution)]
+    pub rank_by: RankByArg,
+}
+
+/// `--shed-mode`
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ShedArg {
+    /// c(o, E)
+    Contribution,
+    /// score(P) - score(P without o)
+    RemovalLoss,
+}
+
+/// `--rank-by`
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum RankByArg {
+    /// the contribution
+    Contribution,
+    /// contribution / cost
+    PerUnitCost,
+}
+
+#[derive(Debug, Serialize)]
+struct Entry {
+    id: u32,
+    contribution: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    executed_score: f64,
+    pending_score: f64,
+    requested: Vec<Entry>,
+    pending: Vec<Entry>,
+    upper_bound: f64,
+}
+
+fn report(engine: &CoverageEngine, k: usize) -> Report {
+    Report {
+        executed_score: engine.executed_score(),
+        pending_score: engine.pending_score(),
+        requested: engine.requested_ranking().map(|e| Entry { id: e.id, contribution: e.contribution }).collect(),
+        pending: engine.pending_ranking().map(|e| Entry { id: e.id, contribution: e.contribution }).collect(),
+        upper_bound: engine.upper_bound(k),
+    }
+}
+
+/// Runs `covrank rank`.
+pub fn run(args: &RankArgs) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&args.scenario).with_context(|| format!("loading {}", args.scenario.display()))?;
+    let config = EngineConfig {
+        shed_mode: match args.shed_mode {
+            ShedArg::Contribution => ShedMode::Contribution,
+            ShedArg::RemovalLoss => ShedMode::RemovalLoss,
+        },
+        rank_by: match args.rank_by {
+            RankByArg::Contribution => RankBy::Contribution,
+            RankByArg::PerUnitCost => RankBy::PerUnitCost,
+        },
+        seed: 0,
+    };
+    let engine = scenario.build(&config).with_context(|| format!("building {}", args.scenario.display()))?;
+    let r = report(&engine, args.k);
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        serde_json::to_writer_pretty(&mut out, &r)?;
+        writeln!(out)?;
+        return Ok(());
+    }
+    let g = engine.geometry();
+    let c = engine.counts();
+    writeln!(out, "working grid      {} x {} cells of {} m", g.rows, g.cols, g.cell_size)?;
+    writeln!(
+        out,
+        "observations      {} requested, {} pending, {} committed, {} executed",
+        c.requested, c.pending, c.committed, c.executed
+    )?;
+    writeln!(out, "executed score    {:.4}", r.executed_score)?;
+    writeln!(out, "pending score     {:.4}", r.pending_score)?;
+    writeln!(out, "upper bound (k={}) {:.4}", args.k, r.upper_bound)?;
+    writeln!(out, "requested (highest c(o, P) first):")?;
+    for e in &r.requested {
+        writeln!(out, "  {:>8}  {:.4}", e.id, e.contribution)?;
+    }
+    writeln!(out, "pending (lowest first):")?;
+    for e in &r.pending {
+        writeln!(out, "  {:>8}  {:.4}", e.id, e.contribution)?;
+    }
+    Ok(())
+}
