@@ -20,8 +20,9 @@
 //! * other compressions (JPEG, ZSTD, LERC, WebP, LZMA, fax: named with their code);
 //! * files whose strips or tiles run past the end of the file (truncated);
 //! * non-square pixels, rotated or sheared transforms, rows that run south to north;
-//! * geographic (latitude / longitude) models and projected units other than metres, since the
-//!   engine measures distances in metres;
+//! * geographic (latitude / longitude) models, and projected or vertical units other than metres
+//!   (`ProjLinearUnitsGeoKey`, `VerticalUnitsGeoKey`), since the engine measures in metres. Units
+//!   implied only by an EPSG CRS code are not looked up (there is no CRS database here);
 //! * **no georeferencing at all.** A DEM without a cell size cannot be placed in metres, and a
 //!   guessed cell size of 1 would silently scale every instrument range, so the reader refuses
 //!   rather than guess. Add the tags (`gdal_edit.py -a_ullr ...`, or `gdal_translate -a_ullr`), or
@@ -66,6 +67,8 @@ const KEY_MODEL_TYPE: u16 = 1024;
 const KEY_RASTER_TYPE: u16 = 1025;
 /// `ProjLinearUnitsGeoKey`: 9001 is the metre.
 const KEY_PROJ_LINEAR_UNITS: u16 = 3076;
+/// `VerticalUnitsGeoKey`: units of the heights.
+const KEY_VERTICAL_UNITS: u16 = 4099;
 /// EPSG unit code of the metre.
 const UNIT_METRE: u16 = 9001;
 
@@ -553,6 +556,14 @@ fn read_georeferencing<R: std::io::Read + std::io::Seek>(
         return Err(TerrainError::format(
             path,
             format!("projected units are EPSG unit {unit}, not metres (9001): reproject or rescale it"),
+        ));
+    }
+    if let Some(unit) = key(KEY_VERTICAL_UNITS)
+        && unit != UNIT_METRE
+    {
+        return Err(TerrainError::format(
+            path,
+            format!("heights are in EPSG unit {unit}, not metres (9001): rescale them to metres"),
         ));
     }
     let pixel_is_point = key(KEY_RASTER_TYPE) == Some(2);
@@ -1070,12 +1081,14 @@ mod tests {
         let geo = GridGeometry::new(3, 3, 1.0, 0.0, 3.0).expect("geometry");
         let g = Grid::filled(geo, 1.0f32);
         let p = dir.join("g.tif");
-        let cases: [(Georef2, Option<&[u16]>, &str); 5] = [
+        let cases: [(Georef2, Option<&[u16]>, &str); 7] = [
             (Georef2::ScaleTie { sx: 1.0, sy: 2.0, x: 0.0, y: 3.0 }, None, "not square (1 x 2)"),
             (Georef2::None, None, "has no georeferencing"),
             (Georef2::ScaleTie { sx: 0.0, sy: 0.0, x: 0.0, y: 3.0 }, None, "is not positive"),
             (scale_tie(&geo), Some(&[1, 1, 0, 1, KEY_MODEL_TYPE, 0, 1, 2]), "geographic coordinates"),
             (scale_tie(&geo), Some(&[1, 1, 0, 1, KEY_PROJ_LINEAR_UNITS, 0, 1, 9002]), "EPSG unit 9002"),
+            (scale_tie(&geo), Some(&[1, 1, 0, 1, KEY_VERTICAL_UNITS, 0, 1, 9003]), "heights are in EPSG unit 9003"),
+            (scale_tie(&geo), Some(&[1, 1, 0, 2]), "announces 2 keys but holds only 4 values"),
         ];
         for (georef, keys, needle) in cases {
             write_striped(&p, &g, Compression::Uncompressed, 1, georef, keys, None);
