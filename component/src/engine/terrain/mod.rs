@@ -48,6 +48,7 @@ pub fn load_dem(path: &Path) -> Result<Grid<f32>, TerrainError> {
 pub fn open(dem: &str, base_dir: &Path) -> Result<Grid<f32>, TerrainError> {
     if dem.starts_with(SYNTHETIC_PREFIX) {
         let site = SyntheticSite::parse(dem)?;
+        tracing::info!(spec = %site, "generating synthetic terrain");
         return Ok(site.generate());
     }
     if dem.trim().is_empty() {
