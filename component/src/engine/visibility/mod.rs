@@ -150,6 +150,16 @@ impl ViewshedRequest {
         if !(o.row.is_finite() && o.col.is_finite() && o.z.is_finite()) {
             return Err(VisibilityError::NonFiniteObserver(o.col, o.row));
         }
+        // The eye must stand over the grid: continuous coordinates in [-0.5, n - 0.5), the
+        // extent of the cells (as `GridGeometry::cell_of`).
+        let g = terrain.geometry();
+        let inside = |v: Real, n: usize| v >= -0.5 && v < n as Real - 0.5;
+        if !(inside(o.row, g.rows) && inside(o.col, g.cols)) {
+            return Err(VisibilityError::ObserverOutsideGrid {
+                x: g.origin_x + (o.col + 0.5) * g.cell_size,
+                y: g.origin_y - (o.row + 0.5) * g.cell_size,
+            });
+        }
         terrain.geometry().check_window(&self.window).map_err(|_| VisibilityError::WindowOutside(self.window))?;
         if out_len != self.window.len() {
             return Err(VisibilityError::OutputLength { expected: self.window.len(), actual: out_len });
@@ -176,3 +186,6 @@ pub trait Viewshed {
     /// the window). Validates the request first; on error `out` is untouched.
     fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError>;
 }
+
+#[cfg(test)]
+mod conformance;

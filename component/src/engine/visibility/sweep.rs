@@ -1,20 +1,351 @@
-//! The production viewshed (placeholder until the visibility work lands: delegates to R3 so the
-//! rest of the engine can be built against the [`Viewshed`] interface).
+//! The production viewshed: Franklin & Ray's R2 ray walk, made R3-exact where it matters.
+//!
+//! # Algorithm
+//!
+//! 1. **Rays.** Let `B` be the bounding box of the requested cells that are within range, grown
+//!    to contain the observer's cell. One ray is cast from the observer towards the centre of
+//!    every perimeter cell of `B`, stopping at the range. A ray advances one *major* grid line at
+//!    a time (columns when it runs more east-west than north-south, rows otherwise) and evaluates
+//!    the terrain at **every** grid-line crossing, major and minor, exactly as R3 does (linear
+//!    interpolation between the two posts of the grid line, unknown posts skipped, the outer half
+//!    cell clamped to the nearest post). On each major line it tests the post nearest the ray
+//!    against the steepest of the crossings that R3 would consider for that post (the major lines
+//!    strictly before it, the minor lines strictly between the observer and the post's own minor
+//!    line). This is O(n) per ray, O(n^2) for an n-cell-wide window.
+//! 2. **Closest ray, with an error bound.** A post is met by several rays and keeps the answer of
+//!    the ray passing closest to it. That ray is not the post's own sight line: the sight line is
+//!    displaced sideways by the post's offset `δ` at the post and proportionally less towards the
+//!    observer, so a crossing at major distance `u` moves by `δ u / u_T` along its grid line
+//!    (`1/q` times more on a minor line, `q` = the ray's minor/major ratio) and its slope by at
+//!    most `G w` with `w = δ / u_T` and `G` the height step between the crossing's two posts. With
+//!    rays towards every perimeter cell the closest ray has `w <= 1 / (2 |dm|)`, so each ray keeps,
+//!    next to its steepest slope, the upper and lower envelopes `max (s_i ± G_i w*)`. When the
+//!    post's height margin over those envelopes does not have one sign, the post is *unsure*.
+//! 3. **Exact where unsure.** Unsure posts and posts no ray met are answered by the exact R3 test
+//!    ([`visible_r3`]); the others keep the ray's answer.
+//!
+//! The bound is first order (a crossing that slides past a post meets a different step), so the
+//! envelopes are widened by a safety factor; on flat and planar terrain they are exact, so the
+//! answer equals R3 everywhere, and on rugged real DEMs it agrees with R3 on more than 99.9 % of
+//! cells (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is reused: after
+//! the first call for a given window size [`Viewshed::compute`] does not allocate.
 
-use super::{ReferenceR3, Viewshed, ViewshedRequest, VisibilityError};
-use crate::engine::grid::Grid;
+use super::reference::visible_r3;
+use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
+use crate::engine::grid::{CellWindow, Grid};
+use crate::engine::math::Real;
 
-/// Production viewshed.
-#[derive(Debug, Default, Clone)]
+/// Safety factor on the first-order error bound (see the module docs).
+const UNCERTAINTY_FACTOR: Real = 1.0;
+
+/// Counters of the last [`SweepViewshed::compute`] call, for tests and benchmarks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SweepStats {
+    /// rays cast
+    pub rays: usize,
+    /// grid-line crossings evaluated by the rays
+    pub crossings: usize,
+    /// in-range cells answered
+    pub cells: usize,
+    /// cells answered by the exact R3 test (unsure or met by no ray)
+    pub exact: usize,
+}
+
+/// Per-cell state in the scratch box.
+const UNSEEN: u8 = 0;
+const RAY_HIDDEN: u8 = 1;
+const RAY_VISIBLE: u8 = 2;
+const RAY_UNSURE: u8 = 3;
+
+/// The production viewshed (R2 rays with R3 refinement); see the module docs.
+#[derive(Debug, Clone)]
 pub struct SweepViewshed {
-    inner: ReferenceR3,
+    /// safety factor on the error bound
+    unc_factor: Real,
+    /// per cell of the scratch box `B`: offset of the closest ray so far (cells), `INFINITY` if none
+    best_off: Vec<f32>,
+    /// per cell of `B`: [`UNSEEN`], or that ray's answer
+    state: Vec<u8>,
+    /// 1 / |col - observer col| for every grid column
+    inv_col: Vec<Real>,
+    /// 1 / |row - observer row| for every grid row
+    inv_row: Vec<Real>,
+    /// per-ray scratch: prefix envelopes of the minor crossings
+    minor_pre: Vec<Envelope>,
+    /// counters of the last call
+    stats: SweepStats,
+}
+
+impl Default for SweepViewshed {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 impl SweepViewshed {
     /// A viewshed with empty scratch.
     pub fn new() -> Self {
-        Self::default()
+        Self {
+            unc_factor: UNCERTAINTY_FACTOR,
+            best_off: Vec::new(),
+            state: Vec::new(),
+            inv_col: Vec::new(),
+            inv_row: Vec::new(),
+            minor_pre: Vec::new(),
+            stats: SweepStats::default(),
+        }
     }
+
+    /// A viewshed with another safety factor on the error bound: 0 trusts every ray (plain
+    /// R2 with R3's crossings), larger values re-test more cells exactly. For experiments.
+    pub fn with_uncertainty_factor(factor: Real) -> Self {
+        Self { unc_factor: factor.max(0.0), ..Self::new() }
+    }
+
+    /// Counters of the last successful [`Viewshed::compute`] call.
+    pub fn stats(&self) -> SweepStats {
+        self.stats
+    }
+}
+
+/// Which way a family of rays runs: the major axis is the one the ray advances one line at a
+/// time (its larger displacement).
+#[derive(Debug, Clone, Copy)]
+struct Axes {
+    /// observer's major and minor coordinates
+    om: Real,
+    on: Real,
+    /// grid size along the major and minor axes
+    m_len: usize,
+    n_len: usize,
+    /// terrain strides of one major / one minor step
+    tm: usize,
+    tn: usize,
+    /// scratch-box origin and strides along major / minor
+    bm0: usize,
+    bn0: usize,
+    sm: usize,
+    sn: usize,
+}
+
+/// Everything one ray needs, borrowed from the viewshed.
+struct RayCtx<'a> {
+    terrain: &'a [f32],
+    z: Real,
+    target_height: Real,
+    /// stop beyond this horizontal distance (cells)
+    max_d: Real,
+    unc_factor: Real,
+    eps: Real,
+    inv_m: &'a [Real],
+    inv_n: &'a [Real],
+    best_off: &'a mut [f32],
+    state: &'a mut [u8],
+    /// prefix envelopes of the current ray's minor crossings (index i: after the first i)
+    minor_pre: &'a mut Vec<Envelope>,
+}
+
+/// Running maxima over a set of crossings of one ray: the steepest slope `s` (per unit of major
+/// distance) and its upper / lower envelopes when every crossing may move by its own
+/// `g * w` (`w` fixed per ray).
+#[derive(Debug, Clone, Copy)]
+struct Envelope {
+    s: Real,
+    hi: Real,
+    lo: Real,
+}
+
+impl Envelope {
+    const EMPTY: Self = Self { s: Real::NEG_INFINITY, hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
+
+    #[inline(always)]
+    fn add(&mut self, s: Real, gw: Real) {
+        self.s = fmax(self.s, s);
+        self.hi = fmax(self.hi, s + gw);
+        self.lo = fmax(self.lo, s - gw);
+    }
+
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        Self { s: fmax(self.s, o.s), hi: fmax(self.hi, o.hi), lo: fmax(self.lo, o.lo) }
+    }
+}
+
+/// Maximum of two numbers that are never NaN (one `maxsd`, unlike `f64::max`).
+#[inline(always)]
+fn fmax(a: Real, b: Real) -> Real {
+    if a > b { a } else { b }
+}
+
+/// `v` limited to [0, hi] for a `v` that is never NaN (unlike `f64::clamp`, no panic path).
+#[inline(always)]
+fn clamp0(v: Real, hi: Real) -> Real {
+    let v = if v > 0.0 { v } else { 0.0 };
+    if v < hi { v } else { hi }
+}
+
+/// Interpolates along a grid line from the post at index `i` towards the post `i + stride` at
+/// fraction `f` in [0, 1); returns the height and the absolute step between the posts, `None` if
+/// a post that matters is unknown. As R3's interpolation.
+#[inline(always)]
+fn along(t: &[f32], i: usize, stride: usize, f: Real) -> Option<(Real, Real)> {
+    let a = t[i] as Real;
+    if f == 0.0 {
+        return (!a.is_nan()).then_some((a, 0.0));
+    }
+    let d = t[i + stride] as Real - a;
+    (!d.is_nan()).then_some((a + f * d, d.abs()))
+}
+
+/// Casts one ray from the observer to the post at major `pm`, minor `pn`, recording for each post
+/// nearest the ray (when this ray is the closest so far) the ray's answer or "unsure". Returns
+/// the number of crossings evaluated. Branch-light: the minor crossings are walked first into
+/// prefix envelopes, then the major loop looks them up.
+fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
+    let dm = pm as Real - ax.om;
+    let dn = pn as Real - ax.on;
+    let adm = dm.abs();
+    if adm == 0.0 {
+        return 0;
+    }
+    let len = (dm * dm + dn * dn).sqrt();
+    let lfac = adm / len; // major distance per unit of horizontal distance
+    let fwd = dm > 0.0;
+    let sgn_m: Real = if fwd { 1.0 } else { -1.0 };
+    let step_n: i64 = if dn > 0.0 { 1 } else { -1 };
+    let rate = dn / adm; // signed minor change per unit of major distance
+    let q = dn.abs() / adm; // |minor| per |major|, <= 1
+    let z = ctx.z;
+    // the closest ray to a post is within half a ray spacing: w = offset / major distance <= 1 / (2 |dm|)
+    let w_star = ctx.unc_factor * 0.5 / adm;
+    let u_max = (ctx.max_d * lfac).min(adm);
+
+    // major lines: the first strictly beyond the observer, at major distance u0
+    let k0: i64 = if fwd { ax.om.floor() as i64 + 1 } else { ax.om.ceil() as i64 - 1 };
+    let u0 = (k0 as Real - ax.om).abs();
+    if u0 > u_max {
+        return 0;
+    }
+    let n_steps = ((u_max - u0).floor() as usize) + 1;
+    let u_last = u0 + (n_steps - 1) as Real;
+
+    // minor lines: the first strictly beyond the observer, at major distance uj0; one every 1/q
+    let j0: i64 = if step_n > 0 { ax.on.floor() as i64 + 1 } else { ax.on.ceil() as i64 - 1 };
+    let vj0 = (j0 as Real - ax.on).abs(); // minor distance of the first minor line
+    // number of minor lines crossed up to major distance u: #{i >= 0 : vj0 + i <= q u}
+    let minor_count = |u: Real| -> usize {
+        let v = q * u - vj0;
+        if v >= 0.0 { v as usize + 1 } else { 0 }
+    };
+    let n_minor = minor_count(u_last).min(ax.n_len);
+    let pre = &mut *ctx.minor_pre;
+    pre.clear();
+    pre.push(Envelope::EMPTY);
+    let mut env = Envelope::EMPTY;
+    let mut g_max_minor: Real = 0.0;
+    let inv_q = 1.0 / q; // only used when n_minor > 0, so q > 0
+    let m_max = (ax.m_len - 1) as Real;
+    for i in 0..n_minor {
+        let j = (j0 + i as i64 * step_n) as usize;
+        let uj = (vj0 + i as Real) * inv_q;
+        let x = clamp0(ax.om + sgn_m * uj, m_max);
+        let x0 = x as usize; // x >= 0: truncation is floor
+        if let Some((h, g)) = along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real) {
+            let s = (h - z) * ctx.inv_n[j] * q;
+            // a sideways shift of the sight line moves this crossing 1/q times more along its line
+            let ge = g * inv_q;
+            env.add(s, ge * w_star);
+            g_max_minor = fmax(g_max_minor, ge);
+        }
+        pre.push(env);
+    }
+    let pre = &*pre;
+    // g_max over the whole ray (used only by the fallback bound; conservative)
+    let mut g_max: Real = g_max_minor;
+
+    let mut major = Envelope::EMPTY;
+    let n_max = (ax.n_len - 1) as Real;
+    // minor lines crossed so far, the last one's index, and the major distance of the next one
+    // (at most one per major step since |q| <= 1)
+    let mut cnt = minor_count(u0).min(n_minor);
+    let mut last_j = j0 + (cnt as i64 - 1) * step_n;
+    let mut next_uj = (vj0 + cnt as Real) * inv_q;
+    // the post nearest the ray, tracked incrementally (it moves by at most one per step):
+    // r = floor(n + 0.5); its terrain and scratch indices
+    let mut u = u0;
+    let n_first = ax.on + rate * u0;
+    let mut r = (n_first + 0.5).floor() as i64;
+    let dk: i64 = if fwd { 1 } else { -1 };
+    let mut ku = k0 as usize;
+    let (tm, tn) = (ax.tm as isize, ax.tn as isize);
+    let (sm, sn) = (ax.sm as isize, ax.sn as isize);
+    let mut ti = ku as isize * tm + r as isize * tn;
+    let mut bi = (ku as isize - ax.bm0 as isize) * sm + (r as isize - ax.bn0 as isize) * sn;
+    let dti = dk as isize * tm;
+    let dbi = dk as isize * sm;
+    let (z, th, eps, uf) = (ctx.z, ctx.target_height, ctx.eps, ctx.unc_factor);
+    let terrain = ctx.terrain;
+    let half_spacing = 0.5 * (1.0 + 1e-9) / adm;
+    for step in 0..n_steps {
+        let n = ax.on + rate * u;
+        let rf0 = r as Real;
+        let dr = (n >= rf0 + 0.5) as i64 - (n < rf0 - 0.5) as i64;
+        r += dr;
+        ti += dr as isize * tn;
+        bi += dr as isize * sn;
+        let rr = r as Real;
+        let inc = (next_uj <= u && cnt < n_minor) as usize;
+        cnt += inc;
+        last_j += inc as i64 * step_n;
+        next_uj += inc as Real * inv_q;
+        // minor lines crossed so far, without the post's own line (R3 stops strictly before it)
+        let last_is_own = (cnt > 0) & (last_j == r);
+        let off_n = (n - rr).abs();
+        // Only the rays closest to the post evaluate it: neighbouring rays of this family are
+        // `u / |dm|` apart here, so the closest is within half of that (a little slack for
+        // rounding; a post no ray evaluates is answered exactly).
+        if off_n <= half_spacing * u {
+            let env = major.max(pre[cnt - last_is_own as usize]);
+            let dz = terrain[ti as usize] as Real + th - z;
+            let dn_t = rr - ax.on;
+            let scale = lfac * (u * u + dn_t * dn_t).sqrt();
+            // height margins of the target over the steepest crossing: bounds
+            let (m_lo, m_hi) = if off_n <= w_star * u {
+                (dz - env.hi * scale, dz - env.lo * scale)
+            } else {
+                let m = dz - env.s * scale;
+                let e = uf * g_max * off_n;
+                (m - e, m + e)
+            };
+            let code = RAY_UNSURE - (m_lo > eps) as u8 - 2 * (m_hi < -eps) as u8;
+            let off = (off_n * lfac) as f32;
+            let b = bi as usize;
+            let better = off < ctx.best_off[b];
+            ctx.best_off[b] = if better { off } else { ctx.best_off[b] };
+            ctx.state[b] = if better { code } else { ctx.state[b] };
+        }
+        if step + 1 == n_steps {
+            break;
+        }
+        // this major line's crossing, for the posts beyond it: between posts n0 and n0 + 1
+        let below = (n < rr) as i64;
+        let (i0, f) = if n >= 0.0 && n <= n_max {
+            (ti - below as isize * tn, n - (r - below) as Real)
+        } else {
+            let nc = clamp0(n, n_max);
+            (ku as isize * tm + nc as isize * tn, 0.0)
+        };
+        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f) {
+            let s = (h - z) * ctx.inv_m[ku];
+            major.add(s, g * w_star);
+            g_max = fmax(g_max, g);
+        }
+        ku = (ku as i64 + dk) as usize;
+        ti += dti;
+        bi += dbi;
+        u += 1.0;
+    }
+    n_steps - 1 + n_minor
 }
 
 impl Viewshed for SweepViewshed {
@@ -23,6 +354,150 @@ impl Viewshed for SweepViewshed {
     }
 
     fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError> {
-        self.inner.compute(terrain, req, out)
+        req.check(terrain, out.len())?;
+        let w = req.window;
+        let o = req.origin;
+        // The window's cells within range (their bounding box), then B = that plus the observer.
+        let in_range = if req.max_distance_cells.is_finite() {
+            let rad = req.max_distance_cells;
+            let r_lo = (o.row - rad).ceil().max(w.row0 as Real);
+            let r_hi = (o.row + rad).floor().min((w.row_end() - 1) as Real);
+            let c_lo = (o.col - rad).ceil().max(w.col0 as Real);
+            let c_hi = (o.col + rad).floor().min((w.col_end() - 1) as Real);
+            (r_lo <= r_hi && c_lo <= c_hi).then(|| CellWindow {
+                row0: r_lo as usize,
+                col0: c_lo as usize,
+                rows: (r_hi - r_lo) as usize + 1,
+                cols: (c_hi - c_lo) as usize + 1,
+            })
+        } else {
+            Some(w)
+        };
+        let Some(iw) = in_range else {
+            out.fill(Visibility::Beyond.code());
+            self.stats = SweepStats::default();
+            return Ok(());
+        };
+        // the observer's cell (the origin is inside the grid: checked)
+        let orc = ((o.row + 0.5).floor() as usize).min(terrain.rows() - 1);
+        let occ = ((o.col + 0.5).floor() as usize).min(terrain.cols() - 1);
+        let r0 = iw.row0.min(orc);
+        let c0 = iw.col0.min(occ);
+        let r1 = (iw.row_end() - 1).max(orc);
+        let c1 = (iw.col_end() - 1).max(occ);
+        let b = CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 };
+
+        // scratch (resized only when the box grows)
+        self.best_off.clear();
+        self.best_off.resize(b.len(), f32::INFINITY);
+        self.state.clear();
+        self.state.resize(b.len(), UNSEEN);
+        self.inv_col.clear();
+        self.inv_col.extend((0..terrain.cols()).map(|c| 1.0 / (c as Real - o.col).abs()));
+        self.inv_row.clear();
+        self.inv_row.extend((0..terrain.rows()).map(|r| 1.0 / (r as Real - o.row).abs()));
+        self.stats = SweepStats::default();
+
+        let cols = terrain.cols();
+        let col_major = Axes {
+            om: o.col,
+            on: o.row,
+            m_len: cols,
+            n_len: terrain.rows(),
+            tm: 1,
+            tn: cols,
+            bm0: c0,
+            bn0: r0,
+            sm: 1,
+            sn: b.cols,
+        };
+        let row_major = Axes {
+            om: o.row,
+            on: o.col,
+            m_len: terrain.rows(),
+            n_len: cols,
+            tm: cols,
+            tn: 1,
+            bm0: r0,
+            bn0: c0,
+            sm: b.cols,
+            sn: 1,
+        };
+        let mut rays = 0usize;
+        let mut crossings = 0usize;
+        {
+            let (inv_col, inv_row) = (&self.inv_col, &self.inv_row);
+            let mut ctx = RayCtx {
+                terrain: terrain.data(),
+                z: o.z,
+                target_height: req.target_height,
+                max_d: req.max_distance_cells + 1.0,
+                unc_factor: self.unc_factor,
+                eps: 1e-9 * (1.0 + o.z.abs()),
+                inv_m: inv_col,
+                inv_n: inv_row,
+                best_off: &mut self.best_off,
+                state: &mut self.state,
+                minor_pre: &mut self.minor_pre,
+            };
+            let mut cast = |r: usize, c: usize| {
+                let (dr, dc) = (r as Real - o.row, c as Real - o.col);
+                if dc.abs() >= dr.abs() {
+                    ctx.inv_m = inv_col;
+                    ctx.inv_n = inv_row;
+                    crossings += cast_ray(&mut ctx, &col_major, c, r);
+                } else {
+                    ctx.inv_m = inv_row;
+                    ctx.inv_n = inv_col;
+                    crossings += cast_ray(&mut ctx, &row_major, r, c);
+                }
+                rays += 1;
+            };
+            for c in c0..=c1 {
+                cast(r0, c);
+                if r1 != r0 {
+                    cast(r1, c);
+                }
+            }
+            for r in r0 + 1..r1 {
+                cast(r, c0);
+                if c1 != c0 {
+                    cast(r, c1);
+                }
+            }
+        }
+        self.stats.rays = rays;
+        self.stats.crossings = crossings;
+
+        // Answers: the ray's where it is sure, R3 otherwise.
+        for (wi, r) in (w.row0..w.row_end()).enumerate() {
+            let row_out = &mut out[wi * w.cols..(wi + 1) * w.cols];
+            for (wj, c) in (w.col0..w.col_end()).enumerate() {
+                row_out[wj] = if req.is_beyond(r, c) {
+                    Visibility::Beyond.code()
+                } else {
+                    self.stats.cells += 1;
+                    let ground = terrain.at(r, c);
+                    let v = if ground.is_nan() {
+                        Visibility::Hidden
+                    } else {
+                        match self.state[(r - r0) * b.cols + (c - c0)] {
+                            RAY_VISIBLE => Visibility::Visible,
+                            RAY_HIDDEN => Visibility::Hidden,
+                            _ => {
+                                self.stats.exact += 1;
+                                if visible_r3(terrain, &o, r, c, ground as Real + req.target_height) {
+                                    Visibility::Visible
+                                } else {
+                                    Visibility::Hidden
+                                }
+                            }
+                        }
+                    };
+                    v.code()
+                };
+            }
+        }
+        Ok(())
     }
 }
