@@ -1,107 +1,474 @@
-//! One test body, both viewsheds: [`ReferenceR3`] and [`SweepViewshed`] through [`Viewshed`].
+//! One test body, both viewsheds: [`ReferenceR3`] and [`SweepViewshed`] through [`Viewshed`]
+//! (expected answers on constructed terrain, bad input), then the production algorithm against
+//! the oracle (real DEMs, random terrain, other tools' viewsheds).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use proptest::prelude::*;
 
 use super::*;
 use crate::engine::grid::GridGeometry;
+use crate::engine::math::Point2;
 use crate::engine::terrain::read_raw_f32;
 
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+}
+
 fn dem(name: &str) -> Grid<f32> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(format!("{name}.f32"));
-    read_raw_f32(&p).expect("shared DEM reads")
+    read_raw_f32(&data_dir().join(format!("{name}.f32"))).expect("shared DEM reads")
 }
 
-#[test]
-fn experiment_agreement() {
-    for (name, scale) in [
-        ("volcano_maungawhau_10m", 1.0f32),
-        ("bci_bei_elev_5m", 1.0),
-        ("jacksboro_tm_90m_330x330", 1.0),
-        ("jacksboro_tm_90m_330x330", 0.01),
-    ] {
-        let mut t = dem(name);
-        for v in t.data_mut() {
-            *v *= scale;
-        }
-        let g = *t.geometry();
-        let mut seed = 12345u64;
-        let mut tot = 0usize;
-        let mut agree = 0usize;
-        let mut exact = 0usize;
-        let mut worst = 1.0f64;
-        let mut sw = SweepViewshed::with_uncertainty_factor(
-            std::env::var("UF").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0),
-        );
-        let mut r3 = ReferenceR3::new();
-        for _ in 0..12 {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let fr = ((seed >> 33) as f64 / (1u64 << 31) as f64) * (g.rows as f64 - 1.0);
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let fc = ((seed >> 33) as f64 / (1u64 << 31) as f64) * (g.cols as f64 - 1.0);
-            let r = fr as usize;
-            let c = fc as usize;
-            let o = SightOrigin { row: fr, col: fc, z: t.at(r.min(g.rows - 1), c) as f64 + 1.5 };
-            let o = SightOrigin {
-                z: t.at(((fr + 0.5).floor() as usize).min(g.rows - 1), ((fc + 0.5).floor() as usize).min(g.cols - 1))
-                    as f64
-                    + 1.5,
-                ..o
-            };
-            let rad = if g.rows > 200 { 100.0 } else { f64::INFINITY };
-            let req =
-                ViewshedRequest { origin: o, target_height: 0.0, max_distance_cells: rad, window: g.full_window() };
-            let mut a = vec![0u8; g.len()];
-            let mut b = vec![0u8; g.len()];
-            r3.compute(&t, &req, &mut a).unwrap();
-            sw.compute(&t, &req, &mut b).unwrap();
-            let n = a.iter().filter(|&&v| v != 2).count();
-            let ag = a.iter().zip(&b).filter(|(x, y)| x == y && **x != 2).count();
-            worst = worst.min(ag as f64 / n as f64);
-            tot += n;
-            agree += ag;
-            exact += sw.stats().exact;
-        }
-        eprintln!(
-            "{name} x{scale}: agree {:.4}% worst {:.4}% exact {:.2}%",
-            100.0 * agree as f64 / tot as f64,
-            100.0 * worst,
-            100.0 * exact as f64 / tot as f64
-        );
+/// Both implementations, fresh.
+fn both() -> Vec<Box<dyn Viewshed>> {
+    vec![Box::new(ReferenceR3::new()), Box::new(SweepViewshed::new())]
+}
+
+/// A `rows` x `cols` grid of 1 m cells with its top-left corner at (0, rows), heights from `f(r, c)`.
+fn terrain(rows: usize, cols: usize, f: impl Fn(usize, usize) -> f32) -> Grid<f32> {
+    let g = GridGeometry::new(rows, cols, 1.0, 0.0, rows as f64).expect("geometry");
+    let data = (0..rows * cols).map(|i| f(i / cols, i % cols)).collect();
+    Grid::from_vec(g, data).expect("grid")
+}
+
+/// Observer standing at the centre of cell (r, c) with an eye `height` above it.
+fn eye(t: &Grid<f32>, r: usize, c: usize, height: f64) -> SightOrigin {
+    SightOrigin::standing_at(t, &t.geometry().cell_center(r, c), height).expect("observer on the grid")
+}
+
+fn full(origin: SightOrigin, t: &Grid<f32>) -> ViewshedRequest {
+    ViewshedRequest {
+        origin,
+        target_height: 0.0,
+        max_distance_cells: f64::INFINITY,
+        window: t.geometry().full_window(),
     }
-    let _ = GridGeometry::new(1, 1, 1.0, 0.0, 0.0);
+}
+
+fn run(v: &mut dyn Viewshed, t: &Grid<f32>, req: &ViewshedRequest) -> Vec<u8> {
+    let mut out = vec![9u8; req.window.len()];
+    v.compute(t, req, &mut out).expect("valid request");
+    out
+}
+
+/// (cells in range, cells where `a` and `b` agree among them)
+fn agreement(a: &[u8], b: &[u8]) -> (usize, usize) {
+    let n = a.iter().filter(|&&v| v != Visibility::Beyond.code()).count();
+    let same = a.iter().zip(b).filter(|(x, y)| x == y && **x != Visibility::Beyond.code()).count();
+    (n, same)
 }
 
 #[test]
-fn experiment_timing() {
-    let t = dem("jacksboro_tm_90m_330x330");
+fn flat_and_planar_terrain_is_entirely_visible() {
+    let flat = terrain(31, 37, |_, _| 5.0);
+    let tilted = terrain(31, 37, |r, c| 0.3 * r as f32 - 0.7 * c as f32 + 100.0);
+    for v in &mut both() {
+        for t in [&flat, &tilted] {
+            for (r, c, h) in [(15, 18, 1.5), (0, 0, 1.5), (30, 36, 0.5), (7, 29, 2.0)] {
+                let out = run(v.as_mut(), t, &full(eye(t, r, c, h), t));
+                let hidden: Vec<usize> = (0..out.len()).filter(|&i| out[i] != 1).collect();
+                assert!(
+                    hidden.is_empty(),
+                    "{}: hidden cells {hidden:?} on a plane seen from ({r}, {c}) at {h} m",
+                    v.name()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_bowl_is_seen_entirely_from_inside() {
+    // paraboloid: convex, every chord lies above the surface
+    let bowl = terrain(41, 45, |r, c| 0.05 * ((r as f32 - 20.0).powi(2) + (c as f32 - 22.0).powi(2)));
+    for v in &mut both() {
+        for (r, c) in [(20, 22), (5, 9), (33, 40), (0, 44)] {
+            let out = run(v.as_mut(), &bowl, &full(eye(&bowl, r, c, 1.5), &bowl));
+            let hidden = out.iter().filter(|&&x| x != Visibility::Visible.code()).count();
+            assert_eq!(hidden, 0, "{}: {hidden} hidden cells in a bowl seen from ({r}, {c})", v.name());
+        }
+    }
+}
+
+/// A 41 x 41 plain at 0 with a 10 m wall on column 10, rows 10..=30; the observer at (20, 2).
+fn walled() -> (Grid<f32>, SightOrigin) {
+    let t = terrain(41, 41, |r, c| if c == 10 && (10..=30).contains(&r) { 10.0 } else { 0.0 });
+    let o = eye(&t, 20, 2, 1.5);
+    (t, o)
+}
+
+#[test]
+fn a_wall_hides_what_is_behind_it_and_nothing_beside_it() {
+    let (t, o) = walled();
+    for v in &mut both() {
+        let out = run(v.as_mut(), &t, &full(o, &t));
+        let at = |r: usize, c: usize| out[r * 41 + c];
+        for r in 0..41 {
+            for c in 0..41 {
+                // where the sight line to (r, c) crosses the wall's column
+                let y = 20.0 + (r as f64 - 20.0) * (10.0 - 2.0) / (c as f64 - 2.0);
+                if c < 9 || (c >= 12 && !(7.0..=33.0).contains(&y)) {
+                    assert_eq!(at(r, c), 1, "{}: ({r}, {c}) is in the open", v.name());
+                } else if c >= 12 && (11.0..=29.0).contains(&y) {
+                    assert_eq!(at(r, c), 0, "{}: ({r}, {c}) is behind the wall", v.name());
+                }
+            }
+        }
+        // the wall's own top is visible, and so is the plain right beside its ends
+        assert_eq!(at(20, 10), 1);
+        assert_eq!(at(5, 10), 1);
+        assert_eq!(at(35, 10), 1);
+    }
+}
+
+#[test]
+fn a_pillar_casts_a_shadow_one_row_wide_at_the_pillar() {
+    let t = terrain(41, 41, |r, c| if (r, c) == (20, 10) { 30.0 } else { 0.0 });
+    let o = eye(&t, 20, 2, 1.5);
+    for v in &mut both() {
+        let out = run(v.as_mut(), &t, &full(o, &t));
+        let at = |r: usize, c: usize| out[r * 41 + c];
+        // the sight line to (r, c) crosses the pillar's column at row y; the pillar's grid lines
+        // rise from 0 one row away to 30 on it
+        for r in 0..41 {
+            for c in 11..41 {
+                let y = 20.0 + (r as f64 - 20.0) * (10.0 - 2.0) / (c as f64 - 2.0);
+                if (y - 20.0).abs() >= 1.0 {
+                    assert_eq!(at(r, c), 1, "{}: ({r}, {c}) is beside the pillar's shadow", v.name());
+                } else if (y - 20.0).abs() <= 0.5 {
+                    assert_eq!(at(r, c), 0, "{}: ({r}, {c}) is behind the pillar", v.name());
+                }
+            }
+        }
+        assert!((11..41).all(|c| at(20, c) == 0));
+        for c in 0..=10 {
+            assert_eq!(at(20, c), 1, "{}: (20, {c}) is in front of or on the pillar", v.name());
+        }
+    }
+}
+
+#[test]
+fn unknown_posts_never_block_and_unknown_targets_are_hidden() {
+    // a NaN "wall" in front of the observer hides nothing; the NaN cells themselves are hidden
+    let t = terrain(25, 25, |r, c| if c == 8 && r > 3 { f32::NAN } else { 2.0 });
+    let o = eye(&t, 12, 3, 0.0);
+    for v in &mut both() {
+        let out = run(v.as_mut(), &t, &full(o, &t));
+        for (i, &x) in out.iter().enumerate() {
+            let expected = if t.data()[i].is_nan() { 0 } else { 1 };
+            assert_eq!(x, expected, "{}: cell {} {}", v.name(), i / 25, i % 25);
+        }
+    }
+}
+
+#[test]
+fn the_beyond_ring_is_exactly_the_cells_out_of_range() {
+    let t = terrain(30, 30, |r, c| ((r * 7 + c * 3) % 5) as f32 * 0.2);
+    for v in &mut both() {
+        for (r, c, d) in [(15, 15, 6.0), (2, 3, 10.5), (29, 0, 0.0), (10, 20, 100.0)] {
+            let o = eye(&t, r, c, 1.5);
+            let req = ViewshedRequest { max_distance_cells: d, ..full(o, &t) };
+            let out = run(v.as_mut(), &t, &req);
+            for rr in 0..30 {
+                for cc in 0..30 {
+                    let beyond = out[rr * 30 + cc] == Visibility::Beyond.code();
+                    assert_eq!(beyond, req.is_beyond(rr, cc), "{}: ({rr}, {cc}) range {d}", v.name());
+                    let dist = ((rr as f64 - o.row).powi(2) + (cc as f64 - o.col).powi(2)).sqrt();
+                    assert_eq!(beyond, dist > d);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn windows_away_from_the_observer_match_the_full_answer() {
+    let t = dem("volcano_maungawhau_10m");
+    let o = SightOrigin::standing_at(&t, &Point2::new(275.0, 295.0), 1.5).expect("V1");
+    let mut r3 = ReferenceR3::new();
+    let whole = run(&mut r3, &t, &full(o, &t));
+    let windows = [
+        CellWindow { row0: 0, col0: 0, rows: 10, cols: 61 },
+        CellWindow { row0: 60, col0: 40, rows: 27, cols: 21 },
+        CellWindow { row0: 57, col0: 27, rows: 1, cols: 1 },
+    ];
+    for v in &mut both() {
+        for w in windows {
+            let req = ViewshedRequest { window: w, ..full(o, &t) };
+            let out = run(v.as_mut(), &t, &req);
+            let mut expected = Vec::new();
+            for r in w.row0..w.row_end() {
+                expected.extend_from_slice(&whole[r * 61 + w.col0..r * 61 + w.col_end()]);
+            }
+            let (n, same) = agreement(&expected, &out);
+            assert!(same as f64 >= 0.995 * n as f64, "{}: window {w:?} agrees on {same} of {n}", v.name());
+        }
+    }
+}
+
+#[test]
+fn bad_requests_are_refused_and_leave_the_output_alone() {
+    let t = terrain(10, 12, |r, c| if (r, c) == (4, 4) { f32::NAN } else { 1.0 });
     let g = *t.geometry();
-    for rad in [25.0, 50.0, 100.0f64] {
-        let o = SightOrigin { row: 165.0, col: 165.0, z: t.at(165, 165) as f64 + 1.5 };
-        let p = g.cell_center(165, 165);
-        let w = g.window_within(&p, rad * g.cell_size).unwrap();
-        let req = ViewshedRequest { origin: o, target_height: 0.0, max_distance_cells: rad, window: w };
-        let mut out = vec![0u8; w.len()];
-        let mut sw = SweepViewshed::with_uncertainty_factor(
-            std::env::var("UF").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0),
-        );
-        let mut r3 = ReferenceR3::new();
-        let n = 50;
-        let t0 = std::time::Instant::now();
-        for _ in 0..n {
-            sw.compute(&t, &req, &mut out).unwrap();
+    let ok = full(eye(&t, 5, 5, 1.5), &t);
+    type Case = (ViewshedRequest, usize, fn(&VisibilityError) -> bool);
+    let cases: Vec<Case> = vec![
+        (ViewshedRequest { origin: SightOrigin { row: f64::NAN, ..ok.origin }, ..ok }, g.len(), |e| {
+            matches!(e, VisibilityError::NonFiniteObserver(..))
+        }),
+        (ViewshedRequest { origin: SightOrigin { col: 12.0, ..ok.origin }, ..ok }, g.len(), |e| {
+            matches!(e, VisibilityError::ObserverOutsideGrid { .. })
+        }),
+        (ViewshedRequest { origin: SightOrigin { row: -0.6, ..ok.origin }, ..ok }, g.len(), |e| {
+            matches!(e, VisibilityError::ObserverOutsideGrid { .. })
+        }),
+        (ViewshedRequest { target_height: -0.1, ..ok }, g.len(), |e| matches!(e, VisibilityError::BadHeight { .. })),
+        (ViewshedRequest { target_height: f64::NAN, ..ok }, g.len(), |e| {
+            matches!(e, VisibilityError::BadHeight { .. })
+        }),
+        (ViewshedRequest { max_distance_cells: -1.0, ..ok }, g.len(), |e| {
+            matches!(e, VisibilityError::BadMaxDistance(_))
+        }),
+        (ViewshedRequest { max_distance_cells: f64::NAN, ..ok }, g.len(), |e| {
+            matches!(e, VisibilityError::BadMaxDistance(_))
+        }),
+        (ok, g.len() - 1, |e| matches!(e, VisibilityError::OutputLength { expected: 120, actual: 119 })),
+        (ViewshedRequest { window: CellWindow { row0: 5, col0: 0, rows: 6, cols: 12 }, ..ok }, 72, |e| {
+            matches!(e, VisibilityError::WindowOutside(_))
+        }),
+        (ViewshedRequest { window: CellWindow { row0: 0, col0: 0, rows: 0, cols: 12 }, ..ok }, 0, |e| {
+            matches!(e, VisibilityError::WindowOutside(_))
+        }),
+    ];
+    for v in &mut both() {
+        for (req, len, is_expected) in &cases {
+            let mut out = vec![7u8; *len];
+            let err = v.compute(&t, req, &mut out).expect_err("bad request");
+            assert!(is_expected(&err), "{}: unexpected error {err:?} for {req:?}", v.name());
+            assert!(!err.to_string().is_empty());
+            assert!(out.iter().all(|&x| x == 7), "{}: output changed on error", v.name());
         }
-        let ts = t0.elapsed().as_secs_f64() / n as f64;
-        let t0 = std::time::Instant::now();
-        for _ in 0..5 {
-            r3.compute(&t, &req, &mut out).unwrap();
+    }
+    // standing on the terrain: NaN or outside position, unknown ground, bad mast height
+    let p = |x: f64, y: f64| Point2::new(x, y);
+    assert!(matches!(
+        SightOrigin::standing_at(&t, &p(f64::NAN, 1.0), 1.5),
+        Err(VisibilityError::NonFiniteObserver(..))
+    ));
+    assert!(matches!(
+        SightOrigin::standing_at(&t, &p(12.5, 5.0), 1.5),
+        Err(VisibilityError::ObserverOutsideGrid { .. })
+    ));
+    assert!(matches!(SightOrigin::standing_at(&t, &p(4.5, 5.5), 1.5), Err(VisibilityError::UnknownGround { .. })));
+    assert!(matches!(SightOrigin::standing_at(&t, &p(1.5, 5.5), -1.0), Err(VisibilityError::BadHeight { .. })));
+    assert!(matches!(
+        SightOrigin::standing_at(&t, &p(1.5, 5.5), f64::INFINITY),
+        Err(VisibilityError::BadHeight { .. })
+    ));
+}
+
+/// Deterministic observer positions spread over a grid (continuous, not only cell centres).
+fn observers(g: &GridGeometry, n: usize, seed: u64) -> Vec<Point2> {
+    let mut s = seed;
+    let mut next = || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| {
+            let x = g.origin_x + next() * g.cols as f64 * g.cell_size;
+            let y = g.origin_y - next() * g.rows as f64 * g.cell_size;
+            Point2::new(x, y)
+        })
+        .collect()
+}
+
+/// Agreement of the sweep with R3 on a real DEM (heights scaled by `z_scale`, which is the same
+/// as shrinking the cells by that factor), for `n` observers with a 1.5 m mast; `radius` in
+/// cells (None: the whole DEM). Returns (cells, agreeing cells, worst observer's fraction, exact).
+fn dem_agreement(name: &str, z_scale: f32, n: usize, radius: Option<f64>) -> (usize, usize, f64, usize) {
+    let mut t = dem(name);
+    t.data_mut().iter_mut().for_each(|v| *v *= z_scale);
+    let g = *t.geometry();
+    let (mut r3, mut sweep) = (ReferenceR3::new(), SweepViewshed::new());
+    let (mut cells, mut same, mut worst, mut exact) = (0, 0, 1.0f64, 0);
+    for p in observers(&g, n, name.len() as u64) {
+        let o = SightOrigin::standing_at(&t, &p, 1.5).expect("observer");
+        let window = match radius {
+            Some(rad) => g.window_within(&p, rad * g.cell_size).expect("cells in range"),
+            None => g.full_window(),
+        };
+        let req = ViewshedRequest {
+            origin: o,
+            target_height: 0.0,
+            max_distance_cells: radius.unwrap_or(f64::INFINITY),
+            window,
+        };
+        let a = run(&mut r3, &t, &req);
+        let b = run(&mut sweep, &t, &req);
+        assert!(a.iter().zip(&b).all(|(x, y)| (*x == 2) == (*y == 2)), "{name}: Beyond differs");
+        let (nn, ss) = agreement(&a, &b);
+        cells += nn;
+        same += ss;
+        worst = worst.min(ss as f64 / nn as f64);
+        exact += sweep.stats().exact;
+    }
+    eprintln!(
+        "{name} z x{z_scale} radius {radius:?}: {n} observers, agreement {:.3} % (worst observer {:.3} %), \
+         {:.2} % of cells re-tested exactly",
+        100.0 * same as f64 / cells as f64,
+        100.0 * worst,
+        100.0 * exact as f64 / cells as f64
+    );
+    (cells, same, worst, exact)
+}
+
+#[test]
+fn sweep_agrees_with_r3_on_the_real_dems() {
+    for (name, z_scale, n, radius) in [
+        ("volcano_maungawhau_10m", 1.0, 40, None),
+        ("volcano_maungawhau_10m", 0.1, 20, None),
+        ("bci_bei_elev_5m", 1.0, 25, None),
+        ("jacksboro_tm_90m_330x330", 1.0, 12, Some(100.0)),
+        ("jacksboro_tm_90m_330x330", 0.01, 12, Some(100.0)),
+        ("jacksboro_tm_90m_330x330", 1.0, 2, None),
+    ] {
+        let (cells, same, worst, _) = dem_agreement(name, z_scale, n, radius);
+        assert!(same as f64 >= 0.995 * cells as f64, "{name} x{z_scale}: {same} of {cells} agree");
+        assert!(worst >= 0.99, "{name} x{z_scale}: worst observer agrees on {:.3} %", 100.0 * worst);
+    }
+}
+
+#[test]
+fn the_plain_r2_walk_is_below_the_bar_and_the_refinement_lifts_it() {
+    // the same rays without re-tests (uncertainty factor 0) vs the production setting
+    let t = dem("bci_bei_elev_5m");
+    let g = *t.geometry();
+    let (mut r3, mut plain, mut sweep) =
+        (ReferenceR3::new(), SweepViewshed::with_uncertainty_factor(0.0), SweepViewshed::new());
+    let (mut n, mut plain_same, mut sweep_same) = (0, 0, 0);
+    for p in observers(&g, 10, 3) {
+        let req = full(SightOrigin::standing_at(&t, &p, 1.5).expect("observer"), &t);
+        let a = run(&mut r3, &t, &req);
+        let (nn, s1) = agreement(&a, &run(&mut plain, &t, &req));
+        let (_, s2) = agreement(&a, &run(&mut sweep, &t, &req));
+        n += nn;
+        plain_same += s1;
+        sweep_same += s2;
+    }
+    eprintln!(
+        "bci: plain R2 walk {:.3} %, refined {:.3} %",
+        100.0 * plain_same as f64 / n as f64,
+        100.0 * sweep_same as f64 / n as f64
+    );
+    assert!(sweep_same > plain_same);
+    assert!(sweep_same as f64 >= 0.999 * n as f64);
+}
+
+/// Reads a peer viewshed (raw u8 over the volcano).
+fn peer(name: &str) -> Vec<u8> {
+    std::fs::read(data_dir().join("peers").join(name)).expect("peer viewshed reads")
+}
+
+#[test]
+fn r3_and_sweep_agree_with_grass_and_gdal_on_the_volcano() {
+    let t = dem("volcano_maungawhau_10m");
+    // observers from peers/README.md (map x, y); 1.5 m mast, target height 0, unlimited range
+    let observers = [("V1", 275.0, 295.0), ("V2", 305.0, 195.0), ("V3", 105.0, 665.0)];
+    for v in &mut both() {
+        for (id, x, y) in observers {
+            let o = SightOrigin::standing_at(&t, &Point2::new(x, y), 1.5).expect("observer");
+            let out = run(v.as_mut(), &t, &full(o, &t));
+            for tool in ["grass", "gdal310"] {
+                let other = peer(&format!("volcano_{id}_{tool}.u8"));
+                assert_eq!(other.len(), out.len());
+                let (n, same) = agreement(&other, &out);
+                let pct = 100.0 * same as f64 / n as f64;
+                eprintln!("volcano {id}: covrank {} vs {tool}: {pct:.2} % of {n} cells agree", v.name());
+                assert!(pct >= 99.0, "{}: {id} vs {tool} agree on only {pct:.2} %", v.name());
+            }
         }
-        let tr = t0.elapsed().as_secs_f64() / 5.0;
-        eprintln!(
-            "rad {rad}: sweep {:.3} ms r3 {:.3} ms ratio {:.1} stats {:?}",
-            ts * 1e3,
-            tr * 1e3,
-            tr / ts,
-            sw.stats()
-        );
+    }
+}
+
+/// A random terrain: a few Gaussian hills and pits on a tilted plane plus noise, with optional holes.
+fn random_terrain(rows: usize, cols: usize, seed: u64, rough: f32, holes: bool) -> Grid<f32> {
+    let mut s = seed | 1;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f32 / (1u64 << 53) as f32
+    };
+    let bumps: Vec<(f32, f32, f32, f32)> = (0..6)
+        .map(|_| (next() * rows as f32, next() * cols as f32, (next() - 0.4) * 8.0, 1.0 + next() * 6.0))
+        .collect();
+    let (tr, tc) = (next() - 0.5, next() - 0.5);
+    let noise: Vec<f32> = (0..rows * cols).map(|_| (next() - 0.5) * rough).collect();
+    let hole: Vec<bool> = (0..rows * cols).map(|_| holes && next() < 0.03).collect();
+    terrain(rows, cols, |r, c| {
+        let i = r * cols + c;
+        if hole[i] {
+            return f32::NAN;
+        }
+        let mut h = tr * r as f32 + tc * c as f32 + noise[i];
+        for &(br, bc, a, w) in &bumps {
+            let d2 = (r as f32 - br).powi(2) + (c as f32 - bc).powi(2);
+            h += a * (-d2 / (w * w)).exp();
+        }
+        h
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+
+    #[test]
+    fn sweep_matches_r3_on_random_terrain(
+        rows in 3usize..48, cols in 3usize..48, seed in any::<u64>(), rough in 0.0f32..2.0, holes in any::<bool>(),
+        fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0, target in 0.0f64..1.0,
+        range in prop_oneof![Just(f64::INFINITY), 0.0f64..40.0],
+        win in (0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0),
+    ) {
+        let t = random_terrain(rows, cols, seed, rough, holes);
+        let g = *t.geometry();
+        let p = Point2::new(fc * cols as f64, rows as f64 * (1.0 - fr));
+        let Ok(origin) = SightOrigin::standing_at(&t, &p, mast) else {
+            // outside (the far edge) or on a hole: refused, which is the contract
+            prop_assert!(g.cell_of(&p).is_none_or(|(r, c)| t.at(r, c).is_nan()));
+            return Ok(());
+        };
+        let r0 = (win.0 * rows as f64) as usize;
+        let c0 = (win.1 * cols as f64) as usize;
+        let window = CellWindow {
+            row0: r0, col0: c0,
+            rows: 1 + ((rows - r0 - 1) as f64 * win.2) as usize,
+            cols: 1 + ((cols - c0 - 1) as f64 * win.3) as usize,
+        };
+        let req = ViewshedRequest { origin, target_height: target, max_distance_cells: range, window };
+        let a = run(&mut ReferenceR3::new(), &t, &req);
+        let b = run(&mut SweepViewshed::new(), &t, &req);
+        // Beyond and unknown cells are exact by construction
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            let (r, c) = (window.row0 + i / window.cols, window.col0 + i % window.cols);
+            if *x == 2 || *y == 2 || t.at(r, c).is_nan() {
+                prop_assert_eq!(x, y);
+            }
+        }
+        let (n, same) = agreement(&a, &b);
+        prop_assert!(n - same <= 1 + n / 50, "{} of {} cells differ", n - same, n);
+    }
+
+    #[test]
+    fn sweep_equals_r3_on_random_planes(
+        rows in 2usize..40, cols in 2usize..40, a in -2.0f32..2.0, b in -2.0f32..2.0,
+        fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0,
+    ) {
+        let t = terrain(rows, cols, |r, c| a * r as f32 + b * c as f32);
+        let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
+        let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
+        let a = run(&mut ReferenceR3::new(), &t, &req);
+        let b = run(&mut SweepViewshed::new(), &t, &req);
+        prop_assert_eq!(a, b);
     }
 }

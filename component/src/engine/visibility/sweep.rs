@@ -145,29 +145,27 @@ struct RayCtx<'a> {
     minor_pre: &'a mut Vec<Envelope>,
 }
 
-/// Running maxima over a set of crossings of one ray: the steepest slope `s` (per unit of major
-/// distance) and its upper / lower envelopes when every crossing may move by its own
-/// `g * w` (`w` fixed per ray).
+/// Running maxima over a set of crossings of one ray: the upper and lower envelopes of the
+/// steepest slope (per unit of major distance) when each crossing's slope `s` may be off by up to
+/// its own bound `e`: `max (s + e)` and `max (s - e)`.
 #[derive(Debug, Clone, Copy)]
 struct Envelope {
-    s: Real,
     hi: Real,
     lo: Real,
 }
 
 impl Envelope {
-    const EMPTY: Self = Self { s: Real::NEG_INFINITY, hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
+    const EMPTY: Self = Self { hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
 
     #[inline(always)]
-    fn add(&mut self, s: Real, gw: Real) {
-        self.s = fmax(self.s, s);
-        self.hi = fmax(self.hi, s + gw);
-        self.lo = fmax(self.lo, s - gw);
+    fn add(&mut self, s: Real, e: Real) {
+        self.hi = fmax(self.hi, s + e);
+        self.lo = fmax(self.lo, s - e);
     }
 
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        Self { s: fmax(self.s, o.s), hi: fmax(self.hi, o.hi), lo: fmax(self.lo, o.lo) }
+        Self { hi: fmax(self.hi, o.hi), lo: fmax(self.lo, o.lo) }
     }
 }
 
@@ -184,17 +182,29 @@ fn clamp0(v: Real, hi: Real) -> Real {
     if v < hi { v } else { hi }
 }
 
-/// Interpolates along a grid line from the post at index `i` towards the post `i + stride` at
-/// fraction `f` in [0, 1); returns the height and the absolute step between the posts, `None` if
-/// a post that matters is unknown. As R3's interpolation.
+/// Interpolates along a grid line from post `p` (index `i` in the terrain) towards post `p + 1`
+/// (index `i + stride`) at fraction `f` in [0, 1), on a line of `len` posts; `None` if a post that
+/// matters is unknown (as R3's interpolation). Also returns the steepest height step of the
+/// line within one post of the crossing (the segments before, at and after it; unknown posts
+/// ignored): how fast the height can change when the crossing slides by up to one post.
 #[inline(always)]
-fn along(t: &[f32], i: usize, stride: usize, f: Real) -> Option<(Real, Real)> {
+fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize) -> Option<(Real, Real)> {
     let a = t[i] as Real;
+    let prev = if p >= 1 { t[i - stride] as Real } else { a };
+    let next_i = i + stride;
+    let b = if p + 1 < len { t[next_i] as Real } else { a };
+    let next = if p + 2 < len { t[next_i + stride] as Real } else { b };
+    // steps; a NaN step compares false and is ignored
+    let mut g = (b - a).abs();
+    let g_prev = (a - prev).abs();
+    g = if g_prev > g { g_prev } else { g };
+    let g_next = (next - b).abs();
+    g = if g_next > g { g_next } else { g };
     if f == 0.0 {
-        return (!a.is_nan()).then_some((a, 0.0));
+        return (!a.is_nan()).then_some((a, g));
     }
-    let d = t[i + stride] as Real - a;
-    (!d.is_nan()).then_some((a + f * d, d.abs()))
+    let d = b - a;
+    (!d.is_nan()).then_some((a + f * d, g))
 }
 
 /// Casts one ray from the observer to the post at major `pm`, minor `pn`, recording for each post
@@ -216,8 +226,11 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
     let rate = dn / adm; // signed minor change per unit of major distance
     let q = dn.abs() / adm; // |minor| per |major|, <= 1
     let z = ctx.z;
-    // the closest ray to a post is within half a ray spacing: w = offset / major distance <= 1 / (2 |dm|)
-    let w_star = ctx.unc_factor * 0.5 / adm;
+    // Only the rays closest to a post evaluate it: neighbouring rays of this family are `u / |dm|`
+    // apart at major distance u, so the closest is within half of that, w = offset / u <= w_star
+    // (a little slack for rounding; a post no ray evaluates is answered exactly).
+    let w_star = 0.5 * (1.0 + 1e-9) / adm;
+    let uf = ctx.unc_factor;
     let u_max = (ctx.max_d * lfac).min(adm);
 
     // major lines: the first strictly beyond the observer, at major distance u0
@@ -242,26 +255,23 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
     pre.clear();
     pre.push(Envelope::EMPTY);
     let mut env = Envelope::EMPTY;
-    let mut g_max_minor: Real = 0.0;
     let inv_q = 1.0 / q; // only used when n_minor > 0, so q > 0
+    // A minor crossing of the post's sight line lies `u w / q_T` from the ray's (q_T = the sight
+    // line's minor/major ratio, within w of q) and its slope moves by at most (G + |s|) w / q_T.
+    let minor_w = if q > 2.0 * w_star { uf * w_star / (q - w_star) } else { Real::INFINITY };
     let m_max = (ax.m_len - 1) as Real;
     for i in 0..n_minor {
         let j = (j0 + i as i64 * step_n) as usize;
         let uj = (vj0 + i as Real) * inv_q;
         let x = clamp0(ax.om + sgn_m * uj, m_max);
         let x0 = x as usize; // x >= 0: truncation is floor
-        if let Some((h, g)) = along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real) {
+        if let Some((h, g)) = along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real, x0, ax.m_len) {
             let s = (h - z) * ctx.inv_n[j] * q;
-            // a sideways shift of the sight line moves this crossing 1/q times more along its line
-            let ge = g * inv_q;
-            env.add(s, ge * w_star);
-            g_max_minor = fmax(g_max_minor, ge);
+            env.add(s, (g + s.abs()) * minor_w);
         }
         pre.push(env);
     }
     let pre = &*pre;
-    // g_max over the whole ray (used only by the fallback bound; conservative)
-    let mut g_max: Real = g_max_minor;
 
     let mut major = Envelope::EMPTY;
     let n_max = (ax.n_len - 1) as Real;
@@ -283,9 +293,10 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
     let mut bi = (ku as isize - ax.bm0 as isize) * sm + (r as isize - ax.bn0 as isize) * sn;
     let dti = dk as isize * tm;
     let dbi = dk as isize * sm;
-    let (z, th, eps, uf) = (ctx.z, ctx.target_height, ctx.eps, ctx.unc_factor);
+    let (th, eps) = (ctx.target_height, ctx.eps);
     let terrain = ctx.terrain;
-    let half_spacing = 0.5 * (1.0 + 1e-9) / adm;
+    // a major crossing of the post's sight line lies `u w` aside: its slope moves by at most G w
+    let major_w = uf * w_star;
     for step in 0..n_steps {
         let n = ax.on + rate * u;
         let rf0 = r as Real;
@@ -301,22 +312,13 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
         // minor lines crossed so far, without the post's own line (R3 stops strictly before it)
         let last_is_own = (cnt > 0) & (last_j == r);
         let off_n = (n - rr).abs();
-        // Only the rays closest to the post evaluate it: neighbouring rays of this family are
-        // `u / |dm|` apart here, so the closest is within half of that (a little slack for
-        // rounding; a post no ray evaluates is answered exactly).
-        if off_n <= half_spacing * u {
+        if off_n <= w_star * u {
             let env = major.max(pre[cnt - last_is_own as usize]);
             let dz = terrain[ti as usize] as Real + th - z;
-            let dn_t = rr - ax.on;
-            let scale = lfac * (u * u + dn_t * dn_t).sqrt();
-            // height margins of the target over the steepest crossing: bounds
-            let (m_lo, m_hi) = if off_n <= w_star * u {
-                (dz - env.hi * scale, dz - env.lo * scale)
-            } else {
-                let m = dz - env.s * scale;
-                let e = uf * g_max * off_n;
-                (m - e, m + e)
-            };
+            // R3's sight line to the post passes a crossing at parameter t = (its major distance) /
+            // (the post's), so with slopes per unit of major distance the post is visible iff
+            // dz / u >= every crossing's slope: height margins over the steepest, bounds
+            let (m_lo, m_hi) = (dz - env.hi * u, dz - env.lo * u);
             let code = RAY_UNSURE - (m_lo > eps) as u8 - 2 * (m_hi < -eps) as u8;
             let off = (off_n * lfac) as f32;
             let b = bi as usize;
@@ -329,16 +331,15 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
         }
         // this major line's crossing, for the posts beyond it: between posts n0 and n0 + 1
         let below = (n < rr) as i64;
-        let (i0, f) = if n >= 0.0 && n <= n_max {
-            (ti - below as isize * tn, n - (r - below) as Real)
+        let (i0, f, p) = if n >= 0.0 && n <= n_max {
+            (ti - below as isize * tn, n - (r - below) as Real, (r - below) as usize)
         } else {
-            let nc = clamp0(n, n_max);
-            (ku as isize * tm + nc as isize * tn, 0.0)
+            let nc = clamp0(n, n_max) as usize;
+            (ku as isize * tm + nc as isize * tn, 0.0, nc)
         };
-        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f) {
+        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f, p, ax.n_len) {
             let s = (h - z) * ctx.inv_m[ku];
-            major.add(s, g * w_star);
-            g_max = fmax(g_max, g);
+            major.add(s, g * major_w);
         }
         ku = (ku as i64 + dk) as usize;
         ti += dti;
