@@ -502,3 +502,101 @@ impl Viewshed for SweepViewshed {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::grid::GridGeometry;
+    use crate::engine::visibility::SightOrigin;
+
+    fn hills(n: usize) -> Grid<f32> {
+        let g = GridGeometry::new(n, n, 1.0, 0.0, n as f64).expect("geometry");
+        let data = (0..n * n)
+            .map(|i| {
+                let (r, c) = ((i / n) as f32, (i % n) as f32);
+                3.0 * (r * 0.31).sin() * (c * 0.23).cos() + 0.05 * r
+            })
+            .collect();
+        Grid::from_vec(g, data).expect("grid")
+    }
+
+    fn request(t: &Grid<f32>, r: usize, c: usize, range: Real) -> ViewshedRequest {
+        let p = t.geometry().cell_center(r, c);
+        let origin = SightOrigin::standing_at(t, &p, 1.5).expect("observer");
+        let window = t.geometry().window_within(&p, range).expect("window");
+        ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window }
+    }
+
+    fn scratch_ptrs(s: &SweepViewshed) -> [(usize, usize); 5] {
+        [
+            (s.best_off.as_ptr() as usize, s.best_off.capacity()),
+            (s.state.as_ptr() as usize, s.state.capacity()),
+            (s.inv_col.as_ptr() as usize, s.inv_col.capacity()),
+            (s.inv_row.as_ptr() as usize, s.inv_row.capacity()),
+            (s.minor_pre.as_ptr() as usize, s.minor_pre.capacity()),
+        ]
+    }
+
+    #[test]
+    fn warmed_up_calls_reuse_the_scratch() {
+        let t = hills(80);
+        let mut s = SweepViewshed::new();
+        let big = request(&t, 40, 40, 30.0);
+        let mut out = vec![0u8; big.window.len()];
+        s.compute(&t, &big, &mut out).expect("valid");
+        let before = scratch_ptrs(&s);
+        // the same size again, and smaller windows elsewhere: no buffer moves or grows
+        for (r, c, range) in [(40, 40, 30.0), (10, 70, 20.0), (75, 3, 12.5), (40, 41, 30.0)] {
+            let req = request(&t, r, c, range);
+            let mut out = vec![0u8; req.window.len()];
+            s.compute(&t, &req, &mut out).expect("valid");
+            assert_eq!(scratch_ptrs(&s), before, "scratch reallocated for ({r}, {c}) range {range}");
+        }
+    }
+
+    #[test]
+    fn one_ray_per_perimeter_cell_and_few_exact_re_tests() {
+        let t = hills(80);
+        let mut s = SweepViewshed::new();
+        let req = request(&t, 40, 40, 30.0);
+        let mut out = vec![0u8; req.window.len()];
+        s.compute(&t, &req, &mut out).expect("valid");
+        let st = s.stats();
+        let w = req.window;
+        assert_eq!(st.rays, 2 * (w.rows + w.cols) - 4);
+        let in_range = out.iter().filter(|&&v| v != Visibility::Beyond.code()).count();
+        assert_eq!(st.cells, in_range);
+        assert!(st.exact * 5 < st.cells, "{} of {} cells re-tested", st.exact, st.cells);
+        assert!(st.crossings > 0);
+        // trusting every ray re-tests only the cells no ray met (the observer's own cell here)
+        let mut plain = SweepViewshed::with_uncertainty_factor(0.0);
+        plain.compute(&t, &req, &mut out).expect("valid");
+        assert!(plain.stats().exact <= 1, "{:?}", plain.stats());
+    }
+
+    #[test]
+    fn out_of_range_windows_are_all_beyond_without_work() {
+        let t = hills(40);
+        let mut s = SweepViewshed::new();
+        let mut req = request(&t, 5, 5, 3.0);
+        req.window = CellWindow { row0: 30, col0: 30, rows: 10, cols: 10 };
+        let mut out = vec![0u8; 100];
+        s.compute(&t, &req, &mut out).expect("valid");
+        assert!(out.iter().all(|&v| v == Visibility::Beyond.code()));
+        assert_eq!(s.stats().rays, 0);
+    }
+
+    #[test]
+    fn along_interpolates_like_r3_and_reports_nearby_steps() {
+        let t = [0.0f32, 1.0, 4.0, 4.5, f32::NAN];
+        // between posts 1 and 2 at 0.25: 1 + 0.25 * 3; steps 1, 3, 0.5 -> 3
+        assert_eq!(along(&t, 1, 1, 0.25, 1, 5), Some((1.75, 3.0)));
+        // on a post: its height, the steps on either side
+        assert_eq!(along(&t, 2, 1, 0.0, 2, 5), Some((4.0, 3.0)));
+        // an unknown post that is interpolated from: no crossing; one only nearby: ignored
+        assert_eq!(along(&t, 3, 1, 0.5, 3, 5), None);
+        assert_eq!(along(&t, 2, 1, 0.5, 2, 5), Some((4.25, 3.0)));
+        // the last post of a line
+        assert_eq!(along(&t[..4], 3, 1, 0.0, 3, 4), Some((4.5, 0.5)));
+    }
+}
