@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod viewshed;
+
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
 struct Cli {
@@ -13,6 +15,8 @@ struct Cli {
 enum Command {
     /// Print the version of the wire contract and exit.
     Version,
+    /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
+    Viewshed(viewshed::ViewshedArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -22,5 +26,6 @@ fn main() -> anyhow::Result<()> {
             eprintln!("covrank {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Viewshed(args) => viewshed::run(&args),
     }
 }
