@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod rank;
+mod viewshed;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -17,6 +18,8 @@ enum Command {
     Version,
     /// Print scores, both rankings and the upper bound of a scenario.
     Rank(rank::RankArgs),
+    /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
+    Viewshed(viewshed::ViewshedArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -27,5 +30,6 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Rank(args) => rank::run(&args),
+        Command::Viewshed(args) => viewshed::run(&args),
     }
 }
