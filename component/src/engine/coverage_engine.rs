@@ -787,3 +787,87 @@ impl RankBy {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(n: usize) -> CoverageEngine {
+        let g = GridGeometry::new(n, n, 0.5, 0.0, n as Real * 0.5).expect("valid");
+        CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], EngineConfig::default())
+            .expect("engine")
+    }
+
+    fn at(id: ObsId, x: Real, y: Real) -> Event {
+        Event::Add(ObservationSpec { id, instrument: 0, position: Point2::new(x, y), azimuth_deg: 0.0, cost: 1.0 })
+    }
+
+    #[test]
+    fn identical_observations_add_nothing_to_each_other() {
+        let mut e = flat(48);
+        e.apply(&at(1, 12.1, 12.1)).expect("add");
+        e.apply(&at(2, 12.1, 12.1)).expect("add");
+        let total = e.overlay(1).expect("exists").total();
+        assert!(total > 0.0);
+        assert_eq!(e.contribution(1), Some(total));
+        e.apply(&Event::Schedule(1)).expect("schedule");
+        assert!((e.pending_score() - total).abs() < 1e-9);
+        assert_eq!(e.contribution(2), Some(0.0), "a copy of a planned panorama adds nothing");
+        assert_eq!(e.contribution(1), Some(total), "c(o, E) with E empty");
+        assert_eq!(e.upper_bound(5), e.pending_score());
+        e.apply(&Event::Commit(1)).expect("commit");
+        assert_eq!(e.pending_ranking().count(), 0, "committed observations are not offered for shedding");
+        e.apply(&Event::Execute(1)).expect("execute");
+        assert_eq!(e.executed_score(), e.pending_score());
+        e.apply(&Event::Withdraw(2)).expect("withdraw");
+        assert_eq!(e.counts(), StateCounts { requested: 0, pending: 0, committed: 0, executed: 1 });
+    }
+
+    #[test]
+    fn a_terrain_patch_under_the_observer_changes_its_own_ground() {
+        let mut e = flat(48);
+        e.apply(&at(1, 12.1, 12.1)).expect("add");
+        e.apply(&Event::Schedule(1)).expect("schedule");
+        let before = e.pending_score();
+        let (r, c) = e.geometry().cell_of(&Point2::new(12.1, 12.1)).expect("inside");
+        let w = CellWindow { row0: r, col0: c, rows: 1, cols: 1 };
+        e.apply(&Event::TerrainPatch(GridPatch { window: w, values: vec![f32::NAN] })).expect("unknown is allowed");
+        assert_eq!(e.pending_score(), 0.0, "no ground, no eye, no coverage");
+        e.apply(&Event::TerrainPatch(GridPatch { window: w, values: vec![-3.0] })).expect("a pit");
+        assert!(e.pending_score() < before, "an eye 3 m lower sees less");
+        e.apply(&Event::TerrainPatch(GridPatch { window: w, values: vec![0.0] })).expect("restored");
+        assert!((e.pending_score() - before).abs() < 1e-6 * before);
+    }
+
+    #[test]
+    fn a_priority_patch_reweights_the_stored_quality() {
+        let mut e = flat(48);
+        e.apply(&at(1, 12.1, 12.1)).expect("add");
+        let q = e.overlay(1).expect("exists").quality.clone();
+        let w = e.overlay(1).expect("exists").window;
+        let patch = GridPatch { window: w, values: vec![0.25; w.len()] };
+        e.apply(&Event::PriorityPatch(patch)).expect("valid weights");
+        let ov = e.overlay(1).expect("exists");
+        assert_eq!(ov.quality, q, "visibility and quality are kept");
+        assert!(ov.value.iter().zip(&q).all(|(v, q)| *v == q * 0.25));
+        assert!((e.contribution(1).expect("exists") - ov.total()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn removal_loss_counts_only_what_nobody_else_covers() {
+        let g = GridGeometry::new(48, 48, 0.5, 0.0, 24.0).expect("valid");
+        let config = EngineConfig { shed_mode: ShedMode::RemovalLoss, ..EngineConfig::default() };
+        let mut e =
+            CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config).expect("engine");
+        e.apply(&at(1, 12.1, 12.1)).expect("add");
+        e.apply(&at(2, 12.1, 12.1)).expect("add");
+        e.apply(&Event::Schedule(1)).expect("schedule");
+        let alone = e.contribution(1).expect("exists");
+        assert!(alone > 0.0);
+        e.apply(&Event::Schedule(2)).expect("schedule");
+        assert_eq!(e.contribution(1), Some(0.0), "its twin covers everything");
+        assert_eq!(e.contribution(2), Some(0.0));
+        e.apply(&Event::Withdraw(2)).expect("withdraw");
+        assert_eq!(e.contribution(1), Some(alone));
+    }
+}

@@ -1,0 +1,188 @@
+//! Engine kernels (criterion): overlay initialisation, one contribution, a full ranking and one
+//! incremental event (schedule, unschedule, terrain patch) at 100, 1 000 and 10 000
+//! observations with the SAME overlap density (the site grows with the count), at several
+//! resolutions. `cargo bench --bench engine`; the Engine section of BENCHMARKS.md reports a run.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use covrank_component::engine::coverage::contribution;
+use covrank_component::engine::instrument::Instrument;
+use covrank_component::engine::overlay::OverlayBuilder;
+use covrank_component::engine::visibility::SweepViewshed;
+use covrank_component::engine::{
+    CellWindow, CoverageEngine, EngineConfig, Event, Grid, GridGeometry, GridPatch, ObsState, ObservationSpec, Point2,
+};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Site area per observation, m^2 (navcam r2 = 9 m: each cell lies in ~6 ranges).
+const AREA_PER_OBS: f64 = 40.0;
+
+fn terrain(side_m: f64, cell: f64, seed: u64) -> Grid<f32> {
+    let n = (side_m / cell).ceil() as usize;
+    let g = GridGeometry::new(n, n, cell, 0.0, n as f64 * cell).expect("valid geometry");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    // Rolling terrain with a ~10 m wavelength plus rough noise: real occlusion, no NaN.
+    let (a, b): (f64, f64) = (rng.random(), rng.random());
+    let mut data = Vec::with_capacity(g.len());
+    for r in 0..n {
+        for c in 0..n {
+            let p = g.cell_center(r, c);
+            let z = 0.8 * (p.x / 12.0 * std::f64::consts::TAU + a * 6.0).sin() * (p.y / 9.0 + b * 6.0).cos()
+                + 0.1 * rng.random::<f64>();
+            data.push(z as f32);
+        }
+    }
+    Grid::from_vec(g, data).expect("sized")
+}
+
+struct Site {
+    engine: CoverageEngine,
+    requested: Vec<u32>,
+    pending: Vec<u32>,
+    setup: Duration,
+}
+
+fn site(n: usize, cell: f64) -> Site {
+    let side = (n as f64 * AREA_PER_OBS).sqrt();
+    let t = terrain(side, cell, n as u64);
+    let p = Grid::filled(*t.geometry(), 1.0f32);
+    let mut engine = CoverageEngine::new(t, p, vec![Instrument::navcam()], EngineConfig::default()).expect("engine");
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let start = Instant::now();
+    for id in 0..n as u32 {
+        let position = Point2::new(rng.random::<f64>() * side * 0.999, rng.random::<f64>() * side * 0.999);
+        let spec = ObservationSpec { id, instrument: 0, position, azimuth_deg: 0.0, cost: 1.0 };
+        engine.apply(&Event::Add(spec)).expect("add");
+        // 30 % planned, a tenth of those executed.
+        let u: f64 = rng.random();
+        if u < 0.3 {
+            engine.apply(&Event::Schedule(id)).expect("schedule");
+            if u < 0.03 {
+                for e in [Event::Commit(id), Event::Execute(id)] {
+                    engine.apply(&e).expect("lifecycle");
+                }
+            }
+        }
+    }
+    let setup = start.elapsed();
+    let all = engine.observations();
+    let of = |s: ObsState| all.iter().filter(|(_, st)| *st == s).map(|(o, _)| o.id).collect::<Vec<_>>();
+    let requested = of(ObsState::Requested);
+    let pending = of(ObsState::Pending);
+    Site { engine, requested, pending, setup }
+}
+
+fn cfg() -> Criterion {
+    Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_millis(1200))
+        .configure_from_args()
+}
+
+fn kernels(c: &mut Criterion) {
+    let counts: &[usize] = &[100, 1_000, 10_000];
+    for &cell in &[1.0, 0.5] {
+        // One overlay (viewshed over the block + quality, fov, priority): independent of n.
+        {
+            let s = site(100, cell);
+            let e = &s.engine;
+            let mut b = OverlayBuilder::new(SweepViewshed::new());
+            let ins = &e.instruments()[0];
+            let pos = e.observation(s.requested[0]).expect("exists").position;
+            c.benchmark_group(format!("engine/overlay_init/cell_{cell}")).bench_function("one_overlay", |bch| {
+                bch.iter(|| black_box(b.compute(e.terrain(), e.priority(), ins, black_box(&pos), 0.0)))
+            });
+        }
+        let mut group = c.benchmark_group(format!("engine/cell_{cell}"));
+        for &n in counts {
+            let mut s = site(n, cell);
+            eprintln!(
+                "setup n={n} cell={cell}: {} x {} grid, {:.3} s to add {n} observations ({:.1} us each)",
+                s.engine.geometry().rows,
+                s.engine.geometry().cols,
+                s.setup.as_secs_f64(),
+                s.setup.as_secs_f64() * 1e6 / n as f64
+            );
+            let id0 = s.requested[0];
+            group.bench_with_input(BenchmarkId::new("contribution", n), &n, |b, _| {
+                let ov = s.engine.overlay(id0).expect("exists");
+                b.iter(|| black_box(contribution(ov, s.engine.pending_matrix())))
+            });
+            group.bench_with_input(BenchmarkId::new("ranking_iterate", n), &n, |b, _| {
+                b.iter(|| black_box(s.engine.requested_ranking().map(|e| e.contribution).sum::<f64>()))
+            });
+            group.bench_with_input(BenchmarkId::new("ranking_from_scratch", n), &n, |b, _| {
+                b.iter(|| {
+                    let mut v: Vec<(f64, u32)> = s
+                        .requested
+                        .iter()
+                        .map(|&id| (contribution(s.engine.overlay(id).expect("exists"), s.engine.pending_matrix()), id))
+                        .collect();
+                    v.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                    black_box(v)
+                })
+            });
+            // Schedule alone is timed; the untimed unschedule restores the state.
+            group.bench_with_input(BenchmarkId::new("event_schedule", n), &n, |b, _| {
+                let mut k = 0usize;
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let id = s.requested[k % s.requested.len()];
+                        k += 7;
+                        let t = Instant::now();
+                        s.engine.apply(&Event::Schedule(id)).expect("schedule");
+                        total += t.elapsed();
+                        s.engine.apply(&Event::Unschedule(id)).expect("unschedule");
+                    }
+                    total
+                })
+            });
+            group.bench_with_input(BenchmarkId::new("event_unschedule", n), &n, |b, _| {
+                let mut k = 0usize;
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let id = s.pending[k % s.pending.len()];
+                        k += 7;
+                        let t = Instant::now();
+                        s.engine.apply(&Event::Unschedule(id)).expect("unschedule");
+                        total += t.elapsed();
+                        s.engine.apply(&Event::Schedule(id)).expect("schedule");
+                    }
+                    total
+                })
+            });
+            // A 2 m x 2 m terrain patch (a rock found) at cycling places; raised, then restored.
+            let g = *s.engine.geometry();
+            let side = (2.0 / cell) as usize;
+            group.bench_with_input(BenchmarkId::new("event_terrain_patch", n), &n, |b, _| {
+                let mut k = 0usize;
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let row0 = (k * 37) % (g.rows - side);
+                        let col0 = (k * 53) % (g.cols - side);
+                        k += 1;
+                        let window = CellWindow { row0, col0, rows: side, cols: side };
+                        let old = s.engine.terrain().window_values(&window).expect("inside");
+                        let raised = old.iter().map(|v| v + 0.4).collect();
+                        let t = Instant::now();
+                        s.engine.apply(&Event::TerrainPatch(GridPatch { window, values: raised })).expect("patch");
+                        total += t.elapsed();
+                        s.engine.apply(&Event::TerrainPatch(GridPatch { window, values: old })).expect("restore");
+                    }
+                    total
+                })
+            });
+        }
+        group.finish();
+    }
+}
+
+criterion_group! { name = engine; config = cfg(); targets = kernels }
+criterion_main!(engine);
