@@ -45,15 +45,18 @@ struct Site {
     setup: Duration,
 }
 
+/// Observations lie uniformly in a square of n x AREA_PER_OBS; the grid adds a margin of r2
+/// around it so that no block is clipped (clipping would make small sites cheaper).
 fn site(n: usize, cell: f64) -> Site {
     let side = (n as f64 * AREA_PER_OBS).sqrt();
-    let t = terrain(side, cell, n as u64);
+    let margin = Instrument::navcam().max_range();
+    let t = terrain(side + 2.0 * margin, cell, n as u64);
     let p = Grid::filled(*t.geometry(), 1.0f32);
     let mut engine = CoverageEngine::new(t, p, vec![Instrument::navcam()], EngineConfig::default()).expect("engine");
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     let start = Instant::now();
     for id in 0..n as u32 {
-        let position = Point2::new(rng.random::<f64>() * side * 0.999, rng.random::<f64>() * side * 0.999);
+        let position = Point2::new(margin + rng.random::<f64>() * side, margin + rng.random::<f64>() * side);
         let spec = ObservationSpec { id, instrument: 0, position, azimuth_deg: 0.0, cost: 1.0 };
         engine.apply(&Event::Add(spec)).expect("add");
         // 30 % planned, a tenth of those executed.

@@ -104,7 +104,23 @@ struct Obs {
     dep: CellWindow,
     /// c(o, P) when requested, c(o, E) or removal loss when pending, 0 otherwise
     contribution: f64,
+    /// delta updates since the last full computation of `contribution`
+    deltas: u32,
 }
+
+/// Which matrix changed (for delta re-scoring).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Matrix {
+    /// P changed: requested contributions c(o, P) move
+    Pending,
+    /// E changed: pending contributions c(o, E) move
+    Executed,
+}
+
+/// A contribution is recomputed in full after this many delta updates, which bounds the
+/// rounding drift of the running sums (each delta is exact per cell; only the order of f64
+/// additions differs from a full sum).
+const REFRESH_AFTER_DELTAS: u32 = 32;
 
 /// A comparable picture of the whole engine state (for tests and debugging). Equality compares
 /// grids bit for bit, so unknown (NaN) terrain cells compare equal to themselves.
@@ -170,6 +186,7 @@ pub struct CoverageEngine {
     scratch_ids: Vec<ObsId>,
     scratch_e: Vec<f32>,
     scratch_p: Vec<f32>,
+    scratch_old: Vec<f32>,
 }
 
 /// Largest block side a bucket of the spatial index may take, cells.
@@ -275,6 +292,7 @@ impl CoverageEngine {
             scratch_ids: Vec::new(),
             scratch_e: Vec::new(),
             scratch_p: Vec::new(),
+            scratch_old: Vec::new(),
             terrain,
             priority,
             instruments,
@@ -334,8 +352,10 @@ impl CoverageEngine {
         let overlay = self.builder.compute(&self.terrain, &self.priority, ins, &spec.position, spec.azimuth_deg);
         let dep = Overlay::terrain_dependency(self.terrain.geometry(), &spec.position, ins.max_range());
         self.index.insert(spec.id, overlay.window);
-        self.obs
-            .insert(spec.id, Obs { spec: spec.clone(), state: ObsState::Requested, overlay, dep, contribution: 0.0 });
+        self.obs.insert(
+            spec.id,
+            Obs { spec: spec.clone(), state: ObsState::Requested, overlay, dep, contribution: 0.0, deltas: 0 },
+        );
         self.counts.requested += 1;
         self.rank(spec.id);
         tracing::trace!(id = spec.id, "observation added");
@@ -364,23 +384,36 @@ impl CoverageEngine {
         }
         match (from, to) {
             (ObsState::Requested, Some(ObsState::Pending)) => {
+                self.save_old(&block, Matrix::Pending);
                 if let Some(o) = self.obs.get(&id) {
                     self.pending_score += max_into(&mut self.pending, &o.overlay);
                 }
-                self.rescore_window(&block, true, removal);
+                self.delta_rescore(&block, id, Matrix::Pending);
+                if removal {
+                    self.rescore_window(&block, false, true);
+                }
             }
             (ObsState::Pending, Some(ObsState::Committed)) => {}
             (ObsState::Committed, Some(ObsState::Executed)) => {
+                self.save_old(&block, Matrix::Executed);
                 if let Some(o) = self.obs.get(&id) {
                     self.executed_score += max_into(&mut self.executed, &o.overlay);
                 }
-                self.rescore_window(&block, false, true);
+                if removal {
+                    self.rescore_window(&block, false, true);
+                } else {
+                    self.delta_rescore(&block, id, Matrix::Executed);
+                }
             }
             (ObsState::Requested, None) => {}
             // Leaving the plan: pending/committed -> requested or gone.
             _ => {
+                self.save_old(&block, Matrix::Pending);
                 self.rebuild(&block);
-                self.rescore_window(&block, true, removal);
+                self.delta_rescore(&block, id, Matrix::Pending);
+                if removal {
+                    self.rescore_window(&block, false, true);
+                }
             }
         }
         if self.obs.contains_key(&id) {
@@ -518,6 +551,77 @@ impl CoverageEngine {
         self.scratch_p = p;
     }
 
+    /// Copies E or P over `w` into `scratch_old` (before the matrix changes there).
+    fn save_old(&mut self, w: &CellWindow, which: Matrix) {
+        let m = match which {
+            Matrix::Pending => &self.pending,
+            Matrix::Executed => &self.executed,
+        };
+        self.scratch_old.clear();
+        for r in w.row0..w.row_end() {
+            self.scratch_old.extend_from_slice(&m.row(r)[w.col0..w.col_end()]);
+        }
+    }
+
+    /// After E or P changed inside `w` only (its old values in `scratch_old`), moves the
+    /// contributions that depend on it by the exact per-cell change over each block's
+    /// intersection with `w`: requested ones for P, pending ones for E (contribution mode).
+    /// `skip` (the observation whose event this is) is re-scored in full by the caller.
+    fn delta_rescore(&mut self, w: &CellWindow, skip: ObsId, which: Matrix) {
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        let start = ids.len();
+        self.index.query(w, &mut ids);
+        let old = std::mem::take(&mut self.scratch_old);
+        let want = match which {
+            Matrix::Pending => ObsState::Requested,
+            Matrix::Executed => ObsState::Pending,
+        };
+        for &id in &ids[start..] {
+            let Some(o) = self.obs.get(&id) else { continue };
+            if id == skip || o.state != want {
+                continue;
+            }
+            if o.deltas >= REFRESH_AFTER_DELTAS {
+                self.rescore(id);
+                continue;
+            }
+            let m = match which {
+                Matrix::Pending => &self.pending,
+                Matrix::Executed => &self.executed,
+            };
+            let ow = o.overlay.window;
+            let Some(i) = ow.intersection(w) else { continue };
+            let mut d = 0.0f64;
+            for r in i.row0..i.row_end() {
+                let ob = (r - ow.row0) * ow.cols + (i.col0 - ow.col0);
+                let wb = (r - w.row0) * w.cols + (i.col0 - w.col0);
+                let vals = &o.overlay.value[ob..ob + i.cols];
+                let olds = &old[wb..wb + i.cols];
+                let news = &m.row(r)[i.col0..i.col_end()];
+                for ((&v, &mo), &mn) in vals.iter().zip(olds).zip(news) {
+                    if mo != mn {
+                        let before = if v > mo { v as f64 - mo as f64 } else { 0.0 };
+                        let after = if v > mn { v as f64 - mn as f64 } else { 0.0 };
+                        d += after - before;
+                    }
+                }
+            }
+            if d == 0.0 {
+                continue;
+            }
+            let c = (o.contribution + d).max(0.0);
+            self.unrank(id);
+            if let Some(o) = self.obs.get_mut(&id) {
+                o.contribution = c;
+                o.deltas += 1;
+            }
+            self.insert_rank(id);
+        }
+        ids.truncate(start);
+        self.scratch_ids = ids;
+        self.scratch_old = old;
+    }
+
     /// Re-scores the requested (and/or pending) observations whose blocks overlap `w`.
     fn rescore_window(&mut self, w: &CellWindow, requested: bool, pending: bool) {
         let mut ids = std::mem::take(&mut self.scratch_ids);
@@ -580,6 +684,7 @@ impl CoverageEngine {
         let c = self.compute_contribution(id);
         if let Some(o) = self.obs.get_mut(&id) {
             o.contribution = c;
+            o.deltas = 0;
         }
         self.insert_rank(id);
     }
@@ -794,8 +899,13 @@ mod tests {
 
     fn flat(n: usize) -> CoverageEngine {
         let g = GridGeometry::new(n, n, 0.5, 0.0, n as Real * 0.5).expect("valid");
-        CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], EngineConfig::default())
-            .expect("engine")
+        CoverageEngine::new(
+            Grid::filled(g, 0.0),
+            Grid::filled(g, 1.0),
+            vec![Instrument::navcam()],
+            EngineConfig::default(),
+        )
+        .expect("engine")
     }
 
     fn at(id: ObsId, x: Real, y: Real) -> Event {
@@ -857,8 +967,8 @@ mod tests {
     fn removal_loss_counts_only_what_nobody_else_covers() {
         let g = GridGeometry::new(48, 48, 0.5, 0.0, 24.0).expect("valid");
         let config = EngineConfig { shed_mode: ShedMode::RemovalLoss, ..EngineConfig::default() };
-        let mut e =
-            CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config).expect("engine");
+        let mut e = CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config)
+            .expect("engine");
         e.apply(&at(1, 12.1, 12.1)).expect("add");
         e.apply(&at(2, 12.1, 12.1)).expect("add");
         e.apply(&Event::Schedule(1)).expect("schedule");
@@ -869,5 +979,23 @@ mod tests {
         assert_eq!(e.contribution(2), Some(0.0));
         e.apply(&Event::Withdraw(2)).expect("withdraw");
         assert_eq!(e.contribution(1), Some(alone));
+    }
+
+    #[test]
+    fn delta_updates_stay_equal_to_full_sums_past_the_refresh() {
+        let mut e = flat(48);
+        e.apply(&at(1, 12.1, 12.1)).expect("add");
+        e.apply(&at(2, 14.3, 11.2)).expect("add");
+        e.apply(&at(3, 9.7, 13.9)).expect("add");
+        e.apply(&Event::Schedule(3)).expect("schedule");
+        for i in 0..3 * REFRESH_AFTER_DELTAS + 5 {
+            e.apply(&Event::Schedule(2)).expect("schedule");
+            let full = contribution(e.overlay(1).expect("exists"), e.pending_matrix());
+            let kept = e.contribution(1).expect("exists");
+            assert!((kept - full).abs() <= 1e-9 * full.max(1.0), "step {i}: kept {kept} vs full {full}");
+            e.apply(&Event::Unschedule(2)).expect("unschedule");
+        }
+        let deltas = e.obs.get(&1).map(|o| o.deltas).expect("exists");
+        assert!(deltas < REFRESH_AFTER_DELTAS, "the running sum was refreshed ({deltas} deltas pending)");
     }
 }

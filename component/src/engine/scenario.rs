@@ -322,103 +322,12 @@ impl Scenario {
     }
 }
 
-/// Loads a DEM by path or `synthetic:` spec.
-///
-/// Until the terrain module's `terrain::open` lands, this supports raw `.f32` + `.json` and a
-/// plain built-in synthetic site (`synthetic:<any>?seed=S&size=N&cell=C`).
 fn load_dem(dem: &str, base: &Path) -> Result<Grid<f32>, TerrainError> {
-    if let Some(spec) = dem.strip_prefix("synthetic:") {
-        return synthetic(spec);
-    }
-    let path = base.join(dem);
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("f32") => terrain::read_raw_f32(&path),
-        _ => Err(TerrainError::UnsupportedFormat(path)),
-    }
+    terrain::open(dem, base)
 }
 
-fn synthetic(spec: &str) -> Result<Grid<f32>, TerrainError> {
-    let (_, query) = spec.split_once('?').unwrap_or((spec, ""));
-    let (mut seed, mut size, mut cell) = (7u64, 128usize, 0.5f64);
-    for kv in query.split('&').filter(|s| !s.is_empty()) {
-        let (k, v) =
-            kv.split_once('=').ok_or_else(|| TerrainError::Parameter(format!("synthetic: {kv:?} is not key=value")))?;
-        let bad = || TerrainError::Parameter(format!("synthetic: bad value {v:?} for {k}"));
-        match k {
-            "seed" => seed = v.parse().map_err(|_| bad())?,
-            "size" => size = v.parse().map_err(|_| bad())?,
-            "cell" => cell = v.parse().map_err(|_| bad())?,
-            _ => return Err(TerrainError::Parameter(format!("synthetic: unknown parameter {k:?}"))),
-        }
-    }
-    if !(2..=8192).contains(&size) {
-        return Err(TerrainError::Parameter(format!("synthetic: size {size} must lie in 2..=8192")));
-    }
-    let g = GridGeometry::new(size, size, cell, 0.0, size as Real * cell)
-        .map_err(|e| TerrainError::Parameter(format!("synthetic: {e}")))?;
-    // Smooth hills and a few craters, deterministic in the seed (splitmix64).
-    let mut state = seed;
-    let mut next = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let extent = size as Real * cell;
-    let features: Vec<(Real, Real, Real, Real)> =
-        (0..12).map(|_| (next() * extent, next() * extent, (0.04 + 0.12 * next()) * extent, next())).collect();
-    let mut data = Vec::with_capacity(g.len());
-    for r in 0..size {
-        for c in 0..size {
-            let p = g.cell_center(r, c);
-            let mut z = 0.0;
-            for (i, &(fx, fy, rad, a)) in features.iter().enumerate() {
-                let d = ((p.x - fx).powi(2) + (p.y - fy).powi(2)).sqrt() / rad;
-                if i % 3 == 0 {
-                    // crater: bowl with a rim
-                    if d < 1.3 {
-                        z += rad * 0.15 * a * if d < 1.0 { d * d - 1.0 } else { (1.3 - d) / 0.3 * 0.3 };
-                    }
-                } else {
-                    z += rad * 0.2 * a * (-d * d).exp();
-                }
-            }
-            data.push(z as f32);
-        }
-    }
-    Grid::from_vec(g, data).map_err(|e| TerrainError::Parameter(format!("synthetic: {e}")))
-}
-
-/// Mean of known fine cells per k x k block (NaN if none); k = 1 returns a copy.
 fn downsample(g: &Grid<f32>, k: usize) -> Result<Grid<f32>, TerrainError> {
-    if k == 0 {
-        return Err(TerrainError::Parameter("downsample factor must be >= 1".into()));
-    }
-    if k == 1 {
-        return Ok(g.clone());
-    }
-    let geo = g.geometry();
-    let (rows, cols) = (geo.rows / k, geo.cols / k);
-    let out = GridGeometry::new(rows, cols, geo.cell_size * k as Real, geo.origin_x, geo.origin_y)
-        .map_err(|e| TerrainError::Parameter(format!("downsample by {k}: {e}")))?;
-    let mut data = Vec::with_capacity(out.len());
-    for r in 0..rows {
-        for c in 0..cols {
-            let (mut s, mut n) = (0.0f64, 0u32);
-            for rr in r * k..(r + 1) * k {
-                for cc in c * k..(c + 1) * k {
-                    let v = g.at(rr, cc);
-                    if !v.is_nan() {
-                        s += v as f64;
-                        n += 1;
-                    }
-                }
-            }
-            data.push(if n == 0 { f32::NAN } else { (s / n as f64) as f32 });
-        }
-    }
-    Grid::from_vec(out, data).map_err(|e| TerrainError::Parameter(format!("downsample: {e}")))
+    terrain::downsample(g, k)
 }
 
 #[cfg(test)]
@@ -489,14 +398,5 @@ state = "executed"
         let bad = SMALL.replace("x = 12.0", "x = 120.0");
         let s = Scenario::from_toml_str(&bad).expect("parses");
         assert!(matches!(s.build(&EngineConfig::default()), Err(ScenarioError::Observation { id: 2, .. })));
-    }
-
-    #[test]
-    fn downsampling_averages_known_cells() {
-        let g = GridGeometry::new(2, 2, 1.0, 0.0, 2.0).expect("valid");
-        let grid = Grid::from_vec(g, vec![1.0, f32::NAN, 3.0, 5.0]).expect("sized");
-        let d = downsample(&grid, 2).expect("k = 2");
-        assert_eq!(d.data(), &[3.0]);
-        assert_eq!(d.geometry().cell_size, 2.0);
     }
 }
