@@ -1,4 +1,4 @@
-//! Line of sight over a terrain grid: the definition (R3, [`reference`]) and the production
+//! Line of sight over a terrain grid: the definition (R3, [`reference`](mod@reference)) and the production
 //! algorithm ([`sweep`]), both behind the [`Viewshed`] trait so one test body checks both.
 //!
 //! # Terrain model (the definition)
