@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod experiment;
 mod rank;
 mod viewshed;
 
@@ -20,6 +21,8 @@ enum Command {
     Rank(rank::RankArgs),
     /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
     Viewshed(viewshed::ViewshedArgs),
+    /// Reproduce a figure of the paper on covrank's engine (`experiment fig11`).
+    Experiment(experiment::ExperimentArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -31,5 +34,6 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Rank(args) => rank::run(&args),
         Command::Viewshed(args) => viewshed::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
     }
 }
