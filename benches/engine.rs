@@ -145,6 +145,29 @@ fn kernels(c: &mut Criterion) {
                     total
                 })
             });
+            // The same with the core's L2 evicted before each event (an 8 MiB sweep, untimed), as
+            // in a service whose host does other work between events: small sites no longer run
+            // from a hot L2, so the ratio shows the algorithm rather than the cache hierarchy.
+            group.bench_with_input(BenchmarkId::new("event_schedule_cold", n), &n, |b, _| {
+                let mut k = 0usize;
+                let mut evict = vec![1u64; 1 << 20];
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let id = s.requested[k % s.requested.len()];
+                        k += 7;
+                        for v in evict.iter_mut().step_by(8) {
+                            *v = v.wrapping_add(1);
+                        }
+                        black_box(&evict);
+                        let t = Instant::now();
+                        s.engine.apply(&Event::Schedule(id)).expect("schedule");
+                        total += t.elapsed();
+                        s.engine.apply(&Event::Unschedule(id)).expect("unschedule");
+                    }
+                    total
+                })
+            });
             group.bench_with_input(BenchmarkId::new("event_unschedule", n), &n, |b, _| {
                 let mut k = 0usize;
                 b.iter_custom(|iters| {

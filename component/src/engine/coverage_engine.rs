@@ -122,6 +122,36 @@ enum Matrix {
 /// additions differs from a full sum).
 const REFRESH_AFTER_DELTAS: u32 = 32;
 
+/// Hashing for u32 ids: a multiplicative (Fibonacci) hash. Ids come from the host, but the
+/// engine's map only needs speed, not resistance to adversarial collisions (a host that wanted
+/// to slow the service could simply send more events).
+#[derive(Debug, Clone, Copy, Default)]
+struct IdHash;
+
+#[derive(Debug, Default)]
+struct IdHasher(u64);
+
+impl std::hash::Hasher for IdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.0 = (v as u64 ^ self.0).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+impl std::hash::BuildHasher for IdHash {
+    type Hasher = IdHasher;
+    fn build_hasher(&self) -> IdHasher {
+        IdHasher(0)
+    }
+}
+
 /// A comparable picture of the whole engine state (for tests and debugging). Equality compares
 /// grids bit for bit, so unknown (NaN) terrain cells compare equal to themselves.
 #[derive(Debug, Clone)]
@@ -175,9 +205,10 @@ pub struct CoverageEngine {
     pending: Grid<f32>,
     executed_score: f64,
     pending_score: f64,
-    obs: HashMap<ObsId, Obs>,
+    obs: HashMap<ObsId, Obs, IdHash>,
     index: BucketIndex,
     requested_rank: BTreeSet<(Reverse<Key>, ObsId)>,
+    /// requested by raw contribution, kept only under RankBy::PerUnitCost (for upper_bound)
     requested_raw: BTreeSet<(Reverse<Key>, ObsId)>,
     pending_rank: BTreeSet<(Key, ObsId)>,
     counts: StateCounts,
@@ -281,7 +312,7 @@ impl CoverageEngine {
             pending: Grid::filled(g, 0.0),
             executed_score: 0.0,
             pending_score: 0.0,
-            obs: HashMap::new(),
+            obs: HashMap::with_hasher(IdHash),
             index: BucketIndex::new(&g, bucket),
             requested_rank: BTreeSet::new(),
             requested_raw: BTreeSet::new(),
@@ -653,7 +684,9 @@ impl CoverageEngine {
         match o.state {
             ObsState::Requested => {
                 self.requested_rank.remove(&(Reverse(k), id));
-                self.requested_raw.remove(&(Reverse(Key::new(o.contribution)), id));
+                if self.config.rank_by != RankBy::Contribution {
+                    self.requested_raw.remove(&(Reverse(Key::new(o.contribution)), id));
+                }
             }
             ObsState::Pending => {
                 self.pending_rank.remove(&(k, id));
@@ -669,7 +702,9 @@ impl CoverageEngine {
         match o.state {
             ObsState::Requested => {
                 self.requested_rank.insert((Reverse(k), id));
-                self.requested_raw.insert((Reverse(Key::new(o.contribution)), id));
+                if self.config.rank_by != RankBy::Contribution {
+                    self.requested_raw.insert((Reverse(Key::new(o.contribution)), id));
+                }
             }
             ObsState::Pending => {
                 self.pending_rank.insert((k, id));
@@ -778,7 +813,12 @@ impl CoverageEngine {
     /// pending_score + the sum of the k largest requested contributions c(o, P): no set of k
     /// more observations can raise score(P) above this (monotone submodularity).
     pub fn upper_bound(&self, k: usize) -> f64 {
-        self.pending_score + self.requested_raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
+        // Under RankBy::Contribution the ranking itself is ordered by raw contribution.
+        let raw = match self.config.rank_by {
+            RankBy::Contribution => &self.requested_rank,
+            RankBy::PerUnitCost => &self.requested_raw,
+        };
+        self.pending_score + raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
     }
 
     /// A seeded probabilistic pick among the requested observations (formula in
