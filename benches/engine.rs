@@ -110,6 +110,21 @@ fn kernels(c: &mut Criterion) {
                 s.setup.as_secs_f64(),
                 s.setup.as_secs_f64() * 1e6 / n as f64
             );
+            // Work per schedule event (deterministic, unlike time): constant at constant density.
+            let before = s.engine.work();
+            let events = 200usize;
+            for i in 0..events {
+                let id = s.requested[(i * 7) % s.requested.len()];
+                s.engine.apply(&Event::Schedule(id)).expect("schedule");
+                s.engine.apply(&Event::Unschedule(id)).expect("unschedule");
+            }
+            let after = s.engine.work();
+            eprintln!(
+                "work n={n} cell={cell}: per schedule+unschedule pair {:.1} full + {:.1} delta re-scores, {:.0} cells",
+                (after.full_rescores - before.full_rescores) as f64 / events as f64,
+                (after.delta_rescores - before.delta_rescores) as f64 / events as f64,
+                (after.cells - before.cells) as f64 / events as f64
+            );
             let id0 = s.requested[0];
             group.bench_with_input(BenchmarkId::new("contribution", n), &n, |b, _| {
                 let ov = s.engine.overlay(id0).expect("exists");

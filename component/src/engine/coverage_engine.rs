@@ -82,6 +82,18 @@ pub enum Event {
     PriorityPatch(GridPatch<f32>),
 }
 
+/// Cumulative work done by incremental updates (for benchmarks and tests: the work of an event
+/// must not grow with the number of observations at constant overlap density).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WorkCounters {
+    /// contributions computed in full (a sum over the whole block)
+    pub full_rescores: u64,
+    /// contributions moved by a delta over an intersection
+    pub delta_rescores: u64,
+    /// cells read by those computations
+    pub cells: u64,
+}
+
 /// Number of observations per state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct StateCounts {
@@ -218,6 +230,7 @@ pub struct CoverageEngine {
     scratch_e: Vec<f32>,
     scratch_p: Vec<f32>,
     scratch_old: Vec<f32>,
+    work: WorkCounters,
 }
 
 /// Largest block side a bucket of the spatial index may take, cells.
@@ -324,6 +337,7 @@ impl CoverageEngine {
             scratch_e: Vec::new(),
             scratch_p: Vec::new(),
             scratch_old: Vec::new(),
+            work: WorkCounters::default(),
             terrain,
             priority,
             instruments,
@@ -622,6 +636,8 @@ impl CoverageEngine {
             };
             let ow = o.overlay.window;
             let Some(i) = ow.intersection(w) else { continue };
+            self.work.delta_rescores += 1;
+            self.work.cells += i.len() as u64;
             let mut d = 0.0f64;
             for r in i.row0..i.row_end() {
                 let ob = (r - ow.row0) * ow.cols + (i.col0 - ow.col0);
@@ -720,6 +736,8 @@ impl CoverageEngine {
         if let Some(o) = self.obs.get_mut(&id) {
             o.contribution = c;
             o.deltas = 0;
+            self.work.full_rescores += 1;
+            self.work.cells += o.overlay.window.len() as u64;
         }
         self.insert_rank(id);
     }
@@ -889,6 +907,10 @@ impl CoverageEngine {
     /// loss when pending; 0 when committed or executed).
     pub fn contribution(&self, id: ObsId) -> Option<f64> {
         self.obs.get(&id).map(|o| o.contribution)
+    }
+    /// Cumulative work of incremental updates since construction.
+    pub fn work(&self) -> WorkCounters {
+        self.work
     }
     /// Number of observations per state.
     pub fn counts(&self) -> StateCounts {

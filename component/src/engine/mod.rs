@@ -29,7 +29,9 @@ pub mod ranking;
 pub mod scenario;
 pub mod spatial_index;
 
-pub use coverage_engine::{CoverageEngine, EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts};
+pub use coverage_engine::{
+    CoverageEngine, EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts, WorkCounters,
+};
 pub use error::{EngineError, EngineErrorKind};
 pub use grid::{CellWindow, Grid, GridGeometry, GridPatch};
 pub use instrument::{FieldOfView, Instrument, InstrumentSpec, Knot, QualityProfile};
