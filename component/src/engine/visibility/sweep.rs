@@ -30,8 +30,9 @@
 //! cells (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is reused: after
 //! the first call for a given window size [`Viewshed::compute`] does not allocate.
 
+#[cfg(doc)]
 use super::reference::visible_r3;
-use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
+use super::{SightOrigin, Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 
@@ -145,27 +146,56 @@ struct RayCtx<'a> {
     minor_pre: &'a mut Vec<Envelope>,
 }
 
-/// Running maxima over a set of crossings of one ray: the upper and lower envelopes of the
-/// steepest slope (per unit of major distance) when each crossing's slope `s` may be off by up to
-/// its own bound `e`: `max (s + e)` and `max (s - e)`.
+/// Running maxima over a set of crossings of one ray, when each crossing's slope `s` (per unit
+/// of major distance) may be off by up to `λ e` for its own bound `e` (computed for the largest
+/// sideways offset, λ = 1): the steepest slope `s` with the `e` of its crossing, and the upper
+/// and lower envelopes `max (s + e)` and `max (s - e)` at λ = 1.
 #[derive(Debug, Clone, Copy)]
 struct Envelope {
+    s: Real,
+    e: Real,
     hi: Real,
     lo: Real,
 }
 
 impl Envelope {
-    const EMPTY: Self = Self { hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
+    const EMPTY: Self = Self { s: Real::NEG_INFINITY, e: 0.0, hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
 
     #[inline(always)]
     fn add(&mut self, s: Real, e: Real) {
+        let steeper = s > self.s;
+        self.e = if steeper { e } else { self.e };
+        self.s = if steeper { s } else { self.s };
         self.hi = fmax(self.hi, s + e);
         self.lo = fmax(self.lo, s - e);
     }
 
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        Self { hi: fmax(self.hi, o.hi), lo: fmax(self.lo, o.lo) }
+        let steeper = o.s > self.s;
+        Self {
+            s: if steeper { o.s } else { self.s },
+            e: if steeper { o.e } else { self.e },
+            hi: fmax(self.hi, o.hi),
+            lo: fmax(self.lo, o.lo),
+        }
+    }
+
+    /// Bounds on the steepest slope when every crossing is off by at most `λ e` (0 <= λ <= 1):
+    /// `max (s_i + λ e_i)` is convex in λ, so below its chord `s + λ (hi - s)`, and it is at
+    /// least the steepest crossing's own `s - λ e` and `lo`. Unknown (NaN) parts widen the bounds.
+    #[inline(always)]
+    fn bounds(&self, lambda: Real) -> (Real, Real) {
+        let hi = if self.hi == Real::INFINITY {
+            Real::INFINITY
+        } else if self.hi > self.s {
+            self.s + lambda * (self.hi - self.s)
+        } else {
+            self.hi
+        };
+        let own = self.s - lambda * self.e;
+        let lo = if own > self.lo { own } else { self.lo };
+        (lo, hi)
     }
 }
 
@@ -205,6 +235,61 @@ fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize) -> O
     }
     let d = b - a;
     (!d.is_nan()).then_some((a + f * d, g))
+}
+
+/// Integers strictly between `a` and `b` (an inclusive range, possibly empty), as R3.
+#[inline]
+fn integers_strictly_between(a: Real, b: Real) -> (i64, i64) {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    ((lo.floor() as i64) + 1, (hi.ceil() as i64) - 1)
+}
+
+/// R3 with exactly the arithmetic of [`visible_r3`] (the same crossings, interpolations and
+/// comparisons in the same order, so the same answer; a test checks it), minus its per-crossing
+/// library `floor` calls: each floored value has just been clamped to >= 0, where truncation is
+/// floor. The re-tests are most of the sweep's time on smooth terrain.
+fn exact_r3(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize, target_z: Real) -> bool {
+    let data = terrain.data();
+    let cols = terrain.cols();
+    let (tr, tc) = (row as Real, col as Real);
+    let (dr, dc, dz) = (tr - o.row, tc - o.col, target_z - o.z);
+    let last_row = (terrain.rows() - 1) as Real;
+    let last_col = (cols - 1) as Real;
+    // vertical grid lines (constant column)
+    let (k_lo, k_hi) = integers_strictly_between(o.col, tc);
+    for k in k_lo..=k_hi {
+        let t = (k as Real - o.col) / dc;
+        if t <= 0.0 || t >= 1.0 {
+            continue;
+        }
+        let y = (o.row + t * dr).clamp(0.0, last_row);
+        let r0 = y as usize;
+        let f = y - r0 as Real;
+        let a = data[r0 * cols + k as usize] as Real;
+        let h = if f == 0.0 { a } else { a + f * (data[(r0 + 1) * cols + k as usize] as Real - a) };
+        // a NaN post gives a NaN height, which compares false: skipped, as R3
+        if h > o.z + t * dz {
+            return false;
+        }
+    }
+    // horizontal grid lines (constant row)
+    let (j_lo, j_hi) = integers_strictly_between(o.row, tr);
+    for j in j_lo..=j_hi {
+        let t = (j as Real - o.row) / dr;
+        if t <= 0.0 || t >= 1.0 {
+            continue;
+        }
+        let x = (o.col + t * dc).clamp(0.0, last_col);
+        let c0 = x as usize;
+        let f = x - c0 as Real;
+        let row_start = j as usize * cols;
+        let a = data[row_start + c0] as Real;
+        let h = if f == 0.0 { a } else { a + f * (data[row_start + c0 + 1] as Real - a) };
+        if h > o.z + t * dz {
+            return false;
+        }
+    }
+    true
 }
 
 /// Casts one ray from the observer to the post at major `pm`, minor `pn`, recording for each post
@@ -318,7 +403,8 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
             // R3's sight line to the post passes a crossing at parameter t = (its major distance) /
             // (the post's), so with slopes per unit of major distance the post is visible iff
             // dz / u >= every crossing's slope: height margins over the steepest, bounds
-            let (m_lo, m_hi) = (dz - env.hi * u, dz - env.lo * u);
+            let (s_lo, s_hi) = env.bounds(off_n / (w_star * u));
+            let (m_lo, m_hi) = (dz - s_hi * u, dz - s_lo * u);
             let code = RAY_UNSURE - (m_lo > eps) as u8 - 2 * (m_hi < -eps) as u8;
             let off = (off_n * lfac) as f32;
             let b = bi as usize;
@@ -487,7 +573,7 @@ impl Viewshed for SweepViewshed {
                             RAY_HIDDEN => Visibility::Hidden,
                             _ => {
                                 self.stats.exact += 1;
-                                if visible_r3(terrain, &o, r, c, ground as Real + req.target_height) {
+                                if exact_r3(terrain, &o, r, c, ground as Real + req.target_height) {
                                     Visibility::Visible
                                 } else {
                                     Visibility::Hidden
@@ -584,6 +670,50 @@ mod tests {
         s.compute(&t, &req, &mut out).expect("valid");
         assert!(out.iter().all(|&v| v == Visibility::Beyond.code()));
         assert_eq!(s.stats().rays, 0);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, .. Default::default() })]
+
+        #[test]
+        fn the_fast_exact_test_is_r3(
+            rows in 1usize..30, cols in 1usize..30, seed in proptest::prelude::any::<u64>(),
+            fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..4.0, th in 0.0f64..1.0,
+        ) {
+            let mut x = seed | 1;
+            let g = GridGeometry::new(rows, cols, 1.0, 0.0, rows as f64).expect("geometry");
+            let data = (0..rows * cols)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    let v = (x % 1000) as f32 / 100.0;
+                    if x % 29 == 0 { f32::NAN } else if x % 7 == 0 { v.round() } else { v }
+                })
+                .collect();
+            let t = Grid::from_vec(g, data).expect("grid");
+            // continuous observers, and exactly on posts and cell edges
+            let quantise = |v: f64, n: usize| if seed % 3 == 0 { (v * n as f64).round() / n as f64 } else { v };
+            let o = SightOrigin {
+                row: quantise(fr, 2 * rows) * rows as f64 - 0.5,
+                col: quantise(fc, 2 * cols) * cols as f64 - 0.5,
+                z: 5.0 + mast,
+            };
+            for r in 0..rows {
+                for c in 0..cols {
+                    let ground = t.at(r, c);
+                    if ground.is_nan() {
+                        continue;
+                    }
+                    let tz = ground as Real + th;
+                    proptest::prop_assert_eq!(
+                        exact_r3(&t, &o, r, c, tz),
+                        super::super::reference::visible_r3(&t, &o, r, c, tz),
+                        "cell ({}, {}) from {:?}", r, c, o
+                    );
+                }
+            }
+        }
     }
 
     #[test]
