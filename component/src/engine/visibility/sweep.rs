@@ -63,9 +63,7 @@ const RAY_UNSURE: u8 = 3;
 pub struct SweepViewshed {
     /// safety factor on the error bound
     unc_factor: Real,
-    /// per cell of the scratch box `B`: offset of the closest ray so far (cells), `INFINITY` if none
-    best_off: Vec<f32>,
-    /// per cell of `B`: [`UNSEEN`], or that ray's answer
+    /// per cell of the scratch box `B`: [`UNSEEN`], or the rays' answer (a sure answer stays)
     state: Vec<u8>,
     /// 1 / |col - observer col| for every grid column
     inv_col: Vec<Real>,
@@ -88,7 +86,6 @@ impl SweepViewshed {
     pub fn new() -> Self {
         Self {
             unc_factor: UNCERTAINTY_FACTOR,
-            best_off: Vec::new(),
             state: Vec::new(),
             inv_col: Vec::new(),
             inv_row: Vec::new(),
@@ -140,7 +137,6 @@ struct RayCtx<'a> {
     eps: Real,
     inv_m: &'a [Real],
     inv_n: &'a [Real],
-    best_off: &'a mut [f32],
     state: &'a mut [u8],
     /// prefix envelopes of the current ray's minor crossings (index i: after the first i)
     minor_pre: &'a mut Vec<Envelope>,
@@ -214,22 +210,25 @@ fn clamp0(v: Real, hi: Real) -> Real {
 
 /// Interpolates along a grid line from post `p` (index `i` in the terrain) towards post `p + 1`
 /// (index `i + stride`) at fraction `f` in [0, 1), on a line of `len` posts; `None` if a post that
-/// matters is unknown (as R3's interpolation). Also returns the steepest height step of the
-/// line within one post of the crossing (the segments before, at and after it; unknown posts
-/// ignored): how fast the height can change when the crossing slides by up to one post.
+/// matters is unknown (as R3's interpolation). Also returns how fast the height can change when
+/// the crossing slides by up to `slide` (<= 1) along the line: the step between the two posts if
+/// it stays between them, else the steepest step of the segments before, at and after it
+/// (unknown posts ignored).
 #[inline(always)]
-fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize) -> Option<(Real, Real)> {
+fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize, slide: Real) -> Option<(Real, Real)> {
     let a = t[i] as Real;
     let prev = if p >= 1 { t[i - stride] as Real } else { a };
     let next_i = i + stride;
     let b = if p + 1 < len { t[next_i] as Real } else { a };
     let next = if p + 2 < len { t[next_i + stride] as Real } else { b };
     // steps; a NaN step compares false and is ignored
-    let mut g = (b - a).abs();
+    let g_own = (b - a).abs();
     let g_prev = (a - prev).abs();
-    g = if g_prev > g { g_prev } else { g };
+    let mut g = if g_prev > g_own { g_prev } else { g_own };
     let g_next = (next - b).abs();
     g = if g_next > g { g_next } else { g };
+    let stays = f >= slide && f + slide <= 1.0;
+    let g = if stays { g_own } else { g };
     if f == 0.0 {
         return (!a.is_nan()).then_some((a, g));
     }
@@ -344,13 +343,17 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
     // A minor crossing of the post's sight line lies `u w / q_T` from the ray's (q_T = the sight
     // line's minor/major ratio, within w of q) and its slope moves by at most (G + |s|) w / q_T.
     let minor_w = if q > 2.0 * w_star { uf * w_star / (q - w_star) } else { Real::INFINITY };
+    // how far (major units, per unit of major distance) that crossing can slide along its line
+    let slide_minor = if q > 2.0 * w_star { w_star / (q - w_star) } else { 1.0 };
     let m_max = (ax.m_len - 1) as Real;
     for i in 0..n_minor {
         let j = (j0 + i as i64 * step_n) as usize;
         let uj = (vj0 + i as Real) * inv_q;
         let x = clamp0(ax.om + sgn_m * uj, m_max);
         let x0 = x as usize; // x >= 0: truncation is floor
-        if let Some((h, g)) = along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real, x0, ax.m_len) {
+        if let Some((h, g)) =
+            along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real, x0, ax.m_len, uj * slide_minor)
+        {
             let s = (h - z) * ctx.inv_n[j] * q;
             env.add(s, (g + s.abs()) * minor_w);
         }
@@ -406,11 +409,10 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
             let (s_lo, s_hi) = env.bounds(off_n / (w_star * u));
             let (m_lo, m_hi) = (dz - s_hi * u, dz - s_lo * u);
             let code = RAY_UNSURE - (m_lo > eps) as u8 - 2 * (m_hi < -eps) as u8;
-            let off = (off_n * lfac) as f32;
+            // a sure answer (hidden or visible) stays; unseen or unsure takes this ray's
             let b = bi as usize;
-            let better = off < ctx.best_off[b];
-            ctx.best_off[b] = if better { off } else { ctx.best_off[b] };
-            ctx.state[b] = if better { code } else { ctx.state[b] };
+            let old = ctx.state[b];
+            ctx.state[b] = if old.wrapping_sub(RAY_HIDDEN) < 2 { old } else { code };
         }
         if step + 1 == n_steps {
             break;
@@ -423,7 +425,7 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
             let nc = clamp0(n, n_max) as usize;
             (ku as isize * tm + nc as isize * tn, 0.0, nc)
         };
-        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f, p, ax.n_len) {
+        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f, p, ax.n_len, w_star * u) {
             let s = (h - z) * ctx.inv_m[ku];
             major.add(s, g * major_w);
         }
@@ -475,8 +477,6 @@ impl Viewshed for SweepViewshed {
         let b = CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 };
 
         // scratch (resized only when the box grows)
-        self.best_off.clear();
-        self.best_off.resize(b.len(), f32::INFINITY);
         self.state.clear();
         self.state.resize(b.len(), UNSEEN);
         self.inv_col.clear();
@@ -523,7 +523,6 @@ impl Viewshed for SweepViewshed {
                 eps: 1e-9 * (1.0 + o.z.abs()),
                 inv_m: inv_col,
                 inv_n: inv_row,
-                best_off: &mut self.best_off,
                 state: &mut self.state,
                 minor_pre: &mut self.minor_pre,
             };
@@ -613,9 +612,8 @@ mod tests {
         ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window }
     }
 
-    fn scratch_ptrs(s: &SweepViewshed) -> [(usize, usize); 5] {
+    fn scratch_ptrs(s: &SweepViewshed) -> [(usize, usize); 4] {
         [
-            (s.best_off.as_ptr() as usize, s.best_off.capacity()),
             (s.state.as_ptr() as usize, s.state.capacity()),
             (s.inv_col.as_ptr() as usize, s.inv_col.capacity()),
             (s.inv_row.as_ptr() as usize, s.inv_row.capacity()),
@@ -719,14 +717,19 @@ mod tests {
     #[test]
     fn along_interpolates_like_r3_and_reports_nearby_steps() {
         let t = [0.0f32, 1.0, 4.0, 4.5, f32::NAN];
-        // between posts 1 and 2 at 0.25: 1 + 0.25 * 3; steps 1, 3, 0.5 -> 3
-        assert_eq!(along(&t, 1, 1, 0.25, 1, 5), Some((1.75, 3.0)));
+        // between posts 1 and 2 at 0.25: 1 + 0.25 * 3; sliding by up to 0.5 may leave the
+        // segment, so the steps 1, 3, 0.5 around count -> 3; by up to 0.1 it stays -> 3
+        assert_eq!(along(&t, 1, 1, 0.25, 1, 5, 0.5), Some((1.75, 3.0)));
+        assert_eq!(along(&t, 1, 1, 0.25, 1, 5, 0.1), Some((1.75, 3.0)));
+        // between posts 2 and 3: its own step 0.5 when it stays, else the step before (3)
+        assert_eq!(along(&t, 2, 1, 0.5, 2, 5, 0.25), Some((4.25, 0.5)));
+        assert_eq!(along(&t, 2, 1, 0.875, 2, 5, 0.25), Some((4.4375, 3.0)));
         // on a post: its height, the steps on either side
-        assert_eq!(along(&t, 2, 1, 0.0, 2, 5), Some((4.0, 3.0)));
+        assert_eq!(along(&t, 2, 1, 0.0, 2, 5, 0.1), Some((4.0, 3.0)));
         // an unknown post that is interpolated from: no crossing; one only nearby: ignored
-        assert_eq!(along(&t, 3, 1, 0.5, 3, 5), None);
-        assert_eq!(along(&t, 2, 1, 0.5, 2, 5), Some((4.25, 3.0)));
+        assert_eq!(along(&t, 3, 1, 0.5, 3, 5, 0.6), None);
+        assert_eq!(along(&t, 2, 1, 0.5, 2, 5, 0.6), Some((4.25, 3.0)));
         // the last post of a line
-        assert_eq!(along(&t[..4], 3, 1, 0.0, 3, 4), Some((4.5, 0.5)));
+        assert_eq!(along(&t[..4], 3, 1, 0.0, 3, 4, 0.1), Some((4.5, 0.5)));
     }
 }
