@@ -1,4 +1,5 @@
-//! The production viewshed: Franklin & Ray's R2 ray walk, made R3-exact where it matters.
+//! The production viewshed: Franklin & Ray's R2 ray walk with R3's terrain model, an error
+//! bound per answer, and the exact R3 test wherever the bound leaves the answer open.
 //!
 //! # Algorithm
 //!
@@ -9,26 +10,31 @@
 //!    the terrain at **every** grid-line crossing, major and minor, exactly as R3 does (linear
 //!    interpolation between the two posts of the grid line, unknown posts skipped, the outer half
 //!    cell clamped to the nearest post). On each major line it tests the post nearest the ray
-//!    against the steepest of the crossings that R3 would consider for that post (the major lines
+//!    against the steepest of the crossings R3 would consider for that post (the major lines
 //!    strictly before it, the minor lines strictly between the observer and the post's own minor
-//!    line). This is O(n) per ray, O(n^2) for an n-cell-wide window.
-//! 2. **Closest ray, with an error bound.** A post is met by several rays and keeps the answer of
-//!    the ray passing closest to it. That ray is not the post's own sight line: the sight line is
-//!    displaced sideways by the post's offset `δ` at the post and proportionally less towards the
-//!    observer, so a crossing at major distance `u` moves by `δ u / u_T` along its grid line
-//!    (`1/q` times more on a minor line, `q` = the ray's minor/major ratio) and its slope by at
-//!    most `G w` with `w = δ / u_T` and `G` the height step between the crossing's two posts. With
-//!    rays towards every perimeter cell the closest ray has `w <= 1 / (2 |dm|)`, so each ray keeps,
-//!    next to its steepest slope, the upper and lower envelopes `max (s_i ± G_i w*)`. When the
-//!    post's height margin over those envelopes does not have one sign, the post is *unsure*.
+//!    line). Slopes are per unit of major distance `u`: R3's sight line to a post at `u_T` passes
+//!    a crossing at parameter `t = u / u_T`, so the post is visible iff `dz / u_T` is at least
+//!    every crossing's slope. O(n) per ray, O(n^2) for an n-cell-wide window.
+//! 2. **Error bound.** Only the rays nearest a post evaluate it: neighbouring rays are `u / |dm|`
+//!    apart at major distance `u`, so the nearest is within `w* = 1 / (2 |dm|)` of the post's own
+//!    sight line in `w = δ / u_T` (`δ` its sideways offset at the post). The sight line is shifted
+//!    by `w u` at a crossing: on a major line the crossing slides `w u` along the line and its
+//!    slope moves by at most `G w` (`G` the height step of the grid-line segment, or of its
+//!    neighbours when it can slide off it); on a minor line it slides `u w / q_T` (`q_T` the sight
+//!    line's minor/major ratio, at least `q - w*`) and its slope moves by at most
+//!    `(G + |s|) w / q_T`. Each ray keeps, over its crossings, the steepest slope and the upper and
+//!    lower envelopes `max (s_i ± e_i)` at `w = w*`; for a post with its own `λ = w / w*` the
+//!    chord and tangent of those convex envelopes bound the steepest slope of R3's sight line.
+//!    When the post's height margin over those bounds has one sign the ray's answer is *sure*
+//!    (and stands); otherwise the post is *unsure*.
 //! 3. **Exact where unsure.** Unsure posts and posts no ray met are answered by the exact R3 test
-//!    ([`visible_r3`]); the others keep the ray's answer.
+//!    (the arithmetic of [`visible_r3`], checked equal by a property test).
 //!
-//! The bound is first order (a crossing that slides past a post meets a different step), so the
-//! envelopes are widened by a safety factor; on flat and planar terrain they are exact, so the
-//! answer equals R3 everywhere, and on rugged real DEMs it agrees with R3 on more than 99.9 % of
-//! cells (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is reused: after
-//! the first call for a given window size [`Viewshed::compute`] does not allocate.
+//! The bound is first order (a minor-line crossing of a shallow ray can slide by more than a
+//! segment), so it is a tolerance rather than a proof on rugged terrain; on planes it is exact
+//! and the answer equals R3, and on the real DEMs in `shared/data` it agreed with R3 on every
+//! cell tested (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is
+//! reused: after the first call for a given box size [`Viewshed::compute`] does not allocate.
 
 #[cfg(doc)]
 use super::reference::visible_r3;
