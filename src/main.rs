@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod rank;
 mod viewshed;
 
 #[derive(Debug, Parser)]
@@ -15,6 +16,8 @@ struct Cli {
 enum Command {
     /// Print the version of the wire contract and exit.
     Version,
+    /// Print scores, both rankings and the upper bound of a scenario.
+    Rank(rank::RankArgs),
     /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
     Viewshed(viewshed::ViewshedArgs),
 }
@@ -26,6 +29,7 @@ fn main() -> anyhow::Result<()> {
             eprintln!("covrank {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Rank(args) => rank::run(&args),
         Command::Viewshed(args) => viewshed::run(&args),
     }
 }
