@@ -472,3 +472,22 @@ proptest! {
         prop_assert_eq!(a, b);
     }
 }
+
+#[test]
+fn thin_grids_and_extreme_observers_work_in_both() {
+    for (rows, cols) in [(1, 1), (1, 7), (9, 1), (2, 2), (3, 40)] {
+        let t = terrain(rows, cols, |r, c| ((r * 31 + c * 17) % 7) as f32 * 0.5);
+        let edge = |n: usize| [-0.5, -0.5 + 1e-12, 0.0, n as f64 * 0.5 - 0.5, n as f64 - 0.5 - 1e-9];
+        for row in edge(rows) {
+            for col in edge(cols) {
+                let origin = SightOrigin { row, col, z: 2.0 };
+                for range in [0.0, 1.0, f64::INFINITY] {
+                    let req = ViewshedRequest { max_distance_cells: range, ..full(origin, &t) };
+                    let a = run(&mut ReferenceR3::new(), &t, &req);
+                    let b = run(&mut SweepViewshed::new(), &t, &req);
+                    assert_eq!(a, b, "{rows} x {cols} from ({row}, {col}) range {range}");
+                }
+            }
+        }
+    }
+}
