@@ -82,6 +82,18 @@ pub enum Event {
     PriorityPatch(GridPatch<f32>),
 }
 
+/// Cumulative work done by incremental updates (for benchmarks and tests: the work of an event
+/// must not grow with the number of observations at constant overlap density).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WorkCounters {
+    /// contributions computed in full (a sum over the whole block)
+    pub full_rescores: u64,
+    /// contributions moved by a delta over an intersection
+    pub delta_rescores: u64,
+    /// cells read by those computations
+    pub cells: u64,
+}
+
 /// Number of observations per state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct StateCounts {
@@ -121,6 +133,36 @@ enum Matrix {
 /// rounding drift of the running sums (each delta is exact per cell; only the order of f64
 /// additions differs from a full sum).
 const REFRESH_AFTER_DELTAS: u32 = 32;
+
+/// Hashing for u32 ids: a multiplicative (Fibonacci) hash. Ids come from the host, but the
+/// engine's map only needs speed, not resistance to adversarial collisions (a host that wanted
+/// to slow the service could simply send more events).
+#[derive(Debug, Clone, Copy, Default)]
+struct IdHash;
+
+#[derive(Debug, Default)]
+struct IdHasher(u64);
+
+impl std::hash::Hasher for IdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.0 = (v as u64 ^ self.0).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+impl std::hash::BuildHasher for IdHash {
+    type Hasher = IdHasher;
+    fn build_hasher(&self) -> IdHasher {
+        IdHasher(0)
+    }
+}
 
 /// A comparable picture of the whole engine state (for tests and debugging). Equality compares
 /// grids bit for bit, so unknown (NaN) terrain cells compare equal to themselves.
@@ -175,9 +217,10 @@ pub struct CoverageEngine {
     pending: Grid<f32>,
     executed_score: f64,
     pending_score: f64,
-    obs: HashMap<ObsId, Obs>,
+    obs: HashMap<ObsId, Obs, IdHash>,
     index: BucketIndex,
     requested_rank: BTreeSet<(Reverse<Key>, ObsId)>,
+    /// requested by raw contribution, kept only under RankBy::PerUnitCost (for upper_bound)
     requested_raw: BTreeSet<(Reverse<Key>, ObsId)>,
     pending_rank: BTreeSet<(Key, ObsId)>,
     counts: StateCounts,
@@ -187,6 +230,7 @@ pub struct CoverageEngine {
     scratch_e: Vec<f32>,
     scratch_p: Vec<f32>,
     scratch_old: Vec<f32>,
+    work: WorkCounters,
 }
 
 /// Largest block side a bucket of the spatial index may take, cells.
@@ -281,7 +325,7 @@ impl CoverageEngine {
             pending: Grid::filled(g, 0.0),
             executed_score: 0.0,
             pending_score: 0.0,
-            obs: HashMap::new(),
+            obs: HashMap::with_hasher(IdHash),
             index: BucketIndex::new(&g, bucket),
             requested_rank: BTreeSet::new(),
             requested_raw: BTreeSet::new(),
@@ -293,6 +337,7 @@ impl CoverageEngine {
             scratch_e: Vec::new(),
             scratch_p: Vec::new(),
             scratch_old: Vec::new(),
+            work: WorkCounters::default(),
             terrain,
             priority,
             instruments,
@@ -591,6 +636,8 @@ impl CoverageEngine {
             };
             let ow = o.overlay.window;
             let Some(i) = ow.intersection(w) else { continue };
+            self.work.delta_rescores += 1;
+            self.work.cells += i.len() as u64;
             let mut d = 0.0f64;
             for r in i.row0..i.row_end() {
                 let ob = (r - ow.row0) * ow.cols + (i.col0 - ow.col0);
@@ -653,7 +700,9 @@ impl CoverageEngine {
         match o.state {
             ObsState::Requested => {
                 self.requested_rank.remove(&(Reverse(k), id));
-                self.requested_raw.remove(&(Reverse(Key::new(o.contribution)), id));
+                if self.config.rank_by != RankBy::Contribution {
+                    self.requested_raw.remove(&(Reverse(Key::new(o.contribution)), id));
+                }
             }
             ObsState::Pending => {
                 self.pending_rank.remove(&(k, id));
@@ -669,7 +718,9 @@ impl CoverageEngine {
         match o.state {
             ObsState::Requested => {
                 self.requested_rank.insert((Reverse(k), id));
-                self.requested_raw.insert((Reverse(Key::new(o.contribution)), id));
+                if self.config.rank_by != RankBy::Contribution {
+                    self.requested_raw.insert((Reverse(Key::new(o.contribution)), id));
+                }
             }
             ObsState::Pending => {
                 self.pending_rank.insert((k, id));
@@ -685,6 +736,8 @@ impl CoverageEngine {
         if let Some(o) = self.obs.get_mut(&id) {
             o.contribution = c;
             o.deltas = 0;
+            self.work.full_rescores += 1;
+            self.work.cells += o.overlay.window.len() as u64;
         }
         self.insert_rank(id);
     }
@@ -778,7 +831,12 @@ impl CoverageEngine {
     /// pending_score + the sum of the k largest requested contributions c(o, P): no set of k
     /// more observations can raise score(P) above this (monotone submodularity).
     pub fn upper_bound(&self, k: usize) -> f64 {
-        self.pending_score + self.requested_raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
+        // Under RankBy::Contribution the ranking itself is ordered by raw contribution.
+        let raw = match self.config.rank_by {
+            RankBy::Contribution => &self.requested_rank,
+            RankBy::PerUnitCost => &self.requested_raw,
+        };
+        self.pending_score + raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
     }
 
     /// A seeded probabilistic pick among the requested observations (formula in
@@ -849,6 +907,10 @@ impl CoverageEngine {
     /// loss when pending; 0 when committed or executed).
     pub fn contribution(&self, id: ObsId) -> Option<f64> {
         self.obs.get(&id).map(|o| o.contribution)
+    }
+    /// Cumulative work of incremental updates since construction.
+    pub fn work(&self) -> WorkCounters {
+        self.work
     }
     /// Number of observations per state.
     pub fn counts(&self) -> StateCounts {
