@@ -1,0 +1,143 @@
+//! The checked-in C header is the generated one, and C sees the same layout as Rust.
+//!
+//! `COVRANK_BLESS=1 cargo test -p covrank-ipc-types --test c_header` rewrites the header.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use covrank_ipc_types::*;
+
+fn crate_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn generate() -> String {
+    let dir = crate_dir();
+    let config = cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("cbindgen.toml parses");
+    let bindings = cbindgen::Builder::new()
+        .with_crate(&dir)
+        .with_config(config)
+        .generate()
+        .expect("cbindgen generates the header");
+    let mut out = Vec::new();
+    bindings.write(&mut out);
+    String::from_utf8(out).expect("the header is UTF-8")
+}
+
+#[test]
+fn checked_in_header_is_current() {
+    let path = crate_dir().join("include/covrank_ipc.h");
+    let fresh = generate();
+    if std::env::var_os("COVRANK_BLESS").is_some_and(|v| v == "1") {
+        std::fs::write(&path, &fresh).expect("write the header");
+    }
+    let current = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        current == fresh,
+        "{} is stale: regenerate with COVRANK_BLESS=1 cargo test -p covrank-ipc-types --test c_header",
+        path.display()
+    );
+    assert!(fresh.contains("DO NOT EDIT"));
+}
+
+/// (C expression, Rust value) pairs the C program prints and the test compares.
+fn layout_facts() -> Vec<(String, usize)> {
+    use core::mem::{align_of, offset_of, size_of};
+    let mut v: Vec<(String, usize)> = Vec::new();
+    macro_rules! ty {
+        ($rust:ty, $c:literal, [$($field:ident),*]) => {
+            v.push((format!("sizeof({})", $c), size_of::<$rust>()));
+            v.push((format!("_Alignof({})", $c), align_of::<$rust>()));
+            $( v.push((format!("offsetof({}, {})", $c, stringify!($field)), offset_of!($rust, $field))); )*
+        };
+    }
+    ty!(ObservationEvent, "covrank_observation_event_t", [sequence, x, y, azimuth_deg, cost, id, kind, instrument]);
+    ty!(GridHeader, "covrank_grid_header_t", [sequence, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]);
+    ty!(Request, "covrank_request_t", [sequence, kind, _pad]);
+    ty!(Answer, "covrank_answer_t", [sequence, epoch, expected_sequence, code, field, flags, _pad, field_name]);
+    ty!(RankEntry, "covrank_rank_entry_t", [contribution, cost, id, state, _pad]);
+    ty!(
+        RankingHeader,
+        "covrank_ranking_header_t",
+        [
+            epoch,
+            last_sequence,
+            ranking_number,
+            coverage_version,
+            executed_score,
+            pending_score,
+            upper_bound,
+            suggested_add,
+            suggested_shed,
+            requested,
+            pending,
+            committed,
+            executed,
+            n_requested,
+            n_pending,
+            upper_bound_k,
+            flags
+        ]
+    );
+    ty!(
+        CoverageHeader,
+        "covrank_coverage_header_t",
+        [epoch, version, last_sequence, score, cell_size, origin_x, origin_y, rows, cols, matrix, _pad]
+    );
+    for (name, value) in [
+        ("COVRANK_EVENT_ADD", EVENT_ADD as usize),
+        ("COVRANK_EVENT_WITHDRAW", EVENT_WITHDRAW as usize),
+        ("COVRANK_GRID_PRIORITY", GRID_PRIORITY as usize),
+        ("COVRANK_GRID_PATCH", GRID_PATCH as usize),
+        ("COVRANK_REQUEST_RESYNC", REQUEST_RESYNC as usize),
+        ("COVRANK_ERR_UNKNOWN_GROUND", ERR_UNKNOWN_GROUND as usize),
+        ("COVRANK_ERR_BAD_SLICE_LENGTH", ERR_BAD_SLICE_LENGTH as usize),
+        ("COVRANK_FIELD_CELL_SIZE", FIELD_CELL_SIZE as usize),
+        ("COVRANK_FIELD_NAME_LEN", FIELD_NAME_LEN),
+        ("COVRANK_RANKING_FLAG_HAS_SHED", RANKING_FLAG_HAS_SHED as usize),
+        ("COVRANK_NO_ID", NO_ID as usize),
+        ("COVRANK_WIRE_VERSION", WIRE_VERSION as usize),
+    ] {
+        v.push((name.to_owned(), value));
+    }
+    v
+}
+
+fn c_program(header_dir: &Path, facts: &[(String, usize)]) -> String {
+    let mut s = format!(
+        "#include <stddef.h>\n#include <stdio.h>\n#include \"{}/covrank_ipc.h\"\nint main(void) {{\n",
+        header_dir.display()
+    );
+    for (expr, _) in facts {
+        s.push_str(&format!("    printf(\"%zu\\n\", (size_t)({expr}));\n"));
+    }
+    s.push_str("    return 0;\n}\n");
+    s
+}
+
+#[test]
+fn c_sees_the_rust_layout() {
+    let facts = layout_facts();
+    let tmp = std::env::temp_dir().join(format!("covrank_c_layout_{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).expect("temp dir");
+    let src = tmp.join("layout.c");
+    let exe = tmp.join("layout");
+    std::fs::write(&src, c_program(&crate_dir().join("include"), &facts)).expect("write C file");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "gcc".to_owned());
+    let status = Command::new(&cc)
+        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-o"])
+        .arg(&exe)
+        .arg(&src)
+        .status()
+        .expect("run the C compiler");
+    assert!(status.success(), "{cc} failed on the generated header");
+    let out = Command::new(&exe).output().expect("run the C program");
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).expect("UTF-8");
+    let c_values: Vec<usize> = text.lines().map(|l| l.parse().expect("a number")).collect();
+    assert_eq!(c_values.len(), facts.len());
+    for ((expr, rust), c) in facts.iter().zip(&c_values) {
+        assert_eq!(*rust, *c, "{expr}: Rust says {rust}, C says {c}");
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
