@@ -4,5 +4,10 @@
 //!
 //! * [`engine`]: pure algorithms (terrain, visibility, instruments, overlays, coverage matrices,
 //!   rankings, observation lifecycle). Never imports iceoryx2; `#![forbid(unsafe_code)]`.
+//! * [`service`]: the iceoryx2 runtime (event loop, validation at the edge, publication).
+//! * [`client`]: the Rust host handle.
 
 pub mod engine;
+
+pub mod client;
+pub mod service;

@@ -1,0 +1,349 @@
+//! In-process tests of the event loop (service in a thread, client in the test) with a tiny
+//! single-cell engine, so the transport, sequencing and answers are tested without the real
+//! engine. The multi-process tests in the root `tests/` run the real engine through the binary.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use covrank_ipc_types as wire;
+
+use super::adapter::*;
+use super::*;
+use crate::client::{Client, ClientConfig};
+use crate::engine::grid::{CellWindow, Grid, GridGeometry};
+
+/// Each observation covers only its own cell with that cell's priority.
+struct CellEngine {
+    terrain: Grid<f32>,
+    priority: Grid<f32>,
+    executed: Grid<f32>,
+    pending: Grid<f32>,
+    obs: BTreeMap<ObsId, (ObservationSpec, ObsState)>,
+}
+
+impl CellEngine {
+    fn new() -> Self {
+        let g = GridGeometry::new(8, 8, 1.0, 0.0, 8.0).expect("geometry");
+        Self {
+            terrain: Grid::filled(g, 0.0),
+            priority: Grid::filled(g, 1.0),
+            executed: Grid::filled(g, 0.0),
+            pending: Grid::filled(g, 0.0),
+            obs: BTreeMap::new(),
+        }
+    }
+    fn cell(&self, spec: &ObservationSpec) -> (usize, usize) {
+        self.terrain.geometry().cell_of(&spec.position).unwrap_or((0, 0))
+    }
+    fn recompute(&mut self) {
+        self.executed.data_mut().fill(0.0);
+        self.pending.data_mut().fill(0.0);
+        for (spec, state) in self.obs.values() {
+            let (r, c) = self.terrain.geometry().cell_of(&spec.position).unwrap_or((0, 0));
+            let v = self.priority.at(r, c);
+            if *state == ObsState::Executed {
+                self.executed.set(r, c, self.executed.at(r, c).max(v));
+            }
+            if *state != ObsState::Requested {
+                self.pending.set(r, c, self.pending.at(r, c).max(v));
+            }
+        }
+    }
+    fn contribution(&self, spec: &ObservationSpec, m: &Grid<f32>) -> f64 {
+        let (r, c) = self.cell(spec);
+        f64::from((self.priority.at(r, c) - m.at(r, c)).max(0.0))
+    }
+    fn ranked(&self, state: ObsState, m: &Grid<f32>, desc: bool) -> Vec<RankEntry> {
+        let mut v: Vec<RankEntry> = self
+            .obs
+            .values()
+            .filter(|(_, s)| *s == state)
+            .map(|(spec, s)| RankEntry {
+                id: spec.id,
+                contribution: self.contribution(spec, m),
+                state: *s,
+                cost: spec.cost,
+            })
+            .collect();
+        v.sort_by(|a, b| {
+            let o = a.contribution.total_cmp(&b.contribution);
+            (if desc { o.reverse() } else { o }).then(a.id.cmp(&b.id))
+        });
+        v
+    }
+}
+
+fn rej(code: u16, field: &'static str) -> Rejection {
+    Rejection { code, field, message: String::new() }
+}
+
+impl RankingEngine for CellEngine {
+    fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
+        use ObsState::*;
+        let transition = |obs: &mut BTreeMap<ObsId, (ObservationSpec, ObsState)>, id: ObsId, from: &[ObsState], to| {
+            let (_, s) = obs.get_mut(&id).ok_or(rej(2, "id"))?;
+            if !from.contains(s) {
+                return Err(rej(3, "id"));
+            }
+            *s = to;
+            Ok(())
+        };
+        match event {
+            Event::Add(spec) => {
+                if self.obs.contains_key(&spec.id) {
+                    return Err(rej(1, "id"));
+                }
+                if self.terrain.geometry().cell_of(&spec.position).is_none() {
+                    return Err(rej(6, "x"));
+                }
+                self.obs.insert(spec.id, (spec.clone(), Requested));
+            }
+            Event::Schedule(id) => transition(&mut self.obs, *id, &[Requested], Pending)?,
+            Event::Unschedule(id) => transition(&mut self.obs, *id, &[Pending], Requested)?,
+            Event::Commit(id) => transition(&mut self.obs, *id, &[Pending], Committed)?,
+            Event::Execute(id) => transition(&mut self.obs, *id, &[Committed], Executed)?,
+            Event::Rescind(id) => transition(&mut self.obs, *id, &[Committed], Requested)?,
+            Event::Withdraw(id) => {
+                match self.obs.get(id) {
+                    None => return Err(rej(2, "id")),
+                    Some((_, Executed)) => return Err(rej(3, "id")),
+                    Some(_) => {}
+                }
+                self.obs.remove(id);
+            }
+            Event::TerrainPatch(p) => self.terrain.write_patch(p).map_err(|_| rej(7, "row0"))?,
+            Event::PriorityPatch(p) => self.priority.write_patch(p).map_err(|_| rej(7, "row0"))?,
+        }
+        self.recompute();
+        Ok(())
+    }
+    fn executed_score(&self) -> f64 {
+        self.executed.data().iter().map(|v| f64::from(*v)).sum()
+    }
+    fn pending_score(&self) -> f64 {
+        self.pending.data().iter().map(|v| f64::from(*v)).sum()
+    }
+    fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
+        self.ranked(ObsState::Requested, &self.pending, true).into_iter()
+    }
+    fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
+        self.ranked(ObsState::Pending, &self.executed, false).into_iter()
+    }
+    fn upper_bound(&self, k: usize) -> f64 {
+        self.pending_score() + self.requested_ranking().take(k).map(|e| e.contribution).sum::<f64>()
+    }
+    fn suggest_add(&mut self) -> Option<ObsId> {
+        self.requested_ranking().next().map(|e| e.id)
+    }
+    fn suggest_shed(&mut self) -> Option<ObsId> {
+        self.pending_ranking().next().map(|e| e.id)
+    }
+    fn executed_matrix(&self) -> &Grid<f32> {
+        &self.executed
+    }
+    fn pending_matrix(&self) -> &Grid<f32> {
+        &self.pending
+    }
+    fn geometry(&self) -> &GridGeometry {
+        self.terrain.geometry()
+    }
+    fn instrument_count(&self) -> usize {
+        2
+    }
+    fn counts(&self) -> StateCounts {
+        let mut c = StateCounts::default();
+        for (_, s) in self.obs.values() {
+            match s {
+                ObsState::Requested => c.requested += 1,
+                ObsState::Pending => c.pending += 1,
+                ObsState::Committed => c.committed += 1,
+                ObsState::Executed => c.executed += 1,
+            }
+        }
+        c
+    }
+}
+
+static COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// A service thread on a unique instance; stopped and joined on drop.
+struct Running {
+    instance: String,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Running {
+    fn start(name: &str) -> Self {
+        let instance = format!("t{}-{}-{name}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (stop2, inst2) = (stop.clone(), instance.clone());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            let mut cfg = ServiceConfig::new(&inst2);
+            cfg.top_k = 3;
+            cfg.tick = Duration::from_millis(20);
+            cfg.handle_signals = false;
+            let service = CoverageService::new(CellEngine::new(), cfg).expect("service starts");
+            tx.send(()).expect("report start");
+            service.run(|| stop2.load(Ordering::Relaxed)).expect("loop runs");
+        });
+        rx.recv_timeout(Duration::from_secs(20)).expect("service started");
+        Self { instance, stop, thread: Some(thread) }
+    }
+    fn client(&self) -> Client {
+        Client::connect(ClientConfig::new(&self.instance)).expect("client connects")
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        remove_shm_files(&self.instance);
+    }
+}
+
+/// Removes what iceoryx2 leaves in /dev/shm for an instance (the small `*.global_mgmt` file).
+fn remove_shm_files(instance: &str) {
+    let prefix = format!("covrank_{instance}_");
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for entry in dir.flatten() {
+            if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+}
+
+const T: Duration = Duration::from_secs(10);
+
+#[test]
+fn events_are_answered_and_ranked_in_order() {
+    let svc = Running::start("order");
+    let mut c = svc.client();
+    let (a, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    assert_eq!(a.code, wire::OK);
+    let r = r.expect("ranking");
+    assert_eq!(r.requested.len(), 1);
+    assert_eq!((r.requested[0].id, r.requested[0].contribution), (1, 1.0));
+    assert_eq!(r.suggested_add(), Some(1));
+    // a burst without waiting: every one answered, in order, the last ranking reflects all
+    let mut seqs = Vec::new();
+    for id in 2..=6u32 {
+        seqs.push(c.add(id, 0, f64::from(id) + 0.5, 7.5, 0.0, 0.0).expect("send"));
+    }
+    seqs.push(c.schedule(2).expect("send"));
+    seqs.push(c.schedule(99).expect("send"));
+    for s in &seqs[..6] {
+        assert_eq!(c.wait_answer(*s, T).expect("answer").code, wire::OK);
+    }
+    let bad = c.wait_answer(seqs[6], T).expect("answer");
+    assert_eq!((bad.code, bad.field_name_str()), (wire::ERR_UNKNOWN_ID, "id"));
+    let r = c.wait_ranking(seqs[5], false, T).expect("ranking");
+    assert_eq!(r.header.requested, 5);
+    assert_eq!(r.header.pending, 1);
+    assert_eq!(r.requested.len(), 3, "top K = 3");
+    assert_eq!(r.header.pending_score, 1.0);
+    let full = c.full_ranking(T).expect("full");
+    assert_eq!(full.requested.len(), 5);
+    assert_eq!(full.pending.len(), 1);
+    c.wait_coverage(full.header.coverage_version, T).expect("coverage");
+    let p = c.pending_coverage().expect("read").expect("published");
+    assert_eq!(p.values().iter().sum::<f32>(), 1.0);
+    assert_eq!(p.header().rows, 8);
+}
+
+#[test]
+fn bad_messages_get_named_errors_and_change_nothing() {
+    let svc = Running::start("bad");
+    let mut c = svc.client();
+    c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    let before = c.full_ranking(T).expect("full");
+    let unknown_kind = wire::ObservationEvent { kind: 77, id: 1, ..Default::default() };
+    let (a, _) = c.call(|c| c.send_event(unknown_kind), T).expect("answer");
+    assert_eq!((a.code, a.field, a.field_name_str()), (wire::ERR_UNKNOWN_KIND, wire::FIELD_KIND, "kind"));
+    let (a, _) = c.call(|c| c.add(2, 0, f64::NAN, 7.5, 0.0, 0.0), T).expect("answer");
+    assert_eq!((a.code, a.field_name_str()), (wire::ERR_NON_FINITE, "x"));
+    let (a, _) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("answer");
+    assert_eq!((a.code, a.field_name_str()), (wire::ERR_DUPLICATE_ID, "id"));
+    let hdr =
+        wire::GridHeader { rows: 2, cols: 2, kind: wire::GRID_PRIORITY, scope: wire::GRID_PATCH, ..Default::default() };
+    let (a, _) = c.call(|c| c.send_grid_raw(hdr, &[0.5; 3]), T).expect("answer");
+    assert_eq!((a.code, a.field_name_str()), (wire::ERR_BAD_SLICE_LENGTH, "values"));
+    let after = c.full_ranking(T).expect("full");
+    assert_eq!(before.requested, after.requested);
+    assert_eq!(before.header.pending_score, after.header.pending_score);
+}
+
+#[test]
+fn priority_patch_changes_the_ranking() {
+    let svc = Running::start("prio");
+    let mut c = svc.client();
+    c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    let (a, r) = c
+        .call(
+            |c| {
+                c.send_grid_with(
+                    wire::GridHeader {
+                        rows: 1,
+                        cols: 1,
+                        kind: wire::GRID_PRIORITY,
+                        scope: wire::GRID_PATCH,
+                        ..Default::default()
+                    },
+                    1,
+                    |_| 0.25,
+                )
+            },
+            T,
+        )
+        .expect("patch");
+    assert_eq!(a.code, wire::OK);
+    assert_eq!(r.expect("ranking").requested[0].contribution, 0.25);
+    let (rows, cols, _) = c.grid_shape();
+    let (a, r) = c
+        .call(
+            |c| {
+                c.send_grid(
+                    wire::GRID_PRIORITY,
+                    wire::GRID_FULL,
+                    CellWindow { row0: 0, col0: 0, rows, cols },
+                    &vec![0.5; rows * cols],
+                )
+            },
+            T,
+        )
+        .expect("full grid");
+    assert_eq!(a.code, wire::OK);
+    assert_eq!(r.expect("ranking").requested[0].contribution, 0.5);
+}
+
+#[test]
+fn stale_and_gapped_sequence_numbers_are_reported() {
+    let svc = Running::start("seq");
+    let mut c = svc.client();
+    let s1 = c.add(1, 0, 0.5, 7.5, 0.0, 0.0).expect("send");
+    assert_eq!(c.wait_answer(s1, T).expect("answer").flags, 0);
+    // skip two numbers: the service flags the gap but applies the message
+    c.set_next_sequence(s1 + 3);
+    let s = c.add(2, 0, 1.5, 7.5, 0.0, 0.0).expect("send");
+    let a = c.wait_answer(s, T).expect("answer");
+    assert_eq!((a.code, a.flags, a.expected_sequence), (wire::OK, wire::ANSWER_FLAG_SEQUENCE_GAP, s1 + 1));
+    // a number already used is stale: refused, nothing changes
+    c.set_next_sequence(s1);
+    let s = c.add(3, 0, 2.5, 7.5, 0.0, 0.0).expect("send");
+    let a = c.wait_answer(s, T).expect("answer");
+    assert_eq!((a.code, a.field_name_str()), (wire::ERR_STALE_SEQUENCE, "sequence"));
+    c.set_next_sequence(s1 + 4);
+    let full = c.full_ranking(T).expect("full");
+    assert_eq!(full.requested.iter().map(|e| e.id).collect::<Vec<_>>(), vec![1, 2]);
+    // a second host resynchronises: its own numbering becomes the baseline, no gap reported
+    let mut other = Client::connect(ClientConfig::new(&svc.instance)).expect("second client");
+    let s = other.add(4, 0, 3.5, 7.5, 0.0, 0.0).expect("send");
+    assert_eq!(other.wait_answer(s, T).expect("answer").flags, 0);
+}
