@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod rank;
+mod serve;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -17,6 +18,8 @@ enum Command {
     Version,
     /// Print scores, both rankings and the upper bound of a scenario.
     Rank(rank::RankArgs),
+    /// Serve a scenario's engine over iceoryx2 shared memory until SIGINT/SIGTERM.
+    Serve(serve::ServeArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -27,5 +30,17 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Rank(args) => rank::run(&args),
+        Command::Serve(args) => {
+            init_tracing();
+            serve::run(&args)
+        }
     }
+}
+
+/// Logs to stderr, filtered by RUST_LOG (default `info`); iceoryx2 logs through the same
+/// `tracing` backend.
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }

@@ -2,11 +2,13 @@
 //! validation and the tests do not depend on more of the engine than they use.
 //!
 //! [`RankingEngine`] mirrors the façade of `engine_api.md`; its errors arrive as a [`Rejection`]
-//! (wire code + offending field), which is all the answer needs.
+//! (wire code + offending field), which is all the answer needs. The in-crate tests implement it
+//! with a tiny single-cell engine to test the transport alone.
 
-use crate::engine::grid::{Grid, GridGeometry};
-
-pub use contract::*;
+pub use crate::engine::{
+    CoverageEngine, Event, InstrumentId, ObsId, ObsState, ObservationSpec, RankEntry, StateCounts,
+};
+use crate::engine::{Grid, GridGeometry};
 
 /// Why the engine refused an event (nothing changed).
 #[derive(Debug, Clone, PartialEq)]
@@ -49,92 +51,48 @@ pub trait RankingEngine {
     fn counts(&self) -> StateCounts;
 }
 
-/// Stand-ins for the engine façade types of `engine_api.md`, replaced by re-exports of
-/// `crate::engine` once the engine lands.
-mod contract {
-    use crate::engine::grid::GridPatch;
-    use crate::engine::math::{Point2, Real};
-
-    /// Observation id.
-    pub type ObsId = u32;
-    /// Index into the engine's instrument list.
-    pub type InstrumentId = u16;
-
-    /// A new observation.
-    #[derive(Debug, Clone, PartialEq)]
-    pub struct ObservationSpec {
-        /// id
-        pub id: ObsId,
-        /// instrument index
-        pub instrument: InstrumentId,
-        /// map-frame position
-        pub position: Point2,
-        /// FOV centre, degrees clockwise from north
-        pub azimuth_deg: Real,
-        /// cost, > 0
-        pub cost: Real,
+impl RankingEngine for CoverageEngine {
+    fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
+        CoverageEngine::apply(self, event).map_err(|e| Rejection {
+            code: e.kind() as u16,
+            field: e.field(),
+            message: e.to_string(),
+        })
     }
-
-    /// Lifecycle state.
-    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-    #[repr(u8)]
-    pub enum ObsState {
-        /// requested
-        Requested = 0,
-        /// pending
-        Pending = 1,
-        /// committed
-        Committed = 2,
-        /// executed
-        Executed = 3,
+    fn executed_score(&self) -> f64 {
+        CoverageEngine::executed_score(self)
     }
-
-    /// An engine event.
-    #[derive(Debug, Clone, PartialEq)]
-    pub enum Event {
-        /// new observation
-        Add(ObservationSpec),
-        /// requested -> pending
-        Schedule(ObsId),
-        /// pending -> requested
-        Unschedule(ObsId),
-        /// pending -> committed
-        Commit(ObsId),
-        /// committed -> executed
-        Execute(ObsId),
-        /// committed -> requested
-        Rescind(ObsId),
-        /// any but executed -> gone
-        Withdraw(ObsId),
-        /// new elevations
-        TerrainPatch(GridPatch<f32>),
-        /// new priority weights
-        PriorityPatch(GridPatch<f32>),
+    fn pending_score(&self) -> f64 {
+        CoverageEngine::pending_score(self)
     }
-
-    /// One ranked observation.
-    #[derive(Debug, Clone, Copy, PartialEq)]
-    pub struct RankEntry {
-        /// id
-        pub id: ObsId,
-        /// contribution
-        pub contribution: f64,
-        /// state
-        pub state: ObsState,
-        /// cost
-        pub cost: f64,
+    fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
+        CoverageEngine::requested_ranking(self)
     }
-
-    /// Observations per state.
-    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-    pub struct StateCounts {
-        /// requested
-        pub requested: usize,
-        /// pending
-        pub pending: usize,
-        /// committed
-        pub committed: usize,
-        /// executed
-        pub executed: usize,
+    fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
+        CoverageEngine::pending_ranking(self)
+    }
+    fn upper_bound(&self, k: usize) -> f64 {
+        CoverageEngine::upper_bound(self, k)
+    }
+    fn suggest_add(&mut self) -> Option<ObsId> {
+        CoverageEngine::suggest_add(self)
+    }
+    fn suggest_shed(&mut self) -> Option<ObsId> {
+        CoverageEngine::suggest_shed(self)
+    }
+    fn executed_matrix(&self) -> &Grid<f32> {
+        CoverageEngine::executed_matrix(self)
+    }
+    fn pending_matrix(&self) -> &Grid<f32> {
+        CoverageEngine::pending_matrix(self)
+    }
+    fn geometry(&self) -> &GridGeometry {
+        CoverageEngine::geometry(self)
+    }
+    fn instrument_count(&self) -> usize {
+        self.instruments().len()
+    }
+    fn counts(&self) -> StateCounts {
+        CoverageEngine::counts(self)
     }
 }

@@ -282,6 +282,27 @@ mod tests {
     }
 
     #[test]
+    fn wire_codes_mirror_engine_error_kinds() {
+        use crate::engine::EngineErrorKind as K;
+        for (kind, code) in [
+            (K::DuplicateId, wire::ERR_DUPLICATE_ID),
+            (K::UnknownId, wire::ERR_UNKNOWN_ID),
+            (K::InvalidTransition, wire::ERR_INVALID_TRANSITION),
+            (K::UnknownInstrument, wire::ERR_UNKNOWN_INSTRUMENT),
+            (K::NonFinite, wire::ERR_NON_FINITE),
+            (K::OutsideGrid, wire::ERR_OUTSIDE_GRID),
+            (K::PatchOutside, wire::ERR_PATCH_OUTSIDE),
+            (K::PatchLength, wire::ERR_PATCH_LENGTH),
+            (K::PriorityOutOfRange, wire::ERR_PRIORITY_OUT_OF_RANGE),
+            (K::BadCost, wire::ERR_BAD_COST),
+            (K::UnknownGround, wire::ERR_UNKNOWN_GROUND),
+            (K::Other, wire::ERR_OTHER),
+        ] {
+            assert_eq!(kind as u16, code, "{kind:?}");
+        }
+    }
+
+    #[test]
     fn requests_decode() {
         let mut r = wire::Request { sequence: 1, kind: wire::REQUEST_RESYNC, _pad: [0; 6] };
         assert_eq!(decode_request(&r), Ok(RequestKind::Resync));

@@ -1,0 +1,64 @@
+//! `covrank serve --scenario S --prefix P [--mode spin|spin-sleep|sleep] [--top-k 32]`: builds the
+//! engine from a scenario and serves it over iceoryx2 until SIGINT/SIGTERM.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use covrank_component::engine::{EngineConfig, Scenario};
+use covrank_component::service::{CoverageService, Mode, ServiceConfig};
+
+/// Arguments of `covrank serve`.
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// the scenario file (.toml or .json)
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// instance prefix: service names `covrank/<prefix>/...`, /dev/shm files `covrank_<prefix>_*`
+    #[arg(long, default_value = "default")]
+    pub prefix: String,
+    /// how the event loop waits: sleep on a WaitSet (default), spin (a core), or spin then sleep
+    #[arg(long, value_enum, default_value_t = ModeArg::Sleep)]
+    pub mode: ModeArg,
+    /// K: requested and pending entries per ranking (and the k of the upper bound)
+    #[arg(long, default_value_t = 32)]
+    pub top_k: usize,
+    /// seed of the probabilistic add/shed suggestions
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// do not notify the host after publishing (for hosts that spin)
+    #[arg(long)]
+    pub no_notify: bool,
+}
+
+/// `--mode`
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ModeArg {
+    /// busy-poll (benchmarks)
+    Spin,
+    /// busy-poll for 1 ms after the last message, then sleep
+    SpinSleep,
+    /// sleep on the WaitSet
+    Sleep,
+}
+
+/// Runs the service until a termination signal.
+pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    let scenario =
+        Scenario::load(&args.scenario).with_context(|| format!("loading scenario {}", args.scenario.display()))?;
+    let engine = scenario
+        .build(&EngineConfig { seed: args.seed, ..EngineConfig::default() })
+        .with_context(|| format!("building the engine from {}", args.scenario.display()))?;
+    let mut config = ServiceConfig::new(&args.prefix);
+    config.mode = match args.mode {
+        ModeArg::Spin => Mode::Spin,
+        ModeArg::SpinSleep => Mode::SpinSleep,
+        ModeArg::Sleep => Mode::Sleep,
+    };
+    config.top_k = args.top_k;
+    config.notify_host = !args.no_notify;
+    let service = CoverageService::new(engine, config).context("starting the service")?;
+    tracing::info!(prefix = %args.prefix, epoch = service.epoch(), "serving");
+    let stop = service.run(|| false).context("service loop")?;
+    tracing::info!(?stop, "service stopped");
+    Ok(())
+}
