@@ -53,8 +53,9 @@ pub enum ClientError {
         /// why
         reason: &'static str,
     },
-    /// The service notifier died (the service process is gone).
-    #[error("the service is gone (its notifier died)")]
+    /// Nothing arrived in time and the service's notifier died meanwhile (the service process is
+    /// gone; a restarted one announces a new epoch).
+    #[error("the service is gone (its notifier died) and nothing arrived in time")]
     ServiceGone,
 }
 
@@ -435,6 +436,7 @@ impl Client {
             tracing::warn!(old = self.epoch, new = epoch, "service epoch changed");
             self.epoch = epoch;
             self.epoch_changed = true;
+            self.service_gone = false;
         }
     }
 
@@ -480,6 +482,9 @@ impl Client {
     fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
         let now = Instant::now();
         if now >= deadline {
+            if self.service_gone {
+                return Err(ClientError::ServiceGone);
+            }
             return Ok(false);
         }
         match self.config.wait {
@@ -495,8 +500,10 @@ impl Client {
                     deadline - now,
                 );
                 if dead {
+                    // Keep waiting: a restarted service may answer before the timeout; the host
+                    // can check `service_gone()` and the error says what happened.
+                    tracing::warn!("the service's notifier died");
                     self.service_gone = true;
-                    return Err(ClientError::ServiceGone);
                 }
             }
         }

@@ -1,0 +1,389 @@
+//! Multi-process tests: `covrank serve` as a child process (sleep mode), the test as the host.
+//!
+//! The same test body runs against the in-process engine and against the service through
+//! iceoryx2; the rankings must be identical (ids, states, contributions bit for bit, scores,
+//! bounds, suggestions). Bad messages get an error answer naming the field and change nothing.
+
+mod common;
+
+use common::{ServiceProcess, T};
+use covrank_component::client::{Client, Ranking};
+use covrank_component::engine::{
+    CellWindow, CoverageEngine, EngineConfig, Event, GridPatch, ObsState, ObservationSpec, Point2, Scenario,
+};
+use covrank_ipc_types as wire;
+
+/// K of the tests: larger than the requested count of the session, so every entry is compared.
+const K: usize = 8;
+
+/// What a host sees after an event: the answer code and field, and the ranking when applied.
+#[derive(Debug, Clone, PartialEq)]
+struct View {
+    code: u16,
+    field: String,
+    ranking: Option<RankingView>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct RankingView {
+    requested: Vec<(u32, u8, u64)>,
+    pending: Vec<(u32, u8, u64)>,
+    executed_score: u64,
+    pending_score: u64,
+    upper_bound: u64,
+    add: Option<u32>,
+    shed: Option<u32>,
+    counts: [u32; 4],
+}
+
+fn state_code(s: ObsState) -> u8 {
+    match s {
+        ObsState::Requested => wire::STATE_REQUESTED,
+        ObsState::Pending => wire::STATE_PENDING,
+        ObsState::Committed => wire::STATE_COMMITTED,
+        ObsState::Executed => wire::STATE_EXECUTED,
+    }
+}
+
+/// The two implementations of the same contract.
+trait Ranker {
+    fn apply(&mut self, event: &Event) -> View;
+    fn full(&mut self) -> RankingView;
+}
+
+struct InProcess {
+    engine: CoverageEngine,
+    add: Option<u32>,
+    shed: Option<u32>,
+}
+
+fn build_engine() -> CoverageEngine {
+    Scenario::load(&common::scenario()).expect("scenario").build(&EngineConfig::default()).expect("engine")
+}
+
+impl InProcess {
+    fn new() -> Self {
+        let mut engine = build_engine();
+        // the service draws one pair of suggestions at start-up and after each applied event
+        let (add, shed) = (engine.suggest_add(), engine.suggest_shed());
+        Self { engine, add, shed }
+    }
+    fn view(&self, k: usize) -> RankingView {
+        let c = self.engine.counts();
+        RankingView {
+            requested: self
+                .engine
+                .requested_ranking()
+                .take(k)
+                .map(|e| (e.id, state_code(e.state), e.contribution.to_bits()))
+                .collect(),
+            pending: self
+                .engine
+                .pending_ranking()
+                .take(k)
+                .map(|e| (e.id, state_code(e.state), e.contribution.to_bits()))
+                .collect(),
+            executed_score: self.engine.executed_score().to_bits(),
+            pending_score: self.engine.pending_score().to_bits(),
+            upper_bound: self.engine.upper_bound(K).to_bits(),
+            add: self.add,
+            shed: self.shed,
+            counts: [c.requested, c.pending, c.committed, c.executed].map(|n| n as u32),
+        }
+    }
+}
+
+impl Ranker for InProcess {
+    fn apply(&mut self, event: &Event) -> View {
+        match self.engine.apply(event) {
+            Ok(()) => {
+                self.add = self.engine.suggest_add();
+                self.shed = self.engine.suggest_shed();
+                View { code: wire::OK, field: String::new(), ranking: Some(self.view(K)) }
+            }
+            Err(e) => View { code: e.kind() as u16, field: e.field().to_owned(), ranking: None },
+        }
+    }
+    fn full(&mut self) -> RankingView {
+        self.view(usize::MAX)
+    }
+}
+
+struct OverIpc {
+    client: Client,
+}
+
+fn ranking_view(r: &Ranking) -> RankingView {
+    let h = &r.header;
+    let entries = |v: &[wire::RankEntry]| v.iter().map(|e| (e.id, e.state, e.contribution.to_bits())).collect();
+    RankingView {
+        requested: entries(&r.requested),
+        pending: entries(&r.pending),
+        executed_score: h.executed_score.to_bits(),
+        pending_score: h.pending_score.to_bits(),
+        upper_bound: h.upper_bound.to_bits(),
+        add: r.suggested_add(),
+        shed: r.suggested_shed(),
+        counts: [h.requested, h.pending, h.committed, h.executed],
+    }
+}
+
+fn send(client: &mut Client, event: &Event) -> Result<u64, covrank_component::client::ClientError> {
+    let patch = |c: &mut Client, kind: u16, p: &GridPatch<f32>| {
+        let (rows, cols, _) = c.grid_shape();
+        let full = p.window == (CellWindow { row0: 0, col0: 0, rows, cols });
+        c.send_grid(kind, if full { wire::GRID_FULL } else { wire::GRID_PATCH }, p.window, &p.values)
+    };
+    match event {
+        Event::Add(s) => client.add(s.id, s.instrument, s.position.x, s.position.y, s.azimuth_deg, s.cost),
+        Event::Schedule(id) => client.schedule(*id),
+        Event::Unschedule(id) => client.unschedule(*id),
+        Event::Commit(id) => client.commit(*id),
+        Event::Execute(id) => client.execute(*id),
+        Event::Rescind(id) => client.rescind(*id),
+        Event::Withdraw(id) => client.withdraw(*id),
+        Event::TerrainPatch(p) => patch(client, wire::GRID_TERRAIN, p),
+        Event::PriorityPatch(p) => patch(client, wire::GRID_PRIORITY, p),
+    }
+}
+
+impl Ranker for OverIpc {
+    fn apply(&mut self, event: &Event) -> View {
+        let (answer, ranking) = self.client.call(|c| send(c, event), T).expect("answered");
+        assert_eq!(answer.flags, 0, "no sequence gap");
+        View {
+            code: answer.code,
+            field: answer.field_name_str().to_owned(),
+            ranking: ranking.as_ref().map(ranking_view),
+        }
+    }
+    fn full(&mut self) -> RankingView {
+        ranking_view(&self.client.full_ranking(T).expect("full ranking"))
+    }
+}
+
+fn add(id: u32, instrument: u16, p: Point2, azimuth_deg: f64, cost: f64) -> Event {
+    Event::Add(ObservationSpec { id, instrument, position: p, azimuth_deg, cost })
+}
+
+/// The scripted session both implementations run; returns what the host saw at each step.
+fn session(r: &mut dyn Ranker) -> Vec<View> {
+    let g = *build_engine().geometry();
+    let mut out = Vec::new();
+    let mut step = |r: &mut dyn Ranker, e: Event| out.push(r.apply(&e));
+    step(r, add(100, 0, g.cell_center(70, 60), 0.0, 1.0));
+    step(r, add(101, 1, g.cell_center(40, 20), 90.0, 2.0));
+    step(r, add(102, 0, g.cell_center(20, 80), 0.0, 1.0));
+    step(r, Event::Schedule(100));
+    step(r, Event::Schedule(5));
+    step(r, Event::Commit(100));
+    step(r, Event::Execute(100));
+    step(r, Event::Unschedule(5));
+    step(r, Event::Rescind(2));
+    step(r, Event::Withdraw(6));
+    step(r, Event::Schedule(999)); // unknown id
+    step(r, Event::Execute(3)); // pending -> executed is not a transition
+    // priority patch over a block, then a terrain wall next to observation 102
+    step(
+        r,
+        Event::PriorityPatch(GridPatch {
+            window: CellWindow { row0: 10, col0: 60, rows: 20, cols: 30 },
+            values: vec![0.1; 600],
+        }),
+    );
+    step(
+        r,
+        Event::TerrainPatch(GridPatch {
+            window: CellWindow { row0: 14, col0: 70, rows: 12, cols: 3 },
+            values: vec![60.0; 36],
+        }),
+    );
+    // a full priority grid
+    step(r, Event::PriorityPatch(GridPatch { window: g.full_window(), values: vec![0.5; g.len()] }));
+    step(r, Event::Schedule(102));
+    out
+}
+
+#[test]
+fn service_rankings_equal_the_in_process_engine() {
+    common::pin_host();
+    let svc = ServiceProcess::start("equal", K);
+    let mut ipc = OverIpc { client: svc.client() };
+    let mut local = InProcess::new();
+    let initial = ipc.client.wait_ranking(0, false, T).expect("initial ranking");
+    assert_eq!(ranking_view(&initial), local.view(K), "initial ranking");
+    let a = session(&mut local);
+    let b = session(&mut ipc);
+    assert_eq!(a.len(), b.len());
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x, y, "step {i}");
+    }
+    assert_eq!(local.full(), ipc.full(), "full ranking");
+    // the errors are what the engine says
+    assert_eq!((a[10].code, a[10].field.as_str()), (wire::ERR_UNKNOWN_ID, "id"));
+    assert_eq!((a[11].code, a[11].field.as_str()), (wire::ERR_INVALID_TRANSITION, "id"));
+    // grids change the rankings: the priority patch lowers 102's contribution, the wall changes it
+    let contribution = |v: &View, id: u32| {
+        v.ranking.as_ref().and_then(|r| r.requested.iter().find(|e| e.0 == id)).map(|e| f64::from_bits(e.2))
+    };
+    let before = contribution(&a[9], 102).expect("102 requested");
+    let after_priority = contribution(&a[12], 102).expect("102 requested");
+    let after_wall = contribution(&a[13], 102).expect("102 requested");
+    assert!(after_priority < before, "{after_priority} < {before}");
+    assert_ne!(after_wall, after_priority);
+    // the shared coverage grids match the engine's matrices
+    let version = ipc.client.latest_ranking().expect("ranking").expect("some").header.coverage_version;
+    ipc.client.wait_coverage(version, T).expect("coverage");
+    let e = ipc.client.executed_coverage().expect("read").expect("published");
+    assert_eq!(e.values(), local.engine.executed_matrix().data());
+    assert_eq!(e.header().rows as usize, local.engine.geometry().rows);
+    let p = ipc.client.pending_coverage().expect("read").expect("published");
+    assert_eq!(p.values(), local.engine.pending_matrix().data());
+    assert_eq!(p.header().score.to_bits(), local.engine.pending_score().to_bits());
+}
+
+/// One case per kind of bad message: an error answer naming the field, state unchanged, and the
+/// service keeps serving.
+#[test]
+fn service_answers_every_bad_message_with_the_field_and_keeps_state() {
+    common::pin_host();
+    let svc = ServiceProcess::start("bad", K);
+    let mut c = svc.client();
+    let g = *build_engine().geometry();
+    let before = c.full_ranking(T).expect("full ranking");
+    let inside = g.cell_center(10, 10);
+    let cell_size = g.cell_size;
+    let patch_hdr = move |kind: u16, row0: u32, col0: u32, rows: u32, cols: u32| wire::GridHeader {
+        cell_size,
+        row0,
+        col0,
+        rows,
+        cols,
+        kind,
+        scope: wire::GRID_PATCH,
+        ..Default::default()
+    };
+    type Send = Box<dyn Fn(&mut Client) -> Result<u64, covrank_component::client::ClientError>>;
+    let ev = |kind: u16, id: u32, x: f64, y: f64, az: f64, cost: f64, instrument: u16| wire::ObservationEvent {
+        sequence: 0,
+        x,
+        y,
+        azimuth_deg: az,
+        cost,
+        id,
+        kind,
+        instrument,
+    };
+    let cases: Vec<(&str, Send, u16, &str)> = vec![
+        (
+            "unknown event kind",
+            Box::new(move |c| c.send_event(ev(42, 5, 0.0, 0.0, 0.0, 0.0, 0))),
+            wire::ERR_UNKNOWN_KIND,
+            "kind",
+        ),
+        ("unknown id", Box::new(|c| c.schedule(4242)), wire::ERR_UNKNOWN_ID, "id"),
+        ("duplicate id", Box::new(move |c| c.add(5, 0, inside.x, inside.y, 0.0, 1.0)), wire::ERR_DUPLICATE_ID, "id"),
+        ("invalid transition", Box::new(|c| c.execute(3)), wire::ERR_INVALID_TRANSITION, "id"),
+        ("NaN x", Box::new(move |c| c.add(300, 0, f64::NAN, inside.y, 0.0, 1.0)), wire::ERR_NON_FINITE, "x"),
+        (
+            "NaN azimuth",
+            Box::new(move |c| c.add(301, 0, inside.x, inside.y, f64::NAN, 1.0)),
+            wire::ERR_NON_FINITE,
+            "azimuth_deg",
+        ),
+        (
+            "unknown instrument",
+            Box::new(move |c| c.add(302, 9, inside.x, inside.y, 0.0, 1.0)),
+            wire::ERR_UNKNOWN_INSTRUMENT,
+            "instrument",
+        ),
+        ("negative cost", Box::new(move |c| c.add(303, 0, inside.x, inside.y, 0.0, -2.0)), wire::ERR_BAD_COST, "cost"),
+        (
+            "outside the grid",
+            Box::new(move |c| c.add(304, 0, -1000.0, inside.y, 0.0, 1.0)),
+            wire::ERR_OUTSIDE_GRID,
+            "x",
+        ),
+        (
+            "slice length",
+            Box::new(move |c| c.send_grid_raw(patch_hdr(wire::GRID_TERRAIN, 0, 0, 4, 4), &[1.0; 15])),
+            wire::ERR_BAD_SLICE_LENGTH,
+            "values",
+        ),
+        (
+            "patch outside",
+            Box::new(move |c| c.send_grid_raw(patch_hdr(wire::GRID_TERRAIN, 94, 0, 4, 2), &[1.0; 8])),
+            wire::ERR_PATCH_OUTSIDE,
+            "rows",
+        ),
+        (
+            "priority above 1",
+            Box::new(move |c| c.send_grid_raw(patch_hdr(wire::GRID_PRIORITY, 0, 0, 2, 2), &[0.5, 1.5, 0.5, 0.5])),
+            wire::ERR_PRIORITY_OUT_OF_RANGE,
+            "values",
+        ),
+        (
+            "priority below 0",
+            Box::new(move |c| c.send_grid_raw(patch_hdr(wire::GRID_PRIORITY, 0, 0, 1, 1), &[-0.1])),
+            wire::ERR_PRIORITY_OUT_OF_RANGE,
+            "values",
+        ),
+        (
+            "unknown grid kind",
+            Box::new(move |c| c.send_grid_raw(patch_hdr(7, 0, 0, 1, 1), &[0.5])),
+            wire::ERR_UNKNOWN_KIND,
+            "kind",
+        ),
+        ("unknown request kind", Box::new(|c| c.send_request(77)), wire::ERR_UNKNOWN_KIND, "kind"),
+    ];
+    for (name, send, code, field) in &cases {
+        let seq = send(&mut c).expect("sent");
+        let a = c.wait_answer(seq, T).expect("answered");
+        assert_eq!((a.code, a.field_name_str()), (*code, *field), "{name}: {a:?}");
+        assert_eq!(a.field, wire::field_code(field), "{name}");
+        let now = c.full_ranking(T).expect("still serving");
+        assert_eq!(now.requested, before.requested, "{name}: state unchanged");
+        assert_eq!(now.pending, before.pending, "{name}: state unchanged");
+        assert_eq!(now.header.pending_score.to_bits(), before.header.pending_score.to_bits(), "{name}");
+        assert_eq!(now.header.executed_score.to_bits(), before.header.executed_score.to_bits(), "{name}");
+    }
+    // and it still applies good events
+    let (a, r) = c.call(|c| c.add(400, 0, inside.x, inside.y, 0.0, 1.0), T).expect("answered");
+    assert_eq!(a.code, wire::OK);
+    assert_eq!(r.expect("ranking").header.requested, before.header.requested + 1);
+}
+
+/// A crashed service is replaced by a new one on the same prefix; the host sees the new epoch and
+/// resynchronises; no /dev/shm files are left behind.
+#[test]
+fn service_restart_announces_a_new_epoch_and_the_host_resyncs() {
+    common::pin_host();
+    let mut svc = ServiceProcess::start("restart", K);
+    let prefix = svc.prefix.clone();
+    {
+        let mut c = svc.client();
+        let first_epoch = c.epoch();
+        let (a, _) = c.call(|c| c.schedule(5), T).expect("answered");
+        assert_eq!(a.code, wire::OK);
+        svc.crash();
+        c.cleanup_dead_nodes();
+        let svc2 = ServiceProcess::start_on(prefix.clone(), K);
+        // the new service starts from the scenario again: the host sees a new epoch and resyncs
+        let deadline = std::time::Instant::now() + T;
+        while !c.epoch_changed() {
+            assert!(std::time::Instant::now() < deadline, "new epoch not seen");
+            let _ = c.latest_ranking();
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert_ne!(c.epoch(), first_epoch);
+        let full = c.resync(T).expect("resync");
+        assert_eq!(full.header.epoch, c.epoch());
+        assert!(full.requested.iter().any(|e| e.id == 5), "restarted from the scenario: 5 requested again");
+        let (a, _) = c.call(|c| c.schedule(5), T).expect("answered after resync");
+        assert_eq!((a.code, a.flags), (wire::OK, 0));
+        drop(c);
+        drop(svc2);
+    }
+    drop(svc);
+    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
+}
