@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod rank;
 mod serve;
+mod viewshed;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -20,6 +21,8 @@ enum Command {
     Rank(rank::RankArgs),
     /// Serve a scenario's engine over iceoryx2 shared memory until SIGINT/SIGTERM.
     Serve(serve::ServeArgs),
+    /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
+    Viewshed(viewshed::ViewshedArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,6 +37,7 @@ fn main() -> anyhow::Result<()> {
             init_tracing();
             serve::run(&args)
         }
+        Command::Viewshed(args) => viewshed::run(&args),
     }
 }
 
