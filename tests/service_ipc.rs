@@ -201,6 +201,15 @@ fn session(r: &mut dyn Ranker) -> Vec<View> {
     // a full priority grid
     step(r, Event::PriorityPatch(GridPatch { window: g.full_window(), values: vec![0.5; g.len()] }));
     step(r, Event::Schedule(102));
+    // a full terrain grid: the scenario's terrain with a ridge across rows 60..63
+    let base = build_engine();
+    let mut terrain = base.terrain().data().to_vec();
+    for r in 60..63 {
+        for c in 0..g.cols {
+            terrain[r * g.cols + c] += 8.0;
+        }
+    }
+    step(r, Event::TerrainPatch(GridPatch { window: g.full_window(), values: terrain }));
     out
 }
 
@@ -240,6 +249,12 @@ fn service_rankings_equal_the_in_process_engine() {
     let p = ipc.client.pending_coverage().expect("read").expect("published");
     assert_eq!(p.values(), local.engine.pending_matrix().data());
     assert_eq!(p.header().score.to_bits(), local.engine.pending_score().to_bits());
+    // the full terrain grid changed the ranking
+    assert_ne!(a[16].ranking, a[15].ranking, "full terrain upload changes the ranking");
+    let prefix = svc.prefix.clone();
+    drop(ipc);
+    drop(svc);
+    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
 }
 
 /// One case per kind of bad message: an error answer naming the field, state unchanged, and the
@@ -351,6 +366,10 @@ fn service_answers_every_bad_message_with_the_field_and_keeps_state() {
     let (a, r) = c.call(|c| c.add(400, 0, inside.x, inside.y, 0.0, 1.0), T).expect("answered");
     assert_eq!(a.code, wire::OK);
     assert_eq!(r.expect("ranking").header.requested, before.header.requested + 1);
+    let prefix = svc.prefix.clone();
+    drop(c);
+    drop(svc);
+    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
 }
 
 /// A crashed service is replaced by a new one on the same prefix; the host sees the new epoch and
