@@ -406,3 +406,57 @@ fn service_restart_announces_a_new_epoch_and_the_host_resyncs() {
     drop(svc);
     assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
 }
+
+/// A host process that dies (SIGKILL) does not take the service down: its events stay applied,
+/// and a new host connects and is served. The test runs itself as the doomed host child
+/// (`COVRANK_HOST_CHILD` set), so both roles live in this one test.
+#[test]
+fn service_survives_a_host_that_dies() {
+    use std::io::{BufRead, Write};
+    if let Ok(prefix) = std::env::var("COVRANK_HOST_CHILD") {
+        // child role: connect, apply one event, report, then wait to be killed
+        let mut cfg = covrank_component::client::ClientConfig::new(&prefix);
+        cfg.connect_timeout = std::time::Duration::from_secs(30);
+        let mut c = Client::connect(cfg).expect("child connects");
+        let (a, _) = c.call(|c| c.schedule(5), T).expect("answered");
+        assert_eq!(a.code, wire::OK);
+        let mut out = std::io::stdout();
+        writeln!(out, "COVRANK_CHILD_READY").expect("stdout");
+        out.flush().expect("flush");
+        std::thread::sleep(std::time::Duration::from_secs(60));
+        return;
+    }
+    common::pin_host();
+    let svc = ServiceProcess::start("hostdeath", K);
+    let exe = std::env::current_exe().expect("test binary");
+    let mut child = std::process::Command::new(exe)
+        .args(["--exact", "service_survives_a_host_that_dies", "--nocapture", "--test-threads=1"])
+        .env("COVRANK_HOST_CHILD", &svc.prefix)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn the host child");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.contains("COVRANK_CHILD_READY") {
+                let _ = tx.send(());
+                return;
+            }
+        }
+    });
+    let ready = rx.recv_timeout(std::time::Duration::from_secs(60));
+    let _ = child.kill();
+    let _ = child.wait();
+    ready.expect("the host child applied its event");
+    // a new host: the service is alive, and the dead host's event is still applied
+    let mut c = svc.client();
+    let full = c.full_ranking(T).expect("served after the host died");
+    assert!(full.pending.iter().any(|e| e.id == 5), "5 stays pending: {:?}", full.pending);
+    let (a, _) = c.call(|c| c.schedule(7), T).expect("answered");
+    assert_eq!(a.code, wire::OK);
+    let prefix = svc.prefix.clone();
+    drop(c);
+    drop(svc);
+    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
+}
