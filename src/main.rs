@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod rank;
+mod serve;
 mod viewshed;
 
 #[derive(Debug, Parser)]
@@ -18,6 +19,8 @@ enum Command {
     Version,
     /// Print scores, both rankings and the upper bound of a scenario.
     Rank(rank::RankArgs),
+    /// Serve a scenario's engine over iceoryx2 shared memory until SIGINT/SIGTERM.
+    Serve(serve::ServeArgs),
     /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
     Viewshed(viewshed::ViewshedArgs),
 }
@@ -30,6 +33,18 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Rank(args) => rank::run(&args),
+        Command::Serve(args) => {
+            init_tracing();
+            serve::run(&args)
+        }
         Command::Viewshed(args) => viewshed::run(&args),
     }
+}
+
+/// Logs to stderr, filtered by RUST_LOG (default `info`); iceoryx2 logs through the same
+/// `tracing` backend.
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
