@@ -1,2 +1,14 @@
-//! covrank example host planner (filled in by the host issue).
+//! covrank example host: a CASPER-like continuous planner and a simulated rover that use the
+//! coverage-ranking service.
 #![forbid(unsafe_code)]
+
+pub mod contract;
+pub mod instrument;
+pub mod mission;
+pub mod plan;
+pub mod planner;
+pub mod ranker;
+pub mod reference_ranker;
+pub mod tsp;
+
+pub use ranker::{CoverageRanker, RankerError, RankingView};

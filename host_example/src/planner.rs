@@ -1,0 +1,648 @@
+//! A CASPER-like continuous planner driven by a [`CoverageRanker`] (paper section III, Fig. 2).
+//!
+//! Each planning cycle first processes updates (the rover's measured state replaces the
+//! projection's start; a solar input below the prediction lowers the predicted curve), then
+//! iterates: project the plan; if it has conflicts, repair the first one, else improve the plan.
+//!
+//! * Improve: schedule the requested observation the ranker ranks highest (`Schedule`), appended
+//!   without a traverse, which raises a position conflict.
+//! * Repair a position conflict: add traverses, re-ordering the uncommitted observations by a
+//!   travelling-salesman heuristic (nearest neighbour + 2-opt); inside the executive's committed
+//!   prefix, insert the missing traverse only.
+//! * Repair an energy conflict: add a charge activity before it when the sun can refill the
+//!   deficit, else shed an observation.
+//! * Repair a time or data conflict: shed the pending observation the ranker ranks lowest
+//!   (`Unschedule`), or, when only a committed one can fix it, `Rescind` it (Fig. 3).
+//!
+//! Observations shed in a cycle are not re-added in the same cycle (the probabilistic pick of the
+//! paper serves the same end: not getting stuck on an observation that cannot fit). The baseline
+//! [`Strategy`]s use the same loop with other choice rules, so comparisons differ only in which
+//! observation is added or shed.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::contract::{Event, ObsId, ObsState, Point2};
+use crate::mission::{Candidate, MissionConfig};
+use crate::plan::{Conflict, POSITION_TOLERANCE_M, Plan, Projection, RoverState, Step};
+use crate::ranker::{CoverageRanker, RankerError};
+use crate::tsp;
+
+/// Which observation to add or shed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Strategy {
+    /// the coverage preference: the ranker's highest c(o, P) to add, lowest c(o, E) to shed
+    Coverage,
+    /// baseline: the scientists' per-observation priority only
+    Priority,
+    /// baseline: the observation that lengthens the drive least (nearest first)
+    Nearest,
+    /// baseline: uniformly random
+    Random,
+}
+
+impl Strategy {
+    /// All strategies, coverage first.
+    pub const ALL: [Strategy; 4] = [Strategy::Coverage, Strategy::Priority, Strategy::Nearest, Strategy::Random];
+    /// Name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Coverage => "coverage",
+            Strategy::Priority => "priority",
+            Strategy::Nearest => "nearest",
+            Strategy::Random => "random",
+        }
+    }
+}
+
+/// How the coverage strategy turns a ranking into one pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PickRule {
+    /// the top (bottom) entry
+    Top,
+    /// the service's probabilistic suggestion (the paper's rule)
+    Probabilistic,
+}
+
+/// Planner knobs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerConfig {
+    /// choice rule
+    pub strategy: Strategy,
+    /// top or probabilistic pick (coverage strategy)
+    pub pick: PickRule,
+    /// seed of the planner's own random choices
+    pub seed: u64,
+    /// repair/improve iterations per cycle
+    pub max_iterations: usize,
+    /// learn the solar input from measurements (process updates on resource timelines)
+    pub adapt_solar: bool,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self { strategy: Strategy::Coverage, pick: PickRule::Top, seed: 1, max_iterations: 400, adapt_solar: true }
+    }
+}
+
+/// Counters of what the planner did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct PlannerStats {
+    /// events sent to the ranker
+    pub events_sent: u64,
+    /// events the ranker refused
+    pub events_refused: u64,
+    /// planning cycles run
+    pub cycles: u64,
+    /// repair/improve iterations
+    pub iterations: u64,
+    /// observations scheduled (improve)
+    pub scheduled: u64,
+    /// observations shed (repair)
+    pub shed: u64,
+    /// committed observations rescinded
+    pub rescinded: u64,
+    /// observations executed
+    pub executed: u64,
+    /// traverse repairs (TSP re-orderings and inserted traverses)
+    pub traverse_repairs: u64,
+    /// charge activities added
+    pub charges_added: u64,
+    /// event -> ranking latencies, microseconds
+    #[serde(skip)]
+    pub latencies_us: Vec<f64>,
+}
+
+/// Errors of the planner: only the ranker can fail it.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlannerError {
+    /// The ranker refused an event the planner's bookkeeping says is valid, or the transport
+    /// failed.
+    #[error("the ranker failed on {event}: {source}")]
+    Ranker {
+        /// the event, abbreviated
+        event: String,
+        /// why
+        source: RankerError,
+    },
+}
+
+/// The continuous planner.
+#[derive(Debug)]
+pub struct Planner {
+    mission: MissionConfig,
+    config: PlannerConfig,
+    candidates: BTreeMap<ObsId, Candidate>,
+    states: BTreeMap<ObsId, ObsState>,
+    plan: Plan,
+    state: RoverState,
+    rng: ChaCha8Rng,
+    tabu: BTreeSet<ObsId>,
+    solar_scale: f64,
+    last_prediction: Option<(RoverState, f64)>,
+    stats: PlannerStats,
+}
+
+fn short(e: &Event) -> String {
+    match e {
+        Event::TerrainPatch(p) => format!("TerrainPatch({:?})", p.window),
+        Event::PriorityPatch(p) => format!("PriorityPatch({:?})", p.window),
+        Event::Add(s) => format!("Add({})", s.id),
+        other => format!("{other:?}"),
+    }
+}
+
+impl Planner {
+    /// A planner for `candidates` under `mission`.
+    pub fn new(mission: MissionConfig, candidates: Vec<Candidate>, config: PlannerConfig) -> Self {
+        let state = RoverState {
+            time_s: 0.0,
+            position: mission.start(),
+            energy_wh: mission.battery_wh * mission.initial_charge,
+            data_mbit: 0.0,
+        };
+        let rng = ChaCha8Rng::seed_from_u64(config.seed);
+        Self {
+            candidates: candidates.into_iter().map(|c| (c.id(), c)).collect(),
+            states: BTreeMap::new(),
+            plan: Plan::default(),
+            state,
+            rng,
+            tabu: BTreeSet::new(),
+            solar_scale: 1.0,
+            last_prediction: None,
+            stats: PlannerStats::default(),
+            mission,
+            config,
+        }
+    }
+
+    /// The mission.
+    pub fn mission(&self) -> &MissionConfig {
+        &self.mission
+    }
+    /// The candidates by id.
+    pub fn candidates(&self) -> &BTreeMap<ObsId, Candidate> {
+        &self.candidates
+    }
+    /// The planner's book of observation states (as acknowledged by the ranker).
+    pub fn states(&self) -> &BTreeMap<ObsId, ObsState> {
+        &self.states
+    }
+    /// The current plan.
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+    /// What the planner did so far.
+    pub fn stats(&self) -> &PlannerStats {
+        &self.stats
+    }
+    /// The predicted solar input at mission time t (nominal curve times the learnt scale).
+    pub fn predicted_solar_w(&self, t: f64) -> f64 {
+        self.mission.solar_w(t) * self.solar_scale
+    }
+    /// The learnt solar scale (1 = as predicted).
+    pub fn solar_scale(&self) -> f64 {
+        self.solar_scale
+    }
+
+    /// Projects the current plan from the latest rover state.
+    pub fn project(&self) -> Projection {
+        let solar = |t: f64| self.predicted_solar_w(t);
+        self.plan.project(&self.state, &self.mission, &self.candidates, &solar)
+    }
+
+    /// Sends one event, timing the round trip; on success updates the book.
+    pub fn send(&mut self, ranker: &mut dyn CoverageRanker, event: Event) -> Result<(), PlannerError> {
+        let t0 = Instant::now();
+        let r = ranker.send(&event);
+        self.stats.latencies_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        self.stats.events_sent += 1;
+        if let Err(source) = r {
+            self.stats.events_refused += 1;
+            return Err(PlannerError::Ranker { event: short(&event), source });
+        }
+        let set = |s: &mut BTreeMap<ObsId, ObsState>, id: ObsId, st: ObsState| {
+            s.insert(id, st);
+        };
+        match event {
+            Event::Add(spec) => set(&mut self.states, spec.id, ObsState::Requested),
+            Event::Schedule(id) => set(&mut self.states, id, ObsState::Pending),
+            Event::Unschedule(id) | Event::Rescind(id) => set(&mut self.states, id, ObsState::Requested),
+            Event::Commit(id) => set(&mut self.states, id, ObsState::Committed),
+            Event::Execute(id) => set(&mut self.states, id, ObsState::Executed),
+            Event::Withdraw(id) => {
+                self.states.remove(&id);
+            }
+            Event::TerrainPatch(_) | Event::PriorityPatch(_) => {}
+        }
+        Ok(())
+    }
+
+    /// Tells the ranker about every candidate (`Add`, state requested).
+    pub fn register(&mut self, ranker: &mut dyn CoverageRanker) -> Result<(), PlannerError> {
+        let specs: Vec<_> = self.candidates.values().map(|c| c.spec.clone()).collect();
+        for s in specs {
+            self.send(ranker, Event::Add(s))?;
+        }
+        Ok(())
+    }
+
+    /// Process updates: the rover's measured state. When solar adaptation is on, the measured
+    /// battery is compared with what the plan predicted for this moment and the predicted solar
+    /// curve is scaled accordingly.
+    pub fn update_state(&mut self, measured: RoverState) {
+        if self.config.adapt_solar
+            && let Some((prev, predicted_e)) = self.last_prediction.take()
+        {
+            let dt = measured.time_s - prev.time_s;
+            let nominal: f64 = self.mission.solar_w(prev.time_s + dt / 2.0) * self.solar_scale;
+            if dt > 60.0 && nominal > 5.0 && measured.energy_wh < self.mission.battery_wh - 1.0 {
+                // predicted_e assumed the current scale; the shortfall is solar the array did not give
+                let shortfall_w = (predicted_e - measured.energy_wh) * 3600.0 / dt;
+                let observed = (nominal - shortfall_w).max(0.0);
+                let ratio = (observed / (nominal / self.solar_scale)).clamp(0.2, 1.2);
+                self.solar_scale = 0.5 * self.solar_scale + 0.5 * ratio;
+            }
+        }
+        self.state = measured;
+    }
+
+    /// The position the rover will have after the executive's committed prefix.
+    fn frozen_end_position(&self) -> Point2 {
+        let mut at = self.state.position;
+        for s in &self.plan.steps[..self.plan.frozen] {
+            match s {
+                Step::Traverse { to } => at = *to,
+                Step::Observe { id } => {
+                    if let Some(c) = self.candidates.get(id) {
+                        at = c.position();
+                    }
+                }
+                Step::Charge { .. } => {}
+            }
+        }
+        at
+    }
+
+    /// Re-orders the uncommitted observations by nearest neighbour + 2-opt and rebuilds their
+    /// traverses (charges are dropped; the repair adds them back where still needed).
+    fn retour(&mut self) {
+        let start = self.frozen_end_position();
+        let ids: Vec<ObsId> = self.plan.steps[self.plan.frozen..]
+            .iter()
+            .filter_map(|s| if let Step::Observe { id } = s { Some(*id) } else { None })
+            .collect();
+        let pts: Vec<Point2> = ids.iter().map(|id| self.candidates.get(id).map_or(start, |c| c.position())).collect();
+        let order = tsp::plan_tour(&start, &pts);
+        self.plan.steps.truncate(self.plan.frozen);
+        let mut at = start;
+        for k in order {
+            if (pts[k] - at).norm() > POSITION_TOLERANCE_M {
+                self.plan.steps.push(Step::Traverse { to: pts[k] });
+            }
+            self.plan.steps.push(Step::Observe { id: ids[k] });
+            at = pts[k];
+        }
+        self.stats.traverse_repairs += 1;
+    }
+
+    /// One planning cycle (Fig. 2): repair conflicts or improve until the plan is conflict-free
+    /// and nothing more fits, or the iteration budget is spent. Always ends with an accepted plan
+    /// (shedding as needed).
+    pub fn plan_cycle(&mut self, ranker: &mut dyn CoverageRanker) -> Result<(), PlannerError> {
+        self.stats.cycles += 1;
+        self.tabu.clear();
+        // charges are re-derived every cycle
+        let frozen = self.plan.frozen;
+        let mut k = 0;
+        self.plan.steps.retain(|s| {
+            k += 1;
+            k <= frozen || !matches!(s, Step::Charge { .. })
+        });
+        let mut i = 0;
+        while i < self.config.max_iterations {
+            i += 1;
+            self.stats.iterations += 1;
+            let p = self.project();
+            if let Some(c) = p.conflicts.first().copied() {
+                self.repair(ranker, c, &p, true)?;
+            } else if !self.improve(ranker)? {
+                break;
+            }
+        }
+        // budget spent: shed until accepted
+        for _ in 0..10_000 {
+            let p = self.project();
+            let Some(c) = p.conflicts.first().copied() else { break };
+            self.repair(ranker, c, &p, false)?;
+        }
+        let p = self.project();
+        self.last_prediction = p.activities.first().map(|a| (self.state, a.energy_end_wh));
+        Ok(())
+    }
+
+    fn uncommitted_obs(&self, up_to_step: Option<usize>) -> Vec<ObsId> {
+        self.plan
+            .observations()
+            .filter(|(i, _)| *i >= self.plan.frozen && up_to_step.is_none_or(|s| *i <= s))
+            .map(|(_, id)| id)
+            .collect()
+    }
+
+    fn committed_obs(&self, up_to_step: usize) -> Vec<ObsId> {
+        self.plan.observations().filter(|(i, _)| *i < self.plan.frozen && *i <= up_to_step).map(|(_, id)| id).collect()
+    }
+
+    fn repair(
+        &mut self,
+        ranker: &mut dyn CoverageRanker,
+        conflict: Conflict,
+        proj: &Projection,
+        allow_charge: bool,
+    ) -> Result<(), PlannerError> {
+        match conflict {
+            Conflict::Unknown { id, .. } => {
+                self.plan.remove_observation(id);
+            }
+            Conflict::Position { step, id } => {
+                if step < self.plan.frozen {
+                    // inside the executive's prefix: add the missing traverse only
+                    let to = self.candidates.get(&id).map_or(self.state.position, |c| c.position());
+                    self.plan.steps.insert(step, Step::Traverse { to });
+                    self.plan.frozen += 1;
+                    self.stats.traverse_repairs += 1;
+                } else {
+                    self.retour();
+                }
+            }
+            Conflict::Energy { step, level_wh } => {
+                if allow_charge && self.try_add_charge(step, level_wh, proj) {
+                    return Ok(());
+                }
+                let cands = self.uncommitted_obs(Some(step));
+                if cands.is_empty() {
+                    self.rescind_one(ranker, step)?;
+                } else {
+                    self.shed(ranker, &cands)?;
+                }
+            }
+            Conflict::Time { step, .. } | Conflict::Data { step, .. } => {
+                let cands = self.uncommitted_obs(None);
+                if cands.is_empty() {
+                    self.rescind_one(ranker, step)?;
+                } else {
+                    self.shed(ranker, &cands)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds a charge before `step` if the predicted sun can cover the deficit; true on success.
+    fn try_add_charge(&mut self, step: usize, level_wh: f64, proj: &Projection) -> bool {
+        // do not stack charges: one charge before a step at most
+        if step > 0 && matches!(self.plan.steps[step - 1], Step::Charge { .. }) {
+            return false;
+        }
+        let start = proj.activities.iter().find(|a| a.step == step).map_or(self.state.time_s, |a| a.start_s);
+        let deficit = self.mission.reserve_wh() - level_wh + 0.02 * self.mission.battery_wh;
+        let net = self.predicted_solar_w(start) - self.mission.idle_power_w;
+        if net < 5.0 {
+            return false;
+        }
+        let duration = ((deficit * 3600.0 / net) / 60.0).ceil() * 60.0;
+        if duration > 2.0 * 3600.0 || start + duration > self.mission.duration_s {
+            return false;
+        }
+        self.plan.steps.insert(step, Step::Charge { duration_s: duration });
+        if step < self.plan.frozen {
+            self.plan.frozen += 1;
+        }
+        self.stats.charges_added += 1;
+        true
+    }
+
+    fn rescind_one(&mut self, ranker: &mut dyn CoverageRanker, step: usize) -> Result<(), PlannerError> {
+        let committed = self.committed_obs(step);
+        if let Some(&id) = committed.last() {
+            self.send(ranker, Event::Rescind(id))?;
+            self.plan.remove_observation(id);
+            self.tabu.insert(id);
+            self.stats.rescinded += 1;
+        } else {
+            // a conflict no observation causes (e.g. a charge or a traverse alone): drop the step
+            if step < self.plan.steps.len() {
+                self.plan.steps.remove(step);
+                if step < self.plan.frozen {
+                    self.plan.frozen -= 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn shed(&mut self, ranker: &mut dyn CoverageRanker, cands: &[ObsId]) -> Result<(), PlannerError> {
+        let id = self.pick_shed(ranker, cands);
+        self.send(ranker, Event::Unschedule(id))?;
+        self.plan.remove_observation(id);
+        self.tabu.insert(id);
+        self.stats.shed += 1;
+        Ok(())
+    }
+
+    fn pick_shed(&mut self, ranker: &dyn CoverageRanker, cands: &[ObsId]) -> ObsId {
+        let last = cands[cands.len() - 1];
+        match self.config.strategy {
+            Strategy::Coverage => {
+                let v = ranker.view();
+                if self.config.pick == PickRule::Probabilistic
+                    && let Some(s) = v.suggested_shed
+                    && cands.contains(&s)
+                {
+                    return s;
+                }
+                let entries: Vec<_> = v.pending.iter().filter(|e| cands.contains(&e.id)).collect();
+                match self.config.pick {
+                    PickRule::Top => entries.first().map_or(last, |e| e.id),
+                    PickRule::Probabilistic => {
+                        let max = entries.iter().map(|e| e.contribution).fold(0.0, f64::max);
+                        let w: Vec<f64> = entries.iter().map(|e| max - e.contribution + 0.05 * max + 1e-9).collect();
+                        weighted(&mut self.rng, &w).map_or(last, |k| entries[k].id)
+                    }
+                }
+            }
+            Strategy::Priority => *cands
+                .iter()
+                .min_by(|a, b| self.candidates[a].science_priority.total_cmp(&self.candidates[b].science_priority))
+                .unwrap_or(&last),
+            Strategy::Nearest => {
+                // the observation whose removal saves the most drive
+                let saving = |id: &ObsId| self.removal_saving(*id);
+                *cands.iter().max_by(|a, b| saving(a).total_cmp(&saving(b))).unwrap_or(&last)
+            }
+            Strategy::Random => cands[self.rng.random_range(0..cands.len())],
+        }
+    }
+
+    fn removal_saving(&self, id: ObsId) -> f64 {
+        let mut prev = self.frozen_end_position();
+        let obs: Vec<ObsId> = self.uncommitted_obs(None);
+        let start = prev;
+        let pos = |id: &ObsId| self.candidates.get(id).map_or(start, |c| c.position());
+        for (k, o) in obs.iter().enumerate() {
+            if *o == id {
+                let here = pos(o);
+                return match obs.get(k + 1) {
+                    Some(n) => (here - prev).norm() + (pos(n) - here).norm() - (pos(n) - prev).norm(),
+                    None => (here - prev).norm(),
+                };
+            }
+            prev = pos(o);
+        }
+        0.0
+    }
+
+    fn insertion_cost(&self, p: &Point2) -> f64 {
+        let mut best = f64::INFINITY;
+        let mut prev = self.frozen_end_position();
+        let obs = self.uncommitted_obs(None);
+        for o in &obs {
+            let here = self.candidates[o].position();
+            best = best.min((p - prev).norm() + (here - p).norm() - (here - prev).norm());
+            prev = here;
+        }
+        best.min((p - prev).norm())
+    }
+
+    fn eligible(&self, id: ObsId) -> bool {
+        !self.tabu.contains(&id)
+            && self.states.get(&id) == Some(&ObsState::Requested)
+            && !self.plan.contains(id)
+            && self.candidates.contains_key(&id)
+    }
+
+    /// Improve: schedule one more observation. False when nothing is left to add.
+    fn improve(&mut self, ranker: &mut dyn CoverageRanker) -> Result<bool, PlannerError> {
+        let Some(id) = self.pick_add(ranker) else { return Ok(false) };
+        self.send(ranker, Event::Schedule(id))?;
+        self.plan.steps.push(Step::Observe { id });
+        self.stats.scheduled += 1;
+        Ok(true)
+    }
+
+    fn pick_add(&mut self, ranker: &dyn CoverageRanker) -> Option<ObsId> {
+        let eligible: Vec<ObsId> = self.candidates.keys().copied().filter(|&id| self.eligible(id)).collect();
+        if eligible.is_empty() {
+            return None;
+        }
+        match self.config.strategy {
+            Strategy::Coverage => {
+                let v = ranker.view();
+                // observations that add no coverage are not worth resources
+                let entries: Vec<_> =
+                    v.requested.iter().filter(|e| e.contribution > 1e-6 && self.eligible(e.id)).collect();
+                if self.config.pick == PickRule::Probabilistic
+                    && let Some(s) = v.suggested_add
+                    && entries.iter().any(|e| e.id == s)
+                {
+                    return Some(s);
+                }
+                match self.config.pick {
+                    PickRule::Top => entries.first().map(|e| e.id),
+                    PickRule::Probabilistic => {
+                        let w: Vec<f64> = entries.iter().map(|e| e.contribution).collect();
+                        weighted(&mut self.rng, &w).map(|k| entries[k].id)
+                    }
+                }
+            }
+            Strategy::Priority => eligible.iter().copied().max_by(|a, b| {
+                self.candidates[a].science_priority.total_cmp(&self.candidates[b].science_priority).then(b.cmp(a))
+            }),
+            Strategy::Nearest => eligible.iter().copied().min_by(|a, b| {
+                let ca = self.insertion_cost(&self.candidates[a].position());
+                let cb = self.insertion_cost(&self.candidates[b].position());
+                ca.total_cmp(&cb).then(a.cmp(b))
+            }),
+            Strategy::Random => Some(eligible[self.rng.random_range(0..eligible.len())]),
+        }
+    }
+
+    /// Hands the next step to the executive. Before the traverse towards the next observation
+    /// starts, that observation is committed (`Commit`, Fig. 3: "as it nears time for execution").
+    pub fn next_step(&mut self, ranker: &mut dyn CoverageRanker) -> Result<Option<Step>, PlannerError> {
+        if self.plan.steps.is_empty() {
+            return Ok(None);
+        }
+        if self.plan.frozen == 0 {
+            let first_obs = self.plan.observations().next();
+            match first_obs {
+                Some((i, id)) => {
+                    self.send(ranker, Event::Commit(id))?;
+                    self.plan.frozen = i + 1;
+                }
+                None => self.plan.frozen = self.plan.steps.len(),
+            }
+        }
+        self.plan.frozen -= 1;
+        Ok(Some(self.plan.steps.remove(0)))
+    }
+
+    /// The executive took observation `id`.
+    pub fn observation_executed(&mut self, ranker: &mut dyn CoverageRanker, id: ObsId) -> Result<(), PlannerError> {
+        self.send(ranker, Event::Execute(id))?;
+        self.stats.executed += 1;
+        Ok(())
+    }
+
+    /// The executive could not take observation `id` (aborted): it goes back to requested.
+    pub fn observation_failed(&mut self, ranker: &mut dyn CoverageRanker, id: ObsId) -> Result<(), PlannerError> {
+        self.send(ranker, Event::Rescind(id))?;
+        self.stats.rescinded += 1;
+        Ok(())
+    }
+
+    /// End of mission: pending observations are unscheduled and committed ones rescinded, so
+    /// every observation ends executed or requested.
+    pub fn close(&mut self, ranker: &mut dyn CoverageRanker) -> Result<(), PlannerError> {
+        let open: Vec<(ObsId, ObsState)> = self
+            .states
+            .iter()
+            .filter(|(_, s)| matches!(s, ObsState::Pending | ObsState::Committed))
+            .map(|(i, s)| (*i, *s))
+            .collect();
+        for (id, s) in open {
+            let e = if s == ObsState::Pending { Event::Unschedule(id) } else { Event::Rescind(id) };
+            self.send(ranker, e)?;
+        }
+        self.plan = Plan::default();
+        Ok(())
+    }
+}
+
+/// Index picked with probability proportional to `w` (non-positive weights never picked unless
+/// all are; then the first).
+fn weighted(rng: &mut ChaCha8Rng, w: &[f64]) -> Option<usize> {
+    if w.is_empty() {
+        return None;
+    }
+    let total: f64 = w.iter().map(|x| x.max(0.0)).sum();
+    if total <= 0.0 {
+        return Some(0);
+    }
+    let mut x = rng.random::<f64>() * total;
+    for (k, wi) in w.iter().enumerate() {
+        let wi = wi.max(0.0);
+        if x < wi {
+            return Some(k);
+        }
+        x -= wi;
+    }
+    Some(w.len() - 1)
+}
