@@ -9,6 +9,9 @@ pub mod plan;
 pub mod planner;
 pub mod ranker;
 pub mod reference_ranker;
+pub mod rover;
+pub mod run;
+pub mod site;
 pub mod tsp;
 
 pub use ranker::{CoverageRanker, RankerError, RankingView};
