@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod demo;
+
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
 struct Cli {
@@ -13,6 +15,9 @@ struct Cli {
 enum Command {
     /// Print the version of the wire contract and exit.
     Version,
+    /// Run the example host (CASPER-like planner + simulated rover) on the built-in site and
+    /// write pictures, a timeline and a summary.
+    Demo(demo::DemoArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -22,5 +27,6 @@ fn main() -> anyhow::Result<()> {
             eprintln!("covrank {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Demo(args) => demo::run(args),
     }
 }

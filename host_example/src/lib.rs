@@ -5,9 +5,11 @@
 pub mod contract;
 pub mod instrument;
 pub mod mission;
+pub mod pictures;
 pub mod plan;
 pub mod planner;
 pub mod ranker;
+pub mod raster;
 pub mod reference_ranker;
 pub mod rover;
 pub mod run;

@@ -39,9 +39,9 @@ impl Default for MissionConfig {
     fn default() -> Self {
         Self {
             battery_wh: 400.0,
-            initial_charge: 0.55,
+            initial_charge: 0.35,
             reserve_fraction: 0.2,
-            solar_peak_w: 140.0,
+            solar_peak_w: 100.0,
             day_length_s: 86_400.0,
             start_time_of_day_s: 10.0 * 3600.0,
             data_capacity_mbit: 2500.0,

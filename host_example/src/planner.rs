@@ -31,6 +31,14 @@ use crate::plan::{Conflict, POSITION_TOLERANCE_M, Plan, Projection, RoverState, 
 use crate::ranker::{CoverageRanker, RankerError};
 use crate::tsp;
 
+/// How long a measured solar shortfall is assumed to persist, s.
+pub const SOLAR_MEMORY_S: f64 = 3600.0;
+/// Longest charge activity the repair adds, s (the planner re-plans after each activity anyway).
+pub const MAX_CHARGE_S: f64 = 1200.0;
+/// Improve attempts in a row whose observation was shed again before the plan was accepted,
+/// after which the cycle stops improving.
+pub const MAX_FAILED_ADDS: usize = 8;
+
 /// Which observation to add or shed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -144,6 +152,8 @@ pub struct Planner {
     state: RoverState,
     rng: ChaCha8Rng,
     tabu: BTreeSet<ObsId>,
+    last_added: Option<ObsId>,
+    failed_adds: usize,
     solar_scale: f64,
     last_prediction: Option<(RoverState, f64)>,
     stats: PlannerStats,
@@ -175,6 +185,8 @@ impl Planner {
             state,
             rng,
             tabu: BTreeSet::new(),
+            last_added: None,
+            failed_adds: 0,
             solar_scale: 1.0,
             last_prediction: None,
             stats: PlannerStats::default(),
@@ -203,9 +215,13 @@ impl Planner {
     pub fn stats(&self) -> &PlannerStats {
         &self.stats
     }
-    /// The predicted solar input at mission time t (nominal curve times the learnt scale).
+    /// The predicted solar input at mission time t: the nominal curve times the learnt scale,
+    /// which relaxes back to 1 with the time constant [`SOLAR_MEMORY_S`] (a dust episode is
+    /// assumed to persist for about that long).
     pub fn predicted_solar_w(&self, t: f64) -> f64 {
-        self.mission.solar_w(t) * self.solar_scale
+        let ahead = (t - self.state.time_s).max(0.0);
+        let scale = 1.0 - (1.0 - self.solar_scale) * (-ahead / SOLAR_MEMORY_S).exp();
+        self.mission.solar_w(t) * scale
     }
     /// The learnt solar scale (1 = as predicted).
     pub fn solar_scale(&self) -> f64 {
@@ -319,6 +335,8 @@ impl Planner {
     pub fn plan_cycle(&mut self, ranker: &mut dyn CoverageRanker) -> Result<(), PlannerError> {
         self.stats.cycles += 1;
         self.tabu.clear();
+        self.last_added = None;
+        self.failed_adds = 0;
         // charges are re-derived every cycle
         let frozen = self.plan.frozen;
         let mut k = 0;
@@ -333,8 +351,14 @@ impl Planner {
             let p = self.project();
             if let Some(c) = p.conflicts.first().copied() {
                 self.repair(ranker, c, &p, true)?;
-            } else if !self.improve(ranker)? {
-                break;
+            } else {
+                // the last addition survived repair: the plan is better
+                if self.last_added.take().is_some() {
+                    self.failed_adds = 0;
+                }
+                if self.failed_adds >= MAX_FAILED_ADDS || !self.improve(ranker)? {
+                    break;
+                }
             }
         }
         // budget spent: shed until accepted
@@ -417,8 +441,8 @@ impl Planner {
         if net < 5.0 {
             return false;
         }
-        let duration = ((deficit * 3600.0 / net) / 60.0).ceil() * 60.0;
-        if duration > 2.0 * 3600.0 || start + duration > self.mission.duration_s {
+        let duration = (((deficit * 3600.0 / net) / 60.0).ceil() * 60.0).min(MAX_CHARGE_S);
+        if start + duration > self.mission.duration_s {
             return false;
         }
         self.plan.steps.insert(step, Step::Charge { duration_s: duration });
@@ -454,6 +478,10 @@ impl Planner {
         self.plan.remove_observation(id);
         self.tabu.insert(id);
         self.stats.shed += 1;
+        if self.last_added == Some(id) {
+            self.last_added = None;
+            self.failed_adds += 1;
+        }
         Ok(())
     }
 
@@ -534,6 +562,7 @@ impl Planner {
         self.send(ranker, Event::Schedule(id))?;
         self.plan.steps.push(Step::Observe { id });
         self.stats.scheduled += 1;
+        self.last_added = Some(id);
         Ok(true)
     }
 

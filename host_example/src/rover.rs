@@ -153,7 +153,11 @@ impl SimRover {
 
     /// Takes observation `c` (perhaps overrunning). Data is stored only when it completes.
     pub fn observe(&mut self, c: &Candidate) -> Outcome {
-        let f = if self.rng.random::<f64>() < self.surprises.overrun_probability { self.surprises.overrun_factor } else { 1.0 };
+        let f = if self.rng.random::<f64>() < self.surprises.overrun_probability {
+            self.surprises.overrun_factor
+        } else {
+            1.0
+        };
         let out = self.run(c.needs.duration_s * f, c.needs.power_w(), None).0;
         if out == Outcome::Completed {
             self.state.data_mbit += c.needs.data_mbit;

@@ -2,8 +2,8 @@
 //! pictures and summaries, and the true-terrain evaluation used by the comparisons.
 
 use crate::contract::{Event, Grid, ObsId, ObsState, Point2};
-use crate::planner::{Planner, PlannerConfig, PlannerError, PlannerStats};
 use crate::plan::{Projection, Step};
+use crate::planner::{Planner, PlannerConfig, PlannerError, PlannerStats};
 use crate::ranker::CoverageRanker;
 use crate::rover::{Outcome, SimRover, Surprises};
 use crate::site::Site;
@@ -96,13 +96,18 @@ pub struct MissionLog {
     pub terrain_patches: u64,
     /// the planner's final solar scale estimate
     pub solar_scale: f64,
+    /// the dust event the rover met (from, to, factor)
+    pub dust: Option<(f64, f64, f64)>,
 }
 
 fn snapshot(planner: &Planner, ranker: &mut dyn CoverageRanker, time_s: f64, position: Point2) -> Option<Snapshot> {
     let executed = ranker.executed_matrix().ok()?;
     let pending = ranker.pending_matrix().ok()?;
-    let planned_path =
-        planner.plan().observations().filter_map(|(_, id)| planner.candidates().get(&id).map(|c| c.position())).collect();
+    let planned_path = planner
+        .plan()
+        .observations()
+        .filter_map(|(_, id)| planner.candidates().get(&id).map(|c| c.position()))
+        .collect();
     Some(Snapshot {
         time_s,
         executed,
@@ -123,6 +128,7 @@ pub fn run_mission(
 ) -> Result<MissionLog, PlannerError> {
     let mission = site.mission.clone();
     let mut planner = Planner::new(mission.clone(), site.candidates.clone(), config);
+    let dust = surprises.dust;
     let mut rover = SimRover::new(site.truth.clone(), mission.clone(), surprises);
     let mut known = site.a_priori.clone();
     planner.register(ranker)?;
@@ -164,7 +170,13 @@ pub fn run_mission(
             }
             let d = 900.0f64.min(mission.duration_s - now);
             let outcome = rover.charge(d);
-            activities.push(ExecutedActivity { kind: "charge", id: None, start_s: now, end_s: rover.state().time_s, outcome });
+            activities.push(ExecutedActivity {
+                kind: "charge",
+                id: None,
+                start_s: now,
+                end_s: rover.state().time_s,
+                outcome,
+            });
             continue;
         };
         let (kind, id, outcome) = match step {
@@ -219,6 +231,7 @@ pub fn run_mission(
         executed_score: ranker.view().executed_score,
         terrain_patches: patches,
         solar_scale: planner.solar_scale(),
+        dust,
         stats: planner.stats().clone(),
     })
 }
@@ -226,7 +239,11 @@ pub fn run_mission(
 /// The coverage the executed observations really achieved: `truth_ranker` must be a fresh ranker
 /// over the true terrain; each executed observation is added, scheduled, committed and executed,
 /// and score(E) returned.
-pub fn true_coverage(truth_ranker: &mut dyn CoverageRanker, site: &Site, executed: &[ObsId]) -> Result<f64, PlannerError> {
+pub fn true_coverage(
+    truth_ranker: &mut dyn CoverageRanker,
+    site: &Site,
+    executed: &[ObsId],
+) -> Result<f64, PlannerError> {
     let mut p = Planner::new(site.mission.clone(), site.candidates.clone(), PlannerConfig::default());
     for id in executed {
         if let Some(c) = site.candidates.iter().find(|c| c.id() == *id) {

@@ -135,9 +135,7 @@ pub fn builtin(seed: u64, size: SiteSize) -> Site {
     let a_priori = smooth(&base, 2);
     // priorities: a low background, crater rims and a few "outcrops" of high interest
     let outcrops: Vec<(Point2, f64)> = (0..3)
-        .map(|_| {
-            (Point2::new(rng.random_range(0.1..0.9) * extent, rng.random_range(0.1..0.9) * extent), 0.1 * extent)
-        })
+        .map(|_| (Point2::new(rng.random_range(0.1..0.9) * extent, rng.random_range(0.1..0.9) * extent), 0.1 * extent))
         .collect();
     let mut priority = Grid::filled(geometry, 0.0f32);
     for r in 0..cells {
@@ -202,7 +200,15 @@ pub fn builtin(seed: u64, size: SiteSize) -> Site {
         },
         ..MissionConfig::default()
     };
-    Site { name: format!("builtin-{size:?}-seed{seed}").to_lowercase(), truth, a_priori, priority, instruments, candidates, mission }
+    Site {
+        name: format!("builtin-{size:?}-seed{seed}").to_lowercase(),
+        truth,
+        a_priori,
+        priority,
+        instruments,
+        candidates,
+        mission,
+    }
 }
 
 /// Mean priority weight over an instrument's primary footprint (no visibility): the scientists'

@@ -1,0 +1,281 @@
+//! `covrank demo`: the example host planning a rover mission against the coverage-ranking
+//! service, with pictures, a timeline and a summary; `--compare` runs the same missions with
+//! baseline choice rules.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+
+use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy};
+use covrank_host_example::reference_ranker::ReferenceRanker;
+use covrank_host_example::rover::Surprises;
+use covrank_host_example::run::{MissionLog, run_mission, true_coverage};
+use covrank_host_example::site::{Site, SiteSize, builtin};
+use covrank_host_example::{CoverageRanker, pictures};
+
+/// Arguments of `covrank demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output folder for pictures, timeline and summary.
+    #[arg(long, default_value = "covrank-demo")]
+    pub out: PathBuf,
+    /// Also run the baselines (priority order, nearest first, random) over several seeds.
+    #[arg(long)]
+    pub compare: bool,
+    /// Number of seeds for --compare.
+    #[arg(long, default_value_t = 5)]
+    pub seeds: u64,
+    /// Seed of the built-in site and of the surprises.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run the ranker in this process instead of a `covrank serve` child.
+    #[arg(long)]
+    pub in_process: bool,
+    /// A small, short built-in mission (64 x 64 cells, 20 candidates, 1.5 h).
+    #[arg(long)]
+    pub quick: bool,
+    /// The paper's probabilistic pick instead of the top of the ranking.
+    #[arg(long)]
+    pub probabilistic: bool,
+}
+
+fn in_process_ranker(site: &Site, terrain_is_truth: bool, seed: u64) -> anyhow::Result<Box<dyn CoverageRanker>> {
+    let terrain = if terrain_is_truth { site.truth.clone() } else { site.a_priori.clone() };
+    let r = ReferenceRanker::new(terrain, site.priority.clone(), site.instruments.clone(), seed, 16)?;
+    Ok(Box::new(r))
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let k = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
+}
+
+struct Outcome {
+    log: MissionLog,
+    true_score: f64,
+    wall_s: f64,
+}
+
+fn run_one(site: &Site, strategy: Strategy, pick: PickRule, seed: u64) -> anyhow::Result<Outcome> {
+    let t0 = Instant::now();
+    let mut ranker = in_process_ranker(site, false, seed)?;
+    let config = PlannerConfig { strategy, pick, seed, ..PlannerConfig::default() };
+    let log = run_mission(ranker.as_mut(), site, config, Surprises { seed, ..Surprises::default() })?;
+    let mut truth = in_process_ranker(site, true, seed)?;
+    let true_score = true_coverage(truth.as_mut(), site, &log.executed)?;
+    Ok(Outcome { log, true_score, wall_s: t0.elapsed().as_secs_f64() })
+}
+
+fn summary_json(site: &Site, o: &Outcome, transport: &str) -> serde_json::Value {
+    let mut lat = o.log.stats.latencies_us.clone();
+    lat.sort_by(f64::total_cmp);
+    let m = &site.mission;
+    let requested =
+        o.log.final_states.iter().filter(|(_, s)| *s == covrank_host_example::contract::ObsState::Requested).count();
+    serde_json::json!({
+        "site": site.name,
+        "transport": transport,
+        "candidates": site.candidates.len(),
+        "executed": o.log.executed.len(),
+        "executed_ids": o.log.executed,
+        "final_requested": requested,
+        "coverage_true_terrain": o.true_score,
+        "coverage_engine_view": o.log.executed_score,
+        "distance_m": o.log.distance_m,
+        "mission_time_used_s": o.log.end_time_s,
+        "mission_duration_s": m.duration_s,
+        "battery_wh": m.battery_wh,
+        "battery_min_wh": o.log.min_energy_wh,
+        "battery_reserve_wh": m.reserve_wh(),
+        "data_mbit": o.log.data_mbit,
+        "data_capacity_mbit": m.data_capacity_mbit,
+        "terrain_patches": o.log.terrain_patches,
+        "solar_scale_learnt": o.log.solar_scale,
+        "planner": o.log.stats,
+        "latency_us": {
+            "count": lat.len(),
+            "p50": percentile(&lat, 0.5),
+            "p99": percentile(&lat, 0.99),
+            "max": lat.last().copied().unwrap_or(0.0),
+        },
+        "samples": o.log.samples,
+        "activities": o.log.activities,
+        "wall_s": o.wall_s,
+    })
+}
+
+fn summary_text(v: &serde_json::Value) -> String {
+    let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let p = &v["planner"];
+    let l = &v["latency_us"];
+    format!(
+        "covrank demo: {site} over {transport}\n\
+         observations executed: {ex} of {cand} candidates\n\
+         coverage score (true terrain): {cov:.1}   (ranker's view with learnt terrain: {view:.1})\n\
+         distance driven: {dist:.1} m\n\
+         mission time used: {tu:.0} of {td:.0} s\n\
+         battery: lowest {bmin:.1} Wh (reserve {res:.1}, capacity {cap:.0})\n\
+         data: {data:.0} of {dcap:.0} Mbit\n\
+         events sent: {ev} (refused {rf}), terrain patches {tp}\n\
+         planner: {cy} cycles, {sch} scheduled, {shed} shed, {resc} rescinded, {ch} charges, {tr} traverse repairs\n\
+         event->ranking latency: p50 {p50:.1} us, p99 {p99:.1} us ({n} events)\n\
+         wall time: {wall:.2} s\n",
+        site = v["site"].as_str().unwrap_or("?"),
+        transport = v["transport"].as_str().unwrap_or("?"),
+        ex = v["executed"],
+        cand = v["candidates"],
+        cov = f("coverage_true_terrain"),
+        view = f("coverage_engine_view"),
+        dist = f("distance_m"),
+        tu = f("mission_time_used_s"),
+        td = f("mission_duration_s"),
+        bmin = f("battery_min_wh"),
+        res = f("battery_reserve_wh"),
+        cap = f("battery_wh"),
+        data = f("data_mbit"),
+        dcap = f("data_capacity_mbit"),
+        ev = p["events_sent"],
+        rf = p["events_refused"],
+        tp = v["terrain_patches"],
+        cy = p["cycles"],
+        sch = p["scheduled"],
+        shed = p["shed"],
+        resc = p["rescinded"],
+        ch = p["charges_added"],
+        tr = p["traverse_repairs"],
+        p50 = l["p50"].as_f64().unwrap_or(0.0),
+        p99 = l["p99"].as_f64().unwrap_or(0.0),
+        n = l["count"],
+        wall = f("wall_s"),
+    )
+}
+
+fn write_pictures(site: &Site, log: &MissionLog, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    let mut w = |name: &str, f: &dyn Fn(&Path) -> Result<(), covrank_host_example::raster::RasterError>| {
+        let p = out.join(name);
+        f(&p).with_context(|| format!("writing {}", p.display()))?;
+        written.push(p);
+        anyhow::Ok(())
+    };
+    w("terrain.png", &|p| pictures::terrain_figure(site, p))?;
+    w("priority.png", &|p| pictures::priority_figure(site, p))?;
+    if let Some(mid) = &log.mid {
+        let upto: Vec<_> = log.path.iter().take(log.path.len()).copied().collect();
+        // the path driven until the snapshot
+        let driven: Vec<_> = upto.into_iter().take(path_index_at(log, mid.time_s)).collect();
+        w("coverage_mid.png", &|p| pictures::coverage_figure(site, mid, &driven, p))?;
+    }
+    w("coverage_final.png", &|p| pictures::final_figure(site, log, p))?;
+    w("timeline.png", &|p| pictures::timeline_figure(site, log, p))?;
+    Ok(written)
+}
+
+/// How many path points the rover had when mission time reached `t` (path points are recorded
+/// with the energy log while driving, so count the drive samples up to t).
+fn path_index_at(log: &MissionLog, t: f64) -> usize {
+    let mut n = 1;
+    for a in &log.activities {
+        if a.end_s > t + 1e-6 {
+            break;
+        }
+        if a.kind == "traverse" {
+            n += ((a.end_s - a.start_s) / covrank_host_example::plan::ENERGY_STEP_S).ceil().max(1.0) as usize;
+        }
+    }
+    n.min(log.path.len())
+}
+
+fn timeline_csv(log: &MissionLog) -> String {
+    let mut s = String::from("start_s,end_s,kind,id,outcome\n");
+    for a in &log.activities {
+        s.push_str(&format!(
+            "{:.1},{:.1},{},{},{:?}\n",
+            a.start_s,
+            a.end_s,
+            a.kind,
+            a.id.map_or(String::new(), |i| i.to_string()),
+            a.outcome
+        ));
+    }
+    s
+}
+
+/// Runs `covrank demo`.
+#[allow(clippy::print_stdout)]
+pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let size = if args.quick { SiteSize::Quick } else { SiteSize::Full };
+    let pick = if args.probabilistic { PickRule::Probabilistic } else { PickRule::Top };
+    let site = builtin(args.seed, size);
+    let transport = "in-process";
+    if !args.in_process {
+        tracing::warn!("the iceoryx2 service is not available in this build yet; running the ranker in-process");
+    }
+    let o = run_one(&site, Strategy::Coverage, pick, args.seed)?;
+    let pics = write_pictures(&site, &o.log, &args.out)?;
+    let v = summary_json(&site, &o, transport);
+    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&v)?)?;
+    let text = summary_text(&v);
+    std::fs::write(args.out.join("summary.txt"), &text)?;
+    std::fs::write(args.out.join("timeline.csv"), timeline_csv(&o.log))?;
+    print!("{text}");
+    println!("pictures:");
+    for p in &pics {
+        println!("  {}", p.display());
+    }
+    if args.compare {
+        let table = compare(size, pick, args.seeds)?;
+        std::fs::write(args.out.join("compare.txt"), &table)?;
+        print!("{table}");
+    }
+    println!("summary: {}", args.out.join("summary.txt").display());
+    println!("done in {:.2} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Every strategy on seeds 1..=n; returns the table.
+fn compare(size: SiteSize, pick: PickRule, n: u64) -> anyhow::Result<String> {
+    let mut rows = Vec::new();
+    for strategy in Strategy::ALL {
+        let mut cov = Vec::new();
+        let (mut ex, mut dist) = (0.0, 0.0);
+        for seed in 1..=n {
+            let site = builtin(seed, size);
+            let o = run_one(&site, strategy, pick, seed)?;
+            cov.push(o.true_score);
+            ex += o.log.executed.len() as f64;
+            dist += o.log.distance_m;
+        }
+        rows.push((strategy, cov, ex / n as f64, dist / n as f64));
+    }
+    let coverage = rows[0].1.clone();
+    let mut s = format!(
+        "comparison over {n} seeds (built-in {size:?} site; same resources and surprises per seed)\n\
+         strategy   mean coverage   min     max     executed  distance m  coverage wins on seeds\n"
+    );
+    for (strategy, cov, ex, dist) in &rows {
+        let mean = cov.iter().sum::<f64>() / cov.len() as f64;
+        let lo = cov.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = cov.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let wins = coverage.iter().zip(cov).filter(|(c, b)| *c > *b).count();
+        let wins = if *strategy == Strategy::Coverage { "-".to_string() } else { format!("{wins}/{n}") };
+        s.push_str(&format!(
+            "{:<10} {:>13.1} {:>7.1} {:>7.1} {:>9.1} {:>11.1}  {}\n",
+            strategy.name(),
+            mean,
+            lo,
+            hi,
+            ex,
+            dist,
+            wins
+        ));
+    }
+    Ok(s)
+}
