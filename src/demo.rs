@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy};
+use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy, state_name};
 use covrank_host_example::reference_ranker::ReferenceRanker;
 use covrank_host_example::rover::Surprises;
 use covrank_host_example::run::{MissionLog, run_mission, true_coverage};
@@ -103,6 +103,8 @@ fn summary_json(site: &Site, o: &Outcome, transport: &str) -> serde_json::Value 
             "p99": percentile(&lat, 0.99),
             "max": lat.last().copied().unwrap_or(0.0),
         },
+        "final_states": o.log.final_states.iter().map(|(i, s)| serde_json::json!({"id": i, "state": state_name(*s)})).collect::<Vec<_>>(),
+        "history": o.log.history.iter().map(|(i, s)| serde_json::json!({"id": i, "state": s.map(state_name)})).collect::<Vec<_>>(),
         "samples": o.log.samples,
         "activities": o.log.activities,
         "wall_s": o.wall_s,

@@ -39,6 +39,31 @@ pub const MAX_CHARGE_S: f64 = 1200.0;
 /// after which the cycle stops improving.
 pub const MAX_FAILED_ADDS: usize = 8;
 
+/// The lower-case name of a state ("requested", "pending", "committed", "executed").
+pub fn state_name(s: ObsState) -> &'static str {
+    match s {
+        ObsState::Requested => "requested",
+        ObsState::Pending => "pending",
+        ObsState::Committed => "committed",
+        ObsState::Executed => "executed",
+    }
+}
+
+/// Is `from -> to` a transition of Fig. 3 (`None` = not yet added / withdrawn)?
+pub fn legal_transition(from: Option<ObsState>, to: Option<ObsState>) -> bool {
+    use ObsState::*;
+    matches!(
+        (from, to),
+        (None, Some(Requested))
+            | (Some(Requested), Some(Pending))
+            | (Some(Pending), Some(Requested))
+            | (Some(Pending), Some(Committed))
+            | (Some(Committed), Some(Executed))
+            | (Some(Committed), Some(Requested))
+            | (Some(Requested | Pending | Committed), None)
+    )
+}
+
 /// Which observation to add or shed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -157,6 +182,7 @@ pub struct Planner {
     solar_scale: f64,
     last_prediction: Option<(RoverState, f64)>,
     stats: PlannerStats,
+    history: Vec<(ObsId, Option<ObsState>)>,
 }
 
 fn short(e: &Event) -> String {
@@ -190,6 +216,7 @@ impl Planner {
             solar_scale: 1.0,
             last_prediction: None,
             stats: PlannerStats::default(),
+            history: Vec::new(),
             mission,
             config,
         }
@@ -210,6 +237,10 @@ impl Planner {
     /// The current plan.
     pub fn plan(&self) -> &Plan {
         &self.plan
+    }
+    /// Every acknowledged state change in order (`None`: withdrawn).
+    pub fn history(&self) -> &[(ObsId, Option<ObsState>)] {
+        &self.history
     }
     /// What the planner did so far.
     pub fn stats(&self) -> &PlannerStats {
@@ -244,19 +275,21 @@ impl Planner {
             self.stats.events_refused += 1;
             return Err(PlannerError::Ranker { event: short(&event), source });
         }
-        let set = |s: &mut BTreeMap<ObsId, ObsState>, id: ObsId, st: ObsState| {
-            s.insert(id, st);
+        let change = match event {
+            Event::Add(spec) => Some((spec.id, Some(ObsState::Requested))),
+            Event::Schedule(id) => Some((id, Some(ObsState::Pending))),
+            Event::Unschedule(id) | Event::Rescind(id) => Some((id, Some(ObsState::Requested))),
+            Event::Commit(id) => Some((id, Some(ObsState::Committed))),
+            Event::Execute(id) => Some((id, Some(ObsState::Executed))),
+            Event::Withdraw(id) => Some((id, None)),
+            Event::TerrainPatch(_) | Event::PriorityPatch(_) => None,
         };
-        match event {
-            Event::Add(spec) => set(&mut self.states, spec.id, ObsState::Requested),
-            Event::Schedule(id) => set(&mut self.states, id, ObsState::Pending),
-            Event::Unschedule(id) | Event::Rescind(id) => set(&mut self.states, id, ObsState::Requested),
-            Event::Commit(id) => set(&mut self.states, id, ObsState::Committed),
-            Event::Execute(id) => set(&mut self.states, id, ObsState::Executed),
-            Event::Withdraw(id) => {
-                self.states.remove(&id);
-            }
-            Event::TerrainPatch(_) | Event::PriorityPatch(_) => {}
+        if let Some((id, st)) = change {
+            match st {
+                Some(st) => self.states.insert(id, st),
+                None => self.states.remove(&id),
+            };
+            self.history.push((id, st));
         }
         Ok(())
     }

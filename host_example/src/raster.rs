@@ -173,6 +173,7 @@ impl Canvas {
         }
     }
     /// A horizontal colour-ramp legend with its end labels.
+    #[allow(clippy::too_many_arguments)]
     pub fn legend(&mut self, x: i64, y: i64, w: i64, ramp: fn(f64) -> Rgb, lo: &str, hi: &str, title: &str) {
         for k in 0..w {
             let c = ramp(k as f64 / (w - 1).max(1) as f64);

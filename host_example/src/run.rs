@@ -98,6 +98,8 @@ pub struct MissionLog {
     pub solar_scale: f64,
     /// the dust event the rover met (from, to, factor)
     pub dust: Option<(f64, f64, f64)>,
+    /// every acknowledged state change, in order
+    pub history: Vec<(ObsId, Option<ObsState>)>,
 }
 
 fn snapshot(planner: &Planner, ranker: &mut dyn CoverageRanker, time_s: f64, position: Point2) -> Option<Snapshot> {
@@ -232,6 +234,7 @@ pub fn run_mission(
         terrain_patches: patches,
         solar_scale: planner.solar_scale(),
         dust,
+        history: planner.history().to_vec(),
         stats: planner.stats().clone(),
     })
 }
@@ -279,6 +282,12 @@ mod tests {
         assert!(log.min_energy_wh >= 0.0);
         assert!(log.end_time_s <= site.mission.duration_s + 1e-6);
         assert!(log.data_mbit <= site.mission.data_capacity_mbit + 1e-6);
+        let mut now = std::collections::BTreeMap::new();
+        for (id, to) in &log.history {
+            let from = now.get(id).copied().flatten();
+            assert!(crate::planner::legal_transition(from, *to), "{id}: {from:?} -> {to:?}");
+            now.insert(*id, *to);
+        }
         for (id, s) in &log.final_states {
             assert!(matches!(s, ObsState::Executed | ObsState::Requested), "{id} ended {s:?}");
             assert_eq!(ranker.state(*id), Some(*s));
