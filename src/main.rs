@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod demo;
+mod rank;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -18,6 +19,8 @@ enum Command {
     /// Run the example host (CASPER-like planner + simulated rover) on the built-in site and
     /// write pictures, a timeline and a summary.
     Demo(demo::DemoArgs),
+    /// Print scores, both rankings and the upper bound of a scenario.
+    Rank(rank::RankArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -28,5 +31,6 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Demo(args) => demo::run(args),
+        Command::Rank(args) => rank::run(&args),
     }
 }
