@@ -8,10 +8,10 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
+use covrank_host_example::contract::EngineConfig;
 use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy, state_name};
-use covrank_host_example::reference_ranker::ReferenceRanker;
 use covrank_host_example::rover::Surprises;
-use covrank_host_example::run::{MissionLog, run_mission, true_coverage};
+use covrank_host_example::run::{MissionLog, in_process_ranker, run_mission, true_coverage};
 use covrank_host_example::site::{Site, SiteSize, builtin};
 use covrank_host_example::{CoverageRanker, pictures};
 
@@ -41,11 +41,14 @@ pub struct DemoArgs {
     pub probabilistic: bool,
 }
 
-fn in_process_ranker(site: &Site, terrain_is_truth: bool, seed: u64) -> anyhow::Result<Box<dyn CoverageRanker>> {
-    let terrain = if terrain_is_truth { site.truth.clone() } else { site.a_priori.clone() };
-    let r = ReferenceRanker::new(terrain, site.priority.clone(), site.instruments.clone(), seed, 16)?;
-    Ok(Box::new(r))
+fn in_process(site: &Site, terrain_is_truth: bool, seed: u64) -> anyhow::Result<Box<dyn CoverageRanker>> {
+    let terrain = if terrain_is_truth { &site.truth } else { &site.a_priori };
+    let config = EngineConfig { seed, ..EngineConfig::default() };
+    Ok(Box::new(in_process_ranker(site, terrain, config, TOP_K)?))
 }
+
+/// Entries per ranking in the view (the service's K).
+const TOP_K: usize = 64;
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
@@ -63,10 +66,10 @@ struct Outcome {
 
 fn run_one(site: &Site, strategy: Strategy, pick: PickRule, seed: u64) -> anyhow::Result<Outcome> {
     let t0 = Instant::now();
-    let mut ranker = in_process_ranker(site, false, seed)?;
+    let mut ranker = in_process(site, false, seed)?;
     let config = PlannerConfig { strategy, pick, seed, ..PlannerConfig::default() };
     let log = run_mission(ranker.as_mut(), site, config, Surprises { seed, ..Surprises::default() })?;
-    let mut truth = in_process_ranker(site, true, seed)?;
+    let mut truth = in_process(site, true, seed)?;
     let true_score = true_coverage(truth.as_mut(), site, &log.executed)?;
     Ok(Outcome { log, true_score, wall_s: t0.elapsed().as_secs_f64() })
 }

@@ -1,6 +1,9 @@
 //! Host-side instrument models: what the planner and the simulated rover need to know about an
 //! instrument (range, field of view, mast height) and the quality profile the ranker scores with.
 
+use covrank_component::engine::instrument::InstrumentError;
+use covrank_component::engine::{Instrument, InstrumentSpec};
+
 use crate::contract::Real;
 
 /// An instrument: mast height, field of view and the paper's quality profile of distance d
@@ -35,6 +38,25 @@ impl InstrumentModel {
         } else {
             self.q_spread * (1.0 - (d - self.r1) / (self.r2 - self.r1).max(1e-9))
         }
+    }
+
+    /// The engine's instrument with the same geometry and profile.
+    pub fn to_engine(&self) -> Result<Instrument, InstrumentError> {
+        InstrumentSpec {
+            name: self.name.clone(),
+            mast_height: self.mast_height,
+            target_height: 0.0,
+            fov_deg: self.fov_deg,
+            min_elevation_deg: None,
+            max_elevation_deg: None,
+            r0: Some(self.r0),
+            r1: Some(self.r1),
+            q1: Some(self.q1),
+            r2: Some(self.r2),
+            q_spread: Some(self.q_spread),
+            knots: None,
+        }
+        .build()
     }
 
     /// A MER-like Navcam panorama (360 deg mosaic from the mast).
@@ -93,5 +115,17 @@ mod tests {
         assert!((n.quality(6.0 + 1e-9) - 0.2).abs() < 1e-6);
         assert!((n.quality(7.5) - 0.1).abs() < 1e-9);
         assert_eq!(n.quality(9.5), 0.0);
+    }
+
+    #[test]
+    fn engine_instruments_have_the_same_profile() {
+        for m in [InstrumentModel::navcam_panorama(), InstrumentModel::pancam(), InstrumentModel::mini_tes()] {
+            let e = m.to_engine().expect("valid instrument");
+            for k in 0..200 {
+                let d = k as f64 * 0.1 + 0.05;
+                assert!((e.profile.quality(d) - m.quality(d)).abs() < 1e-9, "{} at {d}", m.name);
+            }
+            assert_eq!(e.fov.width_deg, m.fov_deg);
+        }
     }
 }

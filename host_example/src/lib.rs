@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod contract;
+pub mod in_process;
 pub mod instrument;
 pub mod mission;
 pub mod pictures;
@@ -10,7 +11,6 @@ pub mod plan;
 pub mod planner;
 pub mod ranker;
 pub mod raster;
-pub mod reference_ranker;
 pub mod rover;
 pub mod run;
 pub mod site;

@@ -1,10 +1,14 @@
 //! One mission end to end: planner + simulated rover + a [`CoverageRanker`], with a log for
 //! pictures and summaries, and the true-terrain evaluation used by the comparisons.
 
-use crate::contract::{Event, Grid, ObsId, ObsState, Point2};
+use covrank_component::engine::CoverageEngine;
+
+use crate::contract::{EngineConfig, Event, Grid, ObsId, ObsState, Point2};
+use crate::in_process::{InProcessRanker, rejected};
 use crate::plan::{Projection, Step};
 use crate::planner::{Planner, PlannerConfig, PlannerError, PlannerStats};
 use crate::ranker::CoverageRanker;
+use crate::ranker::RankerError;
 use crate::rover::{Outcome, SimRover, Surprises};
 use crate::site::Site;
 
@@ -118,6 +122,27 @@ fn snapshot(planner: &Planner, ranker: &mut dyn CoverageRanker, time_s: f64, pos
         planned_path,
         states: planner.states().iter().map(|(i, s)| (*i, *s)).collect(),
     })
+}
+
+/// An in-process ranker for `site` over `terrain` (the a priori map for planning, the truth for
+/// evaluation), keeping `top_k` entries per ranking in its view.
+pub fn in_process_ranker(
+    site: &Site,
+    terrain: &Grid<f32>,
+    config: EngineConfig,
+    top_k: usize,
+) -> Result<InProcessRanker, RankerError> {
+    let mut instruments = Vec::with_capacity(site.instruments.len());
+    for m in &site.instruments {
+        instruments.push(m.to_engine().map_err(|e| RankerError::Rejected {
+            code: 4,
+            field: "instrument".into(),
+            message: e.to_string(),
+        })?);
+    }
+    let engine =
+        CoverageEngine::new(terrain.clone(), site.priority.clone(), instruments, config).map_err(|e| rejected(&e))?;
+    Ok(InProcessRanker::new(engine, top_k, 8))
 }
 
 /// Runs the mission of `site` with `ranker` (which must start from `site.a_priori` and
@@ -262,11 +287,10 @@ pub fn true_coverage(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reference_ranker::ReferenceRanker;
     use crate::site::{SiteSize, builtin};
 
-    fn ranker_on(site: &Site, terrain: &Grid<f32>) -> ReferenceRanker {
-        ReferenceRanker::new(terrain.clone(), site.priority.clone(), site.instruments.clone(), 5, 8).expect("ranker")
+    fn ranker_on(site: &Site, terrain: &Grid<f32>) -> InProcessRanker {
+        in_process_ranker(site, terrain, EngineConfig { seed: 5, ..EngineConfig::default() }, 64).expect("ranker")
     }
 
     #[test]

@@ -9,7 +9,9 @@ use rand_chacha::ChaCha8Rng;
 
 use covrank_component::engine::math::{bearing_deg, bearing_difference_deg};
 
-use crate::contract::{Grid, GridGeometry, ObsId, ObservationSpec, Point2};
+use covrank_component::engine::terrain::synthetic::SyntheticSite;
+
+use crate::contract::{Grid, ObsId, ObservationSpec, Point2};
 use crate::instrument::InstrumentModel;
 use crate::mission::{Candidate, MissionConfig, ObsNeeds};
 
@@ -63,89 +65,49 @@ pub fn smooth(g: &Grid<f32>, k: usize) -> Grid<f32> {
     out
 }
 
-struct Crater {
-    c: Point2,
-    radius: f64,
-    depth: f64,
+/// Steepness of a terrain grid at each cell (gradient magnitude, central differences).
+fn slope(t: &Grid<f32>) -> Vec<f64> {
+    let (rows, cols) = (t.rows(), t.cols());
+    let s = t.geometry().cell_size;
+    let h = |r: usize, c: usize| t.at(r.min(rows - 1), c.min(cols - 1)) as f64;
+    let mut out = Vec::with_capacity(rows * cols);
+    for r in 0..rows {
+        for c in 0..cols {
+            let dx = (h(r, c + 1) - h(r, c.saturating_sub(1))) / (2.0 * s);
+            let dy = (h(r + 1, c) - h(r.saturating_sub(1), c)) / (2.0 * s);
+            out.push((dx * dx + dy * dy).sqrt());
+        }
+    }
+    out
 }
 
-/// The built-in site for `seed`.
+/// The built-in site for `seed`: the terrain helper's synthetic crater plain
+/// (`synthetic:craters?seed=S&size=N&cell=0.5`); the truth adds the rocks the orbital map missed
+/// ([`SyntheticSite::with_extra_rocks`]) and the a priori map is the mapped site smoothed over
+/// 3 x 3 cells.
 pub fn builtin(seed: u64, size: SiteSize) -> Site {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (cells, n_obs, duration_s) = match size {
         SiteSize::Full => (128usize, 60usize, 4.0 * 3600.0),
         SiteSize::Quick => (64, 20, 1.5 * 3600.0),
     };
-    let cell = 0.5;
-    let extent = cells as f64 * cell;
-    let geometry = GridGeometry::new(cells, cells, cell, 0.0, extent).expect("built-in geometry is valid");
-    // smooth base: a tilt and a few broad hills
-    let hills: Vec<(Point2, f64, f64)> = (0..4)
-        .map(|_| {
-            (
-                Point2::new(rng.random_range(0.0..extent), rng.random_range(0.0..extent)),
-                rng.random_range(0.8..2.5),
-                rng.random_range(0.12..0.25) * extent,
-            )
-        })
-        .collect();
-    let craters: Vec<Crater> = (0..(cells / 24).max(2))
-        .map(|_| Crater {
-            c: Point2::new(rng.random_range(0.15..0.85) * extent, rng.random_range(0.15..0.85) * extent),
-            radius: rng.random_range(0.06..0.13) * extent,
-            depth: rng.random_range(0.8..1.8),
-        })
-        .collect();
-    let rocks: Vec<(Point2, f64, f64)> = (0..cells * cells / 120)
-        .map(|_| {
-            (
-                Point2::new(rng.random_range(0.0..extent), rng.random_range(0.0..extent)),
-                rng.random_range(0.4..1.3),
-                rng.random_range(0.3..1.2),
-            )
-        })
-        .collect();
-    let mut base = Grid::filled(geometry, 0.0f32);
-    let mut truth = Grid::filled(geometry, 0.0f32);
-    for r in 0..cells {
-        for c in 0..cells {
-            let p = geometry.cell_center(r, c);
-            let mut h = 0.02 * p.x - 0.01 * p.y;
-            for (hc, a, s) in &hills {
-                h += a * (-(p - hc).norm_squared() / (2.0 * s * s)).exp();
-            }
-            for k in &craters {
-                let d = (p - k.c).norm() / k.radius;
-                if d < 1.0 {
-                    h -= k.depth * (1.0 - d * d);
-                }
-                h += 0.35 * k.depth * (-((d - 1.0) / 0.25).powi(2)).exp();
-            }
-            base.set(r, c, h as f32);
-            let mut rock = 0.0f64;
-            for (rc, radius, height) in &rocks {
-                let d = (p - rc).norm() / radius;
-                if d < 1.0 {
-                    rock = rock.max(height * (1.0 - d * d).sqrt());
-                }
-            }
-            truth.set(r, c, (h + rock) as f32);
-        }
-    }
-    let a_priori = smooth(&base, 2);
-    // priorities: a low background, crater rims and a few "outcrops" of high interest
+    let spec = format!("synthetic:craters?seed={seed}&size={cells}&cell=0.5");
+    let mapped = SyntheticSite::parse(&spec).expect("the built-in synthetic spec is valid");
+    let truth = mapped.with_extra_rocks(seed.wrapping_mul(7919).wrapping_add(13)).generate();
+    let a_priori = smooth(&mapped.generate(), 1);
+    let geometry = *truth.geometry();
+    let extent = cells as f64 * geometry.cell_size;
+    // priorities: a low background, steep ground (crater walls, rims) and a few "outcrops"
     let outcrops: Vec<(Point2, f64)> = (0..3)
         .map(|_| (Point2::new(rng.random_range(0.1..0.9) * extent, rng.random_range(0.1..0.9) * extent), 0.1 * extent))
         .collect();
+    let steep = slope(&a_priori);
     let mut priority = Grid::filled(geometry, 0.0f32);
     for r in 0..cells {
         for c in 0..cells {
             let p = geometry.cell_center(r, c);
-            let mut w: f64 = 0.2;
-            for k in &craters {
-                let d = (p - k.c).norm() / k.radius;
-                w = w.max(0.9 * (-((d - 1.0) / 0.2).powi(2)).exp());
-            }
+            let mut w: f64 = 0.15;
+            w = w.max((steep[r * cells + c] / 0.35).min(0.8));
             for (oc, s) in &outcrops {
                 w = w.max((-(p - oc).norm_squared() / (2.0 * s * s)).exp());
             }
@@ -153,7 +115,7 @@ pub fn builtin(seed: u64, size: SiteSize) -> Site {
         }
     }
     let instruments = vec![InstrumentModel::navcam_panorama(), InstrumentModel::pancam(), InstrumentModel::mini_tes()];
-    let interests: Vec<Point2> = craters.iter().map(|k| k.c).chain(outcrops.iter().map(|o| o.0)).collect();
+    let interests: Vec<Point2> = outcrops.iter().map(|o| o.0).collect();
     let margin = 3.0;
     let mut candidates = Vec::with_capacity(n_obs);
     for i in 0..n_obs {
