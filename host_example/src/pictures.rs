@@ -46,7 +46,7 @@ impl Panel {
 }
 
 fn shaded(c: Rgb, shade: f64) -> Rgb {
-    let s = if shade.is_nan() { 0.5 } else { 0.35 + 0.65 * shade };
+    let s = if shade.is_nan() { 0.5 } else { 0.2 + 0.8 * shade };
     [0, 1, 2].map(|i| (c[i] as f64 * s).round().clamp(0.0, 255.0) as u8)
 }
 
@@ -75,13 +75,9 @@ fn marker(cv: &mut Canvas, p: &Panel, c: &Candidate, fov_deg: f64, color: Rgb) {
         cv.ring(x, y, 5.0, colors::BLACK, 3.5);
         cv.ring(x, y, 5.0, color, 1.5);
     } else {
-        let len = 16.0;
-        for (da, col, th) in [(0.0, colors::BLACK, 4), (0.0, color, 2)] {
-            for side in [-0.5, 0.5] {
-                let a = (c.spec.azimuth_deg + side * fov_deg + da).to_radians();
-                cv.line(x, y, x + len * a.sin(), y - len * a.cos(), col, th);
-            }
-        }
+        let len = 18.0;
+        cv.sector(x, y, len + 1.5, c.spec.azimuth_deg, fov_deg + 14.0, colors::BLACK);
+        cv.sector(x, y, len, c.spec.azimuth_deg, fov_deg.max(8.0), color);
         cv.disc(x, y, 3.0, colors::BLACK);
         cv.disc(x, y, 2.0, color);
     }

@@ -134,6 +134,25 @@ impl Canvas {
             }
         }
     }
+    /// A filled circular sector: radius `r` pixels, centred on bearing `az_deg` (clockwise from
+    /// up/north), `width_deg` wide.
+    pub fn sector(&mut self, cx: f64, cy: f64, r: f64, az_deg: f64, width_deg: f64, c: Rgb) {
+        let ri = r.ceil() as i64;
+        for dy in -ri..=ri {
+            for dx in -ri..=ri {
+                let d = ((dx * dx + dy * dy) as f64).sqrt();
+                if d > r || d < 1.0 {
+                    continue;
+                }
+                let b = (dx as f64).atan2(-(dy as f64)).to_degrees();
+                let diff = (b - az_deg).rem_euclid(360.0);
+                let diff = if diff > 180.0 { 360.0 - diff } else { diff };
+                if diff <= width_deg / 2.0 {
+                    self.set(cx.round() as i64 + dx, cy.round() as i64 + dy, c);
+                }
+            }
+        }
+    }
     /// A ring (circle outline) `thickness` wide.
     pub fn ring(&mut self, cx: f64, cy: f64, r: f64, c: Rgb, thickness: f64) {
         let ri = (r + thickness).ceil() as i64;
@@ -229,15 +248,15 @@ pub fn sand(t: f64) -> Rgb {
     ramp(&[[90, 60, 40], [160, 120, 80], [215, 185, 140], [245, 230, 205]], t)
 }
 
-/// Lambertian hillshade of a terrain grid in [0, 1] (sun from the north-west, 45 deg up);
-/// unknown cells give NaN.
+/// Lambertian hillshade of a terrain grid in [0, 1] (sun from the north-west, 45 deg up, heights
+/// exaggerated 3 times so rocks show); unknown cells give NaN.
 pub fn hillshade(t: &Grid<f32>) -> Vec<f64> {
     let (rows, cols) = (t.rows(), t.cols());
     let s = t.geometry().cell_size;
     let h = |r: isize, c: isize| -> f64 {
         let r = r.clamp(0, rows as isize - 1) as usize;
         let c = c.clamp(0, cols as isize - 1) as usize;
-        t.at(r, c) as f64
+        3.0 * t.at(r, c) as f64
     };
     let (az, alt) = (315f64.to_radians(), 45f64.to_radians());
     let mut out = Vec::with_capacity(rows * cols);
@@ -352,6 +371,11 @@ mod tests {
         let t = Grid::filled(g, 3.0f32);
         let h = hillshade(&t);
         assert!(h.iter().all(|v| (v - 45f64.to_radians().sin()).abs() < 1e-12));
+        let mut c = Canvas::new(41, 41, colors::WHITE);
+        c.sector(20.0, 20.0, 15.0, 90.0, 30.0, colors::RED);
+        assert_eq!(c.get(30, 20), Some(colors::RED)); // east of the centre
+        assert_eq!(c.get(10, 20), Some(colors::WHITE)); // west
+        assert_eq!(c.get(20, 10), Some(colors::WHITE)); // north
         assert_eq!(viridis(0.0), [68, 1, 84]);
         assert_eq!(viridis(1.0), [253, 231, 37]);
         assert_eq!(viridis(f64::NAN), viridis(0.0));
