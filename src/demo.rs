@@ -15,9 +15,24 @@ use covrank_host_example::run::{MissionLog, in_process_ranker, run_mission, true
 use covrank_host_example::site::{Site, SiteSize, builtin};
 use covrank_host_example::{CoverageRanker, pictures};
 
+/// `--pick`
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum PickArg {
+    /// contribution per second of mission time
+    PerTime,
+    /// highest contribution
+    Top,
+    /// the paper's probabilistic rule
+    Probabilistic,
+}
+
 /// Arguments of `covrank demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
+    /// A scenario file (TOML/JSON) instead of the built-in site: its terrain is the truth, the
+    /// a priori map is it smoothed; its observations (all requested) are the candidates.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
     /// Output folder for pictures, timeline and summary.
     #[arg(long, default_value = "covrank-demo")]
     pub out: PathBuf,
@@ -36,9 +51,11 @@ pub struct DemoArgs {
     /// A small, short built-in mission (64 x 64 cells, 20 candidates, 1.5 h).
     #[arg(long)]
     pub quick: bool,
-    /// The paper's probabilistic pick instead of the top of the ranking.
-    #[arg(long)]
-    pub probabilistic: bool,
+    /// How the coverage planner picks from the service's ranking: per-time (contribution per
+    /// second of mission time, the default), top (highest contribution), probabilistic (the
+    /// paper's rule, the service's suggestion).
+    #[arg(long, value_enum, default_value_t = PickArg::PerTime)]
+    pub pick: PickArg,
 }
 
 fn in_process(site: &Site, terrain_is_truth: bool, seed: u64) -> anyhow::Result<Box<dyn CoverageRanker>> {
@@ -217,8 +234,16 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let size = if args.quick { SiteSize::Quick } else { SiteSize::Full };
-    let pick = if args.probabilistic { PickRule::Probabilistic } else { PickRule::Top };
-    let site = builtin(args.seed, size);
+    let pick = match args.pick {
+        PickArg::PerTime => PickRule::PerTime,
+        PickArg::Top => PickRule::Top,
+        PickArg::Probabilistic => PickRule::Probabilistic,
+    };
+    let site = match &args.scenario {
+        Some(p) => Site::from_scenario(p).with_context(|| format!("loading {}", p.display()))?,
+        None => builtin(args.seed, size),
+    };
+    let service_scenario = site.write_service_scenario(&args.out.join("site"))?;
     let transport = "in-process";
     if !args.in_process {
         tracing::warn!("the iceoryx2 service is not available in this build yet; running the ranker in-process");
@@ -235,8 +260,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     for p in &pics {
         println!("  {}", p.display());
     }
+    println!("service scenario (for `covrank serve`): {}", service_scenario.display());
     if args.compare {
-        let table = compare(size, pick, args.seeds)?;
+        let fixed = args.scenario.as_ref().map(|_| site.clone());
+        let table = compare(fixed.as_ref(), size, pick, args.seeds)?;
         std::fs::write(args.out.join("compare.txt"), &table)?;
         print!("{table}");
     }
@@ -245,14 +272,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Every strategy on seeds 1..=n; returns the table.
-fn compare(size: SiteSize, pick: PickRule, n: u64) -> anyhow::Result<String> {
+/// Every strategy on seeds 1..=n (the built-in site of each seed, or `fixed` with the seed
+/// varying the surprises and the picks); returns the table.
+fn compare(fixed: Option<&Site>, size: SiteSize, pick: PickRule, n: u64) -> anyhow::Result<String> {
     let mut rows = Vec::new();
     for strategy in Strategy::ALL {
         let mut cov = Vec::new();
         let (mut ex, mut dist) = (0.0, 0.0);
         for seed in 1..=n {
-            let site = builtin(seed, size);
+            let site = fixed.cloned().unwrap_or_else(|| builtin(seed, size));
             let o = run_one(&site, strategy, pick, seed)?;
             cov.push(o.true_score);
             ex += o.log.executed.len() as f64;
@@ -261,8 +289,9 @@ fn compare(size: SiteSize, pick: PickRule, n: u64) -> anyhow::Result<String> {
         rows.push((strategy, cov, ex / n as f64, dist / n as f64));
     }
     let coverage = rows[0].1.clone();
+    let what = fixed.map_or(format!("built-in {size:?} site of each seed"), |s| format!("site {}", s.name));
     let mut s = format!(
-        "comparison over {n} seeds (built-in {size:?} site; same resources and surprises per seed)\n\
+        "comparison over {n} seeds ({what}; same resources and surprises per seed)\n\
          strategy   mean coverage   min     max     executed  distance m  coverage wins on seeds\n"
     );
     for (strategy, cov, ex, dist) in &rows {

@@ -100,6 +100,10 @@ pub enum PickRule {
     Top,
     /// the service's probabilistic suggestion (the paper's rule)
     Probabilistic,
+    /// the service's contribution per second of mission time the observation costs (its
+    /// duration plus the extra drive to insert it, or the drive saved by removing it): the
+    /// coverage preference combined with CASPER's traverse-distance preference
+    PerTime,
 }
 
 /// Planner knobs.
@@ -532,6 +536,15 @@ impl Planner {
                 let entries: Vec<_> = v.pending.iter().filter(|e| cands.contains(&e.id)).collect();
                 match self.config.pick {
                     PickRule::Top => entries.first().map_or(last, |e| e.id),
+                    PickRule::PerTime => entries
+                        .iter()
+                        .map(|e| {
+                            let c = &self.candidates[&e.id];
+                            let drive = self.mission.drive_time_s(self.removal_saving(e.id));
+                            (e.id, e.contribution / (c.needs.duration_s + drive).max(1.0))
+                        })
+                        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+                        .map_or(last, |(id, _)| id),
                     PickRule::Probabilistic => {
                         let max = entries.iter().map(|e| e.contribution).fold(0.0, f64::max);
                         let w: Vec<f64> = entries.iter().map(|e| max - e.contribution + 0.05 * max + 1e-9).collect();
@@ -622,6 +635,15 @@ impl Planner {
                         let w: Vec<f64> = entries.iter().map(|e| e.contribution).collect();
                         weighted(&mut self.rng, &w).map(|k| entries[k].id)
                     }
+                    PickRule::PerTime => entries
+                        .iter()
+                        .map(|e| {
+                            let c = &self.candidates[&e.id];
+                            let drive = self.mission.drive_time_s(self.insertion_cost(&c.position()));
+                            (e.id, e.contribution / (c.needs.duration_s + drive).max(1.0))
+                        })
+                        .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
+                        .map(|(id, _)| id),
                 }
             }
             Strategy::Priority => eligible.iter().copied().max_by(|a, b| {

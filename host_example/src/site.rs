@@ -195,3 +195,212 @@ pub fn footprint_priority(priority: &Grid<f32>, ins: &InstrumentModel, pos: &Poi
     }
     if n > 0 { s / n as f64 } else { 0.0 }
 }
+
+/// Errors of building a site from a scenario file or writing one out.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SiteError {
+    /// The scenario could not be loaded (file, terrain, priority, ...).
+    #[error(transparent)]
+    Scenario(#[from] covrank_component::engine::ScenarioError),
+    /// A terrain file could not be written.
+    #[error(transparent)]
+    Terrain(#[from] covrank_component::engine::terrain::TerrainError),
+    /// A file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// the file
+        path: String,
+        /// why
+        source: std::io::Error,
+    },
+    /// An instrument the host cannot model.
+    #[error("instrument {name:?}: {reason}")]
+    Instrument {
+        /// its name
+        name: String,
+        /// what is missing
+        reason: String,
+    },
+    /// An observation the host cannot plan.
+    #[error("observation {id}: {reason}")]
+    Observation {
+        /// its id
+        id: ObsId,
+        /// why
+        reason: String,
+    },
+}
+
+/// Default resource needs of an observation with instrument `ins` (panoramas are long and
+/// data-heavy, pointings shorter).
+pub fn default_needs(ins: &InstrumentModel) -> ObsNeeds {
+    if ins.fov_deg >= 360.0 {
+        ObsNeeds { duration_s: 900.0, energy_wh: 12.0, data_mbit: 240.0 }
+    } else {
+        ObsNeeds { duration_s: 480.0, energy_wh: 7.0, data_mbit: 120.0 }
+    }
+}
+
+impl Site {
+    /// A site from a scenario file: its terrain is the truth, the a priori map the truth smoothed
+    /// over 5 x 5 cells (small rocks vanish), its `[[observation]]`s (all `requested`) the
+    /// candidates, its `[mission]` the resources (host-only knobs at their defaults).
+    pub fn from_scenario(path: &std::path::Path) -> Result<Self, SiteError> {
+        use covrank_component::engine::{ObsState, Scenario};
+        let sc = Scenario::load(path)?;
+        let truth = sc.load_terrain()?;
+        let g = *truth.geometry();
+        let priority = sc.load_priority(&g)?;
+        let mut instruments = Vec::new();
+        for s in &sc.instrument {
+            let missing = |what: &str| SiteError::Instrument {
+                name: s.name.clone(),
+                reason: format!("the example host needs r0, r1, q1, r2 and q_spread ({what} missing)"),
+            };
+            instruments.push(InstrumentModel {
+                name: s.name.clone(),
+                mast_height: s.mast_height,
+                fov_deg: s.fov_deg,
+                r0: s.r0.ok_or_else(|| missing("r0"))?,
+                r1: s.r1.ok_or_else(|| missing("r1"))?,
+                q1: s.q1.ok_or_else(|| missing("q1"))?,
+                r2: s.r2.ok_or_else(|| missing("r2"))?,
+                q_spread: s.q_spread.ok_or_else(|| missing("q_spread"))?,
+            });
+        }
+        if instruments.is_empty() {
+            instruments =
+                vec![InstrumentModel::navcam_panorama(), InstrumentModel::pancam(), InstrumentModel::mini_tes()];
+        }
+        let mut candidates = Vec::new();
+        for o in &sc.observation {
+            if o.state != ObsState::Requested {
+                return Err(SiteError::Observation {
+                    id: o.id,
+                    reason: format!("is {:?}; the demo plans a fresh mission (all requested)", o.state),
+                });
+            }
+            let k = instruments.iter().position(|i| i.name == o.instrument).ok_or_else(|| SiteError::Observation {
+                id: o.id,
+                reason: format!("unknown instrument {:?}", o.instrument),
+            })?;
+            let ins = &instruments[k];
+            let d = default_needs(ins);
+            let needs = ObsNeeds {
+                duration_s: o.duration_s.unwrap_or(d.duration_s),
+                energy_wh: o.energy_wh.unwrap_or(d.energy_wh),
+                data_mbit: o.data_mbit.unwrap_or(d.data_mbit),
+            };
+            let pos = Point2::new(o.x, o.y);
+            candidates.push(Candidate {
+                spec: ObservationSpec {
+                    id: o.id,
+                    instrument: k as u16,
+                    position: pos,
+                    azimuth_deg: o.azimuth_deg,
+                    cost: o.cost,
+                },
+                instrument: ins.name.clone(),
+                needs,
+                science_priority: footprint_priority(&priority, ins, &pos, o.azimuth_deg),
+            });
+        }
+        let centre = g.cell_center(g.rows / 2, g.cols / 2);
+        let mission = match &sc.mission {
+            Some(m) => MissionConfig {
+                battery_wh: m.battery_wh,
+                solar_peak_w: m.solar_peak_w,
+                day_length_s: m.day_length_s,
+                data_capacity_mbit: m.data_capacity_mbit,
+                drive_speed_mps: m.drive_speed_mps,
+                drive_power_w: m.drive_power_w,
+                idle_power_w: m.idle_power_w,
+                start_x: m.start_x.unwrap_or(centre.x),
+                start_y: m.start_y.unwrap_or(centre.y),
+                duration_s: m.duration_s,
+                ..MissionConfig::default()
+            },
+            None => MissionConfig { start_x: centre.x, start_y: centre.y, ..MissionConfig::default() },
+        };
+        let name = path.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+        Ok(Site { name, a_priori: smooth(&truth, 2), truth, priority, instruments, candidates, mission })
+    }
+
+    /// Writes what a `covrank serve` needs for this site into `dir`: `a_priori.f32`,
+    /// `priority.f32` (raw little-endian with `.json` sidecars) and `service.toml` (terrain, priority, instruments, no
+    /// observations: the host adds them). Returns the scenario path.
+    pub fn write_service_scenario(&self, dir: &std::path::Path) -> Result<std::path::PathBuf, SiteError> {
+        use std::fmt::Write as _;
+        std::fs::create_dir_all(dir).map_err(|source| SiteError::Io { path: dir.display().to_string(), source })?;
+        write_raw_f32(&dir.join("a_priori.f32"), &self.a_priori)?;
+        write_raw_f32(&dir.join("priority.f32"), &self.priority)?;
+        let mut s = String::new();
+        let _ = writeln!(s, "# written by `covrank demo` for site {}: the planner's a priori map,", self.name);
+        let _ = writeln!(s, "# the priorities and the instruments; the host adds the observations itself.");
+        let _ = writeln!(s, "[terrain]\ndem = \"a_priori.f32\"\ndownsample = 1\nheight_frame = \"z_up\"\n");
+        let _ = writeln!(s, "[priority]\ngrid = \"priority.f32\"\n");
+        for i in &self.instruments {
+            let _ = writeln!(
+                s,
+                "[[instrument]]\nname = \"{}\"\nmast_height = {:?}\nfov_deg = {:?}\nr0 = {:?}\nr1 = {:?}\nq1 = {:?}\nr2 = {:?}\nq_spread = {:?}\n",
+                i.name, i.mast_height, i.fov_deg, i.r0, i.r1, i.q1, i.r2, i.q_spread
+            );
+        }
+        let path = dir.join("service.toml");
+        std::fs::write(&path, s).map_err(|source| SiteError::Io { path: path.display().to_string(), source })?;
+        Ok(path)
+    }
+}
+
+/// Writes a grid as raw little-endian `.f32` plus a `.json` sidecar (rows, cols, cell size,
+/// top-left corner), the layout `terrain::read_raw_f32` reads.
+pub fn write_raw_f32(path: &std::path::Path, g: &Grid<f32>) -> Result<(), SiteError> {
+    let io = |p: &std::path::Path| {
+        let p = p.display().to_string();
+        move |source| SiteError::Io { path: p, source }
+    };
+    let bytes: Vec<u8> = g.data().iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(path, bytes).map_err(io(path))?;
+    let geo = g.geometry();
+    let sidecar = format!(
+        "{{\"rows\": {}, \"cols\": {}, \"cell_size\": {:?}, \"origin_x\": {:?}, \"origin_y\": {:?}, \"dtype\": \"float32\", \"byte_order\": \"little\"}}\n",
+        geo.rows, geo.cols, geo.cell_size, geo.origin_x, geo.origin_y
+    );
+    let side = path.with_extension("json");
+    std::fs::write(&side, sidecar).map_err(io(&side))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use covrank_component::engine::{EngineConfig, Scenario};
+
+    #[test]
+    fn the_builtin_site_is_consistent_and_over_subscribed() {
+        let s = builtin(2, SiteSize::Quick);
+        assert_eq!(s.truth.geometry(), s.a_priori.geometry());
+        assert!(s.priority.data().iter().all(|w| (0.0..=1.0).contains(w)));
+        // the truth has rocks the map lacks: it is higher somewhere by tens of centimetres
+        let diff = s.truth.data().iter().zip(s.a_priori.data()).map(|(t, a)| t - a).fold(0.0f32, f32::max);
+        assert!(diff > 0.2, "largest difference {diff}");
+        let total: f64 = s.candidates.iter().map(|c| c.needs.duration_s).sum();
+        assert!(total > 1.5 * s.mission.duration_s, "not over-subscribed: {total} s of observations");
+        let mut ids: Vec<_> = s.candidates.iter().map(|c| c.id()).collect();
+        ids.dedup();
+        assert_eq!(ids.len(), s.candidates.len());
+    }
+
+    #[test]
+    fn the_service_scenario_builds_the_same_engine_inputs() {
+        let s = builtin(4, SiteSize::Quick);
+        let dir = std::env::temp_dir().join(format!("covrank-site-{}", std::process::id()));
+        let path = s.write_service_scenario(&dir).expect("written");
+        let sc = Scenario::load(&path).expect("loads");
+        assert_eq!(sc.load_terrain().expect("terrain"), s.a_priori);
+        let engine = sc.build(&EngineConfig::default()).expect("engine");
+        assert_eq!(engine.priority(), &s.priority);
+        assert_eq!(engine.instruments().len(), 3);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
