@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use covrank_host_example::contract::EngineConfig;
+use covrank_host_example::contract::{EngineConfig, ShedMode};
 use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy, state_name};
 use covrank_host_example::rover::Surprises;
 use covrank_host_example::run::{MissionLog, in_process_ranker, run_mission, true_coverage};
@@ -56,11 +56,26 @@ pub struct DemoArgs {
     /// paper's rule, the service's suggestion).
     #[arg(long, value_enum, default_value_t = PickArg::PerTime)]
     pub pick: PickArg,
+    /// Rank pending observations by their true removal loss instead of the paper's c(o, E).
+    #[arg(long)]
+    pub removal_loss: bool,
 }
 
-fn in_process(site: &Site, terrain_is_truth: bool, seed: u64) -> anyhow::Result<Box<dyn CoverageRanker>> {
+/// The planner and engine knobs a run uses.
+#[derive(Debug, Clone, Copy)]
+struct Knobs {
+    pick: PickRule,
+    shed_mode: ShedMode,
+}
+
+fn in_process(
+    site: &Site,
+    terrain_is_truth: bool,
+    seed: u64,
+    shed_mode: ShedMode,
+) -> anyhow::Result<Box<dyn CoverageRanker>> {
     let terrain = if terrain_is_truth { &site.truth } else { &site.a_priori };
-    let config = EngineConfig { seed, ..EngineConfig::default() };
+    let config = EngineConfig { seed, shed_mode, ..EngineConfig::default() };
     Ok(Box::new(in_process_ranker(site, terrain, config, TOP_K)?))
 }
 
@@ -81,12 +96,13 @@ struct Outcome {
     wall_s: f64,
 }
 
-fn run_one(site: &Site, strategy: Strategy, pick: PickRule, seed: u64) -> anyhow::Result<Outcome> {
+fn run_one(site: &Site, strategy: Strategy, knobs: Knobs, seed: u64) -> anyhow::Result<Outcome> {
+    let pick = knobs.pick;
     let t0 = Instant::now();
-    let mut ranker = in_process(site, false, seed)?;
+    let mut ranker = in_process(site, false, seed, knobs.shed_mode)?;
     let config = PlannerConfig { strategy, pick, seed, ..PlannerConfig::default() };
     let log = run_mission(ranker.as_mut(), site, config, Surprises { seed, ..Surprises::default() })?;
-    let mut truth = in_process(site, true, seed)?;
+    let mut truth = in_process(site, true, seed, ShedMode::Contribution)?;
     let true_score = true_coverage(truth.as_mut(), site, &log.executed)?;
     Ok(Outcome { log, true_score, wall_s: t0.elapsed().as_secs_f64() })
 }
@@ -248,7 +264,9 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     if !args.in_process {
         tracing::warn!("the iceoryx2 service is not available in this build yet; running the ranker in-process");
     }
-    let o = run_one(&site, Strategy::Coverage, pick, args.seed)?;
+    let shed_mode = if args.removal_loss { ShedMode::RemovalLoss } else { ShedMode::Contribution };
+    let knobs = Knobs { pick, shed_mode };
+    let o = run_one(&site, Strategy::Coverage, knobs, args.seed)?;
     let pics = write_pictures(&site, &o.log, &args.out)?;
     let v = summary_json(&site, &o, transport);
     std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&v)?)?;
@@ -263,7 +281,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     println!("service scenario (for `covrank serve`): {}", service_scenario.display());
     if args.compare {
         let fixed = args.scenario.as_ref().map(|_| site.clone());
-        let table = compare(fixed.as_ref(), size, pick, args.seeds)?;
+        let table = compare(fixed.as_ref(), size, knobs, args.seeds)?;
         std::fs::write(args.out.join("compare.txt"), &table)?;
         print!("{table}");
     }
@@ -274,14 +292,14 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
 /// Every strategy on seeds 1..=n (the built-in site of each seed, or `fixed` with the seed
 /// varying the surprises and the picks); returns the table.
-fn compare(fixed: Option<&Site>, size: SiteSize, pick: PickRule, n: u64) -> anyhow::Result<String> {
+fn compare(fixed: Option<&Site>, size: SiteSize, knobs: Knobs, n: u64) -> anyhow::Result<String> {
     let mut rows = Vec::new();
     for strategy in Strategy::ALL {
         let mut cov = Vec::new();
         let (mut ex, mut dist) = (0.0, 0.0);
         for seed in 1..=n {
             let site = fixed.cloned().unwrap_or_else(|| builtin(seed, size));
-            let o = run_one(&site, strategy, pick, seed)?;
+            let o = run_one(&site, strategy, knobs, seed)?;
             cov.push(o.true_score);
             ex += o.log.executed.len() as f64;
             dist += o.log.distance_m;
