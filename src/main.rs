@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod demo;
 mod rank;
+mod viewshed;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -21,6 +22,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Print scores, both rankings and the upper bound of a scenario.
     Rank(rank::RankArgs),
+    /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
+    Viewshed(viewshed::ViewshedArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -32,5 +35,6 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Demo(args) => demo::run(args),
         Command::Rank(args) => rank::run(&args),
+        Command::Viewshed(args) => viewshed::run(&args),
     }
 }
