@@ -447,9 +447,15 @@ impl Planner {
                 if allow_charge && self.try_add_charge(step, level_wh, proj) {
                     return Ok(());
                 }
-                let cands = self.uncommitted_obs(Some(step));
+                // a traverse or charge that drains the battery is there for the observation
+                // after it: that one is a candidate too
+                let upto = self.plan.steps[step..]
+                    .iter()
+                    .position(|s| matches!(s, Step::Observe { .. }))
+                    .map_or(step, |k| step + k);
+                let cands = self.uncommitted_obs(Some(upto));
                 if cands.is_empty() {
-                    self.rescind_one(ranker, step)?;
+                    self.rescind_one(ranker, upto)?;
                 } else {
                     self.shed(ranker, &cands)?;
                 }
@@ -879,6 +885,20 @@ mod tests {
                 assert_eq!(r.state(*id), Some(*s));
             }
         }
+    }
+
+    #[test]
+    fn an_energy_conflict_on_a_traverse_sheds_the_observation_it_leads_to() {
+        // regression: the repair used to drop the traverse, the traverse repair re-added it, ...
+        let mut r = ranker();
+        let m = MissionConfig { start_time_of_day_s: 0.0, ..mission() };
+        let mut p = planner(m.clone(), vec![cand(1, 30.0, 30.0, 300.0, 5.0)], Strategy::Coverage, &mut r);
+        p.update_state(RoverState { energy_wh: m.reserve_wh() - 5.0, ..p.state });
+        p.plan_cycle(&mut r).expect("cycle");
+        assert!(p.project().is_accepted());
+        assert!(p.plan().steps.is_empty(), "{:?}", p.plan().steps);
+        assert!(p.stats().iterations < 50, "{} iterations", p.stats().iterations);
+        assert_eq!(r.state(1), Some(ObsState::Requested));
     }
 
     #[test]
