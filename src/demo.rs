@@ -22,8 +22,10 @@ pub enum PickArg {
     PerTime,
     /// highest contribution
     Top,
-    /// the paper's probabilistic rule
+    /// the service's probabilistic suggestion to add, the bottom entry to shed
     Probabilistic,
+    /// the paper's probabilistic rule for both adding and shedding
+    Paper,
 }
 
 /// Arguments of `covrank demo`.
@@ -254,6 +256,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         PickArg::PerTime => PickRule::PerTime,
         PickArg::Top => PickRule::Top,
         PickArg::Probabilistic => PickRule::Probabilistic,
+        PickArg::Paper => PickRule::Paper,
     };
     let site = match &args.scenario {
         Some(p) => Site::from_scenario(p).with_context(|| format!("loading {}", p.display()))?,

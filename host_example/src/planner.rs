@@ -98,8 +98,11 @@ impl Strategy {
 pub enum PickRule {
     /// the top (bottom) entry
     Top,
-    /// the service's probabilistic suggestion (the paper's rule)
+    /// add: the service's probabilistic suggestion (the paper's rule); shed: the bottom entry
     Probabilistic,
+    /// the paper's rule for both: the service's probabilistic suggestions to add and to shed
+    /// (measured: shedding at random undoes the additions; see ARCHITECTURE.md)
+    Paper,
     /// the service's contribution per second of mission time the observation costs (its
     /// duration plus the extra drive to insert it, or the drive saved by removing it): the
     /// coverage preference combined with CASPER's traverse-distance preference
@@ -533,7 +536,7 @@ impl Planner {
         match self.config.strategy {
             Strategy::Coverage => {
                 let v = ranker.view();
-                if self.config.pick == PickRule::Probabilistic
+                if self.config.pick == PickRule::Paper
                     && let Some(s) = v.suggested_shed
                     && cands.contains(&s)
                 {
@@ -541,7 +544,7 @@ impl Planner {
                 }
                 let entries: Vec<_> = v.pending.iter().filter(|e| cands.contains(&e.id)).collect();
                 match self.config.pick {
-                    PickRule::Top => entries.first().map_or(last, |e| e.id),
+                    PickRule::Top | PickRule::Probabilistic => entries.first().map_or(last, |e| e.id),
                     PickRule::PerTime => entries
                         .iter()
                         .map(|e| {
@@ -551,7 +554,7 @@ impl Planner {
                         })
                         .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
                         .map_or(last, |(id, _)| id),
-                    PickRule::Probabilistic => {
+                    PickRule::Paper => {
                         let max = entries.iter().map(|e| e.contribution).fold(0.0, f64::max);
                         let w: Vec<f64> = entries.iter().map(|e| max - e.contribution + 0.05 * max + 1e-9).collect();
                         weighted(&mut self.rng, &w).map_or(last, |k| entries[k].id)
@@ -629,7 +632,7 @@ impl Planner {
                 // observations that add no coverage are not worth resources
                 let entries: Vec<_> =
                     v.requested.iter().filter(|e| e.contribution > 1e-6 && self.eligible(e.id)).collect();
-                if self.config.pick == PickRule::Probabilistic
+                if matches!(self.config.pick, PickRule::Probabilistic | PickRule::Paper)
                     && let Some(s) = v.suggested_add
                     && entries.iter().any(|e| e.id == s)
                 {
@@ -637,7 +640,7 @@ impl Planner {
                 }
                 match self.config.pick {
                     PickRule::Top => entries.first().map(|e| e.id),
-                    PickRule::Probabilistic => {
+                    PickRule::Probabilistic | PickRule::Paper => {
                         let w: Vec<f64> = entries.iter().map(|e| e.contribution).collect();
                         weighted(&mut self.rng, &w).map(|k| entries[k].id)
                     }
