@@ -100,3 +100,31 @@ fn quick_demo_writes_pictures_and_a_consistent_summary() {
     assert_eq!(v["planner"]["events_refused"].as_u64(), Some(0));
     std::fs::remove_dir_all(&out).ok();
 }
+
+fn mean_coverage(table: &str, strategy: &str) -> f64 {
+    let line =
+        table.lines().find(|l| l.starts_with(strategy)).unwrap_or_else(|| panic!("no {strategy} row in\n{table}"));
+    line.split_whitespace().nth(1).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("bad row {line}"))
+}
+
+#[test]
+fn coverage_planner_beats_the_baselines_on_the_quick_site_and_a_scenario_file() {
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/demo_small.toml");
+    for extra in [vec!["--quick".to_string()], vec!["--scenario".to_string(), scenario.display().to_string()]] {
+        let out = temp_dir("demo-compare");
+        let o = Command::new(env!("CARGO_BIN_EXE_covrank"))
+            .args(["demo", "--in-process", "--compare", "--seeds", "3", "--out"])
+            .arg(&out)
+            .args(&extra)
+            .output()
+            .expect("covrank runs");
+        assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+        let table = std::fs::read_to_string(out.join("compare.txt")).expect("compare.txt");
+        let coverage = mean_coverage(&table, "coverage");
+        for baseline in ["priority", "nearest", "random"] {
+            let b = mean_coverage(&table, baseline);
+            assert!(coverage > b, "{extra:?}: coverage {coverage} <= {baseline} {b}\n{table}");
+        }
+        std::fs::remove_dir_all(&out).ok();
+    }
+}
