@@ -265,7 +265,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let service_scenario = site.write_service_scenario(&args.out.join("site"))?;
     let transport = "in-process";
     if !args.in_process {
-        tracing::warn!("the iceoryx2 service is not available in this build yet; running the ranker in-process");
+        eprintln!("note: this build has no `covrank serve` yet; the ranker runs in-process");
     }
     let shed_mode = if args.removal_loss { ShedMode::RemovalLoss } else { ShedMode::Contribution };
     let knobs = Knobs { pick, shed_mode };
