@@ -161,7 +161,7 @@ fn summary_text(v: &serde_json::Value) -> String {
          mission time used: {tu:.0} of {td:.0} s\n\
          battery: lowest {bmin:.1} Wh (reserve {res:.1}, capacity {cap:.0})\n\
          data: {data:.0} of {dcap:.0} Mbit\n\
-         events sent: {ev} (refused {rf}), terrain patches {tp}\n\
+         events sent: {ev}; answers: {ok} ok, {rf} refused; terrain patches {tp}\n\
          planner: {cy} cycles, {sch} scheduled, {shed} shed, {resc} rescinded, {ch} charges, {tr} traverse repairs\n\
          event->ranking latency: p50 {p50:.1} us, p99 {p99:.1} us ({n} events)\n\
          wall time: {wall:.2} s\n",
@@ -181,6 +181,7 @@ fn summary_text(v: &serde_json::Value) -> String {
         dcap = f("data_capacity_mbit"),
         ev = p["events_sent"],
         rf = p["events_refused"],
+        ok = p["events_sent"].as_u64().unwrap_or(0) - p["events_refused"].as_u64().unwrap_or(0),
         tp = v["terrain_patches"],
         cy = p["cycles"],
         sch = p["scheduled"],
