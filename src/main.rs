@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod demo;
 mod rank;
 mod serve;
 mod viewshed;
@@ -17,6 +18,9 @@ struct Cli {
 enum Command {
     /// Print the version of the wire contract and exit.
     Version,
+    /// Run the example host (CASPER-like planner + simulated rover) on the built-in site and
+    /// write pictures, a timeline and a summary.
+    Demo(demo::DemoArgs),
     /// Print scores, both rankings and the upper bound of a scenario.
     Rank(rank::RankArgs),
     /// Serve a scenario's engine over iceoryx2 shared memory until SIGINT/SIGTERM.
@@ -32,6 +36,7 @@ fn main() -> anyhow::Result<()> {
             eprintln!("covrank {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Demo(args) => demo::run(args),
         Command::Rank(args) => rank::run(&args),
         Command::Serve(args) => {
             init_tracing();

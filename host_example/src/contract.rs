@@ -1,0 +1,8 @@
+//! The engine contract the host codes against (`engine_api.md`): observation ids and specs,
+//! lifecycle states, events, ranking entries and grids, re-exported from
+//! `covrank_component::engine` so the host names them in one place.
+
+pub use covrank_component::engine::{
+    CellWindow, EngineConfig, Event, Grid, GridGeometry, GridPatch, InstrumentId, ObsId, ObsState, ObservationSpec,
+    Point2, RankBy, RankEntry, Real, ShedMode,
+};
