@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod demo;
+mod experiment;
 mod rank;
 mod serve;
 mod viewshed;
@@ -27,6 +28,8 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Write the visibility of every DEM cell from one observer (1 visible, 0 not, 2 beyond range).
     Viewshed(viewshed::ViewshedArgs),
+    /// Reproduce a figure of the paper on covrank's engine (`experiment fig11`).
+    Experiment(experiment::ExperimentArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -43,6 +46,7 @@ fn main() -> anyhow::Result<()> {
             serve::run(&args)
         }
         Command::Viewshed(args) => viewshed::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
     }
 }
 
