@@ -1,4 +1,5 @@
-//! The production viewshed: Franklin & Ray's R2 ray walk, made R3-exact where it matters.
+//! The production viewshed: Franklin & Ray's R2 ray walk with R3's terrain model, an error
+//! bound per answer, and the exact R3 test wherever the bound leaves the answer open.
 //!
 //! # Algorithm
 //!
@@ -9,29 +10,35 @@
 //!    the terrain at **every** grid-line crossing, major and minor, exactly as R3 does (linear
 //!    interpolation between the two posts of the grid line, unknown posts skipped, the outer half
 //!    cell clamped to the nearest post). On each major line it tests the post nearest the ray
-//!    against the steepest of the crossings that R3 would consider for that post (the major lines
+//!    against the steepest of the crossings R3 would consider for that post (the major lines
 //!    strictly before it, the minor lines strictly between the observer and the post's own minor
-//!    line). This is O(n) per ray, O(n^2) for an n-cell-wide window.
-//! 2. **Closest ray, with an error bound.** A post is met by several rays and keeps the answer of
-//!    the ray passing closest to it. That ray is not the post's own sight line: the sight line is
-//!    displaced sideways by the post's offset `δ` at the post and proportionally less towards the
-//!    observer, so a crossing at major distance `u` moves by `δ u / u_T` along its grid line
-//!    (`1/q` times more on a minor line, `q` = the ray's minor/major ratio) and its slope by at
-//!    most `G w` with `w = δ / u_T` and `G` the height step between the crossing's two posts. With
-//!    rays towards every perimeter cell the closest ray has `w <= 1 / (2 |dm|)`, so each ray keeps,
-//!    next to its steepest slope, the upper and lower envelopes `max (s_i ± G_i w*)`. When the
-//!    post's height margin over those envelopes does not have one sign, the post is *unsure*.
+//!    line). Slopes are per unit of major distance `u`: R3's sight line to a post at `u_T` passes
+//!    a crossing at parameter `t = u / u_T`, so the post is visible iff `dz / u_T` is at least
+//!    every crossing's slope. O(n) per ray, O(n^2) for an n-cell-wide window.
+//! 2. **Error bound.** Only the rays nearest a post evaluate it: neighbouring rays are `u / |dm|`
+//!    apart at major distance `u`, so the nearest is within `w* = 1 / (2 |dm|)` of the post's own
+//!    sight line in `w = δ / u_T` (`δ` its sideways offset at the post). The sight line is shifted
+//!    by `w u` at a crossing: on a major line the crossing slides `w u` along the line and its
+//!    slope moves by at most `G w` (`G` the height step of the grid-line segment, or of its
+//!    neighbours when it can slide off it); on a minor line it slides `u w / q_T` (`q_T` the sight
+//!    line's minor/major ratio, at least `q - w*`) and its slope moves by at most
+//!    `(G + |s|) w / q_T`. Each ray keeps, over its crossings, the steepest slope and the upper and
+//!    lower envelopes `max (s_i ± e_i)` at `w = w*`; for a post with its own `λ = w / w*` the
+//!    chord and tangent of those convex envelopes bound the steepest slope of R3's sight line.
+//!    When the post's height margin over those bounds has one sign the ray's answer is *sure*
+//!    (and stands); otherwise the post is *unsure*.
 //! 3. **Exact where unsure.** Unsure posts and posts no ray met are answered by the exact R3 test
-//!    ([`visible_r3`]); the others keep the ray's answer.
+//!    (the arithmetic of [`visible_r3`], checked equal by a property test).
 //!
-//! The bound is first order (a crossing that slides past a post meets a different step), so the
-//! envelopes are widened by a safety factor; on flat and planar terrain they are exact, so the
-//! answer equals R3 everywhere, and on rugged real DEMs it agrees with R3 on more than 99.9 % of
-//! cells (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is reused: after
-//! the first call for a given window size [`Viewshed::compute`] does not allocate.
+//! The bound is first order (a minor-line crossing of a shallow ray can slide by more than a
+//! segment), so it is a tolerance rather than a proof on rugged terrain; on planes it is exact
+//! and the answer equals R3, and on the real DEMs in `shared/data` it agreed with R3 on every
+//! cell tested (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is
+//! reused: after the first call for a given box size [`Viewshed::compute`] does not allocate.
 
+#[cfg(doc)]
 use super::reference::visible_r3;
-use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
+use super::{SightOrigin, Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 
@@ -62,9 +69,7 @@ const RAY_UNSURE: u8 = 3;
 pub struct SweepViewshed {
     /// safety factor on the error bound
     unc_factor: Real,
-    /// per cell of the scratch box `B`: offset of the closest ray so far (cells), `INFINITY` if none
-    best_off: Vec<f32>,
-    /// per cell of `B`: [`UNSEEN`], or that ray's answer
+    /// per cell of the scratch box `B`: [`UNSEEN`], or the rays' answer (a sure answer stays)
     state: Vec<u8>,
     /// 1 / |col - observer col| for every grid column
     inv_col: Vec<Real>,
@@ -87,7 +92,6 @@ impl SweepViewshed {
     pub fn new() -> Self {
         Self {
             unc_factor: UNCERTAINTY_FACTOR,
-            best_off: Vec::new(),
             state: Vec::new(),
             inv_col: Vec::new(),
             inv_row: Vec::new(),
@@ -139,33 +143,61 @@ struct RayCtx<'a> {
     eps: Real,
     inv_m: &'a [Real],
     inv_n: &'a [Real],
-    best_off: &'a mut [f32],
     state: &'a mut [u8],
     /// prefix envelopes of the current ray's minor crossings (index i: after the first i)
     minor_pre: &'a mut Vec<Envelope>,
 }
 
-/// Running maxima over a set of crossings of one ray: the upper and lower envelopes of the
-/// steepest slope (per unit of major distance) when each crossing's slope `s` may be off by up to
-/// its own bound `e`: `max (s + e)` and `max (s - e)`.
+/// Running maxima over a set of crossings of one ray, when each crossing's slope `s` (per unit
+/// of major distance) may be off by up to `λ e` for its own bound `e` (computed for the largest
+/// sideways offset, λ = 1): the steepest slope `s` with the `e` of its crossing, and the upper
+/// and lower envelopes `max (s + e)` and `max (s - e)` at λ = 1.
 #[derive(Debug, Clone, Copy)]
 struct Envelope {
+    s: Real,
+    e: Real,
     hi: Real,
     lo: Real,
 }
 
 impl Envelope {
-    const EMPTY: Self = Self { hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
+    const EMPTY: Self = Self { s: Real::NEG_INFINITY, e: 0.0, hi: Real::NEG_INFINITY, lo: Real::NEG_INFINITY };
 
     #[inline(always)]
     fn add(&mut self, s: Real, e: Real) {
+        let steeper = s > self.s;
+        self.e = if steeper { e } else { self.e };
+        self.s = if steeper { s } else { self.s };
         self.hi = fmax(self.hi, s + e);
         self.lo = fmax(self.lo, s - e);
     }
 
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        Self { hi: fmax(self.hi, o.hi), lo: fmax(self.lo, o.lo) }
+        let steeper = o.s > self.s;
+        Self {
+            s: if steeper { o.s } else { self.s },
+            e: if steeper { o.e } else { self.e },
+            hi: fmax(self.hi, o.hi),
+            lo: fmax(self.lo, o.lo),
+        }
+    }
+
+    /// Bounds on the steepest slope when every crossing is off by at most `λ e` (0 <= λ <= 1):
+    /// `max (s_i + λ e_i)` is convex in λ, so below its chord `s + λ (hi - s)`, and it is at
+    /// least the steepest crossing's own `s - λ e` and `lo`. Unknown (NaN) parts widen the bounds.
+    #[inline(always)]
+    fn bounds(&self, lambda: Real) -> (Real, Real) {
+        let hi = if self.hi == Real::INFINITY {
+            Real::INFINITY
+        } else if self.hi > self.s {
+            self.s + lambda * (self.hi - self.s)
+        } else {
+            self.hi
+        };
+        let own = self.s - lambda * self.e;
+        let lo = if own > self.lo { own } else { self.lo };
+        (lo, hi)
     }
 }
 
@@ -184,27 +216,85 @@ fn clamp0(v: Real, hi: Real) -> Real {
 
 /// Interpolates along a grid line from post `p` (index `i` in the terrain) towards post `p + 1`
 /// (index `i + stride`) at fraction `f` in [0, 1), on a line of `len` posts; `None` if a post that
-/// matters is unknown (as R3's interpolation). Also returns the steepest height step of the
-/// line within one post of the crossing (the segments before, at and after it; unknown posts
-/// ignored): how fast the height can change when the crossing slides by up to one post.
+/// matters is unknown (as R3's interpolation). Also returns how fast the height can change when
+/// the crossing slides by up to `slide` (<= 1) along the line: the step between the two posts if
+/// it stays between them, else the steepest step of the segments before, at and after it
+/// (unknown posts ignored).
 #[inline(always)]
-fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize) -> Option<(Real, Real)> {
+fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize, slide: Real) -> Option<(Real, Real)> {
     let a = t[i] as Real;
     let prev = if p >= 1 { t[i - stride] as Real } else { a };
     let next_i = i + stride;
     let b = if p + 1 < len { t[next_i] as Real } else { a };
     let next = if p + 2 < len { t[next_i + stride] as Real } else { b };
     // steps; a NaN step compares false and is ignored
-    let mut g = (b - a).abs();
+    let g_own = (b - a).abs();
     let g_prev = (a - prev).abs();
-    g = if g_prev > g { g_prev } else { g };
+    let mut g = if g_prev > g_own { g_prev } else { g_own };
     let g_next = (next - b).abs();
     g = if g_next > g { g_next } else { g };
+    let stays = f >= slide && f + slide <= 1.0;
+    let g = if stays { g_own } else { g };
     if f == 0.0 {
         return (!a.is_nan()).then_some((a, g));
     }
     let d = b - a;
     (!d.is_nan()).then_some((a + f * d, g))
+}
+
+/// Integers strictly between `a` and `b` (an inclusive range, possibly empty), as R3.
+#[inline]
+fn integers_strictly_between(a: Real, b: Real) -> (i64, i64) {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    ((lo.floor() as i64) + 1, (hi.ceil() as i64) - 1)
+}
+
+/// R3 with exactly the arithmetic of [`visible_r3`] (the same crossings, interpolations and
+/// comparisons in the same order, so the same answer; a test checks it), minus its per-crossing
+/// library `floor` calls: each floored value has just been clamped to >= 0, where truncation is
+/// floor. The re-tests are most of the sweep's time on smooth terrain.
+fn exact_r3(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize, target_z: Real) -> bool {
+    let data = terrain.data();
+    let cols = terrain.cols();
+    let (tr, tc) = (row as Real, col as Real);
+    let (dr, dc, dz) = (tr - o.row, tc - o.col, target_z - o.z);
+    let last_row = (terrain.rows() - 1) as Real;
+    let last_col = (cols - 1) as Real;
+    // vertical grid lines (constant column)
+    let (k_lo, k_hi) = integers_strictly_between(o.col, tc);
+    for k in k_lo..=k_hi {
+        let t = (k as Real - o.col) / dc;
+        if t <= 0.0 || t >= 1.0 {
+            continue;
+        }
+        let y = (o.row + t * dr).clamp(0.0, last_row);
+        let r0 = y as usize;
+        let f = y - r0 as Real;
+        let a = data[r0 * cols + k as usize] as Real;
+        let h = if f == 0.0 { a } else { a + f * (data[(r0 + 1) * cols + k as usize] as Real - a) };
+        // a NaN post gives a NaN height, which compares false: skipped, as R3
+        if h > o.z + t * dz {
+            return false;
+        }
+    }
+    // horizontal grid lines (constant row)
+    let (j_lo, j_hi) = integers_strictly_between(o.row, tr);
+    for j in j_lo..=j_hi {
+        let t = (j as Real - o.row) / dr;
+        if t <= 0.0 || t >= 1.0 {
+            continue;
+        }
+        let x = (o.col + t * dc).clamp(0.0, last_col);
+        let c0 = x as usize;
+        let f = x - c0 as Real;
+        let row_start = j as usize * cols;
+        let a = data[row_start + c0] as Real;
+        let h = if f == 0.0 { a } else { a + f * (data[row_start + c0 + 1] as Real - a) };
+        if h > o.z + t * dz {
+            return false;
+        }
+    }
+    true
 }
 
 /// Casts one ray from the observer to the post at major `pm`, minor `pn`, recording for each post
@@ -259,13 +349,17 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
     // A minor crossing of the post's sight line lies `u w / q_T` from the ray's (q_T = the sight
     // line's minor/major ratio, within w of q) and its slope moves by at most (G + |s|) w / q_T.
     let minor_w = if q > 2.0 * w_star { uf * w_star / (q - w_star) } else { Real::INFINITY };
+    // how far (major units, per unit of major distance) that crossing can slide along its line
+    let slide_minor = if q > 2.0 * w_star { w_star / (q - w_star) } else { 1.0 };
     let m_max = (ax.m_len - 1) as Real;
     for i in 0..n_minor {
         let j = (j0 + i as i64 * step_n) as usize;
         let uj = (vj0 + i as Real) * inv_q;
         let x = clamp0(ax.om + sgn_m * uj, m_max);
         let x0 = x as usize; // x >= 0: truncation is floor
-        if let Some((h, g)) = along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real, x0, ax.m_len) {
+        if let Some((h, g)) =
+            along(ctx.terrain, x0 * ax.tm + j * ax.tn, ax.tm, x - x0 as Real, x0, ax.m_len, uj * slide_minor)
+        {
             let s = (h - z) * ctx.inv_n[j] * q;
             env.add(s, (g + s.abs()) * minor_w);
         }
@@ -318,13 +412,13 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
             // R3's sight line to the post passes a crossing at parameter t = (its major distance) /
             // (the post's), so with slopes per unit of major distance the post is visible iff
             // dz / u >= every crossing's slope: height margins over the steepest, bounds
-            let (m_lo, m_hi) = (dz - env.hi * u, dz - env.lo * u);
+            let (s_lo, s_hi) = env.bounds(off_n / (w_star * u));
+            let (m_lo, m_hi) = (dz - s_hi * u, dz - s_lo * u);
             let code = RAY_UNSURE - (m_lo > eps) as u8 - 2 * (m_hi < -eps) as u8;
-            let off = (off_n * lfac) as f32;
+            // a sure answer (hidden or visible) stays; unseen or unsure takes this ray's
             let b = bi as usize;
-            let better = off < ctx.best_off[b];
-            ctx.best_off[b] = if better { off } else { ctx.best_off[b] };
-            ctx.state[b] = if better { code } else { ctx.state[b] };
+            let old = ctx.state[b];
+            ctx.state[b] = if old.wrapping_sub(RAY_HIDDEN) < 2 { old } else { code };
         }
         if step + 1 == n_steps {
             break;
@@ -337,7 +431,7 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
             let nc = clamp0(n, n_max) as usize;
             (ku as isize * tm + nc as isize * tn, 0.0, nc)
         };
-        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f, p, ax.n_len) {
+        if let Some((h, g)) = along(terrain, i0 as usize, ax.tn, f, p, ax.n_len, w_star * u) {
             let s = (h - z) * ctx.inv_m[ku];
             major.add(s, g * major_w);
         }
@@ -389,8 +483,6 @@ impl Viewshed for SweepViewshed {
         let b = CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 };
 
         // scratch (resized only when the box grows)
-        self.best_off.clear();
-        self.best_off.resize(b.len(), f32::INFINITY);
         self.state.clear();
         self.state.resize(b.len(), UNSEEN);
         self.inv_col.clear();
@@ -437,7 +529,6 @@ impl Viewshed for SweepViewshed {
                 eps: 1e-9 * (1.0 + o.z.abs()),
                 inv_m: inv_col,
                 inv_n: inv_row,
-                best_off: &mut self.best_off,
                 state: &mut self.state,
                 minor_pre: &mut self.minor_pre,
             };
@@ -487,7 +578,7 @@ impl Viewshed for SweepViewshed {
                             RAY_HIDDEN => Visibility::Hidden,
                             _ => {
                                 self.stats.exact += 1;
-                                if visible_r3(terrain, &o, r, c, ground as Real + req.target_height) {
+                                if exact_r3(terrain, &o, r, c, ground as Real + req.target_height) {
                                     Visibility::Visible
                                 } else {
                                     Visibility::Hidden
@@ -527,9 +618,8 @@ mod tests {
         ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window }
     }
 
-    fn scratch_ptrs(s: &SweepViewshed) -> [(usize, usize); 5] {
+    fn scratch_ptrs(s: &SweepViewshed) -> [(usize, usize); 4] {
         [
-            (s.best_off.as_ptr() as usize, s.best_off.capacity()),
             (s.state.as_ptr() as usize, s.state.capacity()),
             (s.inv_col.as_ptr() as usize, s.inv_col.capacity()),
             (s.inv_row.as_ptr() as usize, s.inv_row.capacity()),
@@ -586,17 +676,66 @@ mod tests {
         assert_eq!(s.stats().rays, 0);
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, .. Default::default() })]
+
+        #[test]
+        fn the_fast_exact_test_is_r3(
+            rows in 1usize..30, cols in 1usize..30, seed in proptest::prelude::any::<u64>(),
+            fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..4.0, th in 0.0f64..1.0,
+        ) {
+            let mut x = seed | 1;
+            let g = GridGeometry::new(rows, cols, 1.0, 0.0, rows as f64).expect("geometry");
+            let data = (0..rows * cols)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    let v = (x % 1000) as f32 / 100.0;
+                    if x % 29 == 0 { f32::NAN } else if x % 7 == 0 { v.round() } else { v }
+                })
+                .collect();
+            let t = Grid::from_vec(g, data).expect("grid");
+            // continuous observers, and exactly on posts and cell edges
+            let quantise = |v: f64, n: usize| if seed % 3 == 0 { (v * n as f64).round() / n as f64 } else { v };
+            let o = SightOrigin {
+                row: quantise(fr, 2 * rows) * rows as f64 - 0.5,
+                col: quantise(fc, 2 * cols) * cols as f64 - 0.5,
+                z: 5.0 + mast,
+            };
+            for r in 0..rows {
+                for c in 0..cols {
+                    let ground = t.at(r, c);
+                    if ground.is_nan() {
+                        continue;
+                    }
+                    let tz = ground as Real + th;
+                    proptest::prop_assert_eq!(
+                        exact_r3(&t, &o, r, c, tz),
+                        super::super::reference::visible_r3(&t, &o, r, c, tz),
+                        "cell ({}, {}) from {:?}", r, c, o
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn along_interpolates_like_r3_and_reports_nearby_steps() {
         let t = [0.0f32, 1.0, 4.0, 4.5, f32::NAN];
-        // between posts 1 and 2 at 0.25: 1 + 0.25 * 3; steps 1, 3, 0.5 -> 3
-        assert_eq!(along(&t, 1, 1, 0.25, 1, 5), Some((1.75, 3.0)));
+        // between posts 1 and 2 at 0.25: 1 + 0.25 * 3; sliding by up to 0.5 may leave the
+        // segment, so the steps 1, 3, 0.5 around count -> 3; by up to 0.1 it stays -> 3
+        assert_eq!(along(&t, 1, 1, 0.25, 1, 5, 0.5), Some((1.75, 3.0)));
+        assert_eq!(along(&t, 1, 1, 0.25, 1, 5, 0.1), Some((1.75, 3.0)));
+        // between posts 2 and 3: its own step 0.5 when it stays, else the step before (3)
+        assert_eq!(along(&t, 2, 1, 0.5, 2, 5, 0.25), Some((4.25, 0.5)));
+        assert_eq!(along(&t, 2, 1, 0.875, 2, 5, 0.25), Some((4.4375, 3.0)));
         // on a post: its height, the steps on either side
-        assert_eq!(along(&t, 2, 1, 0.0, 2, 5), Some((4.0, 3.0)));
+        assert_eq!(along(&t, 2, 1, 0.0, 2, 5, 0.1), Some((4.0, 3.0)));
         // an unknown post that is interpolated from: no crossing; one only nearby: ignored
-        assert_eq!(along(&t, 3, 1, 0.5, 3, 5), None);
-        assert_eq!(along(&t, 2, 1, 0.5, 2, 5), Some((4.25, 3.0)));
+        assert_eq!(along(&t, 3, 1, 0.5, 3, 5, 0.6), None);
+        assert_eq!(along(&t, 2, 1, 0.5, 2, 5, 0.6), Some((4.25, 3.0)));
         // the last post of a line
-        assert_eq!(along(&t[..4], 3, 1, 0.0, 3, 4), Some((4.5, 0.5)));
+        assert_eq!(along(&t[..4], 3, 1, 0.0, 3, 4, 0.1), Some((4.5, 0.5)));
     }
 }
