@@ -1060,4 +1060,42 @@ mod tests {
         let deltas = e.obs.get(&1).map(|o| o.deltas).expect("exists");
         assert!(deltas < REFRESH_AFTER_DELTAS, "the running sum was refreshed ({deltas} deltas pending)");
     }
+
+    #[test]
+    fn ties_rank_lower_ids_first_and_picks_replay_from_the_seed() {
+        let mut e = flat(64);
+        for (id, x, y) in [(5, 10.1, 10.1), (3, 10.1, 10.1), (9, 0.6, 0.6), (7, 25.3, 25.3)] {
+            e.apply(&at(id, x, y)).expect("add");
+        }
+        let order: Vec<ObsId> = e.requested_ranking().map(|r| r.id).collect();
+        assert_eq!(&order[..2], &[3, 5], "equal contributions: lower id first");
+        let picks = |e: &mut CoverageEngine| (0..50).map(|_| e.suggest_add().expect("candidates")).collect::<Vec<_>>();
+        let mut twin = flat(64);
+        for (id, x, y) in [(5, 10.1, 10.1), (3, 10.1, 10.1), (9, 0.6, 0.6), (7, 25.3, 25.3)] {
+            twin.apply(&at(id, x, y)).expect("add");
+        }
+        assert_eq!(picks(&mut e), picks(&mut twin), "same seed, same picks");
+        // Schedule 3: its twin 5 now adds nothing and must never be suggested for adding.
+        e.apply(&Event::Schedule(3)).expect("schedule");
+        assert_eq!(e.contribution(5), Some(0.0));
+        assert!((0..200).all(|_| e.suggest_add() != Some(5)));
+        e.apply(&Event::Schedule(5)).expect("schedule");
+        e.apply(&Event::Schedule(9)).expect("schedule");
+        // Pending by c(o, E) with E empty: 9 sits in the corner (a clipped block, a quarter of
+        // the others' coverage); the shed pick favours it.
+        let smallest = e.pending_ranking().next().expect("pending").id;
+        assert_eq!(smallest, 9);
+        let largest = e.pending_ranking().last().expect("pending").id;
+        let n = 3000;
+        let (mut lo, mut hi) = (0, 0);
+        for _ in 0..n {
+            match e.suggest_shed() {
+                Some(id) if id == smallest => lo += 1,
+                Some(id) if id == largest => hi += 1,
+                _ => {}
+            }
+        }
+        // Expected shares ~45 % and ~27 % (w = 1 / (1 + c / mean)).
+        assert!(lo > hi + n / 20, "shed weight decreases with contribution: {lo} vs {hi}");
+    }
 }
