@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::Args;
 
 use covrank_host_example::contract::{EngineConfig, ShedMode};
+use covrank_host_example::ipc::IpcRanker;
 use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy, state_name};
 use covrank_host_example::rover::Surprises;
 use covrank_host_example::run::{MissionLog, in_process_ranker, run_mission, true_coverage};
@@ -47,7 +48,8 @@ pub struct DemoArgs {
     /// Seed of the built-in site and of the surprises.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Run the ranker in this process instead of a `covrank serve` child.
+    /// Run the ranker in this process instead of over iceoryx2 with a `covrank serve` child
+    /// process (the comparison runs are always in-process).
     #[arg(long)]
     pub in_process: bool,
     /// A small, short built-in mission (64 x 64 cells, 20 candidates, 1.5 h).
@@ -84,6 +86,71 @@ fn in_process(
 /// Entries per ranking in the view (the service's K).
 const TOP_K: usize = 64;
 
+/// A `covrank serve` child process started by the demo.
+struct ServiceChild {
+    child: std::process::Child,
+    prefix: String,
+}
+
+impl ServiceChild {
+    /// Starts `covrank serve` (this executable) on `scenario` with a unique prefix.
+    fn start(scenario: &Path, seed: u64, top_k: usize) -> anyhow::Result<Self> {
+        let prefix = format!("demo{}", std::process::id());
+        let exe = std::env::current_exe().context("locating the covrank executable")?;
+        let child = std::process::Command::new(exe)
+            .arg("serve")
+            .arg("--scenario")
+            .arg(scenario)
+            .args(["--prefix", &prefix, "--top-k", &top_k.to_string(), "--seed", &seed.to_string()])
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .context("starting `covrank serve`")?;
+        Ok(Self { child, prefix })
+    }
+
+    /// Asks the service to stop (SIGTERM, so it removes its iceoryx2 resources) and waits; kills
+    /// it after 5 s.
+    fn stop(mut self) -> anyhow::Result<()> {
+        let pid = self.child.id().to_string();
+        let _ = std::process::Command::new("kill").args(["-TERM", &pid]).status();
+        let mut exited = false;
+        for _ in 0..250 {
+            if self.child.try_wait()?.is_some() {
+                exited = true;
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        if !exited {
+            self.child.kill()?;
+            self.child.wait()?;
+        }
+        // both sides are gone: remove what iceoryx2 leaves per prefix (IPC_NOTES.md), ours only
+        let start = format!("covrank_{}_", self.prefix);
+        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+            for e in dir.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&start) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for ServiceChild {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Waiting for the service's answers: generous, a slow CI machine must not fail the demo.
+const SERVICE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
+
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
@@ -99,9 +166,19 @@ struct Outcome {
 }
 
 fn run_one(site: &Site, strategy: Strategy, knobs: Knobs, seed: u64) -> anyhow::Result<Outcome> {
+    let ranker = in_process(site, false, seed, knobs.shed_mode)?;
+    run_with(ranker, site, strategy, knobs, seed)
+}
+
+fn run_with(
+    mut ranker: Box<dyn CoverageRanker>,
+    site: &Site,
+    strategy: Strategy,
+    knobs: Knobs,
+    seed: u64,
+) -> anyhow::Result<Outcome> {
     let pick = knobs.pick;
     let t0 = Instant::now();
-    let mut ranker = in_process(site, false, seed, knobs.shed_mode)?;
     let config = PlannerConfig { strategy, pick, seed, ..PlannerConfig::default() };
     let log = run_mission(ranker.as_mut(), site, config, Surprises { seed, ..Surprises::default() })?;
     let mut truth = in_process(site, true, seed, ShedMode::Contribution)?;
@@ -264,15 +341,28 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         None => builtin(args.seed, size),
     };
     let service_scenario = site.write_service_scenario(&args.out.join("site"))?;
-    let transport = "in-process";
-    if !args.in_process {
-        eprintln!("note: this build has no `covrank serve` yet; the ranker runs in-process");
-    }
+    let service_scenario = service_scenario.canonicalize().unwrap_or(service_scenario);
     let shed_mode = if args.removal_loss { ShedMode::RemovalLoss } else { ShedMode::Contribution };
     let knobs = Knobs { pick, shed_mode };
-    let o = run_one(&site, Strategy::Coverage, knobs, args.seed)?;
+    let service_mode = !args.in_process && shed_mode == ShedMode::Contribution;
+    if !args.in_process && !service_mode {
+        eprintln!("note: `covrank serve` ranks by the paper's c(o, E); --removal-loss runs in-process");
+    }
+    let mut prefix = None;
+    let (o, transport) = if service_mode {
+        let child = ServiceChild::start(&service_scenario, args.seed, TOP_K)?;
+        let ranker = IpcRanker::connect(&child.prefix, *site.a_priori.geometry(), SERVICE_TIMEOUT)
+            .context("connecting to the `covrank serve` child")?;
+        let o = run_with(Box::new(ranker), &site, Strategy::Coverage, knobs, args.seed)?;
+        prefix = Some(child.prefix.clone());
+        child.stop()?;
+        (o, "iceoryx2 (covrank serve child process)")
+    } else {
+        (run_one(&site, Strategy::Coverage, knobs, args.seed)?, "in-process")
+    };
     let pics = write_pictures(&site, &o.log, &args.out)?;
-    let v = summary_json(&site, &o, transport);
+    let mut v = summary_json(&site, &o, transport);
+    v["service_prefix"] = serde_json::json!(prefix);
     std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&v)?)?;
     let text = summary_text(&v);
     std::fs::write(args.out.join("summary.txt"), &text)?;

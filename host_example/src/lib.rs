@@ -76,6 +76,7 @@
 pub mod contract;
 pub mod in_process;
 pub mod instrument;
+pub mod ipc;
 pub mod mission;
 pub mod pictures;
 pub mod plan;
