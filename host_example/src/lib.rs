@@ -6,9 +6,10 @@
 //!
 //! # The call sequence
 //!
-//! 1. **Connect** to a ranker: [`in_process::InProcessRanker`] wraps a
-//!    [`CoverageEngine`](covrank_component::engine::CoverageEngine) in this process; over
-//!    iceoryx2 the same trait is implemented on the service client. The ranker knows the working
+//! 1. **Connect** to a ranker: [`ipc::IpcRanker::connect`] to a running `covrank serve` (iceoryx2
+//!    shared memory; each event is one `Client::call`: send, wait for the answer, then for the
+//!    ranking after it), or [`in_process::InProcessRanker`] around a
+//!    [`CoverageEngine`](covrank_component::engine::CoverageEngine) in this process. The ranker knows the working
 //!    grid ([`CoverageRanker::geometry`]): terrain patches are given in its rows and columns.
 //! 2. **Add** every candidate observation: `Event::Add(ObservationSpec)` (state requested).
 //! 3. **Plan** (the loop of Fig. 2, [`planner::Planner::plan_cycle`]): read
@@ -63,7 +64,7 @@
 //! # The pieces
 //!
 //! * [`ranker`]: the [`CoverageRanker`] trait and the [`RankingView`] it keeps.
-//! * [`in_process`]: the trait over the engine in this process.
+//! * [`ipc`]: the trait over the service client; [`in_process`]: over the engine in this process.
 //! * [`planner`]: the continuous planner (improve, repair, lifecycle) and the baselines.
 //! * [`plan`]: plan steps, timelines (position, energy, data, time) and conflicts.
 //! * [`tsp`]: nearest neighbour + 2-opt ordering of the traverses.
