@@ -1095,7 +1095,7 @@ mod tests {
                 _ => {}
             }
         }
-        // Expected shares ~45 % and ~27 % (w = 1 / (1 + c / mean)).
-        assert!(lo > hi + n / 20, "shed weight decreases with contribution: {lo} vs {hi}");
+        // The smallest key contributes a quarter of the largest: w = 1 / c gives it 4x the odds.
+        assert!(lo > 2 * hi, "shed weight decreases with contribution: {lo} vs {hi}");
     }
 }

@@ -9,11 +9,15 @@
 //!
 //! * Add: candidate i (requested, in ranking order) is picked with probability
 //!   key_i / sum(key). When every key is 0 the top-ranked candidate is returned.
-//! * Shed: candidate i (pending, in ranking order) has weight w_i = 1 / (1 + key_i / mean(key)),
-//!   picked with probability w_i / sum(w). The weight decreases with the key, is 1 for a key of 0
-//!   and 1/2 for an average key, does not depend on the unit of the key, and never vanishes
-//!   (every candidate keeps a chance, as the paper wants to avoid getting stuck). When every key
-//!   is 0 the pick is uniform.
+//! * Shed: candidate i (pending, in ranking order) has weight w_i = 1 / (key_i + eps), with
+//!   eps = 1e-6 * mean(key), picked with probability w_i / sum(w): the mirror of the add rule,
+//!   inversely proportional to what the observation contributes. Halving a contribution doubles
+//!   its odds of being shed; an observation that contributes nothing is shed almost surely before
+//!   one that contributes anything; near-equal contributions are shed about uniformly; the rule
+//!   does not depend on the unit of the key, and no weight vanishes (every candidate keeps a
+//!   chance, as the paper wants to avoid getting stuck). When every key is 0 the pick is uniform.
+//!   (An earlier weight, 1 / (1 + key / mean), was so flat that the example host's repairs shed
+//!   good observations about as often as poor ones: it scored below random shedding.)
 
 use std::cmp::Ordering;
 
@@ -121,7 +125,8 @@ pub fn pick_shed(keys: &[f64], u: f64) -> Option<usize> {
     if mean.is_nan() || mean <= 0.0 {
         return Some(((u * n as f64) as usize).min(n - 1));
     }
-    let w = |k: f64| 1.0 / (1.0 + k / mean);
+    let eps = 1e-6 * mean;
+    let w = |k: f64| 1.0 / (k.max(0.0) + eps);
     let total: f64 = keys.iter().map(|&k| w(k)).sum();
     Some(pick_weighted(keys.iter().map(|&k| w(k)), total, u, n))
 }
@@ -166,10 +171,15 @@ mod tests {
 
     #[test]
     fn shed_pick_prefers_small_contributions() {
-        // mean 1, weights 1/(1+0)=1, 1/(1+2)=1/3; total 4/3
-        let keys = [0.0, 2.0];
-        assert_eq!(pick_shed(&keys, 0.74), Some(0));
-        assert_eq!(pick_shed(&keys, 0.76), Some(1));
+        // weights 1/1, 1/2, 1/4 (eps is negligible): probabilities 4/7, 2/7, 1/7
+        let keys = [1.0, 2.0, 4.0];
+        assert_eq!(pick_shed(&keys, 0.0), Some(0));
+        assert_eq!(pick_shed(&keys, 0.57), Some(0));
+        assert_eq!(pick_shed(&keys, 0.58), Some(1));
+        assert_eq!(pick_shed(&keys, 0.85), Some(1));
+        assert_eq!(pick_shed(&keys, 0.86), Some(2));
+        // an observation that contributes nothing is shed before any that contributes
+        assert_eq!(pick_shed(&[3.0, 0.0, 5.0], 0.999), Some(1));
         assert_eq!(pick_shed(&[0.0, 0.0, 0.0], 0.5), Some(1), "uniform when all are zero");
     }
 }
