@@ -1,5 +1,6 @@
 //! Viewshed kernels: one observer, the cells within radius 25, 50, 100 and 200 cells, the exact
-//! reference (R3) against the production sweep, side by side in one run.
+//! reference (R3) against the production viewshed (`SweepViewshed`, the horizon propagation) and the
+//! ray sweep (`RayViewshed`), side by side in one run.
 //!
 //! Terrains: the shared jacksboro DEM (330 x 330, 90 m, rough ridges) with the observer at its
 //! centre; for radius 200, which does not fit in it, the DEM mirrored into a 660 x 660 tiling
@@ -14,7 +15,9 @@ use std::time::Duration;
 
 use covrank_component::engine::grid::{Grid, GridGeometry};
 use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32};
-use covrank_component::engine::visibility::{ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
+use covrank_component::engine::visibility::{
+    RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
+};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
 const RADII: [usize; 4] = [25, 50, 100, 200];
@@ -52,19 +55,23 @@ fn request(t: &Grid<f32>, r: usize, c: usize, radius: usize) -> ViewshedRequest 
 
 fn report_agreement(label: &str, t: &Grid<f32>, req: &ViewshedRequest) {
     let mut a = vec![0u8; req.window.len()];
-    let mut b = vec![0u8; req.window.len()];
     ReferenceR3::new().compute(t, req, &mut a).expect("valid");
+    let n = a.iter().filter(|&&v| v != 2).count();
+    let agree = |b: &[u8]| 100.0 * a.iter().zip(b).filter(|(x, y)| x == y && **x != 2).count() as f64 / n as f64;
+    let mut b = vec![0u8; req.window.len()];
     let mut sweep = SweepViewshed::new();
     sweep.compute(t, req, &mut b).expect("valid");
-    let n = a.iter().filter(|&&v| v != 2).count();
-    let same = a.iter().zip(&b).filter(|(x, y)| x == y && **x != 2).count();
     let st = sweep.stats();
+    let mut c = vec![0u8; req.window.len()];
+    let mut rays = RayViewshed::new();
+    rays.compute(t, req, &mut c).expect("valid");
+    let rs = rays.stats();
     eprintln!(
-        "agreement {label}: {:.3} % of {n} cells; {:.2} % re-tested exactly; {} rays, {} crossings",
-        100.0 * same as f64 / n as f64,
+        "agreement {label}: sweep {:.3} % of {n} cells, {:.2} % re-tested exactly; rays {:.3} %, {:.2} % re-tested",
+        agree(&b),
         100.0 * st.exact as f64 / st.cells as f64,
-        st.rays,
-        st.crossings
+        agree(&c),
+        100.0 * rs.exact as f64 / rs.cells as f64,
     );
 }
 
@@ -79,6 +86,10 @@ fn bench_terrain(c: &mut Criterion, name: &str, small: &Grid<f32>, large: &Grid<
         let mut r3 = ReferenceR3::new();
         group.bench_with_input(BenchmarkId::new("r3", radius), &req, |b, req| {
             b.iter(|| r3.compute(black_box(t), black_box(req), &mut out).expect("valid"))
+        });
+        let mut rays = RayViewshed::new();
+        group.bench_with_input(BenchmarkId::new("rays", radius), &req, |b, req| {
+            b.iter(|| rays.compute(black_box(t), black_box(req), &mut out).expect("valid"))
         });
         let mut sweep = SweepViewshed::new();
         group.bench_with_input(BenchmarkId::new("sweep", radius), &req, |b, req| {

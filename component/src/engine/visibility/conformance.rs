@@ -19,9 +19,9 @@ fn dem(name: &str) -> Grid<f32> {
     read_raw_f32(&data_dir().join(format!("{name}.f32"))).expect("shared DEM reads")
 }
 
-/// Both implementations, fresh.
+/// All implementations, fresh: the reference, the production viewshed, the ray sweep it uses for small boxes.
 fn both() -> Vec<Box<dyn Viewshed>> {
-    vec![Box::new(ReferenceR3::new()), Box::new(SweepViewshed::new())]
+    vec![Box::new(ReferenceR3::new()), Box::new(SweepViewshed::new()), Box::new(RayViewshed::new())]
 }
 
 /// A `rows` x `cols` grid of 1 m cells with its top-left corner at (0, rows), heights from `f(r, c)`.
@@ -340,12 +340,11 @@ fn sweep_agrees_with_r3_on_the_real_dems() {
 }
 
 #[test]
-fn the_plain_r2_walk_is_below_the_bar_and_the_refinement_lifts_it() {
-    // the same rays without re-tests (uncertainty factor 0) vs the production setting
+fn the_plain_propagation_is_below_the_bar_and_the_refinement_lifts_it() {
+    // the same propagation trusting every estimate (kappa 0) vs the production setting
     let t = dem("bci_bei_elev_5m");
     let g = *t.geometry();
-    let (mut r3, mut plain, mut sweep) =
-        (ReferenceR3::new(), SweepViewshed::with_uncertainty_factor(0.0), SweepViewshed::new());
+    let (mut r3, mut plain, mut sweep) = (ReferenceR3::new(), HorizonViewshed::with_kappa(0.0), SweepViewshed::new());
     let (mut n, mut plain_same, mut sweep_same) = (0, 0, 0);
     for p in observers(&g, 10, 3) {
         let req = full(SightOrigin::standing_at(&t, &p, 1.5).expect("observer"), &t);
@@ -357,7 +356,7 @@ fn the_plain_r2_walk_is_below_the_bar_and_the_refinement_lifts_it() {
         sweep_same += s2;
     }
     eprintln!(
-        "bci: plain R2 walk {:.3} %, refined {:.3} %",
+        "bci: plain horizon propagation {:.3} %, refined {:.3} %",
         100.0 * plain_same as f64 / n as f64,
         100.0 * sweep_same as f64 / n as f64
     );
@@ -489,5 +488,65 @@ fn thin_grids_and_extreme_observers_work_in_both() {
                 }
             }
         }
+    }
+}
+
+proptest! {
+    // Boxes large enough for the production path proper (the horizon propagation; smaller boxes go
+    // to the ray sweep, which the properties above cover).
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+
+    #[test]
+    fn the_horizon_propagation_equals_r3_on_large_planes(
+        rows in 49usize..90, cols in 49usize..90, a in -2.0f32..2.0, b in -2.0f32..2.0,
+        fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0,
+    ) {
+        let t = terrain(rows, cols, |r, c| a * r as f32 + b * c as f32);
+        let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
+        let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
+        let a = run(&mut ReferenceR3::new(), &t, &req);
+        let mut h = HorizonViewshed::new();
+        let b = run(&mut h, &t, &req);
+        prop_assert!(h.stats().propagated > 0, "the propagation ran");
+        prop_assert_eq!(a, b);
+    }
+
+    #[test]
+    fn the_horizon_propagation_matches_r3_on_large_random_terrain(
+        rows in 49usize..90, cols in 49usize..90, seed in any::<u64>(), rough in 0.0f32..1.0, holes in any::<bool>(),
+        fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0, target in 0.0f64..1.0,
+    ) {
+        let t = random_terrain(rows, cols, seed, rough, holes);
+        let p = Point2::new(fc * cols as f64, rows as f64 * (1.0 - fr));
+        let Ok(origin) = SightOrigin::standing_at(&t, &p, mast) else {
+            return Ok(());
+        };
+        let req = ViewshedRequest { target_height: target, ..full(origin, &t) };
+        let a = run(&mut ReferenceR3::new(), &t, &req);
+        let mut h = HorizonViewshed::new();
+        let b = run(&mut h, &t, &req);
+        prop_assert!(h.stats().propagated > 0, "the propagation ran");
+        let (n, same) = agreement(&a, &b);
+        // Bumps, a tilt and white noise of up to 1 m per 1 m cell under a mast of a few
+        // decimetres are far rougher than the DEMs (where the agreement is above 99.7 %): the
+        // estimate misses up to about 7 % of the cells here. A bound that still catches a broken
+        // propagation (wrong neighbours or order give tens of per cent).
+        prop_assert!(n - same <= 1 + n / 8, "{} of {} cells differ", n - same, n);
+        // With a huge error factor every cell whose estimate bends is re-tested, so what stays
+        // sure must be right: the propagation's order, neighbours and exact crossings are R3's.
+        let c = run(&mut HorizonViewshed::with_kappa(1e9), &t, &req);
+        prop_assert_eq!(&a, &c);
+    }
+}
+
+#[test]
+fn a_large_bowl_is_seen_entirely_by_the_horizon_propagation() {
+    let bowl = terrain(81, 85, |r, c| 0.05 * ((r as f32 - 40.0).powi(2) + (c as f32 - 42.0).powi(2)));
+    let mut h = HorizonViewshed::new();
+    for (r, c) in [(40, 42), (5, 9), (70, 80), (0, 84)] {
+        let out = run(&mut h, &bowl, &full(eye(&bowl, r, c, 1.5), &bowl));
+        assert!(h.stats().propagated > 0);
+        let hidden = out.iter().filter(|&&x| x != Visibility::Visible.code()).count();
+        assert_eq!(hidden, 0, "{hidden} hidden cells in a bowl seen from ({r}, {c})");
     }
 }

@@ -19,11 +19,17 @@
 use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real};
 
+pub mod horizon;
 pub mod reference;
 pub mod sweep;
 
+pub use horizon::HorizonViewshed;
 pub use reference::ReferenceR3;
-pub use sweep::SweepViewshed;
+pub use sweep::RayViewshed;
+
+/// The production viewshed: the horizon propagation ([`HorizonViewshed`]), which hands small
+/// boxes to the ray sweep ([`RayViewshed`]).
+pub type SweepViewshed = HorizonViewshed;
 
 /// Errors of visibility queries; each names the value at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

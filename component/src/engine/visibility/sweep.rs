@@ -1,4 +1,4 @@
-//! The production viewshed: Franklin & Ray's R2 ray walk with R3's terrain model, an error
+//! The ray sweep (the production viewshed for small boxes, see [`super::horizon`]): Franklin & Ray's R2 ray walk with R3's terrain model, an error
 //! bound per answer, and the exact R3 test wherever the bound leaves the answer open.
 //!
 //! # Algorithm
@@ -45,9 +45,9 @@ use crate::engine::math::Real;
 /// Safety factor on the first-order error bound (see the module docs).
 const UNCERTAINTY_FACTOR: Real = 1.0;
 
-/// Counters of the last [`SweepViewshed::compute`] call, for tests and benchmarks.
+/// Counters of the last [`RayViewshed::compute`] call, for tests and benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct SweepStats {
+pub struct RayStats {
     /// rays cast
     pub rays: usize,
     /// grid-line crossings evaluated by the rays
@@ -64,9 +64,9 @@ const RAY_HIDDEN: u8 = 1;
 const RAY_VISIBLE: u8 = 2;
 const RAY_UNSURE: u8 = 3;
 
-/// The production viewshed (R2 rays with R3 refinement); see the module docs.
+/// The ray sweep (R2 rays with R3 refinement); see the module docs.
 #[derive(Debug, Clone)]
-pub struct SweepViewshed {
+pub struct RayViewshed {
     /// safety factor on the error bound
     unc_factor: Real,
     /// per cell of the scratch box `B`: [`UNSEEN`], or the rays' answer (a sure answer stays)
@@ -78,16 +78,16 @@ pub struct SweepViewshed {
     /// per-ray scratch: prefix envelopes of the minor crossings
     minor_pre: Vec<Envelope>,
     /// counters of the last call
-    stats: SweepStats,
+    stats: RayStats,
 }
 
-impl Default for SweepViewshed {
+impl Default for RayViewshed {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl SweepViewshed {
+impl RayViewshed {
     /// A viewshed with empty scratch.
     pub fn new() -> Self {
         Self {
@@ -96,7 +96,7 @@ impl SweepViewshed {
             inv_col: Vec::new(),
             inv_row: Vec::new(),
             minor_pre: Vec::new(),
-            stats: SweepStats::default(),
+            stats: RayStats::default(),
         }
     }
 
@@ -107,7 +107,7 @@ impl SweepViewshed {
     }
 
     /// Counters of the last successful [`Viewshed::compute`] call.
-    pub fn stats(&self) -> SweepStats {
+    pub fn stats(&self) -> RayStats {
         self.stats
     }
 }
@@ -253,7 +253,7 @@ fn integers_strictly_between(a: Real, b: Real) -> (i64, i64) {
 /// comparisons in the same order, so the same answer; a test checks it), minus its per-crossing
 /// library `floor` calls: each floored value has just been clamped to >= 0, where truncation is
 /// floor. The re-tests are most of the sweep's time on smooth terrain.
-fn exact_r3(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize, target_z: Real) -> bool {
+pub(super) fn exact_r3(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize, target_z: Real) -> bool {
     let data = terrain.data();
     let cols = terrain.cols();
     let (tr, tc) = (row as Real, col as Real);
@@ -443,9 +443,9 @@ fn cast_ray(ctx: &mut RayCtx<'_>, ax: &Axes, pm: usize, pn: usize) -> usize {
     n_steps - 1 + n_minor
 }
 
-impl Viewshed for SweepViewshed {
+impl Viewshed for RayViewshed {
     fn name(&self) -> &'static str {
-        "sweep"
+        "rays"
     }
 
     fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError> {
@@ -470,7 +470,7 @@ impl Viewshed for SweepViewshed {
         };
         let Some(iw) = in_range else {
             out.fill(Visibility::Beyond.code());
-            self.stats = SweepStats::default();
+            self.stats = RayStats::default();
             return Ok(());
         };
         // the observer's cell (the origin is inside the grid: checked)
@@ -489,7 +489,7 @@ impl Viewshed for SweepViewshed {
         self.inv_col.extend((0..terrain.cols()).map(|c| 1.0 / (c as Real - o.col).abs()));
         self.inv_row.clear();
         self.inv_row.extend((0..terrain.rows()).map(|r| 1.0 / (r as Real - o.row).abs()));
-        self.stats = SweepStats::default();
+        self.stats = RayStats::default();
 
         let cols = terrain.cols();
         let col_major = Axes {
@@ -618,7 +618,7 @@ mod tests {
         ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window }
     }
 
-    fn scratch_ptrs(s: &SweepViewshed) -> [(usize, usize); 4] {
+    fn scratch_ptrs(s: &RayViewshed) -> [(usize, usize); 4] {
         [
             (s.state.as_ptr() as usize, s.state.capacity()),
             (s.inv_col.as_ptr() as usize, s.inv_col.capacity()),
@@ -630,7 +630,7 @@ mod tests {
     #[test]
     fn warmed_up_calls_reuse_the_scratch() {
         let t = hills(80);
-        let mut s = SweepViewshed::new();
+        let mut s = RayViewshed::new();
         let big = request(&t, 40, 40, 30.0);
         let mut out = vec![0u8; big.window.len()];
         s.compute(&t, &big, &mut out).expect("valid");
@@ -647,7 +647,7 @@ mod tests {
     #[test]
     fn one_ray_per_perimeter_cell_and_few_exact_re_tests() {
         let t = hills(80);
-        let mut s = SweepViewshed::new();
+        let mut s = RayViewshed::new();
         let req = request(&t, 40, 40, 30.0);
         let mut out = vec![0u8; req.window.len()];
         s.compute(&t, &req, &mut out).expect("valid");
@@ -659,7 +659,7 @@ mod tests {
         assert!(st.exact * 5 < st.cells, "{} of {} cells re-tested", st.exact, st.cells);
         assert!(st.crossings > 0);
         // trusting every ray re-tests only the cells no ray met (the observer's own cell here)
-        let mut plain = SweepViewshed::with_uncertainty_factor(0.0);
+        let mut plain = RayViewshed::with_uncertainty_factor(0.0);
         plain.compute(&t, &req, &mut out).expect("valid");
         assert!(plain.stats().exact <= 1, "{:?}", plain.stats());
     }
@@ -667,7 +667,7 @@ mod tests {
     #[test]
     fn out_of_range_windows_are_all_beyond_without_work() {
         let t = hills(40);
-        let mut s = SweepViewshed::new();
+        let mut s = RayViewshed::new();
         let mut req = request(&t, 5, 5, 3.0);
         req.window = CellWindow { row0: 30, col0: 30, rows: 10, cols: 10 };
         let mut out = vec![0u8; 100];
