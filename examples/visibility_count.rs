@@ -1,0 +1,42 @@
+//! One viewshed, `reps` times, for instruction counts under callgrind (load-independent):
+//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|craters> <r3|rays|sweep> <radius> <reps>`;
+//! the difference between two `reps` divided by their difference is the cost of one observer.
+
+use std::path::Path;
+
+use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32};
+use covrank_component::engine::visibility::{
+    RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
+};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() != 5 {
+        eprintln!("usage: visibility_count <jacksboro|craters> <r3|rays|sweep> <radius> <reps>");
+        std::process::exit(2);
+    }
+    let t = match args[1].as_str() {
+        "jacksboro" => read_raw_f32(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"),
+        )
+        .expect("shared jacksboro DEM"),
+        _ => SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate(),
+    };
+    let radius: f64 = args[3].parse().expect("radius");
+    let reps: usize = args[4].parse().expect("reps");
+    let g = t.geometry();
+    let p = g.cell_center(t.rows() / 2, t.cols() / 2);
+    let origin = SightOrigin::standing_at(&t, &p, 1.5).expect("observer");
+    let window = g.window_within(&p, radius * g.cell_size).expect("window");
+    let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: radius, window };
+    let mut v: Box<dyn Viewshed> = match args[2].as_str() {
+        "r3" => Box::new(ReferenceR3::new()),
+        "rays" => Box::new(RayViewshed::new()),
+        _ => Box::new(SweepViewshed::new()),
+    };
+    let mut out = vec![0u8; window.len()];
+    for _ in 0..reps {
+        v.compute(&t, &req, &mut out).expect("valid");
+    }
+    println!("{} visible", out.iter().filter(|&&x| x == 1).count());
+}
