@@ -16,10 +16,10 @@ fn main() {
         std::process::exit(2);
     }
     let t = match args[1].as_str() {
-        "jacksboro" => read_raw_f32(
-            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"),
-        )
-        .expect("shared jacksboro DEM"),
+        "jacksboro" => {
+            read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"))
+                .expect("shared jacksboro DEM")
+        }
         _ => SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate(),
     };
     let radius: f64 = args[3].parse().expect("radius");
@@ -38,5 +38,6 @@ fn main() {
     for _ in 0..reps {
         v.compute(&t, &req, &mut out).expect("valid");
     }
-    println!("{} visible", out.iter().filter(|&&x| x == 1).count());
+    // the answer, so the work cannot be optimised away
+    std::process::exit(i32::from(out.iter().all(|&x| x == 0)));
 }

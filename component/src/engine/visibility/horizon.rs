@@ -20,12 +20,12 @@
 //! major axis) come first; the cells of a new column are column-major, those of a new row
 //! row-major. The estimate's error is taken as `κ` times the bend of `Y` along the previous line
 //! (a second difference through `a` and `b`); a cell whose height is within that (plus a rounding
-//! margin) of its estimate, and every cell within [`NEAR`] cells of the eye, gets R3's exact
+//! margin) of its estimate, and every cell within 3 cells of the eye, gets R3's exact
 //! answer, which also corrects its `Y` (visible: at most its height; hidden: above it).
 //!
 //! The error term is calibrated, not a bound: on planes and convex terrain the answer equals R3
 //! (tests), on the real DEMs in `shared/data` it agrees with R3 on more than 99.7 % of the cells
-//! (figures in the tests and `BENCHMARKS.md`). Boxes under [`SMALL_BOX`] cells go to the ray
+//! (figures in the tests and `BENCHMARKS.md`). Boxes under 48 x 48 cells go to the ray
 //! sweep [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does
 //! not allocate.
 
