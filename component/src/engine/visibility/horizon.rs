@@ -47,7 +47,8 @@ const NONE: Real = -1e30;
 /// Counters of the last [`HorizonViewshed::compute`] call, for tests and benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct HorizonStats {
-    /// cells whose horizon was propagated (in range, in the scratch box)
+    /// cells whose horizon was propagated (in range, in the scratch box; 0 when a small box went
+    /// to the ray sweep)
     pub propagated: usize,
     /// in-range cells of the window answered
     pub cells: usize,
@@ -138,9 +139,9 @@ struct Ctx<'a> {
     stats: &'a mut HorizonStats,
 }
 
-/// R3's steepest crossing for the target (row, col) as a height over `t` (the sight-line
-/// parameter), i.e. the target is visible iff its height over the eye is at least this; the same
-/// crossings and interpolation as R3 ([`NONE`] times nothing if there are none: `NONE`).
+/// The horizon height `Y` of the target (row, col): the maximum over R3's crossings (the same
+/// crossings and interpolation as R3) of `(h - z) / t`, `t` the sight-line parameter; the target
+/// is visible iff its height over the eye is at least this. [`NONE`] if there is no crossing.
 fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -> Real {
     let data = terrain.data();
     let cols = terrain.cols();

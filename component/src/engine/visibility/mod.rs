@@ -1,5 +1,6 @@
-//! Line of sight over a terrain grid: the definition (R3, [`reference`](mod@reference)) and the production
-//! algorithm ([`sweep`]), both behind the [`Viewshed`] trait so one test body checks both.
+//! Line of sight over a terrain grid: the definition (R3, [`reference`](mod@reference)), the production
+//! algorithm ([`horizon`], as [`SweepViewshed`]) and the ray sweep it uses for small boxes
+//! ([`sweep`]), all behind the [`Viewshed`] trait so one test body checks them all.
 //!
 //! # Terrain model (the definition)
 //!
