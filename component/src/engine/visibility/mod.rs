@@ -1,5 +1,6 @@
-//! Line of sight over a terrain grid: the definition (R3, [`reference`](mod@reference)) and the production
-//! algorithm ([`sweep`]), both behind the [`Viewshed`] trait so one test body checks both.
+//! Line of sight over a terrain grid: the definition (R3, [`reference`](mod@reference)), the production
+//! algorithm ([`horizon`], as [`SweepViewshed`]) and the ray sweep it uses for small boxes
+//! ([`sweep`]), all behind the [`Viewshed`] trait so one test body checks them all.
 //!
 //! # Terrain model (the definition)
 //!
@@ -19,11 +20,17 @@
 use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real};
 
+pub mod horizon;
 pub mod reference;
 pub mod sweep;
 
+pub use horizon::HorizonViewshed;
 pub use reference::ReferenceR3;
-pub use sweep::SweepViewshed;
+pub use sweep::RayViewshed;
+
+/// The production viewshed: the horizon propagation ([`HorizonViewshed`]), which hands small
+/// boxes to the ray sweep ([`RayViewshed`]).
+pub type SweepViewshed = HorizonViewshed;
 
 /// Errors of visibility queries; each names the value at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
