@@ -225,5 +225,28 @@ fn kernels(c: &mut Criterion) {
     }
 }
 
-criterion_group! { name = engine; config = cfg(); targets = kernels }
+/// One overlay of a panorama (navcam, 360 deg) and of a narrow camera (pancam, 16 deg, looking
+/// along a grid axis and diagonally) at the centre of a 60 m site, at 0.5 and 0.1 m cells: the
+/// narrow overlay's cost follows the field-of-view sector's box, not the r2 disc's.
+fn overlays(c: &mut Criterion) {
+    for &cell in &[0.5, 0.1] {
+        let t = terrain(60.0, cell, 7);
+        let p = Grid::filled(*t.geometry(), 1.0f32);
+        let pos = Point2::new(30.0 + 0.3 * cell, 30.0 - 0.2 * cell);
+        let mut b = OverlayBuilder::new(SweepViewshed::new());
+        let mut group = c.benchmark_group(format!("engine/overlay/cell_{cell}"));
+        for (name, ins, az) in [
+            ("navcam", Instrument::navcam(), 0.0),
+            ("pancam_az0", Instrument::pancam(), 0.0),
+            ("pancam_az45", Instrument::pancam(), 45.0),
+        ] {
+            let cells = b.compute(&t, &p, &ins, &pos, az).window.len();
+            eprintln!("overlay cell={cell} {name}: block of {cells} cells");
+            group.bench_function(name, |bch| bch.iter(|| black_box(b.compute(&t, &p, &ins, black_box(&pos), az))));
+        }
+        group.finish();
+    }
+}
+
+criterion_group! { name = engine; config = cfg(); targets = kernels, overlays }
 criterion_main!(engine);

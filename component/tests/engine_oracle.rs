@@ -1,12 +1,16 @@
 //! Property tests: after any random sequence of events the incremental engine equals the
 //! from-scratch oracle (matrices exactly; scores, contributions, rankings and upper bounds to
 //! 1e-4 relative); contributions are never negative; a refused event changes nothing; the
-//! pending score never drops on a schedule.
+//! pending score never drops on a schedule. Narrow instruments, azimuths around north and
+//! positions on the grid edges exercise the cropped field-of-view blocks against the oracle's
+//! full-disc overlays.
 
 mod engine_support;
 
+use covrank_component::engine::coverage_engine::EngineViewshed;
+use covrank_component::engine::instrument::{Instrument, InstrumentSpec};
 use covrank_component::engine::oracle::{check_engine, recompute_engine};
-use covrank_component::engine::visibility::SweepViewshed;
+use covrank_component::engine::visibility::ReferenceR3;
 use covrank_component::engine::{
     CellWindow, CoverageEngine, EngineConfig, Event, Grid, GridPatch, ObsState, RankBy, ShedMode,
 };
@@ -30,7 +34,7 @@ const IDS: u32 = 14;
 
 fn op() -> impl Strategy<Value = Op> {
     prop_oneof![
-        4 => (0..IDS, 0u16..3, 0.0..1.0f64, 0.0..1.0f64, 0.0..360.0f64, 0.5..3.0f64)
+        4 => (0..IDS, 0u16..5, frac(), frac(), azimuth(), 0.5..3.0f64)
             .prop_map(|(id, instrument, fx, fy, az, cost)| Op::Add { id, instrument, fx, fy, az, cost }),
         3 => any::<u32>().prop_map(Op::Schedule),
         1 => any::<u32>().prop_map(Op::Unschedule),
@@ -43,6 +47,50 @@ fn op() -> impl Strategy<Value = Op> {
         1 => (0.0..1.0f64, 0.0..1.0f64, 1usize..12, 1usize..12, any::<u64>())
             .prop_map(|(fr, fc, h, w, seed)| Op::Priority { fr, fc, h, w, seed }),
     ]
+}
+
+/// A position along one side of the grid: anywhere, or hugging either edge (clipped blocks).
+fn frac() -> impl Strategy<Value = f64> {
+    prop_oneof![3 => 0.0..1.0f64, 1 => 0.0..0.04f64, 1 => 0.96..1.0f64]
+}
+
+/// An azimuth: anywhere, near north from both sides (sectors straddling 0/360, also given as
+/// negative or above 360), or exactly on a compass axis.
+fn azimuth() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        3 => 0.0..360.0f64,
+        1 => 355.0..365.0f64,
+        1 => -5.0..5.0f64,
+        1 => prop_oneof![Just(0.0), Just(90.0), Just(180.0), Just(270.0), Just(360.0)],
+    ]
+}
+
+/// The shared test instruments plus two narrow ones whose field-of-view block is much smaller
+/// than their r2 disc's window: a 16-degree pancam-like camera with a long range, and a
+/// 6-degree one whose rover-body zero region (r0) is large enough to shrink the block.
+fn test_instruments() -> Vec<Instrument> {
+    let mk = |name: &str, fov: f64, r: [f64; 5]| {
+        InstrumentSpec {
+            name: name.into(),
+            mast_height: 1.5,
+            target_height: 0.0,
+            fov_deg: fov,
+            min_elevation_deg: None,
+            max_elevation_deg: None,
+            r0: Some(r[0]),
+            r1: Some(r[1]),
+            q1: Some(r[2]),
+            r2: Some(r[3]),
+            q_spread: Some(r[4]),
+            knots: None,
+        }
+        .build()
+        .expect("valid test instrument")
+    };
+    let mut v = instruments();
+    v.push(mk("pancam16", 16.0, [0.5, 5.0, 0.5, 8.0, 0.2]));
+    v.push(mk("pencil6", 6.0, [2.5, 4.0, 0.6, 6.0, 0.3]));
+    v
 }
 
 fn config() -> impl Strategy<Value = EngineConfig> {
@@ -111,11 +159,18 @@ fn to_event(engine: &CoverageEngine, op: &Op) -> Event {
     }
 }
 
+/// The engine and the oracle both see with R3, whose answer for a cell does not depend on the
+/// window asked for: the engine asks only for its field-of-view blocks, the oracle for whole r2
+/// discs, so equality cell by cell proves the cropping exact. (The sweep's error bound is a
+/// tolerance on rugged terrain, so its rare disagreements with R3 can depend on the window; it
+/// is compared with R3 in the visibility conformance tests.)
 fn run(terrain: Grid<f32>, config: EngineConfig, ops: &[Op]) -> Result<(), TestCaseError> {
     let g = *terrain.geometry();
     let priority = Grid::filled(g, 1.0f32);
-    let mut engine = CoverageEngine::new(terrain, priority, instruments(), config).expect("engine");
-    let mut vs = SweepViewshed::new();
+    let mut engine = CoverageEngine::new(terrain, priority, test_instruments(), config)
+        .expect("engine")
+        .with_viewshed(EngineViewshed::Reference(ReferenceR3::new()));
+    let mut vs = ReferenceR3::new();
     for (step, op) in ops.iter().enumerate() {
         let event = to_event(&engine, op);
         let before = engine.snapshot();

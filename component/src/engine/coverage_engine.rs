@@ -14,7 +14,7 @@
 //! | unschedule, rescind, withdraw (planned) | P rebuilt over o's block from E and the overlapping planned overlays | as schedule |
 //! | commit | none (o stays in P) | o leaves the pending ranking |
 //! | execute | E = max(E, o) over o's block; P unchanged (it already held o) | pending overlapping o |
-//! | terrain patch | overlays whose range reaches the patch recomputed; E and P rebuilt over their blocks | everything overlapping those blocks |
+//! | terrain patch | overlays whose terrain dependency window meets the patch recomputed; E and P rebuilt over their blocks | everything overlapping those blocks |
 //! | priority patch | overlays overlapping the patch re-weighted (no visibility); E and P rebuilt over the patch | everything overlapping the patch |
 //!
 //! The rankings are ordered sets keyed by (key, id) and updated for the re-scored entries only.
@@ -37,7 +37,34 @@ use super::overlay::{Overlay, OverlayBuilder};
 use super::priority::first_bad_weight;
 use super::ranking::{EngineConfig, Key, RankBy, RankEntry, ShedMode, key_of, pick_add, pick_shed};
 use super::spatial_index::BucketIndex;
-use super::visibility::SweepViewshed;
+use super::visibility::{ReferenceR3, SweepViewshed, Viewshed, ViewshedRequest, VisibilityError};
+
+/// The viewshed an engine computes overlays with: the production sweep (the default), or the
+/// R3 definition (slow; for tests that need each cell's answer independent of the requested
+/// window, since the sweep's tolerance can depend on it in rare cases on rugged terrain).
+#[derive(Debug, Clone)]
+pub enum EngineViewshed {
+    /// [`SweepViewshed`]
+    Sweep(SweepViewshed),
+    /// [`ReferenceR3`]
+    Reference(ReferenceR3),
+}
+
+impl Viewshed for EngineViewshed {
+    fn name(&self) -> &'static str {
+        match self {
+            Self::Sweep(v) => v.name(),
+            Self::Reference(v) => v.name(),
+        }
+    }
+
+    fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError> {
+        match self {
+            Self::Sweep(v) => v.compute(terrain, req, out),
+            Self::Reference(v) => v.compute(terrain, req, out),
+        }
+    }
+}
 
 /// Observation id (host-chosen, unique).
 pub type ObsId = u32;
@@ -224,13 +251,16 @@ pub struct CoverageEngine {
     requested_raw: BTreeSet<(Reverse<Key>, ObsId)>,
     pending_rank: BTreeSet<(Key, ObsId)>,
     counts: StateCounts,
-    builder: OverlayBuilder<SweepViewshed>,
+    builder: OverlayBuilder<EngineViewshed>,
     rng: ChaCha8Rng,
     scratch_ids: Vec<ObsId>,
     scratch_e: Vec<f32>,
     scratch_p: Vec<f32>,
     scratch_old: Vec<f32>,
     work: WorkCounters,
+    /// the farthest any observation's terrain dependency window has reached beyond its block,
+    /// cells (never decreases; the margin of the index query of a terrain patch)
+    dep_reach: usize,
 }
 
 /// Largest block side a bucket of the spatial index may take, cells.
@@ -331,18 +361,26 @@ impl CoverageEngine {
             requested_raw: BTreeSet::new(),
             pending_rank: BTreeSet::new(),
             counts: StateCounts::default(),
-            builder: OverlayBuilder::new(SweepViewshed::new()),
+            builder: OverlayBuilder::new(EngineViewshed::Sweep(SweepViewshed::new())),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             scratch_ids: Vec::new(),
             scratch_e: Vec::new(),
             scratch_p: Vec::new(),
             scratch_old: Vec::new(),
             work: WorkCounters::default(),
+            dep_reach: 0,
             terrain,
             priority,
             instruments,
             config,
         })
+    }
+
+    /// The engine computing its overlays with `viewshed` instead of the default sweep. Call it
+    /// before adding observations (overlays already computed are not redone).
+    pub fn with_viewshed(mut self, viewshed: EngineViewshed) -> Self {
+        self.builder = OverlayBuilder::new(viewshed);
+        self
     }
 
     /// Applies one event. Atomic: on `Err` nothing changed.
@@ -395,8 +433,16 @@ impl CoverageEngine {
         self.check_spec(spec)?;
         let ins = &self.instruments[spec.instrument as usize];
         let overlay = self.builder.compute(&self.terrain, &self.priority, ins, &spec.position, spec.azimuth_deg);
-        let dep = Overlay::terrain_dependency(self.terrain.geometry(), &spec.position, ins.max_range());
-        self.index.insert(spec.id, overlay.window);
+        let block = overlay.window;
+        let dep = Overlay::terrain_dependency(self.terrain.geometry(), &spec.position, &block);
+        if !block.is_empty() {
+            let reach = (block.row0 - dep.row0)
+                .max(dep.row_end() - block.row_end())
+                .max(block.col0 - dep.col0)
+                .max(dep.col_end() - block.col_end());
+            self.dep_reach = self.dep_reach.max(reach);
+        }
+        self.index.insert(spec.id, block);
         self.obs.insert(
             spec.id,
             Obs { spec: spec.clone(), state: ObsState::Requested, overlay, dep, contribution: 0.0, deltas: 0 },
@@ -476,8 +522,8 @@ impl CoverageEngine {
         }
         self.terrain.write_patch(patch).map_err(|e| patch_error(e, &g))?;
         let pw = patch.window;
-        // Blocks lie inside dependency windows, which reach at most 3 cells further.
-        let m = 3;
+        // Every dependency window lies within `dep_reach` cells of its (indexed) block.
+        let m = self.dep_reach;
         let query = CellWindow {
             row0: pw.row0.saturating_sub(m),
             col0: pw.col0.saturating_sub(m),

@@ -2,10 +2,12 @@
 //! observation list, the terrain and the priority with plain loops. Property tests compare the
 //! engine with it after random event sequences ([`check_engine`]).
 //!
-//! The oracle shares only the instrument model (profile, field of view), the viewshed
-//! algorithm (visibility is checked against R3 elsewhere) and the block geometry with the
-//! engine; overlays, matrices, scores, contributions, removal losses and rankings are computed
-//! here independently, densely over the whole grid.
+//! The oracle shares only the instrument model (profile, field of view) and the viewshed
+//! algorithm (visibility is checked against R3 elsewhere) with the engine; overlays, matrices,
+//! scores, contributions, removal losses and rankings are computed here independently, densely
+//! over the whole grid. Its overlays run the viewshed over the whole r2 disc's window, not the
+//! engine's cropped field-of-view block, and [`check_engine`] compares them cell by cell, so the
+//! cropping is proven exact.
 
 use std::collections::BTreeMap;
 
@@ -215,11 +217,20 @@ pub fn check_engine(engine: &CoverageEngine, o: &OracleResult, rel: f64) -> Resu
         let g = engine.geometry();
         let dense = &o.overlays[id];
         let w: CellWindow = ov.window;
-        let inside: f64 = (w.row0..w.row_end())
-            .flat_map(|r| (w.col0..w.col_end()).map(move |c| (r, c)))
-            .map(|(r, c)| dense[g.index(r, c)] as f64)
-            .sum();
-        if !close(inside, sum(dense), 1e-12) || !close(ov.total(), sum(dense), rel) {
+        // Cell by cell: the engine's (cropped) block holds exactly the full-disc values, and
+        // every cell outside it is 0 in the full-disc overlay.
+        for r in 0..g.rows {
+            for c in 0..g.cols {
+                let want = dense[g.index(r, c)];
+                let got = if w.contains(r, c) { ov.value[(r - w.row0) * w.cols + (c - w.col0)] } else { 0.0 };
+                if got.to_bits() != want.to_bits() && !(got == 0.0 && want == 0.0) {
+                    return Err(format!(
+                        "overlay of {id}: cell ({r}, {c}) is {got} in the engine (block {w:?}) but {want} from scratch"
+                    ));
+                }
+            }
+        }
+        if !close(ov.total(), sum(dense), rel) {
             return Err(format!("overlay of {id}: engine total {} vs oracle {}", ov.total(), sum(dense)));
         }
     }
