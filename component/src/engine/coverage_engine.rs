@@ -44,8 +44,8 @@ use super::visibility::{ReferenceR3, SweepViewshed, Viewshed, ViewshedRequest, V
 /// window, since the sweep's tolerance can depend on it in rare cases on rugged terrain).
 #[derive(Debug, Clone)]
 pub enum EngineViewshed {
-    /// [`SweepViewshed`]
-    Sweep(SweepViewshed),
+    /// [`SweepViewshed`] (boxed: its scratch makes it much larger than the R3 variant)
+    Sweep(Box<SweepViewshed>),
     /// [`ReferenceR3`]
     Reference(ReferenceR3),
 }
@@ -361,7 +361,7 @@ impl CoverageEngine {
             requested_raw: BTreeSet::new(),
             pending_rank: BTreeSet::new(),
             counts: StateCounts::default(),
-            builder: OverlayBuilder::new(EngineViewshed::Sweep(SweepViewshed::new())),
+            builder: OverlayBuilder::new(EngineViewshed::Sweep(Box::default())),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             scratch_ids: Vec::new(),
             scratch_e: Vec::new(),
