@@ -318,21 +318,7 @@ impl Viewshed for HorizonViewshed {
         req.check(terrain, out.len())?;
         let w = req.window;
         let o = req.origin;
-        let in_range = if req.max_distance_cells.is_finite() {
-            let rad = req.max_distance_cells;
-            let r_lo = (o.row - rad).ceil().max(w.row0 as Real);
-            let r_hi = (o.row + rad).floor().min((w.row_end() - 1) as Real);
-            let c_lo = (o.col - rad).ceil().max(w.col0 as Real);
-            let c_hi = (o.col + rad).floor().min((w.col_end() - 1) as Real);
-            (r_lo <= r_hi && c_lo <= c_hi).then(|| CellWindow {
-                row0: r_lo as usize,
-                col0: c_lo as usize,
-                rows: (r_hi - r_lo) as usize + 1,
-                cols: (c_hi - c_lo) as usize + 1,
-            })
-        } else {
-            Some(w)
-        };
+        let in_range = req.in_range_window();
         let Some(iw) = in_range else {
             out.fill(Visibility::Beyond.code());
             self.stats = HorizonStats::default();

@@ -174,6 +174,26 @@ impl ViewshedRequest {
         Ok(())
     }
 
+    /// The bounding box of the window's cells whose centres can be within range (the whole
+    /// window for an infinite range); `None` when every cell of the window is beyond range.
+    pub fn in_range_window(&self) -> Option<CellWindow> {
+        let (w, o) = (self.window, self.origin);
+        if !self.max_distance_cells.is_finite() {
+            return Some(w);
+        }
+        let rad = self.max_distance_cells;
+        let r_lo = (o.row - rad).ceil().max(w.row0 as Real);
+        let r_hi = (o.row + rad).floor().min((w.row_end() - 1) as Real);
+        let c_lo = (o.col - rad).ceil().max(w.col0 as Real);
+        let c_hi = (o.col + rad).floor().min((w.col_end() - 1) as Real);
+        (r_lo <= r_hi && c_lo <= c_hi).then(|| CellWindow {
+            row0: r_lo as usize,
+            col0: c_lo as usize,
+            rows: (r_hi - r_lo) as usize + 1,
+            cols: (c_hi - c_lo) as usize + 1,
+        })
+    }
+
     /// Is the centre of cell (row, col) beyond the maximum distance?
     #[inline]
     pub fn is_beyond(&self, row: usize, col: usize) -> bool {
