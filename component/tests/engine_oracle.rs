@@ -70,22 +70,7 @@ fn azimuth() -> impl Strategy<Value = f64> {
 /// 6-degree one whose rover-body zero region (r0) is large enough to shrink the block.
 fn test_instruments() -> Vec<Instrument> {
     let mk = |name: &str, fov: f64, r: [f64; 5]| {
-        InstrumentSpec {
-            name: name.into(),
-            mast_height: 1.5,
-            target_height: 0.0,
-            fov_deg: fov,
-            min_elevation_deg: None,
-            max_elevation_deg: None,
-            r0: Some(r[0]),
-            r1: Some(r[1]),
-            q1: Some(r[2]),
-            r2: Some(r[3]),
-            q_spread: Some(r[4]),
-            knots: None,
-        }
-        .build()
-        .expect("valid test instrument")
+        InstrumentSpec::with_paper_profile(name, 1.5, fov, r).build().expect("valid test instrument")
     };
     let mut v = instruments();
     v.push(mk("pancam16", 16.0, [0.5, 5.0, 0.5, 8.0, 0.2]));

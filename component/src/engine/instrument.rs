@@ -327,22 +327,32 @@ impl InstrumentSpec {
     }
 }
 
-impl Instrument {
-    fn preset(name: &str, mast: Real, fov: Real, r: [Real; 5]) -> Self {
-        let spec = InstrumentSpec {
+impl InstrumentSpec {
+    /// A spec with the paper's profile `[r0, r1, q1, r2, q_spread]`, target height 0 and no
+    /// elevation limits (set the public fields afterwards for anything else). Not validated:
+    /// call [`InstrumentSpec::build`].
+    pub fn with_paper_profile(name: &str, mast_height: Real, fov_deg: Real, profile: [Real; 5]) -> Self {
+        let [r0, r1, q1, r2, q_spread] = profile;
+        InstrumentSpec {
             name: name.into(),
-            mast_height: mast,
+            mast_height,
             target_height: 0.0,
-            fov_deg: fov,
+            fov_deg,
             min_elevation_deg: None,
             max_elevation_deg: None,
-            r0: Some(r[0]),
-            r1: Some(r[1]),
-            q1: Some(r[2]),
-            r2: Some(r[3]),
-            q_spread: Some(r[4]),
+            r0: Some(r0),
+            r1: Some(r1),
+            q1: Some(q1),
+            r2: Some(r2),
+            q_spread: Some(q_spread),
             knots: None,
-        };
+        }
+    }
+}
+
+impl Instrument {
+    fn preset(name: &str, mast: Real, fov: Real, r: [Real; 5]) -> Self {
+        let spec = InstrumentSpec::with_paper_profile(name, mast, fov, r);
         // The presets are constants checked by the unit tests below.
         match spec.build() {
             Ok(i) => i,

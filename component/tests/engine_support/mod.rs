@@ -10,22 +10,10 @@ use covrank_component::engine::{EngineConfig, Grid, GridGeometry, ObservationSpe
 /// A small navcam-like panorama, a narrow camera with elevation limits, a short-range one.
 pub fn instruments() -> Vec<Instrument> {
     let mk = |name: &str, mast: f64, fov: f64, r: [f64; 5], elev: Option<(f64, f64)>| {
-        InstrumentSpec {
-            name: name.into(),
-            mast_height: mast,
-            target_height: 0.0,
-            fov_deg: fov,
-            min_elevation_deg: elev.map(|e| e.0),
-            max_elevation_deg: elev.map(|e| e.1),
-            r0: Some(r[0]),
-            r1: Some(r[1]),
-            q1: Some(r[2]),
-            r2: Some(r[3]),
-            q_spread: Some(r[4]),
-            knots: None,
-        }
-        .build()
-        .expect("valid test instrument")
+        let mut spec = InstrumentSpec::with_paper_profile(name, mast, fov, r);
+        spec.min_elevation_deg = elev.map(|e| e.0);
+        spec.max_elevation_deg = elev.map(|e| e.1);
+        spec.build().expect("valid test instrument")
     };
     vec![
         mk("pano", 1.5, 360.0, [0.6, 3.0, 0.5, 4.5, 0.2], None),
