@@ -53,6 +53,23 @@ fn node(instance: &str) -> Node<ipc::Service> {
         .expect("node")
 }
 
+/// The two services of the floor measurement (ping: host -> partner, pong: back).
+type FloorService<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+
+fn floor_services(node: &Node<ipc::Service>) -> (FloorService<wire::ObservationEvent>, FloorService<wire::Answer>) {
+    let ping = node
+        .service_builder(&ServiceName::new("floor/ping").expect("name"))
+        .publish_subscribe::<wire::ObservationEvent>()
+        .open_or_create()
+        .expect("ping service");
+    let pong = node
+        .service_builder(&ServiceName::new("floor/pong").expect("name"))
+        .publish_subscribe::<wire::Answer>()
+        .open_or_create()
+        .expect("pong service");
+    (ping, pong)
+}
+
 /// Raw iceoryx2 pub-sub ping-pong, busy-spin, two pinned threads.
 fn floor(instance: &str, iters: usize, warmup: usize) -> Histogram<u64> {
     let barrier = Arc::new(Barrier::new(2));
@@ -62,16 +79,7 @@ fn floor(instance: &str, iters: usize, warmup: usize) -> Histogram<u64> {
     let pong_thread = std::thread::spawn(move || {
         pin(0);
         let node = node(&inst);
-        let ping = node
-            .service_builder(&ServiceName::new("floor/ping").expect("name"))
-            .publish_subscribe::<wire::ObservationEvent>()
-            .open_or_create()
-            .expect("ping service");
-        let pong = node
-            .service_builder(&ServiceName::new("floor/pong").expect("name"))
-            .publish_subscribe::<wire::Answer>()
-            .open_or_create()
-            .expect("pong service");
+        let (ping, pong) = floor_services(&node);
         let sub = ping.subscriber_builder().create().expect("subscriber");
         let publisher = pong.publisher_builder().create().expect("publisher");
         b2.wait();
@@ -90,16 +98,7 @@ fn floor(instance: &str, iters: usize, warmup: usize) -> Histogram<u64> {
     });
     pin(1);
     let node = node(instance);
-    let ping = node
-        .service_builder(&ServiceName::new("floor/ping").expect("name"))
-        .publish_subscribe::<wire::ObservationEvent>()
-        .open_or_create()
-        .expect("ping service");
-    let pong = node
-        .service_builder(&ServiceName::new("floor/pong").expect("name"))
-        .publish_subscribe::<wire::Answer>()
-        .open_or_create()
-        .expect("pong service");
+    let (ping, pong) = floor_services(&node);
     let publisher = ping.publisher_builder().create().expect("publisher");
     let sub = pong.subscriber_builder().create().expect("subscriber");
     barrier.wait();
