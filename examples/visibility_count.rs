@@ -1,18 +1,18 @@
 //! One viewshed, `reps` times, for instruction counts under callgrind (load-independent):
-//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|craters> <r3|rays|plain|sweep> <radius> <reps>`;
+//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|craters> <r3|rays|sweep> <radius> <reps>`;
 //! the difference between two `reps` divided by their difference is the cost of one observer.
 
 use std::path::Path;
 
 use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32};
 use covrank_component::engine::visibility::{
-    HorizonViewshed, RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
+    RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
 };
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() != 5 {
-        eprintln!("usage: visibility_count <jacksboro|craters> <r3|rays|plain|sweep> <radius> <reps>");
+        eprintln!("usage: visibility_count <jacksboro|craters> <r3|rays|sweep> <radius> <reps>");
         std::process::exit(2);
     }
     let t = match args[1].as_str() {
@@ -32,7 +32,6 @@ fn main() {
     let mut v: Box<dyn Viewshed> = match args[2].as_str() {
         "r3" => Box::new(ReferenceR3::new()),
         "rays" => Box::new(RayViewshed::new()),
-        "plain" => Box::new(HorizonViewshed::with_kappa(0.0)),
         _ => Box::new(SweepViewshed::new()),
     };
     let mut out = vec![0u8; window.len()];

@@ -340,28 +340,37 @@ fn sweep_agrees_with_r3_on_the_real_dems() {
 }
 
 #[test]
-fn the_plain_propagation_is_below_the_bar_and_the_refinement_lifts_it() {
-    // the same propagation trusting every estimate (kappa 0) vs the production setting
-    let t = dem("bci_bei_elev_5m");
-    let g = *t.geometry();
-    let (mut r3, mut plain, mut sweep) = (ReferenceR3::new(), HorizonViewshed::with_kappa(0.0), SweepViewshed::new());
-    let (mut n, mut plain_same, mut sweep_same) = (0, 0, 0);
-    for p in observers(&g, 10, 3) {
-        let req = full(SightOrigin::standing_at(&t, &p, 1.5).expect("observer"), &t);
-        let a = run(&mut r3, &t, &req);
-        let (nn, s1) = agreement(&a, &run(&mut plain, &t, &req));
-        let (_, s2) = agreement(&a, &run(&mut sweep, &t, &req));
-        n += nn;
-        plain_same += s1;
-        sweep_same += s2;
+fn the_horizon_propagation_never_hides_a_visible_cell_on_the_real_dems() {
+    // Its horizon estimate is a maximum of R3's own crossings of each cell's segment, so it is a
+    // lower bound: a hidden answer is exact, only a visible one can be wrong.
+    for name in ["bci_bei_elev_5m", "volcano_maungawhau_10m", "jacksboro_tm_90m_330x330"] {
+        let t = dem(name);
+        let g = *t.geometry();
+        let (mut r3, mut h) = (ReferenceR3::new(), HorizonViewshed::new());
+        let (mut n, mut same, mut visible_wrongly) = (0, 0, 0);
+        for p in observers(&g, 10, 3) {
+            let req = full(SightOrigin::standing_at(&t, &p, 1.5).expect("observer"), &t);
+            let a = run(&mut r3, &t, &req);
+            let b = run(&mut h, &t, &req);
+            assert!(h.stats().propagated > 0, "{name}: the propagation ran");
+            for (x, y) in a.iter().zip(&b) {
+                assert!(
+                    !(*x == Visibility::Visible.code() && *y == Visibility::Hidden.code()),
+                    "{name}: a visible cell answered hidden"
+                );
+                visible_wrongly += usize::from(*x == Visibility::Hidden.code() && *y == Visibility::Visible.code());
+            }
+            let (nn, ss) = agreement(&a, &b);
+            n += nn;
+            same += ss;
+        }
+        eprintln!(
+            "{name}: horizon propagation {:.3} % of {n} cells agree with R3 ({visible_wrongly} hidden cells answered visible)",
+            100.0 * same as f64 / n as f64
+        );
+        assert_eq!(n - same, visible_wrongly, "{name}: every disagreement is a hidden cell answered visible");
+        assert!(same as f64 >= 0.999 * n as f64, "{name}: {same} of {n} agree");
     }
-    eprintln!(
-        "bci: plain horizon propagation {:.3} %, refined {:.3} %",
-        100.0 * plain_same as f64 / n as f64,
-        100.0 * sweep_same as f64 / n as f64
-    );
-    assert!(sweep_same > plain_same);
-    assert!(sweep_same as f64 >= 0.999 * n as f64);
 }
 
 /// Reads a peer viewshed (raw u8 over the volcano).
@@ -528,14 +537,17 @@ proptest! {
         prop_assert!(h.stats().propagated > 0, "the propagation ran");
         let (n, same) = agreement(&a, &b);
         // Bumps, a tilt and white noise of up to 1 m per 1 m cell under a mast of a few
-        // decimetres are far rougher than the DEMs (where the agreement is above 99.7 %): the
-        // estimate misses up to about 7 % of the cells here. A bound that still catches a broken
+        // decimetres are far rougher than the DEMs (where the agreement is above 99.9 %): a
+        // cell's ridge is then often none of its neighbours'. A bound that still catches a broken
         // propagation (wrong neighbours or order give tens of per cent).
         prop_assert!(n - same <= 1 + n / 8, "{} of {} cells differ", n - same, n);
-        // With a huge error factor every cell whose estimate bends is re-tested, so what stays
-        // sure must be right: the propagation's order, neighbours and exact crossings are R3's.
-        let c = run(&mut HorizonViewshed::with_kappa(1e9), &t, &req);
-        prop_assert_eq!(&a, &c);
+        // The estimate is a maximum of R3's own crossings: every hidden answer is exact.
+        for (x, y) in a.iter().zip(&b) {
+            prop_assert!(
+                !(*x == Visibility::Visible.code() && *y == Visibility::Hidden.code()),
+                "a visible cell answered hidden"
+            );
+        }
     }
 }
 

@@ -1,48 +1,49 @@
-//! The production viewshed: a one-pass horizon propagation over the window in order of distance
-//! from the observer (in the spirit of Wang et al. 2000 and Franklin's XDraw) with R3's terrain
-//! model, and the exact R3 test wherever the propagated estimate leaves the answer open.
+//! The production viewshed: a one-pass propagation over the window in order of distance from
+//! the observer (in the spirit of Franklin's XDraw and Wang et al. 2000) that carries, instead
+//! of an interpolated horizon, *where* each cell's horizon lies, and evaluates R3's own
+//! crossings there for the cells behind it.
 //!
 //! # Algorithm
 //!
-//! For a cell `T` let `Y(T)` be the *horizon height* over the eye at `T`: the maximum over R3's
-//! grid-line crossings of `(h - z) / t` (`t` the crossing's sight-line parameter). `T` is visible
-//! iff its own height over the eye is at least `Y(T)`. Let the major axis of `T` be the one along
-//! which it lies farther from the eye (distance `u`). The sight line crosses the previous major
-//! line (at `u - 1`, `t = (u - 1) / u`) at a point `P` between two posts `a` and `b` of that line
-//! (fraction `f`), and no minor line between `P` and `T`. So `Y(T) = u / (u - 1) · max(h(P) - z,
-//! Y(P))`, where `h(P)` is R3's interpolation of the posts of `a` and `b` (exact), and `Y(P)`,
-//! the crossings before `P`, is estimated by interpolating `Y(a)` and `Y(b)` at `f` (exact on a
-//! plane, where `Y` is linear along the line). The crossing with the minor line just before `P`
-//! is evaluated exactly too. O(1) per cell, no square roots or divisions.
+//! For a target `T`, R3 asks whether any grid-line crossing of the segment from the eye to `T`
+//! lies above the segment; in slope form, whether `Y(T)`, the maximum over the crossings of
+//! `(h - z) / t` (`t` the crossing's parameter along the segment), exceeds `T`'s own height over
+//! the eye. Let the major axis of `T` be the one along which it lies farther from the eye
+//! (distance `u`). The segment crosses the previous major line (`u - 1`) at a point `P` between
+//! two posts `a` and `b` of that line. Each answered cell keeps `t*`, the parameter of the
+//! crossing that gave its horizon (its "ridge"). `T` evaluates exactly, on its own segment:
+//!
+//! * the crossing at `P` (R3's interpolation of `a` and `b`), and
+//! * for each of `a` and `b`, the crossing with the major line nearest that post's ridge (at
+//!   major distance `t* (u - 1)`): the ridge that hides the neighbours most likely hides `T`.
+//!
+//! The largest of these is `T`'s horizon estimate and its `t*` goes on to the cells behind.
+//! Every term is one of R3's crossings of `T`'s own segment, so the estimate never exceeds
+//! `Y(T)`: a cell answered hidden **is** hidden (exactly, up to a rounding margin whose ties go
+//! to R3 itself); a visible answer can only be wrong where `T`'s ridge is none of its
+//! neighbours', rare on terrain (on the shared DEMs and the synthetic site more than 99.9 % of
+//! the cells agree with R3, see the tests and `BENCHMARKS.md`; planes and bowls agree exactly).
+//! Cells within 3 lines of the eye get their exact horizon (and ridge) from R3's crossings.
+//! O(1) per cell: at most three crossings, no divisions, no float-to-int conversions.
 //!
 //! Cells are visited by growing a rectangle around the observer's cell one row or column at a
 //! time, always the one nearest the eye, so every cell's `a` and `b` (strictly nearer along the
-//! major axis) come first; the cells of a new column are column-major, those of a new row
-//! row-major. The estimate's error is taken as `κ` times the bend of `Y` along the previous line
-//! (a second difference through `a` and `b`); a cell whose height is within that (plus a rounding
-//! margin) of its estimate, and every cell within 3 cells of the eye, gets R3's exact
-//! answer, which also corrects its `Y` (visible: at most its height; hidden: above it).
-//!
-//! The error term is calibrated, not a bound: on planes and convex terrain the answer equals R3
-//! (tests), on the real DEMs in `shared/data` it agrees with R3 on more than 99.7 % of the cells
-//! (figures in the tests and `BENCHMARKS.md`). Boxes under 48 x 48 cells go to the ray
+//! major axis) come first; the box's heights and ridges are held in both layouts so a row line
+//! and a column line each read contiguous memory. Boxes under 48 x 48 cells go to the ray
 //! sweep [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does
 //! not allocate.
 
 use super::sweep::{RayViewshed, exact_r3};
-use super::walk::{BlockMax, Walk, clamp0, split};
 use super::{SightOrigin, Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 
-/// Error of an interpolated horizon per unit of the horizon's bend (see the module docs).
-const KAPPA: Real = 2.0;
 /// Cells this close to the eye along their major axis are answered exactly (few crossings).
 const NEAR: Real = 3.0;
 /// Boxes of fewer cells than this (radius below about 24 cells, thin grids) go to the ray sweep
 /// ([`RayViewshed`]), which is exact there and not slower at that size.
 const SMALL_BOX: usize = 48 * 48;
-/// "No crossing" as a slope: far below any real one, and finite so interpolation stays finite.
+/// "No crossing" as a slope: far below any real one.
 const NONE: Real = -1e30;
 
 /// Counters of the last [`HorizonViewshed::compute`] call, for tests and benchmarks.
@@ -53,32 +54,27 @@ pub struct HorizonStats {
     pub propagated: usize,
     /// in-range cells of the window answered
     pub cells: usize,
-    /// cells answered by an exact R3 walk (near the eye or uncertain), window or not
+    /// cells answered from their exact horizon (near the eye) or by R3 itself (a tie within
+    /// rounding), window or not
     pub exact: usize,
-    /// of those, the walks that met a crossing within rounding of the sight line and so were
-    /// repeated with R3's own arithmetic
-    pub ties: usize,
 }
 
-/// The production viewshed (horizon propagation with R3 refinement); see the module docs.
+/// The production viewshed (propagation of horizon ridges); see the module docs.
 #[derive(Debug, Clone)]
 pub struct HorizonViewshed {
-    kappa: Real,
     /// the viewshed for small boxes
     small: RayViewshed,
     /// the scratch box's heights, row-major (a row line is contiguous) and transposed (a column
     /// line is contiguous), so both families of lines read contiguous memory
     h_rows: Vec<f32>,
     h_cols: Vec<f32>,
-    /// the estimates of the horizon height `Y`, in both layouts
-    y_rows: Vec<Real>,
-    y_cols: Vec<Real>,
+    /// per cell of the scratch box: the parameter `t*` of its horizon's crossing, in both layouts
+    t_rows: Vec<Real>,
+    t_cols: Vec<Real>,
     /// per cell of the scratch box: the answer code, row-major for the cells of row lines and
     /// transposed for those of column lines (0, hidden, where the other family answers)
     ans_rows: Vec<u8>,
     ans_cols: Vec<u8>,
-    /// block maxima of the box's heights, for the exact walks
-    blocks: BlockMax,
     /// 1 / |col - eye col| for every box column, 1 / |row - eye row| for every box row
     inv_col: Vec<Real>,
     inv_row: Vec<Real>,
@@ -94,22 +90,14 @@ impl Default for HorizonViewshed {
 impl HorizonViewshed {
     /// A viewshed with empty scratch.
     pub fn new() -> Self {
-        Self::with_kappa(KAPPA)
-    }
-
-    /// A viewshed with another widening factor `κ` (>= 0; 0 trusts the plain interpolation more,
-    /// larger values re-test more cells exactly). For experiments.
-    pub fn with_kappa(kappa: Real) -> Self {
         Self {
-            kappa: kappa.max(0.0),
             small: RayViewshed::new(),
             h_rows: Vec::new(),
             h_cols: Vec::new(),
-            y_rows: Vec::new(),
-            y_cols: Vec::new(),
+            t_rows: Vec::new(),
+            t_cols: Vec::new(),
             ans_rows: Vec::new(),
             ans_cols: Vec::new(),
-            blocks: BlockMax::default(),
             inv_col: Vec::new(),
             inv_row: Vec::new(),
             stats: HorizonStats::default(),
@@ -139,17 +127,17 @@ struct Family {
 /// The scratch box and what every line needs.
 struct Ctx<'a> {
     terrain: &'a Grid<f32>,
-    /// the eye in grid coordinates (for the exact walks on the terrain)
+    /// the eye in grid coordinates (for the exact answers on the terrain)
     o: SightOrigin,
     /// the box's origin in the grid
     r0: usize,
     c0: usize,
     target_height: Real,
     max_d2: Real,
-    kappa: Real,
-    walk: Walk<'a>,
-    y_rows: &'a mut [Real],
-    y_cols: &'a mut [Real],
+    h_rows: &'a [f32],
+    h_cols: &'a [f32],
+    t_rows: &'a mut [Real],
+    t_cols: &'a mut [Real],
     ans_rows: &'a mut [u8],
     ans_cols: &'a mut [u8],
     stats: &'a mut HorizonStats,
@@ -162,18 +150,39 @@ fn strictly_between(a: Real, b: Real) -> std::ops::Range<i64> {
     (lo.floor() as i64 + 1)..(hi.ceil() as i64)
 }
 
+/// `1.5 * 2^52`: adding it to a double of magnitude below `2^51` rounds it to an integer held in
+/// the low bits of the sum's mantissa.
+const ROUND: Real = 6_755_399_441_055_744.0;
+
+/// For `x` in `[0, 2^31)`: `floor(x)` and `x - floor(x)`, by rounding `x - 0.5` to nearest (no
+/// float-to-int conversion, whose saturation checks cost more than the rest of this); an
+/// integer `x` can round to `x - 1` with fraction 1, which is moved back.
+#[inline(always)]
+fn split(x: Real) -> (usize, Real) {
+    let s = (x - 0.5) + ROUND;
+    let (a, f) = (s.to_bits() as u32 as usize, x - (s - ROUND));
+    if f >= 1.0 { (a + 1, 0.0) } else { (a, f) }
+}
+
+/// `x` clamped to `[0, hi]` (`x` not NaN), as two plain comparisons.
+#[inline(always)]
+fn clamp0(x: Real, hi: Real) -> Real {
+    let x = if x > 0.0 { x } else { 0.0 };
+    if x < hi { x } else { hi }
+}
+
 /// The horizon height `Y` of the target (row, col): the maximum over R3's grid-line crossings
 /// (the same crossings and interpolation as R3) of `(h - z) / t`, `t` the sight-line parameter;
 /// the target is visible iff its height over the eye is at least this. [`NONE`] if there is no
-/// crossing.
-fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -> Real {
+/// crossing; and the parameter `t` of the crossing that gives it.
+fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -> (Real, Real) {
     let data = terrain.data();
     let cols = terrain.cols();
     let (tr, tc) = (row as Real, col as Real);
     let (dr, dc) = (tr - o.row, tc - o.col);
     let last_row = (terrain.rows() - 1) as Real;
     let last_col = (cols - 1) as Real;
-    let mut best = NONE;
+    let (mut best, mut best_t) = (NONE, 0.5);
     for k in strictly_between(o.col, tc) {
         let t = (k as Real - o.col) / dc;
         if t <= 0.0 || t >= 1.0 {
@@ -184,7 +193,10 @@ fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -
         let f = y - r0 as Real;
         let a = data[r0 * cols + k as usize] as Real;
         let h = if f == 0.0 { a } else { a + f * (data[(r0 + 1) * cols + k as usize] as Real - a) };
-        best = fmax((h - o.z) / t, best);
+        let v = (h - o.z) / t;
+        if v > best {
+            (best, best_t) = (v, t);
+        }
     }
     for j in strictly_between(o.row, tr) {
         let t = (j as Real - o.row) / dr;
@@ -197,31 +209,26 @@ fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -
         let rs = j as usize * cols;
         let a = data[rs + c0] as Real;
         let h = if f == 0.0 { a } else { a + f * (data[rs + c0 + 1] as Real - a) };
-        best = fmax((h - o.z) / t, best);
+        let v = (h - o.z) / t;
+        if v > best {
+            (best, best_t) = (v, t);
+        }
     }
-    best
-}
-
-/// Maximum of two numbers where `b` is never NaN: a NaN `a` gives `b`.
-#[inline(always)]
-fn fmax(a: Real, b: Real) -> Real {
-    if a > b { a } else { b }
+    (best, best_t)
 }
 
 /// The cells (box-local major `k`, minor `j_lo..=j_hi`, the growing rectangle's span) of one
-/// new line: propagate and answer. `inv_m` / `inv_n`: 1 / distance from the eye of every major /
-/// minor box line.
+/// new line: propagate and answer. `inv_m`: 1 / distance from the eye of every major box line.
 ///
-/// A line's estimates are read by later lines of its own family, and by the other family only at
+/// A line's ridges are read by later lines of its own family, and by the other family only at
 /// the span's two ends (a row added later lies beyond the rows every earlier column spans), so
 /// only those two are copied into the other layout.
-fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], inv_n: &[Real], k: usize, j_lo: usize, j_hi: usize) {
+fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, j_hi: usize) {
     let (mlen, nlen) = (fam.mlen, fam.nlen);
-    let walk = ctx.walk;
-    let (h_maj, y_maj, y_oth, ans_maj) = if fam.rows {
-        (walk.h_rows, &mut *ctx.y_rows, &mut *ctx.y_cols, &mut ctx.ans_rows[k * nlen..(k + 1) * nlen])
+    let (h_maj, t_maj, t_oth, ans_maj) = if fam.rows {
+        (ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols, &mut ctx.ans_rows[k * nlen..(k + 1) * nlen])
     } else {
-        (walk.h_cols, &mut *ctx.y_cols, &mut *ctx.y_rows, &mut ctx.ans_cols[k * nlen..(k + 1) * nlen])
+        (ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows, &mut ctx.ans_cols[k * nlen..(k + 1) * nlen])
     };
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
@@ -237,121 +244,132 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], inv_n: &[Real], k: usiz
     }
     ctx.stats.propagated += j_hi - j_lo + 1;
     let cur_h = &h_maj[k * nlen..(k + 1) * nlen];
+    // the rounding margin of a comparison with the sight line
     let eps = 1e-9 * (1.0 + z.abs());
     if u <= NEAR {
-        // near the eye: the exact horizon (a few crossings), then the answer from it
+        // near the eye: the exact horizon (a few crossings) and its ridge
         for j in j_lo..=j_hi {
             let (row, col) = if fam.rows { (k, j) } else { (j, k) };
             let (row, col) = (row + ctx.r0, col + ctx.c0);
             let zt = cur_h[j] as Real + th_z;
-            let hx = exact_horizon(ctx.terrain, &ctx.o, row, col);
+            let (hx, tx) = exact_horizon(ctx.terrain, &ctx.o, row, col);
             let vis = if zt > hx + eps {
                 true
-            } else if zt < hx - eps {
+            } else if zt < hx - eps || zt.is_nan() {
                 false
             } else {
                 exact_r3(ctx.terrain, &ctx.o, row, col, cur_h[j] as Real + ctx.target_height)
             };
             ctx.stats.exact += 1;
-            y_maj[k * nlen + j] = hx;
-            ans_maj[j] = code_of(vis && !zt.is_nan());
+            t_maj[k * nlen + j] = tx;
+            ans_maj[j] = code_of(vis);
         }
     } else {
-        // the previous major line, towards the eye; the sight line to a cell of this line
-        // crosses it at t = (u - 1) / u, so a horizon height Y there is Y * u / (u - 1) here
+        // the previous major line, towards the eye, at major distance u - 1: the segment to a
+        // cell of this line crosses it at t = (u - 1) / u
         let kp = if dm > 0.0 { k - 1 } else { k + 1 };
-        let p_scale = u * inv_m[kp];
+        let u_prev = u - 1.0;
         let inv_u = inv_m[k];
+        let (p_scale, t_p) = (u * inv_m[kp], u_prev * inv_u);
         let prev_h = &h_maj[kp * nlen..(kp + 1) * nlen];
-        let (prev_y, cur_y) = if kp < k {
-            let (lo, hi) = y_maj.split_at_mut(k * nlen);
+        let (prev_t, cur_t) = if kp < k {
+            let (lo, hi) = t_maj.split_at_mut(k * nlen);
             (&lo[kp * nlen..(kp + 1) * nlen], &mut hi[..nlen])
         } else {
-            let (lo, hi) = y_maj.split_at_mut(kp * nlen);
+            let (lo, hi) = t_maj.split_at_mut(kp * nlen);
             (&hi[..nlen], &mut lo[k * nlen..(k + 1) * nlen])
         };
-        let kappa = ctx.kappa;
         let n_last = (nlen - 1) as Real;
         let m_last = (mlen - 1) as Real;
+        // the major coordinate of a ridge at parameter t* of a post of the previous line
+        let sign = dm.signum();
+        let (ridge0, ridge_step) = (fam.om + 0.5, sign * u_prev);
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u
         let (np_step, np0) = (1.0 - inv_u, fam.on * inv_u);
+        let line_geo = LineGeo { h_maj, inv_m, nlen, om: fam.om, on: fam.on, sign, u, inv_u, n_last, z };
         let mut jf = j_lo as Real;
-        let cells = cur_h[j_lo..=j_hi]
-            .iter()
-            .zip(cur_y[j_lo..=j_hi].iter_mut())
-            .zip(ans_maj[j_lo..=j_hi].iter_mut())
-            .zip(inv_n[j_lo..=j_hi].iter());
-        for (j, (((&hq, yq_out), code_out), &inv_nj)) in (j_lo..).zip(cells) {
+        let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
+        for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
             let dn = jf - fam.on;
             let zt = hq as Real + th_z;
-            // where the sight line crosses the previous major line: between posts a and a + 1
+            // the crossing at P, between posts a and a + 1 of the previous line
             let (a, f) = split(clamp0(jf * np_step + np0, n_last));
             jf += 1.0;
             let ha = prev_h[a] as Real;
-            let ya = prev_y[a];
-            let (hp, mid, w) = if f == 0.0 {
-                (ha, ya, 0.0)
-            } else {
-                let hb = prev_h[a + 1] as Real;
-                let yb = prev_y[a + 1];
-                // the interpolation's error: the bend of Y along the line, a second difference
-                // with the post before a (or after b at the box's edge), nearer the eye than this
-                // cell and so already computed
-                let bend = if a > 0 {
-                    prev_y[a - 1] - 2.0 * ya + yb
-                } else if a + 2 < nlen {
-                    ya - 2.0 * yb + prev_y[a + 2]
-                } else {
-                    Real::INFINITY
-                };
-                (ha + f * (hb - ha), ya + f * (yb - ya), kappa * bend.abs())
-            };
-            // the crossing at P (NaN when a post it uses is unknown: skipped by fmax)
+            let hp = if f == 0.0 { ha } else { ha + f * (prev_h[a + 1] as Real - ha) };
+            // (an unknown post never blocks: a NaN compares false)
             let yp = p_scale * (hp - z);
-            // and, exactly, the crossing with the minor line just before P (an R3 crossing of
-            // this cell whenever that line lies strictly between the eye and P)
-            let m = if dn > 0.0 { a } else { a + 1 };
-            let dmn = m as u32 as Real - fam.on;
-            let ym = if f > 0.0 && dmn * dn > 0.0 {
-                // t = |m - on| / |dn|; the crossing's major coordinate, between two posts
-                let t = dmn.abs() * inv_nj;
-                let (c, g) = split(clamp0(fam.om + dm * t, m_last));
-                let h0 = h_maj[c * nlen + m] as Real;
-                let hm = if g == 0.0 { h0 } else { h0 + g * (h_maj[(c + 1) * nlen + m] as Real - h0) };
-                (hm - z) * dn.abs() * inv_n[m]
-            } else {
-                NONE
-            };
-            let yq = fmax(ym, yp);
-            let (y, lo, hi) = (fmax(yq, p_scale * mid), fmax(yq, p_scale * (mid - w)), fmax(yq, p_scale * (mid + w)));
-            let (code, y) = if zt > hi + eps {
-                (Visibility::Visible.code(), y)
-            } else if zt < lo - eps || zt.is_nan() {
-                // (an unknown target is hidden; its horizon estimate still serves the cells behind)
-                (Visibility::Hidden.code(), y)
-            } else {
-                // uncertain: R3's answer, which also corrects the estimate (visible: Y is at
-                // most the target's height; hidden: above it)
+            let (mut best, best_t0) = (if yp > NONE { yp } else { NONE }, t_p);
+            let mut best_t = best_t0;
+            // the crossings of this cell's own segment with the major lines nearest the ridges of
+            // a and b (one line when they share it)
+            let t_a = prev_t[a];
+            let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a, m_last));
+            let (v, t) = ridge_crossing(&line_geo, ka, dn);
+            if v > best {
+                (best, best_t) = (v, t);
+            }
+            if f != 0.0 {
+                let t_b = prev_t[a + 1];
+                if t_b != t_a {
+                    let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b, m_last));
+                    if kb != ka {
+                        let (v, t) = ridge_crossing(&line_geo, kb, dn);
+                        if v > best {
+                            (best, best_t) = (v, t);
+                        }
+                    }
+                }
+            }
+            // (an unknown target compares false: hidden; its ridge still serves the cells behind)
+            let mut visible = zt > best + eps;
+            if (zt - best).abs() <= eps {
+                // within rounding of the sight line: R3's own arithmetic decides
                 ctx.stats.exact += 1;
                 let (row, col) = if fam.rows { (k, j) } else { (j, k) };
-                let tz = hq as Real + ctx.target_height;
-                let vis = match walk.visible(row, col, tz) {
-                    Some(v) => v,
-                    None => {
-                        ctx.stats.ties += 1;
-                        exact_r3(ctx.terrain, &ctx.o, row + ctx.r0, col + ctx.c0, tz)
-                    }
-                };
-                let y = if vis == (y <= zt) { y } else { zt };
-                (code_of(vis), y)
-            };
-            *yq_out = y;
-            *code_out = code;
+                visible = exact_r3(ctx.terrain, &ctx.o, row + ctx.r0, col + ctx.c0, hq as Real + ctx.target_height);
+            }
+            *t_out = best_t;
+            *code_out = code_of(visible);
         }
     }
     for j in [span_lo, span_hi] {
-        y_oth[j * mlen + k] = y_maj[k * nlen + j];
+        t_oth[j * mlen + k] = t_maj[k * nlen + j];
     }
+}
+
+/// What a ridge crossing of one line's cells needs.
+struct LineGeo<'a> {
+    /// the family's heights, lines of constant major coordinate
+    h_maj: &'a [f32],
+    inv_m: &'a [Real],
+    nlen: usize,
+    om: Real,
+    on: Real,
+    /// direction of the line from the eye along the major axis
+    sign: Real,
+    /// the line's major distance from the eye, and its inverse
+    u: Real,
+    inv_u: Real,
+    n_last: Real,
+    z: Real,
+}
+
+/// The crossing of a cell's own segment (minor offset `dn` from the eye, on the line of `g`)
+/// with major line `kk`: its horizon height `(h - z) / t` and `t`; [`NONE`] when the line does
+/// not lie strictly between the eye and the cell (or a post it uses is unknown).
+#[inline(always)]
+fn ridge_crossing(g: &LineGeo<'_>, kk: usize, dn: Real) -> (Real, Real) {
+    let e = (kk as Real - g.om) * g.sign;
+    if !(e > 0.0 && e < g.u) {
+        return (NONE, 0.5);
+    }
+    let t = e * g.inv_u;
+    let (r, f) = split(clamp0(g.on + t * dn, g.n_last));
+    let i = kk * g.nlen + r;
+    let h0 = g.h_maj[i] as Real;
+    let h = if f == 0.0 { h0 } else { h0 + f * (g.h_maj[i + 1] as Real - h0) };
+    ((h - g.z) * g.u * g.inv_m[kk], t)
 }
 
 /// The columns of the window's row `r` within range, as an inclusive run (`None`: none): the
@@ -432,7 +450,7 @@ impl Viewshed for HorizonViewshed {
         if b.len() < SMALL_BOX {
             self.small.compute(terrain, req, out)?;
             let st = self.small.stats();
-            self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact, ties: 0 };
+            self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact };
             return Ok(());
         }
         let (br, bc) = (b.rows, b.cols);
@@ -448,10 +466,9 @@ impl Viewshed for HorizonViewshed {
                 self.h_cols[c * br + r] = v;
             }
         }
-        self.blocks.build(&self.h_rows, br, bc);
-        for y in [&mut self.y_rows, &mut self.y_cols] {
-            y.clear();
-            y.resize(b.len(), NONE);
+        for t in [&mut self.t_rows, &mut self.t_cols] {
+            t.clear();
+            t.resize(b.len(), 0.5);
         }
         for a in [&mut self.ans_rows, &mut self.ans_cols] {
             a.clear();
@@ -478,19 +495,10 @@ impl Viewshed for HorizonViewshed {
                 c0,
                 target_height: req.target_height,
                 max_d2,
-                kappa: self.kappa,
-                walk: Walk {
-                    h_rows: &self.h_rows,
-                    h_cols: &self.h_cols,
-                    blocks: &self.blocks,
-                    rows: br,
-                    cols: bc,
-                    orow,
-                    ocol,
-                    z: o.z,
-                },
-                y_rows: &mut self.y_rows,
-                y_cols: &mut self.y_cols,
+                h_rows: &self.h_rows,
+                h_cols: &self.h_cols,
+                t_rows: &mut self.t_rows,
+                t_cols: &mut self.t_cols,
                 ans_rows: &mut self.ans_rows,
                 ans_cols: &mut self.ans_cols,
                 stats: &mut self.stats,
@@ -499,7 +507,7 @@ impl Viewshed for HorizonViewshed {
             // the eye's own cell, then grow the rectangle [rlo, rhi] x [clo, chi] (box-local) by
             // the row or column nearest the eye
             let (orc, occ) = (orc - r0, occ - c0);
-            line(&mut ctx, &col_lines, inv_col, inv_row, occ, orc, orc);
+            line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
             let (mut rlo, mut rhi, mut clo, mut chi) = (orc, orc, occ, occ);
             let max_d = if md.is_finite() { md + 1e-6 } else { Real::INFINITY };
             loop {
@@ -523,19 +531,19 @@ impl Viewshed for HorizonViewshed {
                 match best.1 {
                     0 => {
                         rlo -= 1;
-                        line(&mut ctx, &row_lines, inv_row, inv_col, rlo, clo, chi);
+                        line(&mut ctx, &row_lines, inv_row, rlo, clo, chi);
                     }
                     1 => {
                         rhi += 1;
-                        line(&mut ctx, &row_lines, inv_row, inv_col, rhi, clo, chi);
+                        line(&mut ctx, &row_lines, inv_row, rhi, clo, chi);
                     }
                     2 => {
                         clo -= 1;
-                        line(&mut ctx, &col_lines, inv_col, inv_row, clo, rlo, rhi);
+                        line(&mut ctx, &col_lines, inv_col, clo, rlo, rhi);
                     }
                     _ => {
                         chi += 1;
-                        line(&mut ctx, &col_lines, inv_col, inv_row, chi, rlo, rhi);
+                        line(&mut ctx, &col_lines, inv_col, chi, rlo, rhi);
                     }
                 }
             }
@@ -560,5 +568,22 @@ impl Viewshed for HorizonViewshed {
             self.stats.cells += c_hi - c_lo + 1;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_is_floor_and_fraction() {
+        for x in [0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 7.999999, 8.0, 123.456, 1e6 + 0.5, 4095.0] {
+            let (a, f) = split(x);
+            assert_eq!(a as Real, x.floor(), "{x}");
+            assert_eq!(f, x - x.floor(), "{x}");
+        }
+        assert_eq!(clamp0(-0.3, 5.0), 0.0);
+        assert_eq!(clamp0(7.0, 5.0), 5.0);
+        assert_eq!(clamp0(2.5, 5.0), 2.5);
     }
 }

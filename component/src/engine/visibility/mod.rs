@@ -23,7 +23,6 @@ use super::math::{Point2, Real};
 pub mod horizon;
 pub mod reference;
 pub mod sweep;
-mod walk;
 
 pub use horizon::HorizonViewshed;
 pub use reference::ReferenceR3;
