@@ -69,12 +69,11 @@ pub struct HorizonViewshed {
     h_rows: Vec<f32>,
     h_cols: Vec<f32>,
     /// per cell of the scratch box: the parameter `t*` of its horizon's crossing, in both layouts
-    t_rows: Vec<Real>,
-    t_cols: Vec<Real>,
+    t_rows: Vec<f32>,
+    t_cols: Vec<f32>,
     /// per cell of the scratch box: the answer code, row-major for the cells of row lines and
     /// transposed for those of column lines (0, hidden, where the other family answers)
-    ans_rows: Vec<u8>,
-    ans_cols: Vec<u8>,
+    codes: Vec<u8>,
     /// 1 / |col - eye col| for every box column, 1 / |row - eye row| for every box row
     inv_col: Vec<Real>,
     inv_row: Vec<Real>,
@@ -96,8 +95,7 @@ impl HorizonViewshed {
             h_cols: Vec::new(),
             t_rows: Vec::new(),
             t_cols: Vec::new(),
-            ans_rows: Vec::new(),
-            ans_cols: Vec::new(),
+            codes: Vec::new(),
             inv_col: Vec::new(),
             inv_row: Vec::new(),
             stats: HorizonStats::default(),
@@ -136,10 +134,13 @@ struct Ctx<'a> {
     max_d2: Real,
     h_rows: &'a [f32],
     h_cols: &'a [f32],
-    t_rows: &'a mut [Real],
-    t_cols: &'a mut [Real],
-    ans_rows: &'a mut [u8],
-    ans_cols: &'a mut [u8],
+    t_rows: &'a mut [f32],
+    t_cols: &'a mut [f32],
+    /// one line's answer codes (scratch)
+    codes: &'a mut [u8],
+    /// the requested window and where it receives the answers
+    window: CellWindow,
+    out: &'a mut [u8],
     stats: &'a mut HorizonStats,
 }
 
@@ -225,11 +226,12 @@ fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -
 /// only those two are copied into the other layout.
 fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, j_hi: usize) {
     let (mlen, nlen) = (fam.mlen, fam.nlen);
-    let (h_maj, t_maj, t_oth, ans_maj) = if fam.rows {
-        (ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols, &mut ctx.ans_rows[k * nlen..(k + 1) * nlen])
+    let (h_maj, t_maj, t_oth) = if fam.rows {
+        (ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
     } else {
-        (ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows, &mut ctx.ans_cols[k * nlen..(k + 1) * nlen])
+        (ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
     };
+    let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
     let th_z = ctx.target_height - z;
@@ -261,7 +263,7 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 exact_r3(ctx.terrain, &ctx.o, row, col, cur_h[j] as Real + ctx.target_height)
             };
             ctx.stats.exact += 1;
-            t_maj[k * nlen + j] = tx;
+            t_maj[k * nlen + j] = tx as f32;
             ans_maj[j] = code_of(vis);
         }
     } else {
@@ -287,38 +289,59 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u
         let (np_step, np0) = (1.0 - inv_u, fam.on * inv_u);
         let line_geo = LineGeo { h_maj, inv_m, nlen, om: fam.om, on: fam.on, sign, u, inv_u, n_last, z };
+        // P's minor coordinate steps by np_step < 1 from cell to cell: its post and fraction are
+        // carried along (recomputed per cell where the clamp at the box's edge is in play)
+        let (np_first, np_last) = (j_lo as Real * np_step + np0, j_hi as Real * np_step + np0);
+        let carried = np_first >= 0.0 && np_last <= n_last;
+        let (mut a, mut f) = split(clamp0(np_first, n_last));
+        // the ridge lines of the last cells (cells in a row mostly share them)
+        let (mut last_t, mut last_ridge) = (f32::NAN, Ridge::NONE);
         let mut jf = j_lo as Real;
         let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
         for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
             let dn = jf - fam.on;
             let zt = hq as Real + th_z;
             // the crossing at P, between posts a and a + 1 of the previous line
-            let (a, f) = split(clamp0(jf * np_step + np0, n_last));
+            if !carried {
+                (a, f) = split(clamp0(jf * np_step + np0, n_last));
+            }
             jf += 1.0;
             let ha = prev_h[a] as Real;
-            let hp = if f == 0.0 { ha } else { ha + f * (prev_h[a + 1] as Real - ha) };
+            let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] as Real - ha) };
             // (an unknown post never blocks: a NaN compares false)
             let yp = p_scale * (hp - z);
-            let (mut best, best_t0) = (if yp > NONE { yp } else { NONE }, t_p);
-            let mut best_t = best_t0;
+            let mut best = if yp > NONE { yp } else { NONE };
+            let mut best_t = t_p;
             // the crossings of this cell's own segment with the major lines nearest the ridges of
             // a and b (one line when they share it)
             let t_a = prev_t[a];
-            let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a, m_last));
-            let (v, t) = ridge_crossing(&line_geo, ka, dn);
-            if v > best {
-                (best, best_t) = (v, t);
+            if t_a != last_t {
+                last_t = t_a;
+                let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
+                last_ridge = Ridge::of_line(&line_geo, ka);
             }
-            if f != 0.0 {
+            let v = last_ridge.crossing(&line_geo, dn);
+            if v > best {
+                (best, best_t) = (v, last_ridge.t);
+            }
+            if f >= 1e-12 {
                 let t_b = prev_t[a + 1];
                 if t_b != t_a {
-                    let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b, m_last));
-                    if kb != ka {
-                        let (v, t) = ridge_crossing(&line_geo, kb, dn);
+                    let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
+                    if kb != last_ridge.line {
+                        let rb = Ridge::of_line(&line_geo, kb);
+                        let v = rb.crossing(&line_geo, dn);
                         if v > best {
-                            (best, best_t) = (v, t);
+                            (best, best_t) = (v, rb.t);
                         }
                     }
+                }
+            }
+            if carried {
+                f += np_step;
+                if f >= 1.0 {
+                    f -= 1.0;
+                    a += 1;
                 }
             }
             // (an unknown target compares false: hidden; its ridge still serves the cells behind)
@@ -329,12 +352,31 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 let (row, col) = if fam.rows { (k, j) } else { (j, k) };
                 visible = exact_r3(ctx.terrain, &ctx.o, row + ctx.r0, col + ctx.c0, hq as Real + ctx.target_height);
             }
-            *t_out = best_t;
+            *t_out = best_t as f32;
             *code_out = code_of(visible);
         }
     }
     for j in [span_lo, span_hi] {
         t_oth[j * mlen + k] = t_maj[k * nlen + j];
+    }
+    // the answers of the cells inside the requested window
+    let w = ctx.window;
+    let (row0, col0) = (ctx.r0, ctx.c0);
+    if fam.rows {
+        let row = k + row0;
+        let (c_lo, c_hi) = ((j_lo + col0).max(w.col0), (j_hi + col0).min(w.col_end() - 1));
+        if row >= w.row0 && row < w.row_end() && c_lo <= c_hi {
+            let at = (row - w.row0) * w.cols;
+            ctx.out[at + c_lo - w.col0..=at + c_hi - w.col0].copy_from_slice(&ctx.codes[c_lo - col0..=c_hi - col0]);
+        }
+    } else {
+        let col = k + col0;
+        let (r_lo, r_hi) = ((j_lo + row0).max(w.row0), (j_hi + row0).min(w.row_end() - 1));
+        if col >= w.col0 && col < w.col_end() && r_lo <= r_hi {
+            for (r, &code) in (r_lo..=r_hi).zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
+                ctx.out[(r - w.row0) * w.cols + col - w.col0] = code;
+            }
+        }
     }
 }
 
@@ -355,21 +397,46 @@ struct LineGeo<'a> {
     z: Real,
 }
 
-/// The crossing of a cell's own segment (minor offset `dn` from the eye, on the line of `g`)
-/// with major line `kk`: its horizon height `(h - z) / t` and `t`; [`NONE`] when the line does
-/// not lie strictly between the eye and the cell (or a post it uses is unknown).
-#[inline(always)]
-fn ridge_crossing(g: &LineGeo<'_>, kk: usize, dn: Real) -> (Real, Real) {
-    let e = (kk as Real - g.om) * g.sign;
-    if !(e > 0.0 && e < g.u) {
-        return (NONE, 0.5);
+/// A major line between the eye and a line of cells, as the cells' segments cross it.
+#[derive(Clone, Copy)]
+struct Ridge {
+    /// the line's index (box-local major coordinate)
+    line: usize,
+    /// does it lie strictly between the eye and the cells?
+    between: bool,
+    /// the segments' parameter there, and the factor from a height over the eye to a slope
+    t: Real,
+    scale: Real,
+}
+
+impl Ridge {
+    const NONE: Ridge = Ridge { line: usize::MAX, between: false, t: 0.5, scale: 0.0 };
+
+    /// Major line `line` for the cells of the line described by `g`.
+    #[inline(always)]
+    fn of_line(g: &LineGeo<'_>, line: usize) -> Ridge {
+        let e = (line as Real - g.om) * g.sign;
+        if e > 0.0 && e < g.u {
+            Ridge { line, between: true, t: e * g.inv_u, scale: g.u * g.inv_m[line] }
+        } else {
+            Ridge { line, between: false, ..Ridge::NONE }
+        }
     }
-    let t = e * g.inv_u;
-    let (r, f) = split(clamp0(g.on + t * dn, g.n_last));
-    let i = kk * g.nlen + r;
-    let h0 = g.h_maj[i] as Real;
-    let h = if f == 0.0 { h0 } else { h0 + f * (g.h_maj[i + 1] as Real - h0) };
-    ((h - g.z) * g.u * g.inv_m[kk], t)
+
+    /// The crossing of a cell's own segment (minor offset `dn` from the eye) with this line: its
+    /// horizon height `(h - z) / t`; [`NONE`] when the line is not between (NaN when a post it
+    /// uses is unknown, which compares false).
+    #[inline(always)]
+    fn crossing(&self, g: &LineGeo<'_>, dn: Real) -> Real {
+        if !self.between {
+            return NONE;
+        }
+        let (r, f) = split(clamp0(g.on + self.t * dn, g.n_last));
+        let i = self.line * g.nlen + r;
+        let h0 = g.h_maj[i] as Real;
+        let h = if f == 0.0 { h0 } else { h0 + f * (g.h_maj[i + 1] as Real - h0) };
+        (h - g.z) * self.scale
+    }
 }
 
 /// The columns of the window's row `r` within range, as an inclusive run (`None`: none): the
@@ -466,13 +533,10 @@ impl Viewshed for HorizonViewshed {
                 self.h_cols[c * br + r] = v;
             }
         }
+        self.codes.resize(br.max(bc), 0);
         for t in [&mut self.t_rows, &mut self.t_cols] {
             t.clear();
             t.resize(b.len(), 0.5);
-        }
-        for a in [&mut self.ans_rows, &mut self.ans_cols] {
-            a.clear();
-            a.resize(b.len(), Visibility::Hidden.code());
         }
         // the eye in box-local coordinates
         let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
@@ -499,8 +563,9 @@ impl Viewshed for HorizonViewshed {
                 h_cols: &self.h_cols,
                 t_rows: &mut self.t_rows,
                 t_cols: &mut self.t_cols,
-                ans_rows: &mut self.ans_rows,
-                ans_cols: &mut self.ans_cols,
+                codes: &mut self.codes,
+                window: w,
+                out: &mut *out,
                 stats: &mut self.stats,
             };
             let (inv_col, inv_row) = (&self.inv_col, &self.inv_row);
@@ -548,9 +613,9 @@ impl Viewshed for HorizonViewshed {
                 }
             }
         }
-        // the answers, row by row: the in-range run of each row (from the circle, its ends
-        // settled by `is_beyond` itself so they match every other viewshed to the cell), Beyond
-        // around it; unknown targets were answered hidden by the propagation
+        // the propagation wrote every in-range cell of the window; Beyond around each row's
+        // in-range run (its ends settled by `is_beyond` itself, so they match every other
+        // viewshed to the cell)
         let beyond = Visibility::Beyond.code();
         for (wi, r) in (w.row0..w.row_end()).enumerate() {
             let row_out = &mut out[wi * w.cols..(wi + 1) * w.cols];
@@ -558,13 +623,8 @@ impl Viewshed for HorizonViewshed {
                 row_out.fill(beyond);
                 continue;
             };
-            let (lr, j0) = (r - r0, c_lo - c0);
             row_out[..c_lo - w.col0].fill(beyond);
             row_out[c_hi + 1 - w.col0..].fill(beyond);
-            let from_rows = &self.ans_rows[lr * bc + j0..=lr * bc + (c_hi - c0)];
-            for ((o, &a), lc) in row_out[c_lo - w.col0..=c_hi - w.col0].iter_mut().zip(from_rows).zip(j0..) {
-                *o = a | self.ans_cols[lc * br + lr];
-            }
             self.stats.cells += c_hi - c_lo + 1;
         }
         Ok(())
