@@ -7,7 +7,7 @@
 //! (reflected copies, so the terrain stays continuous) with the observer at its centre; and the
 //! built-in synthetic crater site (`synthetic:craters?seed=7&size=512&cell=0.5`, 4 m relief).
 //! Mast 1.5 m, target height 0. Before timing, each case prints the sweep's agreement with R3
-//! and the share of cells it re-tested exactly.
+//! and the share of cells it answered exactly (near the eye, or a tie R3 decides).
 
 use std::hint::black_box;
 use std::path::Path;
@@ -67,7 +67,8 @@ fn report_agreement(label: &str, t: &Grid<f32>, req: &ViewshedRequest) {
     rays.compute(t, req, &mut c).expect("valid");
     let rs = rays.stats();
     eprintln!(
-        "agreement {label}: sweep {:.3} % of {n} cells, {:.2} % re-tested exactly; rays {:.3} %, {:.2} % re-tested",
+        "agreement {label}: sweep {:.3} % of {n} cells, {:.2} % answered exactly (near the eye, ties); rays {:.3} %, \
+         {:.2} % re-tested",
         agree(&b),
         100.0 * st.exact as f64 / st.cells as f64,
         agree(&c),
