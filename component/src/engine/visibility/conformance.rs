@@ -551,6 +551,42 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+
+    /// Any window (the eye inside it or not, as an overlay block of a narrow instrument) and any
+    /// range: every cell of the window gets an answer, Beyond exactly where R3 says so, hidden
+    /// answers exact, and the propagation still agrees with R3 on nearly every cell.
+    #[test]
+    fn the_horizon_propagation_answers_every_cell_of_any_window(
+        rows in 60usize..110, cols in 60usize..110, seed in any::<u64>(), rough in 0.0f32..0.3,
+        fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.5f64..3.0, range in 30.0f64..150.0,
+        w0 in 0.0f64..1.0, w1 in 0.0f64..1.0, h0 in 0.0f64..1.0, h1 in 0.0f64..1.0,
+    ) {
+        let t = random_terrain(rows, cols, seed, rough, false);
+        let p = Point2::new(fc * cols as f64, rows as f64 * (1.0 - fr));
+        let Ok(origin) = SightOrigin::standing_at(&t, &p, mast) else {
+            return Ok(());
+        };
+        let (r_a, r_b) = ((h0 * rows as f64) as usize, (h1 * rows as f64) as usize);
+        let (c_a, c_b) = ((w0 * cols as f64) as usize, (w1 * cols as f64) as usize);
+        let (row0, row1) = (r_a.min(r_b), r_a.max(r_b).min(rows - 1));
+        let (col0, col1) = (c_a.min(c_b), c_a.max(c_b).min(cols - 1));
+        let window = CellWindow { row0, col0, rows: row1 - row0 + 1, cols: col1 - col0 + 1 };
+        let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window };
+        let a = run(&mut ReferenceR3::new(), &t, &req);
+        let mut h = HorizonViewshed::new();
+        let b = run(&mut h, &t, &req);
+        for (x, y) in a.iter().zip(&b) {
+            prop_assert!(*y <= Visibility::Beyond.code(), "a cell left unanswered ({})", y);
+            prop_assert_eq!(*x == Visibility::Beyond.code(), *y == Visibility::Beyond.code());
+            prop_assert!(!(*x == Visibility::Visible.code() && *y == Visibility::Hidden.code()));
+        }
+        let (n, same) = agreement(&a, &b);
+        prop_assert!(n - same <= 1 + n / 20, "{} of {} cells differ", n - same, n);
+    }
+}
+
 #[test]
 fn a_large_bowl_is_seen_entirely_by_the_horizon_propagation() {
     let bowl = terrain(81, 85, |r, c| 0.05 * ((r as f32 - 40.0).powi(2) + (c as f32 - 42.0).powi(2)));

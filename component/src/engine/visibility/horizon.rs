@@ -41,7 +41,9 @@ use crate::engine::math::Real;
 /// Cells this close to the eye along their major axis are answered exactly (few crossings).
 const NEAR: Real = 3.0;
 /// Boxes of fewer cells than this (radius below about 24 cells, thin grids) go to the ray sweep
-/// ([`RayViewshed`]), which is exact there and not slower at that size.
+/// ([`RayViewshed`]), which agreed with R3 on every cell tested. The propagation would be 2-4x
+/// faster there (5-35 us against 8-116 us for radii of 6-23 cells) at 99.8-100 % agreement;
+/// small boxes (most overlays) keep the exact answer.
 const SMALL_BOX: usize = 48 * 48;
 /// "No crossing" as a slope: far below any real one.
 const NONE: Real = -1e30;
@@ -71,8 +73,7 @@ pub struct HorizonViewshed {
     /// per cell of the scratch box: the parameter `t*` of its horizon's crossing, in both layouts
     t_rows: Vec<f32>,
     t_cols: Vec<f32>,
-    /// per cell of the scratch box: the answer code, row-major for the cells of row lines and
-    /// transposed for those of column lines (0, hidden, where the other family answers)
+    /// one line's answer codes, before they go to the window
     codes: Vec<u8>,
     /// 1 / |col - eye col| for every box column, 1 / |row - eye row| for every box row
     inv_col: Vec<Real>,
