@@ -297,6 +297,10 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let (mut a, mut f) = split(clamp0(np_first, n_last));
         // the ridge lines of the last cells (cells in a row mostly share them)
         let (mut last_t, mut last_ridge) = (f32::NAN, Ridge::NONE);
+        // where the last cell's segment crossed that line (carried while the eye's minor
+        // coordinate lies over the box, so no crossing needs the edge clamp)
+        let inside = fam.on >= 0.0 && fam.on <= n_last;
+        let (mut rr, mut rg) = (0usize, 0.0);
         let mut jf = j_lo as Real;
         let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
         for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
@@ -320,10 +324,25 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 last_t = t_a;
                 let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
                 last_ridge = Ridge::of_line(&line_geo, ka);
+                (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
+            } else if inside {
+                // the same line as the last cell's: its crossing moved on by t
+                rg += last_ridge.t;
+                if rg >= 1.0 {
+                    rg -= 1.0;
+                    rr += 1;
+                }
+            } else {
+                (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
             }
-            let v = last_ridge.crossing(&line_geo, dn);
-            if v > best {
-                (best, best_t) = (v, last_ridge.t);
+            if last_ridge.between {
+                let i = last_ridge.line * nlen + rr;
+                let h0 = h_maj[i] as Real;
+                let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] as Real - h0) };
+                let v = (h - z) * last_ridge.scale;
+                if v > best {
+                    (best, best_t) = (v, last_ridge.t);
+                }
             }
             if f >= 1e-12 {
                 let t_b = prev_t[a + 1];
