@@ -41,7 +41,7 @@ pub struct ViewshedArgs {
     /// maximum horizontal distance, metres; cells farther are written as 2 (default: unlimited)
     #[arg(long, allow_hyphen_values = true)]
     pub max_distance: Option<f64>,
-    /// use the exact reference algorithm (R3, O(n) per cell) instead of the production sweep
+    /// use the exact reference algorithm (R3, O(n) per cell) instead of the production propagation
     #[arg(long)]
     pub reference: bool,
     /// output: .tif/.tiff (GeoTIFF u8), .u8 (raw row-major bytes) or .png (a picture)
