@@ -9,11 +9,15 @@ use super::overlay::Overlay;
 
 /// c(o, M): what adding `ov` to `m` would add to its score. Never negative.
 pub fn contribution(ov: &Overlay, m: &Grid<f32>) -> f64 {
-    let w = ov.window;
+    contribution_of(&ov.window, &ov.value, m)
+}
+
+/// [`contribution`] of the overlay values `value` (row-major over block `w`).
+pub fn contribution_of(w: &CellWindow, value: &[f32], m: &Grid<f32>) -> f64 {
     let mut sum = 0.0f64;
     for i in 0..w.rows {
         let mrow = &m.row(w.row0 + i)[w.col0..w.col_end()];
-        let orow = &ov.value[i * w.cols..(i + 1) * w.cols];
+        let orow = &value[i * w.cols..(i + 1) * w.cols];
         for (&o, &mv) in orow.iter().zip(mrow) {
             if o > mv {
                 sum += o as f64 - mv as f64;
@@ -25,14 +29,18 @@ pub fn contribution(ov: &Overlay, m: &Grid<f32>) -> f64 {
 
 /// M = max(M, ov) over the overlay's block; returns the change of score(M).
 pub fn max_into(m: &mut Grid<f32>, ov: &Overlay) -> f64 {
-    let w = ov.window;
+    max_into_of(m, &ov.window, &ov.value)
+}
+
+/// [`max_into`] of the overlay values `value` (row-major over block `w`).
+pub fn max_into_of(m: &mut Grid<f32>, w: &CellWindow, value: &[f32]) -> f64 {
     let cols = m.cols();
     let data = m.data_mut();
     let mut delta = 0.0f64;
     for i in 0..w.rows {
         let base = (w.row0 + i) * cols + w.col0;
         let mrow = &mut data[base..base + w.cols];
-        let orow = &ov.value[i * w.cols..(i + 1) * w.cols];
+        let orow = &value[i * w.cols..(i + 1) * w.cols];
         for (mv, &o) in mrow.iter_mut().zip(orow) {
             if o > *mv {
                 delta += o as f64 - *mv as f64;
@@ -45,12 +53,16 @@ pub fn max_into(m: &mut Grid<f32>, ov: &Overlay) -> f64 {
 
 /// `buf` (row-major over `w`) = max(buf, ov) on the cells the two share.
 pub fn max_into_window(buf: &mut [f32], w: &CellWindow, ov: &Overlay) {
-    let Some(i) = w.intersection(&ov.window) else { return };
-    let ow = ov.window;
+    max_into_window_of(buf, w, &ov.window, &ov.value);
+}
+
+/// [`max_into_window`] of the overlay values `value` (row-major over block `ow`).
+pub fn max_into_window_of(buf: &mut [f32], w: &CellWindow, ow: &CellWindow, value: &[f32]) {
+    let Some(i) = w.intersection(ow) else { return };
     for r in i.row0..i.row_end() {
         let b = (r - w.row0) * w.cols + (i.col0 - w.col0);
         let o = (r - ow.row0) * ow.cols + (i.col0 - ow.col0);
-        for (bv, &ovv) in buf[b..b + i.cols].iter_mut().zip(&ov.value[o..o + i.cols]) {
+        for (bv, &ovv) in buf[b..b + i.cols].iter_mut().zip(&value[o..o + i.cols]) {
             if ovv > *bv {
                 *bv = ovv;
             }

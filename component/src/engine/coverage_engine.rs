@@ -27,7 +27,7 @@ use std::collections::{BTreeSet, HashMap};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::coverage::{contribution, max_into, max_into_window, write_window};
+use super::coverage::{contribution_of, max_into_of, max_into_window_of, write_window};
 use super::error::EngineError;
 use super::grid::{CellWindow, Grid, GridError, GridGeometry, GridPatch};
 use super::instrument::Instrument;
@@ -134,17 +134,34 @@ pub struct StateCounts {
     pub executed: usize,
 }
 
-#[derive(Debug, Clone)]
-struct Obs {
-    spec: ObservationSpec,
+/// What the incremental updates read of an observation, dense by slot (64 bytes, one cache
+/// line): an event reads this record, never [`Cold`], for each overlapping observation.
+#[derive(Debug, Clone, Copy)]
+#[repr(align(64))]
+struct Hot {
+    /// the overlay's block
+    window: CellWindow,
+    /// where the overlay's weighted values start in the engine's value arena
+    off: usize,
+    /// c(o, P) when requested, c(o, E) or removal loss when pending, 0 otherwise
+    contribution: f64,
+    /// the spec's cost (for per-unit-cost keys)
+    cost: f64,
+    /// the observation's id
+    id: ObsId,
+    /// delta updates since the last full computation of `contribution`
+    deltas: u16,
     state: ObsState,
+}
+
+/// The rest of an observation (read by queries, terrain and priority patches).
+#[derive(Debug, Clone)]
+struct Cold {
+    spec: ObservationSpec,
+    /// the overlay (its `value` is also copied in the arena at `Hot::off`)
     overlay: Overlay,
     /// cells whose terrain can change the overlay
     dep: CellWindow,
-    /// c(o, P) when requested, c(o, E) or removal loss when pending, 0 otherwise
-    contribution: f64,
-    /// delta updates since the last full computation of `contribution`
-    deltas: u32,
 }
 
 /// Which matrix changed (for delta re-scoring).
@@ -159,7 +176,7 @@ enum Matrix {
 /// A contribution is recomputed in full after this many delta updates, which bounds the
 /// rounding drift of the running sums (each delta is exact per cell; only the order of f64
 /// additions differs from a full sum).
-const REFRESH_AFTER_DELTAS: u32 = 32;
+const REFRESH_AFTER_DELTAS: u16 = 32;
 
 /// Hashing for u32 ids: a multiplicative (Fibonacci) hash. Ids come from the host, but the
 /// engine's map only needs speed, not resistance to adversarial collisions (a host that wanted
@@ -244,7 +261,19 @@ pub struct CoverageEngine {
     pending: Grid<f32>,
     executed_score: f64,
     pending_score: f64,
-    obs: HashMap<ObsId, Obs, IdHash>,
+    /// id -> slot (the index into `hot` and `cold`)
+    slots: HashMap<ObsId, u32, IdHash>,
+    /// per slot; a free slot's entry is stale
+    hot: Vec<Hot>,
+    /// per slot; `None` when free
+    cold: Vec<Option<Cold>>,
+    free: Vec<u32>,
+    /// the overlays' weighted values, each row-major over its block at `Hot::off`: the values
+    /// an event reads are in one allocation, reached from the hot record without a pointer
+    values: Vec<f32>,
+    /// arena values of removed observations (compacted away once they are half the arena)
+    garbage: usize,
+    /// slots by block
     index: BucketIndex,
     requested_rank: BTreeSet<(Reverse<Key>, ObsId)>,
     /// requested by raw contribution, kept only under RankBy::PerUnitCost (for upper_bound)
@@ -257,6 +286,8 @@ pub struct CoverageEngine {
     scratch_e: Vec<f32>,
     scratch_p: Vec<f32>,
     scratch_old: Vec<f32>,
+    /// per row of the window of the last matrix change: the changed columns [lo, hi)
+    scratch_spans: Vec<(usize, usize)>,
     work: WorkCounters,
     /// the farthest any observation's terrain dependency window has reached beyond its block,
     /// cells (never decreases; the margin of the index query of a terrain patch)
@@ -317,6 +348,12 @@ impl CoverageEngine {
         if let Some(v) = terrain.data().iter().find(|v| v.is_infinite()) {
             return Err(EngineError::NonFinite { field: "terrain", value: *v as Real });
         }
+        if u32::try_from(g.rows).is_err() || u32::try_from(g.cols).is_err() {
+            return Err(EngineError::Other {
+                field: "terrain",
+                reason: format!("the grid is {} x {}; at most {} rows and columns", g.rows, g.cols, u32::MAX),
+            });
+        }
         if instruments.len() > InstrumentId::MAX as usize + 1 {
             return Err(EngineError::Other { field: "instrument", reason: "more than 65536 instruments".into() });
         }
@@ -355,7 +392,13 @@ impl CoverageEngine {
             pending: Grid::filled(g, 0.0),
             executed_score: 0.0,
             pending_score: 0.0,
-            obs: HashMap::with_hasher(IdHash),
+            slots: HashMap::with_hasher(IdHash),
+            hot: Vec::new(),
+            cold: Vec::new(),
+            free: Vec::new(),
+            values: Vec::new(),
+            garbage: 0,
+            scratch_spans: Vec::new(),
             index: BucketIndex::new(&g, bucket),
             requested_rank: BTreeSet::new(),
             requested_raw: BTreeSet::new(),
@@ -401,7 +444,7 @@ impl CoverageEngine {
     // ----- validation -----
 
     fn check_spec(&self, spec: &ObservationSpec) -> Result<(), EngineError> {
-        if self.obs.contains_key(&spec.id) {
+        if self.slots.contains_key(&spec.id) {
             return Err(EngineError::DuplicateId { id: spec.id });
         }
         if spec.instrument as usize >= self.instruments.len() {
@@ -424,7 +467,66 @@ impl CoverageEngine {
         if self.terrain.at(r, c).is_nan() {
             return Err(EngineError::UnknownGround { x: p.x, y: p.y });
         }
+        if self.free.is_empty() && u32::try_from(self.hot.len()).is_err() {
+            return Err(EngineError::Other { field: "id", reason: format!("more than {} observations", u32::MAX) });
+        }
         Ok(())
+    }
+
+    // ----- slots -----
+
+    /// The slot of `id`.
+    fn slot(&self, id: ObsId) -> Option<usize> {
+        self.slots.get(&id).map(|&s| s as usize)
+    }
+
+    /// The arena values of slot `s`.
+    fn values_of(&self, s: usize) -> &[f32] {
+        let h = &self.hot[s];
+        &self.values[h.off..h.off + h.window.len()]
+    }
+
+    /// Frees slot `s` (its values become garbage until the next compaction).
+    fn free_slot(&mut self, s: usize) {
+        if let Some(c) = self.cold[s].take() {
+            self.slots.remove(&c.spec.id);
+        }
+        self.garbage += self.hot[s].window.len();
+        self.hot[s].window = CellWindow::default();
+        self.free.push(s as u32);
+    }
+
+    /// Copies `value` (the overlay of slot `s`, over `window`) into the arena: in place when the
+    /// block keeps its size, else at the end (the old values become garbage).
+    fn store_values(&mut self, s: usize, window: CellWindow, value: &[f32]) {
+        let h = &mut self.hot[s];
+        if h.window.len() == value.len() {
+            self.values[h.off..h.off + value.len()].copy_from_slice(value);
+        } else {
+            self.garbage += h.window.len();
+            h.off = self.values.len();
+            self.values.extend_from_slice(value);
+        }
+        h.window = window;
+    }
+
+    /// Drops the garbage from the arena once it is at least half of it (amortised O(1) per
+    /// removed value).
+    fn maybe_compact(&mut self) {
+        if self.garbage == 0 || self.garbage * 2 < self.values.len() {
+            return;
+        }
+        let mut packed = Vec::with_capacity(self.values.len() - self.garbage);
+        for (h, c) in self.hot.iter_mut().zip(&self.cold) {
+            if c.is_some() {
+                let n = h.window.len();
+                packed.extend_from_slice(&self.values[h.off..h.off + n]);
+                h.off = packed.len() - n;
+            }
+        }
+        tracing::trace!(from = self.values.len(), to = packed.len(), "value arena compacted");
+        self.values = packed;
+        self.garbage = 0;
     }
 
     // ----- events -----
@@ -442,44 +544,62 @@ impl CoverageEngine {
                 .max(dep.col_end() - block.col_end());
             self.dep_reach = self.dep_reach.max(reach);
         }
-        self.index.insert(spec.id, block);
-        self.obs.insert(
-            spec.id,
-            Obs { spec: spec.clone(), state: ObsState::Requested, overlay, dep, contribution: 0.0, deltas: 0 },
-        );
+        let hot = Hot {
+            window: block,
+            off: self.values.len(),
+            contribution: 0.0,
+            cost: spec.cost,
+            id: spec.id,
+            deltas: 0,
+            state: ObsState::Requested,
+        };
+        self.values.extend_from_slice(&overlay.value);
+        let cold = Cold { spec: spec.clone(), overlay, dep };
+        // check_spec made sure a new slot number fits in u32.
+        let s = match self.free.pop() {
+            Some(s) => {
+                self.hot[s as usize] = hot;
+                self.cold[s as usize] = Some(cold);
+                s
+            }
+            None => {
+                self.hot.push(hot);
+                self.cold.push(Some(cold));
+                (self.hot.len() - 1) as u32
+            }
+        };
+        self.slots.insert(spec.id, s);
+        self.index.insert(s, block);
         self.counts.requested += 1;
-        self.rank(spec.id);
+        self.rank(s as usize);
         tracing::trace!(id = spec.id, "observation added");
         Ok(())
     }
 
     fn transition(&mut self, id: ObsId, t: Transition) -> Result<(), EngineError> {
-        let o = self.obs.get(&id).ok_or(EngineError::UnknownId { id })?;
-        let from = o.state;
+        let s = self.slot(id).ok_or(EngineError::UnknownId { id })?;
+        let from = self.hot[s].state;
         let to = t.apply(from).map_err(|()| EngineError::InvalidTransition { id, state: from, event: t.name() })?;
-        let block = o.overlay.window;
+        let block = self.hot[s].window;
         let removal = self.config.shed_mode == ShedMode::RemovalLoss;
-        self.unrank(id);
+        self.unrank(s);
         self.count(from, false);
         match to {
             None => {
-                self.index.remove(id, block);
-                self.obs.remove(&id);
+                self.index.remove(s as u32, block);
+                self.free_slot(s);
             }
-            Some(s) => {
-                self.count(s, true);
-                if let Some(o) = self.obs.get_mut(&id) {
-                    o.state = s;
-                }
+            Some(st) => {
+                self.count(st, true);
+                self.hot[s].state = st;
             }
         }
         match (from, to) {
             (ObsState::Requested, Some(ObsState::Pending)) => {
                 self.save_old(&block, Matrix::Pending);
-                if let Some(o) = self.obs.get(&id) {
-                    self.pending_score += max_into(&mut self.pending, &o.overlay);
-                }
-                self.delta_rescore(&block, id, Matrix::Pending);
+                let h = &self.hot[s];
+                self.pending_score += max_into_of(&mut self.pending, &block, &self.values[h.off..h.off + block.len()]);
+                self.delta_rescore(&block, s, Matrix::Pending);
                 if removal {
                     self.rescore_window(&block, false, true);
                 }
@@ -487,13 +607,13 @@ impl CoverageEngine {
             (ObsState::Pending, Some(ObsState::Committed)) => {}
             (ObsState::Committed, Some(ObsState::Executed)) => {
                 self.save_old(&block, Matrix::Executed);
-                if let Some(o) = self.obs.get(&id) {
-                    self.executed_score += max_into(&mut self.executed, &o.overlay);
-                }
+                let h = &self.hot[s];
+                self.executed_score +=
+                    max_into_of(&mut self.executed, &block, &self.values[h.off..h.off + block.len()]);
                 if removal {
                     self.rescore_window(&block, false, true);
                 } else {
-                    self.delta_rescore(&block, id, Matrix::Executed);
+                    self.delta_rescore(&block, s, Matrix::Executed);
                 }
             }
             (ObsState::Requested, None) => {}
@@ -501,14 +621,16 @@ impl CoverageEngine {
             _ => {
                 self.save_old(&block, Matrix::Pending);
                 self.rebuild(&block);
-                self.delta_rescore(&block, id, Matrix::Pending);
+                self.delta_rescore(&block, s, Matrix::Pending);
                 if removal {
                     self.rescore_window(&block, false, true);
                 }
             }
         }
-        if self.obs.contains_key(&id) {
-            self.rescore(id);
+        if to.is_some() {
+            self.rescore(s);
+        } else {
+            self.maybe_compact();
         }
         tracing::trace!(id, event = t.name(), "transition applied");
         Ok(())
@@ -530,20 +652,24 @@ impl CoverageEngine {
             rows: (pw.row_end() + m).min(g.rows) - pw.row0.saturating_sub(m),
             cols: (pw.col_end() + m).min(g.cols) - pw.col0.saturating_sub(m),
         };
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        ids.clear();
-        self.index.query(&query, &mut ids);
-        ids.retain(|id| self.obs.get(id).is_some_and(|o| o.dep.overlaps(&pw)));
-        ids.sort_unstable();
-        let mut blocks = Vec::with_capacity(ids.len());
-        for id in &ids {
-            let Some(o) = self.obs.get(id) else { continue };
-            let ins = &self.instruments[o.spec.instrument as usize];
-            let ov = self.builder.compute(&self.terrain, &self.priority, ins, &o.spec.position, o.spec.azimuth_deg);
-            let state = o.state;
-            if let Some(o) = self.obs.get_mut(id) {
-                o.overlay = ov;
-                blocks.push((o.overlay.window, state));
+        let mut slots = std::mem::take(&mut self.scratch_ids);
+        slots.clear();
+        self.index.query(&query, &mut slots);
+        slots.retain(|&s| self.cold[s as usize].as_ref().is_some_and(|c| c.dep.overlaps(&pw)));
+        // By id, as the observations are recomputed in that order.
+        slots.sort_unstable_by_key(|&s| self.hot[s as usize].id);
+        let mut blocks = Vec::with_capacity(slots.len());
+        for &s in &slots {
+            let s = s as usize;
+            let Some(c) = &self.cold[s] else { continue };
+            let ins = &self.instruments[c.spec.instrument as usize];
+            let ov = self.builder.compute(&self.terrain, &self.priority, ins, &c.spec.position, c.spec.azimuth_deg);
+            // The block depends on the geometry and the spec only, so the index entry holds.
+            debug_assert_eq!(ov.window, self.hot[s].window, "a terrain patch moved a block");
+            self.store_values(s, ov.window, &ov.value);
+            blocks.push((ov.window, self.hot[s].state));
+            if let Some(c) = &mut self.cold[s] {
+                c.overlay = ov;
             }
         }
         for (b, state) in &blocks {
@@ -551,16 +677,17 @@ impl CoverageEngine {
                 self.rebuild(b);
             }
         }
-        let mut touched = ids.clone();
+        let mut touched = slots.clone();
         for (b, _) in &blocks {
             self.index.query(b, &mut touched);
         }
-        touched.sort_unstable();
+        touched.sort_unstable_by_key(|&s| self.hot[s as usize].id);
         touched.dedup();
-        for id in &touched {
-            self.rescore(*id);
+        for &s in &touched {
+            self.rescore(s as usize);
         }
-        self.scratch_ids = ids;
+        self.scratch_ids = slots;
+        self.maybe_compact();
         tracing::debug!(window = ?pw, recomputed = blocks.len(), rescored = touched.len(), "terrain patch applied");
         Ok(())
     }
@@ -573,20 +700,23 @@ impl CoverageEngine {
         }
         self.priority.write_patch(patch).map_err(|e| patch_error(e, &g))?;
         let pw = patch.window;
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        ids.clear();
-        self.index.query(&pw, &mut ids);
-        for id in &ids {
-            if let Some(o) = self.obs.get_mut(id) {
-                o.overlay.reweight(&self.priority, &pw);
+        let mut slots = std::mem::take(&mut self.scratch_ids);
+        slots.clear();
+        self.index.query(&pw, &mut slots);
+        for &s in &slots {
+            let s = s as usize;
+            if let Some(c) = &mut self.cold[s] {
+                c.overlay.reweight(&self.priority, &pw);
+                let h = &self.hot[s];
+                self.values[h.off..h.off + h.window.len()].copy_from_slice(&c.overlay.value);
             }
         }
         self.rebuild(&pw);
-        for id in &ids {
-            self.rescore(*id);
+        for &s in &slots {
+            self.rescore(s as usize);
         }
-        tracing::debug!(window = ?pw, reweighted = ids.len(), "priority patch applied");
-        self.scratch_ids = ids;
+        tracing::debug!(window = ?pw, reweighted = slots.len(), "priority patch applied");
+        self.scratch_ids = slots;
         Ok(())
     }
 
@@ -612,20 +742,21 @@ impl CoverageEngine {
         if w.is_empty() {
             return;
         }
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        let start = ids.len();
-        self.index.query(w, &mut ids);
+        let mut slots = std::mem::take(&mut self.scratch_ids);
+        let start = slots.len();
+        self.index.query(w, &mut slots);
         let mut e = std::mem::take(&mut self.scratch_e);
         let mut p = std::mem::take(&mut self.scratch_p);
         e.clear();
         e.resize(w.len(), 0.0);
         p.clear();
         p.resize(w.len(), 0.0);
-        for id in &ids[start..] {
-            let Some(o) = self.obs.get(id) else { continue };
-            match o.state {
-                ObsState::Executed => max_into_window(&mut e, w, &o.overlay),
-                ObsState::Pending | ObsState::Committed => max_into_window(&mut p, w, &o.overlay),
+        for &s in &slots[start..] {
+            let h = &self.hot[s as usize];
+            let v = &self.values[h.off..h.off + h.window.len()];
+            match h.state {
+                ObsState::Executed => max_into_window_of(&mut e, w, &h.window, v),
+                ObsState::Pending | ObsState::Committed => max_into_window_of(&mut p, w, &h.window, v),
                 ObsState::Requested => {}
             }
         }
@@ -636,8 +767,8 @@ impl CoverageEngine {
         }
         self.executed_score += write_window(&mut self.executed, w, &e);
         self.pending_score += write_window(&mut self.pending, w, &p);
-        ids.truncate(start);
-        self.scratch_ids = ids;
+        slots.truncate(start);
+        self.scratch_ids = slots;
         self.scratch_e = e;
         self.scratch_p = p;
     }
@@ -657,40 +788,78 @@ impl CoverageEngine {
     /// After E or P changed inside `w` only (its old values in `scratch_old`), moves the
     /// contributions that depend on it by the exact per-cell change over each block's
     /// intersection with `w`: requested ones for P, pending ones for E (contribution mode).
-    /// `skip` (the observation whose event this is) is re-scored in full by the caller.
-    fn delta_rescore(&mut self, w: &CellWindow, skip: ObsId, which: Matrix) {
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        let start = ids.len();
-        self.index.query(w, &mut ids);
+    /// `skip` (the slot whose event this is) is re-scored in full by the caller.
+    ///
+    /// Only the cells that changed can move a contribution, so each row of `w` first gets its
+    /// span of changed columns, and a block reads its values over the spans only. The sum
+    /// visits the changed cells in the same order as a sweep over the whole intersection that
+    /// skips unchanged cells, so the result is the same to the bit.
+    fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix) {
+        let mut slots = std::mem::take(&mut self.scratch_ids);
+        let start = slots.len();
+        self.index.query(w, &mut slots);
         let old = std::mem::take(&mut self.scratch_old);
+        let mut spans = std::mem::take(&mut self.scratch_spans);
         let want = match which {
             Matrix::Pending => ObsState::Requested,
             Matrix::Executed => ObsState::Pending,
         };
-        for &id in &ids[start..] {
-            let Some(o) = self.obs.get(&id) else { continue };
-            if id == skip || o.state != want {
-                continue;
-            }
-            if o.deltas >= REFRESH_AFTER_DELTAS {
-                self.rescore(id);
-                continue;
-            }
+        // Changed columns per row of w, and the rows [first, last) holding any.
+        spans.clear();
+        let (mut first, mut last) = (w.row_end(), w.row0);
+        {
             let m = match which {
                 Matrix::Pending => &self.pending,
                 Matrix::Executed => &self.executed,
             };
-            let ow = o.overlay.window;
+            for (i, r) in (w.row0..w.row_end()).enumerate() {
+                let news = &m.row(r)[w.col0..w.col_end()];
+                let olds = &old[i * w.cols..(i + 1) * w.cols];
+                let lo = news.iter().zip(olds).position(|(n, o)| n != o);
+                let span = match lo {
+                    Some(lo) => {
+                        let hi = news.iter().zip(olds).rposition(|(n, o)| n != o).map_or(lo, |h| h + 1);
+                        first = first.min(r);
+                        last = r + 1;
+                        (w.col0 + lo, w.col0 + hi)
+                    }
+                    None => (w.col0, w.col0),
+                };
+                spans.push(span);
+            }
+        }
+        for &s in &slots[start..] {
+            let s = s as usize;
+            let h = self.hot[s];
+            if s == skip || h.state != want {
+                continue;
+            }
+            if h.deltas >= REFRESH_AFTER_DELTAS {
+                self.rescore(s);
+                continue;
+            }
+            let ow = h.window;
             let Some(i) = ow.intersection(w) else { continue };
             self.work.delta_rescores += 1;
-            self.work.cells += i.len() as u64;
+            let m = match which {
+                Matrix::Pending => &self.pending,
+                Matrix::Executed => &self.executed,
+            };
+            let value = &self.values[h.off..h.off + ow.len()];
             let mut d = 0.0f64;
-            for r in i.row0..i.row_end() {
-                let ob = (r - ow.row0) * ow.cols + (i.col0 - ow.col0);
-                let wb = (r - w.row0) * w.cols + (i.col0 - w.col0);
-                let vals = &o.overlay.value[ob..ob + i.cols];
-                let olds = &old[wb..wb + i.cols];
-                let news = &m.row(r)[i.col0..i.col_end()];
+            let mut cells = 0usize;
+            for r in i.row0.max(first)..i.row_end().min(last) {
+                let (lo, hi) = spans[r - w.row0];
+                let (c0, c1) = (lo.max(i.col0), hi.min(i.col_end()));
+                if c0 >= c1 {
+                    continue;
+                }
+                cells += c1 - c0;
+                let ob = (r - ow.row0) * ow.cols + (c0 - ow.col0);
+                let wb = (r - w.row0) * w.cols + (c0 - w.col0);
+                let vals = &value[ob..ob + (c1 - c0)];
+                let olds = &old[wb..wb + (c1 - c0)];
+                let news = &m.row(r)[c0..c1];
                 for ((&v, &mo), &mn) in vals.iter().zip(olds).zip(news) {
                     if mo != mn {
                         let before = if v > mo { v as f64 - mo as f64 } else { 0.0 };
@@ -699,136 +868,127 @@ impl CoverageEngine {
                     }
                 }
             }
+            self.work.cells += cells as u64;
             if d == 0.0 {
                 continue;
             }
-            let c = (o.contribution + d).max(0.0);
-            self.unrank(id);
-            if let Some(o) = self.obs.get_mut(&id) {
-                o.contribution = c;
-                o.deltas += 1;
-            }
-            self.insert_rank(id);
+            let c = (h.contribution + d).max(0.0);
+            self.unrank(s);
+            let h = &mut self.hot[s];
+            h.contribution = c;
+            h.deltas += 1;
+            self.insert_rank(s);
         }
-        ids.truncate(start);
-        self.scratch_ids = ids;
+        slots.truncate(start);
+        self.scratch_ids = slots;
         self.scratch_old = old;
+        self.scratch_spans = spans;
     }
 
     /// Re-scores the requested (and/or pending) observations whose blocks overlap `w`.
     fn rescore_window(&mut self, w: &CellWindow, requested: bool, pending: bool) {
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        let start = ids.len();
-        self.index.query(w, &mut ids);
-        for &id in &ids[start..] {
-            let Some(o) = self.obs.get(&id) else { continue };
-            let go = match o.state {
+        let mut slots = std::mem::take(&mut self.scratch_ids);
+        let start = slots.len();
+        self.index.query(w, &mut slots);
+        for &s in &slots[start..] {
+            let go = match self.hot[s as usize].state {
                 ObsState::Requested => requested,
                 ObsState::Pending => pending,
                 _ => false,
             };
             if go {
-                self.rescore(id);
+                self.rescore(s as usize);
             }
         }
-        ids.truncate(start);
-        self.scratch_ids = ids;
+        slots.truncate(start);
+        self.scratch_ids = slots;
     }
 
-    fn key(&self, o: &Obs) -> f64 {
-        key_of(self.config.rank_by, o.contribution, o.spec.cost)
-    }
-
-    /// Removes `id` from the ranking of its state.
-    fn unrank(&mut self, id: ObsId) {
-        let Some(o) = self.obs.get(&id) else { return };
-        let k = Key::new(self.key(o));
-        match o.state {
+    /// Removes slot `s` from the ranking of its state.
+    fn unrank(&mut self, s: usize) {
+        let h = &self.hot[s];
+        let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
+        match h.state {
             ObsState::Requested => {
-                self.requested_rank.remove(&(Reverse(k), id));
+                self.requested_rank.remove(&(Reverse(k), h.id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.remove(&(Reverse(Key::new(o.contribution)), id));
+                    self.requested_raw.remove(&(Reverse(Key::new(h.contribution)), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.remove(&(k, id));
+                self.pending_rank.remove(&(k, h.id));
             }
             _ => {}
         }
     }
 
-    /// Inserts `id` into the ranking of its state with its stored contribution.
-    fn insert_rank(&mut self, id: ObsId) {
-        let Some(o) = self.obs.get(&id) else { return };
-        let k = Key::new(self.key(o));
-        match o.state {
+    /// Inserts slot `s` into the ranking of its state with its stored contribution.
+    fn insert_rank(&mut self, s: usize) {
+        let h = &self.hot[s];
+        let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
+        match h.state {
             ObsState::Requested => {
-                self.requested_rank.insert((Reverse(k), id));
+                self.requested_rank.insert((Reverse(k), h.id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.insert((Reverse(Key::new(o.contribution)), id));
+                    self.requested_raw.insert((Reverse(Key::new(h.contribution)), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.insert((k, id));
+                self.pending_rank.insert((k, h.id));
             }
             _ => {}
         }
     }
 
-    /// Computes the contribution of `id` in its current state and ranks it (it must not be
+    /// Computes the contribution of slot `s` in its current state and ranks it (it must not be
     /// ranked yet).
-    fn rank(&mut self, id: ObsId) {
-        let c = self.compute_contribution(id);
-        if let Some(o) = self.obs.get_mut(&id) {
-            o.contribution = c;
-            o.deltas = 0;
-            self.work.full_rescores += 1;
-            self.work.cells += o.overlay.window.len() as u64;
-        }
-        self.insert_rank(id);
+    fn rank(&mut self, s: usize) {
+        let c = self.compute_contribution(s);
+        let h = &mut self.hot[s];
+        h.contribution = c;
+        h.deltas = 0;
+        self.work.full_rescores += 1;
+        self.work.cells += h.window.len() as u64;
+        self.insert_rank(s);
     }
 
     /// Re-scores a ranked observation.
-    fn rescore(&mut self, id: ObsId) {
-        self.unrank(id);
-        self.rank(id);
+    fn rescore(&mut self, s: usize) {
+        self.unrank(s);
+        self.rank(s);
     }
 
-    fn compute_contribution(&mut self, id: ObsId) -> f64 {
-        let Some(o) = self.obs.get(&id) else { return 0.0 };
-        match o.state {
-            ObsState::Requested => contribution(&o.overlay, &self.pending),
+    fn compute_contribution(&mut self, s: usize) -> f64 {
+        let h = &self.hot[s];
+        match h.state {
+            ObsState::Requested => contribution_of(&h.window, self.values_of(s), &self.pending),
             ObsState::Pending => match self.config.shed_mode {
-                ShedMode::Contribution => contribution(&o.overlay, &self.executed),
-                ShedMode::RemovalLoss => self.removal_loss(id),
+                ShedMode::Contribution => contribution_of(&h.window, self.values_of(s), &self.executed),
+                ShedMode::RemovalLoss => self.removal_loss(s),
             },
             ObsState::Committed | ObsState::Executed => 0.0,
         }
     }
 
-    /// score(P) - score(P without `id`), over `id`'s block.
-    fn removal_loss(&mut self, id: ObsId) -> f64 {
-        let Some(o) = self.obs.get(&id) else { return 0.0 };
-        let w = o.overlay.window;
+    /// score(P) - score(P without slot `s`), over its block.
+    fn removal_loss(&mut self, s: usize) -> f64 {
+        let w = self.hot[s].window;
         if w.is_empty() {
             return 0.0;
         }
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        let start = ids.len();
-        self.index.query(&w, &mut ids);
+        let mut slots = std::mem::take(&mut self.scratch_ids);
+        let start = slots.len();
+        self.index.query(&w, &mut slots);
         let mut buf = std::mem::take(&mut self.scratch_e);
         buf.clear();
         for r in w.row0..w.row_end() {
             buf.extend_from_slice(&self.executed.row(r)[w.col0..w.col_end()]);
         }
-        for other in &ids[start..] {
-            if *other == id {
-                continue;
-            }
-            if let Some(x) = self.obs.get(other)
-                && x.state.in_plan()
-            {
-                max_into_window(&mut buf, &w, &x.overlay);
+        for &other in &slots[start..] {
+            let other = other as usize;
+            let x = &self.hot[other];
+            if other != s && x.state.in_plan() {
+                max_into_window_of(&mut buf, &w, &x.window, &self.values[x.off..x.off + x.window.len()]);
             }
         }
         let mut loss = 0.0f64;
@@ -840,14 +1000,17 @@ impl CoverageEngine {
                 }
             }
         }
-        ids.truncate(start);
-        self.scratch_ids = ids;
+        slots.truncate(start);
+        self.scratch_ids = slots;
         self.scratch_e = buf;
         loss
     }
 
     fn entry(&self, id: ObsId) -> Option<RankEntry> {
-        self.obs.get(&id).map(|o| RankEntry { id, contribution: o.contribution, state: o.state, cost: o.spec.cost })
+        self.slot(id).map(|s| {
+            let h = &self.hot[s];
+            RankEntry { id, contribution: h.contribution, state: h.state, cost: h.cost }
+        })
     }
 
     // ----- queries -----
@@ -939,20 +1102,20 @@ impl CoverageEngine {
     }
     /// The state of an observation.
     pub fn state(&self, id: ObsId) -> Option<ObsState> {
-        self.obs.get(&id).map(|o| o.state)
+        self.slot(id).map(|s| self.hot[s].state)
     }
     /// An observation's spec.
     pub fn observation(&self, id: ObsId) -> Option<&ObservationSpec> {
-        self.obs.get(&id).map(|o| &o.spec)
+        self.slot(id).and_then(|s| self.cold[s].as_ref()).map(|c| &c.spec)
     }
     /// An observation's overlay.
     pub fn overlay(&self, id: ObsId) -> Option<&Overlay> {
-        self.obs.get(&id).map(|o| &o.overlay)
+        self.slot(id).and_then(|s| self.cold[s].as_ref()).map(|c| &c.overlay)
     }
     /// An observation's current contribution (c(o, P) when requested; c(o, E) or the removal
     /// loss when pending; 0 when committed or executed).
     pub fn contribution(&self, id: ObsId) -> Option<f64> {
-        self.obs.get(&id).map(|o| o.contribution)
+        self.slot(id).map(|s| self.hot[s].contribution)
     }
     /// Cumulative work of incremental updates since construction.
     pub fn work(&self) -> WorkCounters {
@@ -968,14 +1131,18 @@ impl CoverageEngine {
     }
     /// Every observation with its state, by id.
     pub fn observations(&self) -> Vec<(ObservationSpec, ObsState)> {
-        let mut v: Vec<_> = self.obs.values().map(|o| (o.spec.clone(), o.state)).collect();
+        let mut v: Vec<_> = self.live().map(|(h, c)| (c.spec.clone(), h.state)).collect();
         v.sort_by_key(|(s, _)| s.id);
         v
+    }
+    /// The live observations' records, by slot.
+    fn live(&self) -> impl Iterator<Item = (&Hot, &Cold)> {
+        self.hot.iter().zip(&self.cold).filter_map(|(h, c)| c.as_ref().map(|c| (h, c)))
     }
     /// A comparable picture of the whole state.
     pub fn snapshot(&self) -> EngineSnapshot {
         let mut observations: Vec<_> =
-            self.obs.values().map(|o| (o.spec.clone(), o.state, o.contribution, o.overlay.clone())).collect();
+            self.live().map(|(h, c)| (c.spec.clone(), h.state, h.contribution, c.overlay.clone())).collect();
         observations.sort_by_key(|(s, ..)| s.id);
         EngineSnapshot {
             terrain: self.terrain.clone(),
@@ -1004,6 +1171,7 @@ impl RankBy {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::coverage::contribution;
 
     fn flat(n: usize) -> CoverageEngine {
         let g = GridGeometry::new(n, n, 0.5, 0.0, n as Real * 0.5).expect("valid");
@@ -1103,8 +1271,54 @@ mod tests {
             assert!((kept - full).abs() <= 1e-9 * full.max(1.0), "step {i}: kept {kept} vs full {full}");
             e.apply(&Event::Unschedule(2)).expect("unschedule");
         }
-        let deltas = e.obs.get(&1).map(|o| o.deltas).expect("exists");
+        let deltas = e.slot(1).map(|s| e.hot[s].deltas).expect("exists");
         assert!(deltas < REFRESH_AFTER_DELTAS, "the running sum was refreshed ({deltas} deltas pending)");
+    }
+
+    /// The arena copy of every live overlay equals the overlay, through withdrawals (freed
+    /// slots reused, the arena compacted), terrain and priority patches.
+    #[test]
+    fn the_value_arena_follows_the_overlays() {
+        let check = |e: &CoverageEngine| {
+            for (h, c) in e.live() {
+                assert_eq!(h.window, c.overlay.window, "observation {}", h.id);
+                let v = &e.values[h.off..h.off + h.window.len()];
+                assert!(
+                    v.iter().zip(&c.overlay.value).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "observation {}",
+                    h.id
+                );
+                assert_eq!(e.slot(h.id).map(|s| e.hot[s].id), Some(h.id));
+            }
+            assert!(e.garbage * 2 < e.values.len().max(1), "compacted: {} of {}", e.garbage, e.values.len());
+        };
+        let mut e = flat(64);
+        for id in 0..12u32 {
+            e.apply(&at(id, 3.1 + 2.3 * id as Real, 5.2 + 1.7 * id as Real)).expect("add");
+        }
+        for id in [1, 4, 7] {
+            e.apply(&Event::Schedule(id)).expect("schedule");
+        }
+        check(&e);
+        for id in [0, 1, 2, 3, 5, 6, 8] {
+            e.apply(&Event::Withdraw(id)).expect("withdraw");
+            check(&e);
+        }
+        assert!(e.values.len() < 12 * e.overlay(4).expect("exists").window.len(), "the arena shrank");
+        for id in 20..26u32 {
+            e.apply(&at(id, 4.4 + 3.1 * (id - 20) as Real, 20.3)).expect("add");
+        }
+        assert_eq!(e.hot.len(), 12, "freed slots are reused");
+        let w = CellWindow { row0: 20, col0: 10, rows: 6, cols: 5 };
+        e.apply(&Event::TerrainPatch(GridPatch { window: w, values: vec![0.9; w.len()] })).expect("patch");
+        e.apply(&Event::PriorityPatch(GridPatch { window: w, values: vec![0.5; w.len()] })).expect("patch");
+        check(&e);
+        for (h, c) in e.live() {
+            if h.state == ObsState::Requested {
+                let full = contribution(&c.overlay, e.pending_matrix());
+                assert!((h.contribution - full).abs() <= 1e-9 * full.max(1.0), "observation {}", h.id);
+            }
+        }
     }
 
     #[test]

@@ -10,13 +10,31 @@
 
 use super::grid::{CellWindow, GridGeometry};
 
-/// Observation ids by block, bucketed.
+/// One indexed block: the id and its window's bounds as u32 (20 bytes, against 40 for an id
+/// and a `CellWindow`: a query reads every entry of the buckets it spans, so their size is the
+/// query's memory traffic).
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    id: u32,
+    row0: u32,
+    col0: u32,
+    row_end: u32,
+    col_end: u32,
+}
+
+/// `v` as u32, saturated (the index is for grids of at most u32::MAX rows and columns, which
+/// the engine checks; saturation only keeps an out-of-contract grid from wrapping around).
+fn narrow(v: usize) -> u32 {
+    u32::try_from(v).unwrap_or(u32::MAX)
+}
+
+/// Observation ids by block, bucketed. For grids of at most `u32::MAX` rows and columns.
 #[derive(Debug, Clone)]
 pub struct BucketIndex {
     bucket: usize,
     brows: usize,
     bcols: usize,
-    buckets: Vec<Vec<(u32, CellWindow)>>,
+    buckets: Vec<Vec<Entry>>,
     len: usize,
 }
 
@@ -59,9 +77,16 @@ impl BucketIndex {
             return;
         }
         let (r0, r1, c0, c1) = self.span(&w);
+        let e = Entry {
+            id,
+            row0: narrow(w.row0),
+            col0: narrow(w.col0),
+            row_end: narrow(w.row_end()),
+            col_end: narrow(w.col_end()),
+        };
         for br in r0..=r1 {
             for bc in c0..=c1 {
-                self.buckets[br * self.bcols + bc].push((id, w));
+                self.buckets[br * self.bcols + bc].push(e);
             }
         }
         self.len += 1;
@@ -77,7 +102,7 @@ impl BucketIndex {
         for br in r0..=r1 {
             for bc in c0..=c1 {
                 let b = &mut self.buckets[br * self.bcols + bc];
-                if let Some(p) = b.iter().position(|e| e.0 == id) {
+                if let Some(p) = b.iter().position(|e| e.id == id) {
                     b.swap_remove(p);
                     found = true;
                 }
@@ -95,14 +120,18 @@ impl BucketIndex {
         }
         let b = self.bucket;
         let (r0, r1, c0, c1) = self.span(w);
+        let (qr0, qc0, qr1, qc1) = (narrow(w.row0), narrow(w.col0), narrow(w.row_end()), narrow(w.col_end()));
         for br in r0..=r1 {
             for bc in c0..=c1 {
-                for (id, e) in &self.buckets[br * self.bcols + bc] {
-                    if let Some(i) = e.intersection(w)
-                        && (i.row0 / b).min(self.brows - 1) == br
-                        && (i.col0 / b).min(self.bcols - 1) == bc
+                for e in &self.buckets[br * self.bcols + bc] {
+                    // The intersection's top-left cell, if the two share a cell.
+                    let (ir0, ic0) = (e.row0.max(qr0), e.col0.max(qc0));
+                    if ir0 < e.row_end.min(qr1)
+                        && ic0 < e.col_end.min(qc1)
+                        && (ir0 as usize / b).min(self.brows - 1) == br
+                        && (ic0 as usize / b).min(self.bcols - 1) == bc
                     {
-                        out.push(*id);
+                        out.push(e.id);
                     }
                 }
             }
