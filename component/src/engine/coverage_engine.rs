@@ -22,7 +22,7 @@
 //! everything from scratch; property tests compare the two after random event sequences.
 
 use std::cmp::Reverse;
-use std::collections::{BTreeSet, HashMap};
+use std::collections::HashMap;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,7 +35,7 @@ use super::lifecycle::{ObsState, Transition};
 use super::math::{Point2, Real};
 use super::overlay::{Overlay, OverlayBuilder};
 use super::priority::first_bad_weight;
-use super::ranking::{EngineConfig, Key, RankBy, RankEntry, ShedMode, key_of, pick_add, pick_shed};
+use super::ranking::{EngineConfig, Key, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed};
 use super::spatial_index::BucketIndex;
 use super::visibility::{ReferenceR3, SweepViewshed, Viewshed, ViewshedRequest, VisibilityError};
 
@@ -275,10 +275,10 @@ pub struct CoverageEngine {
     garbage: usize,
     /// slots by block
     index: BucketIndex,
-    requested_rank: BTreeSet<(Reverse<Key>, ObsId)>,
+    requested_rank: RankIndex<(Reverse<Key>, ObsId)>,
     /// requested by raw contribution, kept only under RankBy::PerUnitCost (for upper_bound)
-    requested_raw: BTreeSet<(Reverse<Key>, ObsId)>,
-    pending_rank: BTreeSet<(Key, ObsId)>,
+    requested_raw: RankIndex<(Reverse<Key>, ObsId)>,
+    pending_rank: RankIndex<(Key, ObsId)>,
     counts: StateCounts,
     builder: OverlayBuilder<EngineViewshed>,
     rng: ChaCha8Rng,
@@ -400,9 +400,9 @@ impl CoverageEngine {
             garbage: 0,
             scratch_spans: Vec::new(),
             index: BucketIndex::new(&g, bucket),
-            requested_rank: BTreeSet::new(),
-            requested_raw: BTreeSet::new(),
-            pending_rank: BTreeSet::new(),
+            requested_rank: RankIndex::new(),
+            requested_raw: RankIndex::new(),
+            pending_rank: RankIndex::new(),
             counts: StateCounts::default(),
             builder: OverlayBuilder::new(EngineViewshed::Sweep(Box::default())),
             rng: ChaCha8Rng::seed_from_u64(config.seed),

@@ -148,9 +148,146 @@ fn pick_weighted(weights: impl Iterator<Item = f64>, total: f64, u: f64, n: usiz
     last_positive.min(n - 1)
 }
 
+/// Most entries a [`RankIndex`] chunk holds before it splits in two.
+const CHUNK_MAX: usize = 64;
+
+/// The ordered index behind each ranking: a set kept as sorted chunks of at most
+/// [`CHUNK_MAX`] entries plus a dense array of every chunk's last entry.
+///
+/// Why not `BTreeSet`: an incremental event moves ~20 to 40 ranked keys (a remove and an
+/// insert each), and a B-tree of thousands of entries answers each with a walk down four or
+/// five levels of separately allocated nodes, a dependent cache miss per level once the ranking
+/// outgrows the core's cache. Here an update binary-searches the dense array of chunk ends
+/// (a few KB, kept warm by every update) and then one contiguous chunk of at most 1 KB of
+/// 16-byte keys, and shifts at most that chunk: two levels whatever the size. Iteration is in
+/// order, chunk after chunk.
+#[derive(Debug, Clone)]
+pub struct RankIndex<T> {
+    chunks: Vec<Vec<T>>,
+    /// `lasts[i]` = the last (largest) entry of `chunks[i]`; no chunk is empty
+    lasts: Vec<T>,
+    len: usize,
+}
+
+impl<T> Default for RankIndex<T> {
+    fn default() -> Self {
+        Self { chunks: Vec::new(), lasts: Vec::new(), len: 0 }
+    }
+}
+
+impl<T: Ord + Copy> RankIndex<T> {
+    /// An empty index.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True without entries.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The chunk that holds `x` or would: the first whose last entry is >= x, else the last.
+    fn chunk_of(&self, x: &T) -> usize {
+        self.lasts.partition_point(|l| l < x).min(self.chunks.len().saturating_sub(1))
+    }
+
+    /// Adds `x`; false (and nothing changes) if it is already there.
+    pub fn insert(&mut self, x: T) -> bool {
+        if self.chunks.is_empty() {
+            self.chunks.push(vec![x]);
+            self.lasts.push(x);
+            self.len = 1;
+            return true;
+        }
+        let ci = self.chunk_of(&x);
+        let c = &mut self.chunks[ci];
+        let pos = c.partition_point(|e| e < &x);
+        if c.get(pos) == Some(&x) {
+            return false;
+        }
+        c.insert(pos, x);
+        self.len += 1;
+        if c.len() > CHUNK_MAX {
+            let tail = c.split_off(c.len() / 2);
+            // Both halves are non-empty.
+            let (head_last, tail_last) = (c[c.len() - 1], tail[tail.len() - 1]);
+            self.lasts[ci] = head_last;
+            self.chunks.insert(ci + 1, tail);
+            self.lasts.insert(ci + 1, tail_last);
+        } else {
+            self.lasts[ci] = c[c.len() - 1];
+        }
+        true
+    }
+
+    /// Removes `x`; false if it was not there.
+    pub fn remove(&mut self, x: &T) -> bool {
+        if self.chunks.is_empty() {
+            return false;
+        }
+        let ci = self.chunk_of(x);
+        let c = &mut self.chunks[ci];
+        let Ok(pos) = c.binary_search(x) else { return false };
+        c.remove(pos);
+        self.len -= 1;
+        if c.is_empty() {
+            self.chunks.remove(ci);
+            self.lasts.remove(ci);
+            return true;
+        }
+        self.lasts[ci] = c[c.len() - 1];
+        // A chunk under a quarter full joins a neighbour when the two fit in one.
+        if c.len() < CHUNK_MAX / 4 && self.chunks.len() > 1 {
+            let a = if ci + 1 < self.chunks.len() { ci } else { ci - 1 };
+            if self.chunks[a].len() + self.chunks[a + 1].len() <= CHUNK_MAX {
+                let tail = self.chunks.remove(a + 1);
+                self.chunks[a].extend_from_slice(&tail);
+                self.lasts.remove(a);
+            }
+        }
+        true
+    }
+
+    /// The entries in order.
+    pub fn iter(&self) -> impl DoubleEndedIterator<Item = &T> + '_ {
+        self.chunks.iter().flatten()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+    use std::collections::BTreeSet;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn rank_index_equals_a_btree_set(
+            ops in proptest::collection::vec((any::<bool>(), 0u32..400), 0..3000),
+        ) {
+            let mut fast = RankIndex::new();
+            let mut slow = BTreeSet::new();
+            for (insert, k) in ops {
+                let x = (Key::new(f64::from(k % 97) * 0.5), k);
+                if insert {
+                    prop_assert_eq!(fast.insert(x), slow.insert(x));
+                } else {
+                    prop_assert_eq!(fast.remove(&x), slow.remove(&x));
+                }
+                prop_assert_eq!(fast.len(), slow.len());
+            }
+            prop_assert!(fast.iter().copied().eq(slow.iter().copied()), "same entries in the same order");
+            prop_assert!(fast.iter().rev().copied().eq(slow.iter().rev().copied()));
+            prop_assert!(fast.chunks.iter().all(|c| !c.is_empty() && c.len() <= CHUNK_MAX));
+            prop_assert!(fast.chunks.iter().zip(&fast.lasts).all(|(c, l)| c.last() == Some(l)));
+        }
+    }
 
     #[test]
     fn keys_order_totally_and_zero_is_one_value() {
