@@ -173,6 +173,15 @@ enum Matrix {
     Executed,
 }
 
+/// Which observations an update visits.
+#[derive(Debug, Clone, Copy)]
+enum Near {
+    /// those whose blocks overlap this window (an index query)
+    Window(CellWindow),
+    /// those whose blocks overlap this slot's block, itself excluded (its neighbour list)
+    Of(usize),
+}
+
 /// A contribution is recomputed in full after this many delta updates, which bounds the
 /// rounding drift of the running sums (each delta is exact per cell; only the order of f64
 /// additions differs from a full sum).
@@ -268,6 +277,10 @@ pub struct CoverageEngine {
     /// per slot; `None` when free
     cold: Vec<Option<Cold>>,
     free: Vec<u32>,
+    /// per slot, the slots of the other observations whose blocks overlap its block (the
+    /// index query of an event around its own block, kept: a few contiguous bytes instead of
+    /// the index's buckets)
+    nbrs: Vec<Vec<u32>>,
     /// the overlays' weighted values, each row-major over its block at `Hot::off`: the values
     /// an event reads are in one allocation, reached from the hot record without a pointer
     values: Vec<f32>,
@@ -396,6 +409,7 @@ impl CoverageEngine {
             hot: Vec::new(),
             cold: Vec::new(),
             free: Vec::new(),
+            nbrs: Vec::new(),
             values: Vec::new(),
             garbage: 0,
             scratch_spans: Vec::new(),
@@ -486,11 +500,33 @@ impl CoverageEngine {
         &self.values[h.off..h.off + h.window.len()]
     }
 
-    /// Frees slot `s` (its values become garbage until the next compaction).
+    /// Removes slot `s` from its neighbours' lists (its own list stays until it is freed).
+    fn detach(&mut self, s: usize) {
+        let near = std::mem::take(&mut self.nbrs[s]);
+        for &x in &near {
+            let l = &mut self.nbrs[x as usize];
+            if let Some(p) = l.iter().position(|&y| y as usize == s) {
+                l.swap_remove(p);
+            }
+        }
+        self.nbrs[s] = near;
+    }
+
+    /// Appends the slots `near` names to `out`.
+    fn near(&self, near: Near, out: &mut Vec<u32>) {
+        match near {
+            Near::Window(w) => self.index.query(&w, out),
+            Near::Of(s) => out.extend_from_slice(&self.nbrs[s]),
+        }
+    }
+
+    /// Frees slot `s`, detached and out of the index (its values become garbage until the next
+    /// compaction).
     fn free_slot(&mut self, s: usize) {
         if let Some(c) = self.cold[s].take() {
             self.slots.remove(&c.spec.id);
         }
+        self.nbrs[s].clear();
         self.garbage += self.hot[s].window.len();
         self.hot[s].window = CellWindow::default();
         self.free.push(s as u32);
@@ -565,9 +601,17 @@ impl CoverageEngine {
             None => {
                 self.hot.push(hot);
                 self.cold.push(Some(cold));
+                self.nbrs.push(Vec::new());
                 (self.hot.len() - 1) as u32
             }
         };
+        let mut near = std::mem::take(&mut self.nbrs[s as usize]);
+        near.clear();
+        self.index.query(&block, &mut near);
+        for &x in &near {
+            self.nbrs[x as usize].push(s);
+        }
+        self.nbrs[s as usize] = near;
         self.slots.insert(spec.id, s);
         self.index.insert(s, block);
         self.counts.requested += 1;
@@ -587,7 +631,7 @@ impl CoverageEngine {
         match to {
             None => {
                 self.index.remove(s as u32, block);
-                self.free_slot(s);
+                self.detach(s);
             }
             Some(st) => {
                 self.count(st, true);
@@ -620,7 +664,8 @@ impl CoverageEngine {
             // Leaving the plan: pending/committed -> requested or gone.
             _ => {
                 self.save_old(&block, Matrix::Pending);
-                self.rebuild(&block);
+                // The planned overlays over the block are its neighbours' (it left the plan).
+                self.rebuild(&block, Near::Of(s));
                 self.delta_rescore(&block, s, Matrix::Pending);
                 if removal {
                     self.rescore_window(&block, false, true);
@@ -630,6 +675,7 @@ impl CoverageEngine {
         if to.is_some() {
             self.rescore(s);
         } else {
+            self.free_slot(s);
             self.maybe_compact();
         }
         tracing::trace!(id, event = t.name(), "transition applied");
@@ -674,7 +720,7 @@ impl CoverageEngine {
         }
         for (b, state) in &blocks {
             if *state != ObsState::Requested {
-                self.rebuild(b);
+                self.rebuild(b, Near::Window(*b));
             }
         }
         let mut touched = slots.clone();
@@ -711,7 +757,7 @@ impl CoverageEngine {
                 self.values[h.off..h.off + h.window.len()].copy_from_slice(&c.overlay.value);
             }
         }
-        self.rebuild(&pw);
+        self.rebuild(&pw, Near::Window(pw));
         for &s in &slots {
             self.rescore(s as usize);
         }
@@ -737,14 +783,14 @@ impl CoverageEngine {
     }
 
     /// Rebuilds E and P over window `w` from the overlays of the executed and planned
-    /// observations that overlap it.
-    fn rebuild(&mut self, w: &CellWindow) {
+    /// observations among `near` (which holds every one of them that overlaps `w`).
+    fn rebuild(&mut self, w: &CellWindow, near: Near) {
         if w.is_empty() {
             return;
         }
         let mut slots = std::mem::take(&mut self.scratch_ids);
         let start = slots.len();
-        self.index.query(w, &mut slots);
+        self.near(near, &mut slots);
         let mut e = std::mem::take(&mut self.scratch_e);
         let mut p = std::mem::take(&mut self.scratch_p);
         e.clear();
@@ -797,7 +843,8 @@ impl CoverageEngine {
     fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix) {
         let mut slots = std::mem::take(&mut self.scratch_ids);
         let start = slots.len();
-        self.index.query(w, &mut slots);
+        // `w` is the block of `skip`: the observations overlapping it are its neighbours.
+        self.near(Near::Of(skip), &mut slots);
         let old = std::mem::take(&mut self.scratch_old);
         let mut spans = std::mem::take(&mut self.scratch_spans);
         let want = match which {
@@ -978,7 +1025,7 @@ impl CoverageEngine {
         }
         let mut slots = std::mem::take(&mut self.scratch_ids);
         let start = slots.len();
-        self.index.query(&w, &mut slots);
+        self.near(Near::Of(s), &mut slots);
         let mut buf = std::mem::take(&mut self.scratch_e);
         buf.clear();
         for r in w.row0..w.row_end() {
@@ -1275,10 +1322,11 @@ mod tests {
         assert!(deltas < REFRESH_AFTER_DELTAS, "the running sum was refreshed ({deltas} deltas pending)");
     }
 
-    /// The arena copy of every live overlay equals the overlay, through withdrawals (freed
+    /// The arena copy of every live overlay equals the overlay and every neighbour list equals
+    /// the index query around the block, through withdrawals (freed
     /// slots reused, the arena compacted), terrain and priority patches.
     #[test]
-    fn the_value_arena_follows_the_overlays() {
+    fn the_value_arena_and_the_neighbour_lists_follow_the_overlays() {
         let check = |e: &CoverageEngine| {
             for (h, c) in e.live() {
                 assert_eq!(h.window, c.overlay.window, "observation {}", h.id);
@@ -1288,7 +1336,15 @@ mod tests {
                     "observation {}",
                     h.id
                 );
-                assert_eq!(e.slot(h.id).map(|s| e.hot[s].id), Some(h.id));
+                let s = e.slot(h.id).expect("live");
+                assert_eq!(e.hot[s].id, h.id);
+                let mut want = Vec::new();
+                e.index.query(&h.window, &mut want);
+                want.retain(|&x| x as usize != s);
+                want.sort_unstable();
+                let mut got = e.nbrs[s].clone();
+                got.sort_unstable();
+                assert_eq!(got, want, "neighbours of observation {}", h.id);
             }
             assert!(e.garbage * 2 < e.values.len().max(1), "compacted: {} of {}", e.garbage, e.values.len());
         };
