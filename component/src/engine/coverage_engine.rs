@@ -27,7 +27,7 @@ use std::collections::HashMap;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::coverage::{contribution_of, max_into_of, max_into_window_of, write_window};
+use super::coverage::{contribution_of, delta_run, max_into_of, max_into_window_of, write_window};
 use super::error::EngineError;
 use super::grid::{CellWindow, Grid, GridError, GridGeometry, GridPatch};
 use super::instrument::Instrument;
@@ -907,13 +907,7 @@ impl CoverageEngine {
                 let vals = &value[ob..ob + (c1 - c0)];
                 let olds = &old[wb..wb + (c1 - c0)];
                 let news = &m.row(r)[c0..c1];
-                for ((&v, &mo), &mn) in vals.iter().zip(olds).zip(news) {
-                    if mo != mn {
-                        let before = if v > mo { v as f64 - mo as f64 } else { 0.0 };
-                        let after = if v > mn { v as f64 - mn as f64 } else { 0.0 };
-                        d += after - before;
-                    }
-                }
+                d = delta_run(d, vals, olds, news);
             }
             self.work.cells += cells as u64;
             if d == 0.0 {
