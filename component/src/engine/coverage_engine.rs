@@ -914,11 +914,8 @@ impl CoverageEngine {
                 continue;
             }
             let c = (h.contribution + d).max(0.0);
-            self.unrank(s);
-            let h = &mut self.hot[s];
-            h.contribution = c;
-            h.deltas += 1;
-            self.insert_rank(s);
+            self.rerank(s, c);
+            self.hot[s].deltas += 1;
         }
         slots.truncate(start);
         self.scratch_ids = slots;
@@ -958,6 +955,27 @@ impl CoverageEngine {
             }
             ObsState::Pending => {
                 self.pending_rank.remove(&(k, h.id));
+            }
+            _ => {}
+        }
+    }
+
+    /// Sets the contribution of ranked slot `s` to `c`, moving its ranking entry.
+    fn rerank(&mut self, s: usize, c: f64) {
+        let h = &mut self.hot[s];
+        let (old, id, cost) = (h.contribution, h.id, h.cost);
+        h.contribution = c;
+        let (ko, kn) =
+            (Key::new(key_of(self.config.rank_by, old, cost)), Key::new(key_of(self.config.rank_by, c, cost)));
+        match h.state {
+            ObsState::Requested => {
+                self.requested_rank.replace(&(Reverse(ko), id), (Reverse(kn), id));
+                if self.config.rank_by != RankBy::Contribution {
+                    self.requested_raw.replace(&(Reverse(Key::new(old)), id), (Reverse(Key::new(c)), id));
+                }
+            }
+            ObsState::Pending => {
+                self.pending_rank.replace(&(ko, id), (kn, id));
             }
             _ => {}
         }

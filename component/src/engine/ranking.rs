@@ -253,6 +253,45 @@ impl<T: Ord + Copy> RankIndex<T> {
         true
     }
 
+    /// Replaces `old` by `new`; false (and nothing changes) if `old` is not there. When `new`
+    /// belongs to the chunk that holds `old` (the usual case: a contribution moves a little),
+    /// the entries between the two places shift by one in that chunk, with no second search
+    /// and no second cold chunk; otherwise it is a remove and an insert.
+    pub fn replace(&mut self, old: &T, new: T) -> bool {
+        if self.chunks.is_empty() {
+            return false;
+        }
+        if *old == new {
+            return self.chunks[self.chunk_of(old)].binary_search(old).is_ok();
+        }
+        let ci = self.chunk_of(old);
+        let fits = (ci == 0 || self.lasts[ci - 1] < new) && (ci + 1 == self.chunks.len() || new <= self.lasts[ci]);
+        let c = &mut self.chunks[ci];
+        let Ok(p) = c.binary_search(old) else { return false };
+        if !fits {
+            self.remove(old);
+            self.insert(new);
+            return true;
+        }
+        let q = c.partition_point(|e| e < &new);
+        if c.get(q) == Some(&new) {
+            // `new` is already there: what is left to do is removing `old`.
+            self.remove(old);
+            return true;
+        }
+        if q > p {
+            // old < new: c[p + 1..q] move down one place, `new` goes just below them.
+            c[p..q].rotate_left(1);
+            c[q - 1] = new;
+        } else {
+            // new < old: c[q..p] move up one place over `old`, `new` goes at q.
+            c[q..=p].rotate_right(1);
+            c[q] = new;
+        }
+        self.lasts[ci] = c[c.len() - 1];
+        true
+    }
+
     /// The entries in order.
     pub fn iter(&self) -> impl DoubleEndedIterator<Item = &T> + '_ {
         self.chunks.iter().flatten()
@@ -269,20 +308,30 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]
         fn rank_index_equals_a_btree_set(
-            ops in proptest::collection::vec((any::<bool>(), 0u32..400), 0..3000),
+            ops in proptest::collection::vec((0u8..3, 0u32..400, 0u32..400), 0..3000),
         ) {
             let mut fast = RankIndex::new();
             let mut slow = BTreeSet::new();
-            for (insert, k) in ops {
-                let x = (Key::new(f64::from(k % 97) * 0.5), k);
-                if insert {
-                    prop_assert_eq!(fast.insert(x), slow.insert(x));
-                } else {
-                    prop_assert_eq!(fast.remove(&x), slow.remove(&x));
+            let key = |k: u32| (Key::new(f64::from(k % 97) * 0.5), k);
+            for (op, a, b) in ops {
+                let (x, y) = (key(a), key(b));
+                match op {
+                    0 => prop_assert_eq!(fast.insert(x), slow.insert(x)),
+                    1 => prop_assert_eq!(fast.remove(&x), slow.remove(&x)),
+                    _ => {
+                        // Small moves (the same chunk, mostly) and large ones.
+                        let y = if b % 2 == 0 { key(a.saturating_add(b % 5)) } else { y };
+                        let had = slow.remove(&x);
+                        if had {
+                            slow.insert(y);
+                        }
+                        prop_assert_eq!(fast.replace(&x, y), had);
+                    }
                 }
                 prop_assert_eq!(fast.len(), slow.len());
             }
             prop_assert!(fast.iter().copied().eq(slow.iter().copied()), "same entries in the same order");
+            prop_assert!(fast.lasts.windows(2).all(|l| l[0] < l[1]));
             prop_assert!(fast.iter().rev().copied().eq(slow.iter().rev().copied()));
             prop_assert!(fast.chunks.iter().all(|c| !c.is_empty() && c.len() <= CHUNK_MAX));
             prop_assert!(fast.chunks.iter().zip(&fast.lasts).all(|(c, l)| c.last() == Some(l)));
