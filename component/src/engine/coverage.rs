@@ -85,6 +85,23 @@ pub fn write_window(m: &mut Grid<f32>, w: &CellWindow, buf: &[f32]) -> f64 {
     delta
 }
 
+/// [`write_window`], also telling whether any cell of `m` changed.
+pub fn write_window_changed(m: &mut Grid<f32>, w: &CellWindow, buf: &[f32]) -> (f64, bool) {
+    let cols = m.cols();
+    let data = m.data_mut();
+    let mut delta = 0.0f64;
+    let mut changed = false;
+    for i in 0..w.rows {
+        let base = (w.row0 + i) * cols + w.col0;
+        for (mv, &b) in data[base..base + w.cols].iter_mut().zip(&buf[i * w.cols..(i + 1) * w.cols]) {
+            changed |= b.to_bits() != mv.to_bits();
+            delta += b as f64 - *mv as f64;
+            *mv = b;
+        }
+    }
+    (delta, changed)
+}
+
 /// `d` plus the change of c(o, M) over one run of cells where M went from `olds` to `news`
 /// (`vals` = o there, all three of one length, every value >= 0): the sum, in order, of
 /// max(0, v - new) - max(0, v - old) over the cells whose M changed.

@@ -27,7 +27,9 @@ use std::collections::HashMap;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::coverage::{contribution_of, delta_run, max_into_of, max_into_window_of, write_window};
+use super::coverage::{
+    contribution_of, delta_run, max_into_of, max_into_window_of, write_window, write_window_changed,
+};
 use super::error::EngineError;
 use super::grid::{CellWindow, Grid, GridError, GridGeometry, GridPatch};
 use super::instrument::Instrument;
@@ -134,10 +136,10 @@ pub struct StateCounts {
     pub executed: usize,
 }
 
-/// What the incremental updates read of an observation, dense by slot (64 bytes, one cache
-/// line): an event reads this record, never [`Cold`], for each overlapping observation.
+/// What the incremental updates read of an observation, dense by slot: an event reads the
+/// first cache line of this record, never [`Cold`], for each overlapping observation.
 #[derive(Debug, Clone, Copy)]
-#[repr(align(64))]
+#[repr(C, align(64))]
 struct Hot {
     /// the overlay's block
     window: CellWindow,
@@ -152,6 +154,11 @@ struct Hot {
     /// delta updates since the last full computation of `contribution`
     deltas: u16,
     state: ObsState,
+    /// c(o, E) as a full sum computes it now, or NaN when unknown (contribution shed mode
+    /// only): what the pending ranking needs when the observation is scheduled, without a read
+    /// of E. Set when computed in full, NaN whenever E changes over the block or the overlay
+    /// changes (execute, a rebuild that changes E, terrain and priority patches).
+    exec: f64,
 }
 
 /// The rest of an observation (read by queries, terrain and priority patches).
@@ -588,6 +595,7 @@ impl CoverageEngine {
             id: spec.id,
             deltas: 0,
             state: ObsState::Requested,
+            exec: f64::NAN,
         };
         self.values.extend_from_slice(&overlay.value);
         let cold = Cold { spec: spec.clone(), overlay, dep };
@@ -616,6 +624,11 @@ impl CoverageEngine {
         self.index.insert(s, block);
         self.counts.requested += 1;
         self.rank(s as usize);
+        if self.config.shed_mode == ShedMode::Contribution {
+            let s = s as usize;
+            self.hot[s].exec = contribution_of(&block, self.values_of(s), &self.executed);
+            self.work.cells += block.len() as u64;
+        }
         tracing::trace!(id = spec.id, "observation added");
         Ok(())
     }
@@ -650,6 +663,11 @@ impl CoverageEngine {
             }
             (ObsState::Pending, Some(ObsState::Committed)) => {}
             (ObsState::Committed, Some(ObsState::Executed)) => {
+                // E changes over the block: every overlapping c(o, E) may move, its own too.
+                for &x in &self.nbrs[s] {
+                    self.hot[x as usize].exec = f64::NAN;
+                }
+                self.hot[s].exec = f64::NAN;
                 self.save_old(&block, Matrix::Executed);
                 let h = &self.hot[s];
                 self.executed_score +=
@@ -713,6 +731,7 @@ impl CoverageEngine {
             // The block depends on the geometry and the spec only, so the index entry holds.
             debug_assert_eq!(ov.window, self.hot[s].window, "a terrain patch moved a block");
             self.store_values(s, ov.window, &ov.value);
+            self.hot[s].exec = f64::NAN;
             blocks.push((ov.window, self.hot[s].state));
             if let Some(c) = &mut self.cold[s] {
                 c.overlay = ov;
@@ -753,7 +772,8 @@ impl CoverageEngine {
             let s = s as usize;
             if let Some(c) = &mut self.cold[s] {
                 c.overlay.reweight(&self.priority, &pw);
-                let h = &self.hot[s];
+                let h = &mut self.hot[s];
+                h.exec = f64::NAN;
                 self.values[h.off..h.off + h.window.len()].copy_from_slice(&c.overlay.value);
             }
         }
@@ -811,8 +831,14 @@ impl CoverageEngine {
                 *pv = ev;
             }
         }
-        self.executed_score += write_window(&mut self.executed, w, &e);
+        let (de, changed) = write_window_changed(&mut self.executed, w, &e);
+        self.executed_score += de;
         self.pending_score += write_window(&mut self.pending, w, &p);
+        if changed {
+            for &s in &slots[start..] {
+                self.hot[s as usize].exec = f64::NAN;
+            }
+        }
         slots.truncate(start);
         self.scratch_ids = slots;
         self.scratch_e = e;
@@ -1002,12 +1028,12 @@ impl CoverageEngine {
     /// Computes the contribution of slot `s` in its current state and ranks it (it must not be
     /// ranked yet).
     fn rank(&mut self, s: usize) {
-        let c = self.compute_contribution(s);
+        let (c, cells) = self.compute_contribution(s);
         let h = &mut self.hot[s];
         h.contribution = c;
         h.deltas = 0;
         self.work.full_rescores += 1;
-        self.work.cells += h.window.len() as u64;
+        self.work.cells += cells as u64;
         self.insert_rank(s);
     }
 
@@ -1017,15 +1043,23 @@ impl CoverageEngine {
         self.rank(s);
     }
 
-    fn compute_contribution(&mut self, s: usize) -> f64 {
+    /// The contribution of slot `s` in its state, in full, and the cells read for it.
+    fn compute_contribution(&mut self, s: usize) -> (f64, usize) {
         let h = &self.hot[s];
+        let n = h.window.len();
         match h.state {
-            ObsState::Requested => contribution_of(&h.window, self.values_of(s), &self.pending),
+            ObsState::Requested => (contribution_of(&h.window, self.values_of(s), &self.pending), n),
             ObsState::Pending => match self.config.shed_mode {
-                ShedMode::Contribution => contribution_of(&h.window, self.values_of(s), &self.executed),
-                ShedMode::RemovalLoss => self.removal_loss(s),
+                // The kept c(o, E) is, to the bit, the full sum over unchanged E and overlay.
+                ShedMode::Contribution if !h.exec.is_nan() => (h.exec, 0),
+                ShedMode::Contribution => {
+                    let c = contribution_of(&h.window, self.values_of(s), &self.executed);
+                    self.hot[s].exec = c;
+                    (c, n)
+                }
+                ShedMode::RemovalLoss => (self.removal_loss(s), n),
             },
-            ObsState::Committed | ObsState::Executed => 0.0,
+            ObsState::Committed | ObsState::Executed => (0.0, n),
         }
     }
 
@@ -1357,6 +1391,10 @@ mod tests {
                 let mut got = e.nbrs[s].clone();
                 got.sort_unstable();
                 assert_eq!(got, want, "neighbours of observation {}", h.id);
+                if !h.exec.is_nan() {
+                    let full = contribution_of(&h.window, v, e.executed_matrix());
+                    assert_eq!(h.exec.to_bits(), full.to_bits(), "kept c(o, E) of observation {}", h.id);
+                }
             }
             assert!(e.garbage * 2 < e.values.len().max(1), "compacted: {} of {}", e.garbage, e.values.len());
         };
@@ -1364,10 +1402,15 @@ mod tests {
         for id in 0..12u32 {
             e.apply(&at(id, 3.1 + 2.3 * id as Real, 5.2 + 1.7 * id as Real)).expect("add");
         }
-        for id in [1, 4, 7] {
+        for id in [1, 4, 7, 9, 10] {
             e.apply(&Event::Schedule(id)).expect("schedule");
         }
         check(&e);
+        for ev in [Event::Commit(9), Event::Execute(9), Event::Unschedule(4), Event::Schedule(4)] {
+            e.apply(&ev).expect("lifecycle");
+            check(&e);
+        }
+        assert!(e.live().any(|(h, _)| !h.exec.is_nan()), "some c(o, E) is kept");
         for id in [0, 1, 2, 3, 5, 6, 8] {
             e.apply(&Event::Withdraw(id)).expect("withdraw");
             check(&e);
@@ -1380,6 +1423,16 @@ mod tests {
         let w = CellWindow { row0: 20, col0: 10, rows: 6, cols: 5 };
         e.apply(&Event::TerrainPatch(GridPatch { window: w, values: vec![0.9; w.len()] })).expect("patch");
         e.apply(&Event::PriorityPatch(GridPatch { window: w, values: vec![0.5; w.len()] })).expect("patch");
+        check(&e);
+        // A rock 2 m south of the executed observation 9 (at 23.8, 20.5): its overlay and E
+        // change in the rock's shadow, which observation 30's block reaches although the rock
+        // is outside 30's terrain dependency (its overlay is not recomputed; only the rebuild
+        // of E can tell it that its c(o, E) moved).
+        e.apply(&at(30, 31.5, 3.0)).expect("add");
+        let executed = e.executed_score();
+        let w = CellWindow { row0: 26, col0: 46, rows: 3, cols: 3 };
+        e.apply(&Event::TerrainPatch(GridPatch { window: w, values: vec![2.0; w.len()] })).expect("patch");
+        assert_ne!(e.executed_score(), executed, "the patch changed E");
         check(&e);
         for (h, c) in e.live() {
             if h.state == ObsState::Requested {
