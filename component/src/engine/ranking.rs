@@ -280,12 +280,12 @@ impl<T: Ord + Copy> RankIndex<T> {
             return true;
         }
         if q > p {
-            // old < new: c[p + 1..q] move down one place, `new` goes just below them.
-            c[p..q].rotate_left(1);
+            // old < new: c[p + 1..q] move down one place over `old`, `new` goes just above them.
+            c.copy_within(p + 1..q, p);
             c[q - 1] = new;
         } else {
             // new < old: c[q..p] move up one place over `old`, `new` goes at q.
-            c[q..=p].rotate_right(1);
+            c.copy_within(q..p, q + 1);
             c[q] = new;
         }
         self.lasts[ci] = c[c.len() - 1];
