@@ -5,7 +5,8 @@
 //! # Incremental updates
 //!
 //! Every event touches only the observations whose blocks overlap the region it changes, found
-//! through a [`BucketIndex`] over overlay blocks:
+//! through a [`BucketIndex`] over overlay blocks (or, for an event around an observation's own
+//! block, the neighbour list that observation keeps):
 //!
 //! | event | matrices | re-scored |
 //! |---|---|---|
@@ -17,7 +18,9 @@
 //! | terrain patch | overlays whose terrain dependency window meets the patch recomputed; E and P rebuilt over their blocks | everything overlapping those blocks |
 //! | priority patch | overlays overlapping the patch re-weighted (no visibility); E and P rebuilt over the patch | everything overlapping the patch |
 //!
-//! The rankings are ordered sets keyed by (key, id) and updated for the re-scored entries only.
+//! The rankings are ordered sets ([`RankIndex`]) keyed by (key, id) and updated for the
+//! re-scored entries only. The state layout (slots, hot and cold records, the value arena) is
+//! described in ARCHITECTURE.md.
 //! Scores are kept as f64 running sums of exact per-cell changes. `oracle.rs` recomputes
 //! everything from scratch; property tests compare the two after random event sequences.
 

@@ -152,7 +152,7 @@ fn pick_weighted(weights: impl Iterator<Item = f64>, total: f64, u: f64, n: usiz
 const CHUNK_MAX: usize = 64;
 
 /// The ordered index behind each ranking: a set kept as sorted chunks of at most
-/// [`CHUNK_MAX`] entries plus a dense array of every chunk's last entry.
+/// `CHUNK_MAX` (64) entries plus a dense array of every chunk's last entry.
 ///
 /// Why not `BTreeSet`: an incremental event moves ~20 to 40 ranked keys (a remove and an
 /// insert each), and a B-tree of thousands of entries answers each with a walk down four or
