@@ -9,61 +9,10 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use covrank_component::engine::instrument::Instrument;
-use covrank_component::engine::{
-    CoverageEngine, EngineConfig, Event, Grid, GridGeometry, ObsState, ObservationSpec, Point2,
-};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use covrank_component::engine::{CoverageEngine, Event};
 
-/// Site area per observation, m^2 (as in the bench).
-const AREA_PER_OBS: f64 = 40.0;
-
-/// The bench's terrain (same formula and seed).
-fn terrain(side_m: f64, cell: f64, seed: u64) -> Grid<f32> {
-    let n = (side_m / cell).ceil() as usize;
-    let g = GridGeometry::new(n, n, cell, 0.0, n as f64 * cell).expect("valid geometry");
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (a, b): (f64, f64) = (rng.random(), rng.random());
-    let mut data = Vec::with_capacity(g.len());
-    for r in 0..n {
-        for c in 0..n {
-            let p = g.cell_center(r, c);
-            let z = 0.8 * (p.x / 12.0 * std::f64::consts::TAU + a * 6.0).sin() * (p.y / 9.0 + b * 6.0).cos()
-                + 0.1 * rng.random::<f64>();
-            data.push(z as f32);
-        }
-    }
-    Grid::from_vec(g, data).expect("sized")
-}
-
-/// The bench's site: n observations uniform over n x 40 m^2 plus an r2 margin, 30 % planned, 3 %
-/// executed; returns the engine and the requested ids.
-fn site(n: usize, cell: f64) -> (CoverageEngine, Vec<u32>) {
-    let side = (n as f64 * AREA_PER_OBS).sqrt();
-    let margin = Instrument::navcam().max_range();
-    let t = terrain(side + 2.0 * margin, cell, n as u64);
-    let p = Grid::filled(*t.geometry(), 1.0f32);
-    let mut engine = CoverageEngine::new(t, p, vec![Instrument::navcam()], EngineConfig::default()).expect("engine");
-    let mut rng = ChaCha8Rng::seed_from_u64(42);
-    for id in 0..n as u32 {
-        let position = Point2::new(margin + rng.random::<f64>() * side, margin + rng.random::<f64>() * side);
-        let spec = ObservationSpec { id, instrument: 0, position, azimuth_deg: 0.0, cost: 1.0 };
-        engine.apply(&Event::Add(spec)).expect("add");
-        let u: f64 = rng.random();
-        if u < 0.3 {
-            engine.apply(&Event::Schedule(id)).expect("schedule");
-            if u < 0.03 {
-                for e in [Event::Commit(id), Event::Execute(id)] {
-                    engine.apply(&e).expect("lifecycle");
-                }
-            }
-        }
-    }
-    let requested =
-        engine.observations().iter().filter(|(_, s)| *s == ObsState::Requested).map(|(o, _)| o.id).collect();
-    (engine, requested)
-}
+#[path = "../benches/common/engine_site.rs"]
+mod engine_site;
 
 /// One schedule event (a separate function so that callgrind can collect inside it only).
 #[inline(never)]
@@ -80,7 +29,13 @@ fn main() {
     let n: usize = args[1].parse().expect("n");
     let cell: f64 = args[2].parse().expect("cell");
     let pairs: usize = args[3].parse().expect("pairs");
-    let (mut engine, requested) = site(n, cell);
+    let engine_site::Site { mut engine, requested, pending, setup } = engine_site::site(n, cell);
+    eprintln!(
+        "n={n} cell={cell}: {} requested, {} pending, set up in {:.3} s",
+        requested.len(),
+        pending.len(),
+        setup.as_secs_f64()
+    );
     let before = engine.work();
     let mut times = Vec::with_capacity(pairs);
     let mut k = 0usize;

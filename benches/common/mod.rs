@@ -1,0 +1,3 @@
+//! What the bench targets share.
+
+pub mod engine_site;
