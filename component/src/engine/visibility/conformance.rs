@@ -51,6 +51,14 @@ fn run(v: &mut dyn Viewshed, t: &Grid<f32>, req: &ViewshedRequest) -> Vec<u8> {
     out
 }
 
+/// Cells R3 (`a`) sees that `b` answers hidden, and cells R3 hides that `b` answers visible.
+fn one_sided_misses(a: &[u8], b: &[u8]) -> (usize, usize) {
+    let (vis, hid) = (Visibility::Visible.code(), Visibility::Hidden.code());
+    a.iter().zip(b).fold((0, 0), |(vh, hv), (x, y)| {
+        (vh + usize::from(*x == vis && *y == hid), hv + usize::from(*x == hid && *y == vis))
+    })
+}
+
 /// (cells in range, cells where `a` and `b` agree among them)
 fn agreement(a: &[u8], b: &[u8]) -> (usize, usize) {
     let n = a.iter().filter(|&&v| v != Visibility::Beyond.code()).count();
@@ -353,13 +361,9 @@ fn the_horizon_propagation_never_hides_a_visible_cell_on_the_real_dems() {
             let a = run(&mut r3, &t, &req);
             let b = run(&mut h, &t, &req);
             assert!(h.stats().propagated > 0, "{name}: the propagation ran");
-            for (x, y) in a.iter().zip(&b) {
-                assert!(
-                    !(*x == Visibility::Visible.code() && *y == Visibility::Hidden.code()),
-                    "{name}: a visible cell answered hidden"
-                );
-                visible_wrongly += usize::from(*x == Visibility::Hidden.code() && *y == Visibility::Visible.code());
-            }
+            let (hidden_wrongly, v) = one_sided_misses(&a, &b);
+            assert_eq!(hidden_wrongly, 0, "{name}: visible cells answered hidden");
+            visible_wrongly += v;
             let (nn, ss) = agreement(&a, &b);
             n += nn;
             same += ss;
@@ -542,12 +546,7 @@ proptest! {
         // propagation (wrong neighbours or order give tens of per cent).
         prop_assert!(n - same <= 1 + n / 8, "{} of {} cells differ", n - same, n);
         // The estimate is a maximum of R3's own crossings: every hidden answer is exact.
-        for (x, y) in a.iter().zip(&b) {
-            prop_assert!(
-                !(*x == Visibility::Visible.code() && *y == Visibility::Hidden.code()),
-                "a visible cell answered hidden"
-            );
-        }
+        prop_assert_eq!(one_sided_misses(&a, &b).0, 0, "visible cells answered hidden");
     }
 }
 
@@ -580,8 +579,8 @@ proptest! {
         for (x, y) in a.iter().zip(&b) {
             prop_assert!(*y <= Visibility::Beyond.code(), "a cell left unanswered ({})", y);
             prop_assert_eq!(*x == Visibility::Beyond.code(), *y == Visibility::Beyond.code());
-            prop_assert!(!(*x == Visibility::Visible.code() && *y == Visibility::Hidden.code()));
         }
+        prop_assert_eq!(one_sided_misses(&a, &b).0, 0, "visible cells answered hidden");
         let (n, same) = agreement(&a, &b);
         prop_assert!(n - same <= 1 + n / 20, "{} of {} cells differ", n - same, n);
     }
