@@ -527,8 +527,7 @@ impl Viewshed for HorizonViewshed {
         let (rows, cols) = (terrain.rows(), terrain.cols());
         // the observer's cell (inside: checked); the box: the in-range cells, the eye's cell and
         // its neighbours (a crossing next to the eye can interpolate from them)
-        let orc = ((o.row + 0.5).floor() as usize).min(rows - 1);
-        let occ = ((o.col + 0.5).floor() as usize).min(cols - 1);
+        let (orc, occ) = req.eye_cell(terrain);
         let r0 = iw.row0.min(orc.saturating_sub(1));
         let c0 = iw.col0.min(occ.saturating_sub(1));
         let r1 = (iw.row_end() - 1).max((orc + 1).min(rows - 1));

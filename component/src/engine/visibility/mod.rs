@@ -194,6 +194,17 @@ impl ViewshedRequest {
         })
     }
 
+    /// The cell under the eye (the request must have passed [`ViewshedRequest::check`] for this
+    /// terrain, so the eye stands over the grid).
+    #[inline]
+    pub fn eye_cell(&self, terrain: &Grid<f32>) -> (usize, usize) {
+        let o = &self.origin;
+        (
+            ((o.row + 0.5).floor() as usize).min(terrain.rows() - 1),
+            ((o.col + 0.5).floor() as usize).min(terrain.cols() - 1),
+        )
+    }
+
     /// Is the centre of cell (row, col) beyond the maximum distance?
     #[inline]
     pub fn is_beyond(&self, row: usize, col: usize) -> bool {

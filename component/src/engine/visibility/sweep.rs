@@ -460,8 +460,7 @@ impl Viewshed for RayViewshed {
             return Ok(());
         };
         // the observer's cell (the origin is inside the grid: checked)
-        let orc = ((o.row + 0.5).floor() as usize).min(terrain.rows() - 1);
-        let occ = ((o.col + 0.5).floor() as usize).min(terrain.cols() - 1);
+        let (orc, occ) = req.eye_cell(terrain);
         let r0 = iw.row0.min(orc);
         let c0 = iw.col0.min(occ);
         let r1 = (iw.row_end() - 1).max(orc);
