@@ -5,6 +5,9 @@
 //! Terrains: the shared jacksboro DEM (330 x 330, 90 m, rough ridges) with the observer at its
 //! centre; for radius 200, which does not fit in it, the DEM mirrored into a 660 x 660 tiling
 //! (reflected copies, so the terrain stays continuous) with the observer at its centre; and the
+//! same DEM at rover scale (every length divided by 180: 0.5 m cells, 4.6 m of relief, the scale of
+//! a rover's site, which the data's README allows since visibility is scale-free), mirrored the
+//! same way for radius 200; and the
 //! built-in synthetic crater site (`synthetic:craters?seed=7&size=512&cell=0.5`, 4 m relief).
 //! Mast 1.5 m, target height 0. Before timing, each case prints the sweep's agreement with R3
 //! and the share of cells it answered exactly (near the eye, or a tie R3 decides).
@@ -41,6 +44,16 @@ fn mirrored(t: &Grid<f32>) -> Grid<f32> {
         })
         .collect();
     Grid::from_vec(geometry, data).expect("grid")
+}
+
+/// `t` with every length divided by `factor` (cell size, origin and heights): the same terrain at
+/// another scale, seen by the same 1.5 m mast.
+fn scaled(t: &Grid<f32>, factor: f64) -> Grid<f32> {
+    let g = t.geometry();
+    let geometry =
+        GridGeometry::new(t.rows(), t.cols(), g.cell_size / factor, g.origin_x / factor, g.origin_y / factor)
+            .expect("geometry");
+    Grid::from_vec(geometry, t.data().iter().map(|&z| (z as f64 / factor) as f32).collect()).expect("grid")
 }
 
 /// The request for the cells within `radius` cells of the centre of cell (r, c).
@@ -104,6 +117,8 @@ fn viewsheds(c: &mut Criterion) {
     let j = jacksboro();
     let j2 = mirrored(&j);
     bench_terrain(c, "jacksboro", &j, &j2);
+    let (jr, jr2) = (scaled(&j, 180.0), scaled(&j2, 180.0));
+    bench_terrain(c, "jacksboro-rover-scale", &jr, &jr2);
     let site = SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate();
     bench_terrain(c, "synthetic-craters", &site, &site);
 }
