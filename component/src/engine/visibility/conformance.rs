@@ -291,12 +291,18 @@ fn observers(g: &GridGeometry, n: usize, seed: u64) -> Vec<Point2> {
         .collect()
 }
 
-/// Agreement of the sweep with R3 on a real DEM (heights scaled by `z_scale`, which is the same
-/// as shrinking the cells by that factor), for `n` observers with a 1.5 m mast; `radius` in
-/// cells (None: the whole DEM). Returns (cells, agreeing cells, worst observer's fraction, exact).
-fn dem_agreement(name: &str, z_scale: f32, n: usize, radius: Option<f64>) -> (usize, usize, f64, usize) {
-    let mut t = dem(name);
-    t.data_mut().iter_mut().for_each(|v| *v *= z_scale);
+/// Agreement of the sweep with R3 on a real DEM, for `n` observers with a 1.5 m mast; `radius` in
+/// cells (None: the whole DEM). The DEM's heights are multiplied by `z_scale` (a flatter relief
+/// under the same cells), then every length (cell size, origin, heights) is divided by `shrink`
+/// (the same terrain at a smaller scale: 180 turns 90 m cells into a rover's 0.5 m). Returns
+/// (cells, agreeing cells, worst observer's fraction, exact).
+fn dem_agreement(name: &str, z_scale: f32, shrink: f64, n: usize, radius: Option<f64>) -> (usize, usize, f64, usize) {
+    let t = dem(name);
+    let g = t.geometry();
+    let g = GridGeometry::new(g.rows, g.cols, g.cell_size / shrink, g.origin_x / shrink, g.origin_y / shrink)
+        .expect("geometry");
+    let t = Grid::from_vec(g, t.data().iter().map(|&v| ((v * z_scale) as f64 / shrink) as f32).collect())
+        .expect("same size");
     let g = *t.geometry();
     let (mut r3, mut sweep) = (ReferenceR3::new(), SweepViewshed::new());
     let (mut cells, mut same, mut worst, mut exact) = (0, 0, 1.0f64, 0);
@@ -322,7 +328,7 @@ fn dem_agreement(name: &str, z_scale: f32, n: usize, radius: Option<f64>) -> (us
         exact += sweep.stats().exact;
     }
     eprintln!(
-        "{name} z x{z_scale} radius {radius:?}: {n} observers, agreement {:.3} % (worst observer {:.3} %), \
+        "{name} z x{z_scale} lengths / {shrink} radius {radius:?}: {n} observers, agreement {:.3} % (worst observer {:.3} %), \
          {:.2} % of cells re-tested exactly",
         100.0 * same as f64 / cells as f64,
         100.0 * worst,
@@ -333,17 +339,19 @@ fn dem_agreement(name: &str, z_scale: f32, n: usize, radius: Option<f64>) -> (us
 
 #[test]
 fn sweep_agrees_with_r3_on_the_real_dems() {
-    for (name, z_scale, n, radius) in [
-        ("volcano_maungawhau_10m", 1.0, 40, None),
-        ("volcano_maungawhau_10m", 0.1, 20, None),
-        ("bci_bei_elev_5m", 1.0, 25, None),
-        ("jacksboro_tm_90m_330x330", 1.0, 12, Some(100.0)),
-        ("jacksboro_tm_90m_330x330", 0.01, 12, Some(100.0)),
-        ("jacksboro_tm_90m_330x330", 1.0, 2, None),
+    for (name, z_scale, shrink, n, radius) in [
+        ("volcano_maungawhau_10m", 1.0, 1.0, 40, None),
+        ("volcano_maungawhau_10m", 0.1, 1.0, 20, None),
+        ("bci_bei_elev_5m", 1.0, 1.0, 25, None),
+        ("jacksboro_tm_90m_330x330", 1.0, 1.0, 12, Some(100.0)),
+        ("jacksboro_tm_90m_330x330", 0.01, 1.0, 12, Some(100.0)),
+        // at rover scale: 0.5 m cells, 4.6 m of relief (the benchmark's second real case)
+        ("jacksboro_tm_90m_330x330", 1.0, 180.0, 12, Some(100.0)),
+        ("jacksboro_tm_90m_330x330", 1.0, 1.0, 2, None),
     ] {
-        let (cells, same, worst, _) = dem_agreement(name, z_scale, n, radius);
-        assert!(same as f64 >= 0.995 * cells as f64, "{name} x{z_scale}: {same} of {cells} agree");
-        assert!(worst >= 0.99, "{name} x{z_scale}: worst observer agrees on {:.3} %", 100.0 * worst);
+        let (cells, same, worst, _) = dem_agreement(name, z_scale, shrink, n, radius);
+        assert!(same as f64 >= 0.995 * cells as f64, "{name} x{z_scale} / {shrink}: {same} of {cells} agree");
+        assert!(worst >= 0.99, "{name} x{z_scale} / {shrink}: worst observer agrees on {:.3} %", 100.0 * worst);
     }
 }
 
