@@ -393,8 +393,10 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let col = k + col0;
         let (r_lo, r_hi) = ((j_lo + row0).max(w.row0), (j_hi + row0).min(w.row_end() - 1));
         if col >= w.col0 && col < w.col_end() && r_lo <= r_hi {
-            for (r, &code) in (r_lo..=r_hi).zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
-                ctx.out[(r - w.row0) * w.cols + col - w.col0] = code;
+            // one window column: every w.cols-th byte from the first row's
+            let column = ctx.out[(r_lo - w.row0) * w.cols + col - w.col0..].iter_mut().step_by(w.cols);
+            for (o, &code) in column.zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
+                *o = code;
             }
         }
     }
