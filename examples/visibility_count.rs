@@ -1,9 +1,10 @@
 //! One viewshed, `reps` times, for instruction counts under callgrind (load-independent):
-//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|craters> <r3|rays|sweep> <radius> <reps>`;
+//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|jacksboro-rover-scale|craters> <r3|rays|sweep> <radius> <reps>`;
 //! the difference between two `reps` divided by their difference is the cost of one observer.
 
 use std::path::Path;
 
+use covrank_component::engine::grid::{Grid, GridGeometry};
 use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32};
 use covrank_component::engine::visibility::{
     RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
@@ -12,13 +13,25 @@ use covrank_component::engine::visibility::{
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() != 5 {
-        eprintln!("usage: visibility_count <jacksboro|craters> <r3|rays|sweep> <radius> <reps>");
+        eprintln!("usage: visibility_count <jacksboro|jacksboro-rover-scale|craters> <r3|rays|sweep> <radius> <reps>");
         std::process::exit(2);
     }
     let t = match args[1].as_str() {
         "jacksboro" => {
             read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"))
                 .expect("shared jacksboro DEM")
+        }
+        // the same DEM at rover scale: every length / 180 (0.5 m cells), as in benches/visibility.rs
+        "jacksboro-rover-scale" => {
+            let t = read_raw_f32(
+                &Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"),
+            )
+            .expect("shared jacksboro DEM");
+            let g = t.geometry();
+            let s = 180.0;
+            let geometry = GridGeometry::new(t.rows(), t.cols(), g.cell_size / s, g.origin_x / s, g.origin_y / s)
+                .expect("geometry");
+            Grid::from_vec(geometry, t.data().iter().map(|&z| (z as f64 / s) as f32).collect()).expect("grid")
         }
         _ => SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate(),
     };

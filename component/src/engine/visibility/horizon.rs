@@ -66,10 +66,11 @@ pub struct HorizonStats {
 pub struct HorizonViewshed {
     /// the viewshed for small boxes
     small: RayViewshed,
-    /// the scratch box's heights, row-major (a row line is contiguous) and transposed (a column
-    /// line is contiguous), so both families of lines read contiguous memory
-    h_rows: Vec<f32>,
-    h_cols: Vec<f32>,
+    /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
+    /// nor subtracts), row-major (a row line is contiguous) and transposed (a column line is
+    /// contiguous), so both families of lines read contiguous memory
+    h_rows: Vec<Real>,
+    h_cols: Vec<Real>,
     /// per cell of the scratch box: the parameter `t*` of its horizon's crossing, in both layouts
     t_rows: Vec<f32>,
     t_cols: Vec<f32>,
@@ -133,8 +134,8 @@ struct Ctx<'a> {
     c0: usize,
     target_height: Real,
     max_d2: Real,
-    h_rows: &'a [f32],
-    h_cols: &'a [f32],
+    h_rows: &'a [Real],
+    h_cols: &'a [Real],
     t_rows: &'a mut [f32],
     t_cols: &'a mut [f32],
     /// one line's answer codes (scratch)
@@ -235,7 +236,6 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
-    let th_z = ctx.target_height - z;
     let dm = k as Real - fam.om;
     let u = dm.abs();
     // the cells of this line within range
@@ -254,14 +254,14 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         for j in j_lo..=j_hi {
             let (row, col) = if fam.rows { (k, j) } else { (j, k) };
             let (row, col) = (row + ctx.r0, col + ctx.c0);
-            let zt = cur_h[j] as Real + th_z;
+            let zt = cur_h[j] + ctx.target_height;
             let (hx, tx) = exact_horizon(ctx.terrain, &ctx.o, row, col);
             let vis = if zt > hx + eps {
                 true
             } else if zt < hx - eps || zt.is_nan() {
                 false
             } else {
-                exact_r3(ctx.terrain, &ctx.o, row, col, cur_h[j] as Real + ctx.target_height)
+                exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height)
             };
             ctx.stats.exact += 1;
             t_maj[k * nlen + j] = tx as f32;
@@ -289,7 +289,7 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let (ridge0, ridge_step) = (fam.om + 0.5, sign * u_prev);
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u
         let (np_step, np0) = (1.0 - inv_u, fam.on * inv_u);
-        let line_geo = LineGeo { h_maj, inv_m, nlen, om: fam.om, on: fam.on, sign, u, inv_u, n_last, z };
+        let line_geo = LineGeo { h_maj, inv_m, nlen, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
         // P's minor coordinate steps by np_step < 1 from cell to cell: its post and fraction are
         // carried along (recomputed per cell where the clamp at the box's edge is in play)
         let (np_first, np_last) = (j_lo as Real * np_step + np0, j_hi as Real * np_step + np0);
@@ -305,16 +305,16 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
         for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
             let dn = jf - fam.on;
-            let zt = hq as Real + th_z;
+            let zt = hq + ctx.target_height;
             // the crossing at P, between posts a and a + 1 of the previous line
             if !carried {
                 (a, f) = split(clamp0(jf * np_step + np0, n_last));
             }
             jf += 1.0;
-            let ha = prev_h[a] as Real;
-            let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] as Real - ha) };
+            let ha = prev_h[a];
+            let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] - ha) };
             // (an unknown post never blocks: a NaN compares false)
-            let yp = p_scale * (hp - z);
+            let yp = p_scale * hp;
             let mut best = if yp > NONE { yp } else { NONE };
             let mut best_t = t_p;
             // the crossings of this cell's own segment with the major lines nearest the ridges of
@@ -337,9 +337,9 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
             }
             if last_ridge.between {
                 let i = last_ridge.line * nlen + rr;
-                let h0 = h_maj[i] as Real;
-                let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] as Real - h0) };
-                let v = (h - z) * last_ridge.scale;
+                let h0 = h_maj[i];
+                let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
+                let v = h * last_ridge.scale;
                 if v > best {
                     (best, best_t) = (v, last_ridge.t);
                 }
@@ -370,7 +370,8 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 // within rounding of the sight line: R3's own arithmetic decides
                 ctx.stats.exact += 1;
                 let (row, col) = if fam.rows { (k, j) } else { (j, k) };
-                visible = exact_r3(ctx.terrain, &ctx.o, row + ctx.r0, col + ctx.c0, hq as Real + ctx.target_height);
+                let (row, col) = (row + ctx.r0, col + ctx.c0);
+                visible = exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
             }
             *t_out = best_t as f32;
             *code_out = code_of(visible);
@@ -405,7 +406,7 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
 /// What a ridge crossing of one line's cells needs.
 struct LineGeo<'a> {
     /// the family's heights, lines of constant major coordinate
-    h_maj: &'a [f32],
+    h_maj: &'a [Real],
     inv_m: &'a [Real],
     nlen: usize,
     om: Real,
@@ -416,7 +417,6 @@ struct LineGeo<'a> {
     u: Real,
     inv_u: Real,
     n_last: Real,
-    z: Real,
 }
 
 /// A major line between the eye and a line of cells, as the cells' segments cross it.
@@ -455,9 +455,9 @@ impl Ridge {
         }
         let (r, f) = split(clamp0(g.on + self.t * dn, g.n_last));
         let i = self.line * g.nlen + r;
-        let h0 = g.h_maj[i] as Real;
-        let h = if f == 0.0 { h0 } else { h0 + f * (g.h_maj[i + 1] as Real - h0) };
-        (h - g.z) * self.scale
+        let h0 = g.h_maj[i];
+        let h = if f == 0.0 { h0 } else { h0 + f * (g.h_maj[i + 1] - h0) };
+        h * self.scale
     }
 }
 
@@ -545,7 +545,7 @@ impl Viewshed for HorizonViewshed {
         // the box's heights in both layouts
         self.h_rows.clear();
         for r in r0..=r1 {
-            self.h_rows.extend_from_slice(&terrain.row(r)[c0..=c1]);
+            self.h_rows.extend(terrain.row(r)[c0..=c1].iter().map(|&v| v as Real - o.z));
         }
         self.h_cols.clear();
         self.h_cols.resize(b.len(), 0.0);
