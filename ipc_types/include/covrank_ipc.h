@@ -5,8 +5,24 @@
 #define COVRANK_IPC_H
 
 #include <stdint.h>
+// iceoryx2 type names of the messages (pass them, with sizeof and _Alignof, when opening the
+// services through iceoryx2's C API); they carry the wire version, so mismatched builds cannot
+// attach to each other's services.
+#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v1::ObservationEvent"
+#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v1::GridHeader"
+#define COVRANK_TYPE_NAME_REQUEST "covrank::v1::Request"
+#define COVRANK_TYPE_NAME_ANSWER "covrank::v1::Answer"
+#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v1::RankEntry"
+#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v1::RankingHeader"
+#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v1::CoverageHeader"
+
 
 // Version of this wire contract; bumped on any layout or meaning change.
+//
+// It is part of every message's iceoryx2 type name (`covrank::v1::…`, the `TYPE_NAME_*`
+// constants), so a host and a service built against different versions cannot attach to each
+// other's services: iceoryx2 refuses to open a service whose payload or header type name
+// differs, and the covrank client and service report that as a wire-version mismatch.
 #define COVRANK_WIRE_VERSION 1
 
 // [`ObservationEvent::kind`]: a new observation (state requested). Uses every field.

@@ -34,7 +34,28 @@ pub use iceoryx2::prelude::ZeroCopySend;
 use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Version of this wire contract; bumped on any layout or meaning change.
+///
+/// It is part of every message's iceoryx2 type name (`covrank::v1::…`, the `TYPE_NAME_*`
+/// constants), so a host and a service built against different versions cannot attach to each
+/// other's services: iceoryx2 refuses to open a service whose payload or header type name
+/// differs, and the covrank client and service report that as a wire-version mismatch.
 pub const WIRE_VERSION: u32 = 1;
+
+/// iceoryx2 type name of [`ObservationEvent`] (C hosts pass it with the type's size and
+/// alignment when they open the `events` service).
+pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v1::ObservationEvent";
+/// iceoryx2 type name of [`GridHeader`] (the `grids` service's user header).
+pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v1::GridHeader";
+/// iceoryx2 type name of [`Request`].
+pub const TYPE_NAME_REQUEST: &str = "covrank::v1::Request";
+/// iceoryx2 type name of [`Answer`].
+pub const TYPE_NAME_ANSWER: &str = "covrank::v1::Answer";
+/// iceoryx2 type name of [`RankEntry`] (the `rankings` service's payload element).
+pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v1::RankEntry";
+/// iceoryx2 type name of [`RankingHeader`] (the `rankings` service's user header).
+pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v1::RankingHeader";
+/// iceoryx2 type name of [`CoverageHeader`] (the coverage services' user header).
+pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v1::CoverageHeader";
 
 // ---------------------------------------------------------------------------------------------
 // Observation events
@@ -60,7 +81,7 @@ pub const EVENT_WITHDRAW: u16 = 7;
 /// instrument are ignored (send zeros).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::ObservationEvent")]
+#[type_name("covrank::v1::ObservationEvent")]
 pub struct ObservationEvent {
     /// host sequence number (one counter over events, grids and requests)
     pub sequence: u64,
@@ -97,7 +118,7 @@ pub const GRID_PATCH: u16 = 1;
 /// columns `col0 .. col0 + cols`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::GridHeader")]
+#[type_name("covrank::v1::GridHeader")]
 pub struct GridHeader {
     /// host sequence number
     pub sequence: u64,
@@ -134,7 +155,7 @@ pub const REQUEST_RESYNC: u16 = 2;
 /// A request, host -> service (`requests` stream). Sequenced like events.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::Request")]
+#[type_name("covrank::v1::Request")]
 pub struct Request {
     /// host sequence number
     pub sequence: u64,
@@ -256,7 +277,7 @@ pub const FIELD_NAME_LEN: usize = 16;
 /// The answer to one host message, service -> host (`answers` stream).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::Answer")]
+#[type_name("covrank::v1::Answer")]
 pub struct Answer {
     /// the host sequence number of the message answered
     pub sequence: u64,
@@ -307,7 +328,7 @@ pub const STATE_EXECUTED: u8 = 3;
 /// One ranked observation.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::RankEntry")]
+#[type_name("covrank::v1::RankEntry")]
 pub struct RankEntry {
     /// c(o, P) for a requested observation, c(o, E) (or the removal loss) for a pending one
     pub contribution: f64,
@@ -335,7 +356,7 @@ pub const NO_ID: u32 = 0xFFFF_FFFF;
 /// entries (lowest first).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::RankingHeader")]
+#[type_name("covrank::v1::RankingHeader")]
 pub struct RankingHeader {
     /// service epoch: new for every service start (time and process id); a host that sees it change
     /// resynchronises
@@ -387,7 +408,7 @@ pub const MATRIX_PENDING: u16 = 2;
 /// row-major values of the working grid.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::CoverageHeader")]
+#[type_name("covrank::v1::CoverageHeader")]
 pub struct CoverageHeader {
     /// service epoch
     pub epoch: u64,
@@ -556,15 +577,20 @@ mod tests {
         assert_eq!(
             names,
             [
-                "covrank::ObservationEvent",
-                "covrank::GridHeader",
-                "covrank::Request",
-                "covrank::Answer",
-                "covrank::RankEntry",
-                "covrank::RankingHeader",
-                "covrank::CoverageHeader"
+                TYPE_NAME_OBSERVATION_EVENT,
+                TYPE_NAME_GRID_HEADER,
+                TYPE_NAME_REQUEST,
+                TYPE_NAME_ANSWER,
+                TYPE_NAME_RANK_ENTRY,
+                TYPE_NAME_RANKING_HEADER,
+                TYPE_NAME_COVERAGE_HEADER
             ]
         );
+        // the version is in every name (the attributes are literals: this keeps them in step)
+        let prefix = format!("covrank::v{WIRE_VERSION}::");
+        for name in names {
+            assert!(name.starts_with(&prefix), "{name} lacks {prefix}");
+        }
     }
 
     #[test]

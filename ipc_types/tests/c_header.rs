@@ -103,6 +103,19 @@ fn layout_facts() -> Vec<(String, usize)> {
     v
 }
 
+/// (C macro, Rust string) pairs: the iceoryx2 type names, which cbindgen cannot export.
+fn type_names() -> [(&'static str, &'static str); 7] {
+    [
+        ("COVRANK_TYPE_NAME_OBSERVATION_EVENT", TYPE_NAME_OBSERVATION_EVENT),
+        ("COVRANK_TYPE_NAME_GRID_HEADER", TYPE_NAME_GRID_HEADER),
+        ("COVRANK_TYPE_NAME_REQUEST", TYPE_NAME_REQUEST),
+        ("COVRANK_TYPE_NAME_ANSWER", TYPE_NAME_ANSWER),
+        ("COVRANK_TYPE_NAME_RANK_ENTRY", TYPE_NAME_RANK_ENTRY),
+        ("COVRANK_TYPE_NAME_RANKING_HEADER", TYPE_NAME_RANKING_HEADER),
+        ("COVRANK_TYPE_NAME_COVERAGE_HEADER", TYPE_NAME_COVERAGE_HEADER),
+    ]
+}
+
 fn c_program(header_dir: &Path, facts: &[(String, usize)]) -> String {
     let mut s = format!(
         "#include <stddef.h>\n#include <stdio.h>\n#include \"{}/covrank_ipc.h\"\nint main(void) {{\n",
@@ -110,6 +123,9 @@ fn c_program(header_dir: &Path, facts: &[(String, usize)]) -> String {
     );
     for (expr, _) in facts {
         s.push_str(&format!("    printf(\"%zu\\n\", (size_t)({expr}));\n"));
+    }
+    for (name, _) in type_names() {
+        s.push_str(&format!("    printf(\"%s\\n\", {name});\n"));
     }
     s.push_str("    return 0;\n}\n");
     s
@@ -134,10 +150,14 @@ fn c_sees_the_rust_layout() {
     let out = Command::new(&exe).output().expect("run the C program");
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).expect("UTF-8");
-    let c_values: Vec<usize> = text.lines().map(|l| l.parse().expect("a number")).collect();
-    assert_eq!(c_values.len(), facts.len());
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), facts.len() + type_names().len());
+    let c_values: Vec<usize> = lines[..facts.len()].iter().map(|l| l.parse().expect("a number")).collect();
     for ((expr, rust), c) in facts.iter().zip(&c_values) {
         assert_eq!(*rust, *c, "{expr}: Rust says {rust}, C says {c}");
+    }
+    for ((name, rust), c) in type_names().iter().zip(&lines[facts.len()..]) {
+        assert_eq!(rust, c, "{name}: Rust says {rust}, C says {c}");
     }
     let _ = std::fs::remove_dir_all(&tmp);
 }

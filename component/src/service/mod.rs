@@ -58,6 +58,17 @@ pub enum ServiceError {
     /// The instance prefix is not a valid name.
     #[error("bad instance prefix: {0}")]
     Instance(#[from] InstanceNameError),
+    /// A service of the instance exists with other message types: its other side was built
+    /// against another version of the wire contract (the version is part of every type name).
+    #[error(
+        "{context}: the other side speaks another wire version than this build's {wire_version} (rebuild both against one covrank-ipc-types)"
+    )]
+    WireMismatch {
+        /// which service
+        context: &'static str,
+        /// this build's [`covrank_ipc_types::WIRE_VERSION`]
+        wire_version: u32,
+    },
     /// An iceoryx2 call failed.
     #[error("iceoryx2 {context}: {message}")]
     Ipc {

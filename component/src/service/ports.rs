@@ -5,6 +5,7 @@
 
 use covrank_ipc_types::{self as wire, ServiceNames};
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError};
 use iceoryx2::service::port_factory::{event as ev_factory, publish_subscribe as ps_factory};
 
 use super::ServiceError;
@@ -38,6 +39,18 @@ pub fn config_for(names: &ServiceNames) -> Result<Config, ServiceError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(names.global_prefix.as_bytes()).map_err(ipc_err("global prefix"))?;
     Ok(config)
+}
+
+/// Turns a publish-subscribe open error into a [`ServiceError`]: a service whose payload or
+/// header type names differ was opened by a build of another wire version
+/// ([`wire::WIRE_VERSION`] is part of every type name), which is named as such.
+fn open_err(context: &'static str) -> impl FnOnce(PublishSubscribeOpenOrCreateError) -> ServiceError {
+    move |e| match e {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(PublishSubscribeOpenError::IncompatibleTypes) => {
+            ServiceError::WireMismatch { context, wire_version: wire::WIRE_VERSION }
+        }
+        e => ipc_err(context)(e),
+    }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
@@ -80,7 +93,7 @@ pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Services,
         .subscriber_max_borrowed_samples(1)
         .enable_safe_overflow(false)
         .open_or_create()
-        .map_err(ipc_err("events service"))?;
+        .map_err(open_err("events service"))?;
     let grids = node
         .service_builder(&service_name(&names.grids)?)
         .publish_subscribe::<[f32]>()
@@ -93,7 +106,7 @@ pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Services,
         .subscriber_max_borrowed_samples(1)
         .enable_safe_overflow(false)
         .open_or_create()
-        .map_err(ipc_err("grids service"))?;
+        .map_err(open_err("grids service"))?;
     let requests = node
         .service_builder(&service_name(&names.requests)?)
         .publish_subscribe::<wire::Request>()
@@ -105,7 +118,7 @@ pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Services,
         .subscriber_max_borrowed_samples(1)
         .enable_safe_overflow(false)
         .open_or_create()
-        .map_err(ipc_err("requests service"))?;
+        .map_err(open_err("requests service"))?;
     let answers = node
         .service_builder(&service_name(&names.answers)?)
         .publish_subscribe::<wire::Answer>()
@@ -117,7 +130,7 @@ pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Services,
         .subscriber_max_borrowed_samples(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(ipc_err("answers service"))?;
+        .map_err(open_err("answers service"))?;
     let rankings = node
         .service_builder(&service_name(&names.rankings)?)
         .publish_subscribe::<[wire::RankEntry]>()
@@ -130,7 +143,7 @@ pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Services,
         .subscriber_max_borrowed_samples(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(ipc_err("rankings service"))?;
+        .map_err(open_err("rankings service"))?;
     let coverage = |name: &str| {
         node.service_builder(&service_name(name)?)
             .publish_subscribe::<[f32]>()
@@ -143,7 +156,7 @@ pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Services,
             .subscriber_max_borrowed_samples(1)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(ipc_err("coverage service"))
+            .map_err(open_err("coverage service"))
     };
     let executed = coverage(&names.executed)?;
     let pending = coverage(&names.pending)?;

@@ -347,3 +347,50 @@ fn stale_and_gapped_sequence_numbers_are_reported() {
     let s = other.add(4, 0, 3.5, 7.5, 0.0, 0.0).expect("send");
     assert_eq!(other.wait_answer(s, T).expect("answer").flags, 0);
 }
+
+/// The events message of another wire version: the same layout, another type name.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, iceoryx2::prelude::ZeroCopySend)]
+#[type_name("covrank::v0::ObservationEvent")]
+struct OtherVersionEvent {
+    sequence: u64,
+    x: f64,
+    y: f64,
+    azimuth_deg: f64,
+    cost: f64,
+    id: u32,
+    kind: u16,
+    instrument: u16,
+}
+
+#[test]
+fn a_peer_of_another_wire_version_is_refused_by_name() {
+    use iceoryx2::prelude::*;
+    assert_eq!(size_of::<OtherVersionEvent>(), size_of::<wire::ObservationEvent>());
+    let instance = format!("t{}-{}-wire", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+    let names = wire::ServiceNames::new(&instance).expect("instance name");
+    {
+        let config = super::ports::config_for(&names).expect("config");
+        let node = NodeBuilder::new().config(&config).create::<ipc::Service>().expect("node");
+        // a host of another version got there first
+        let _other = node
+            .service_builder(&ServiceName::new(&names.events).expect("name"))
+            .publish_subscribe::<OtherVersionEvent>()
+            .open_or_create()
+            .expect("the other version's service");
+        let err = super::ports::open(&node, &names).expect_err("types differ");
+        assert!(
+            matches!(err, ServiceError::WireMismatch { context: "events service", wire_version: wire::WIRE_VERSION }),
+            "{err:?}"
+        );
+        // the service itself refuses to start on that instance, naming the problem
+        let mut cfg = ServiceConfig::new(&instance);
+        cfg.handle_signals = false;
+        let Err(err) = CoverageService::new(CellEngine::new(), cfg) else { panic!("the service started") };
+        assert!(err.to_string().contains("another wire version"), "{err}");
+        // and so does a client
+        let Err(err) = Client::connect(ClientConfig::new(&instance)) else { panic!("the client connected") };
+        assert!(err.to_string().contains("another wire version"), "{err}");
+    }
+    remove_shm_files(&instance);
+}
