@@ -311,10 +311,33 @@ pub struct CoverageEngine {
     scratch_old: Vec<f32>,
     /// per row of the window of the last matrix change: the changed columns [lo, hi)
     scratch_spans: Vec<(usize, usize)>,
+    /// [`Self::touch_schedule`]'s list of the neighbours' (arena offset, block, requested?)
+    scratch_touch: Vec<(usize, CellWindow, bool)>,
+    /// arena bytes from which a schedule runs [`Self::touch_schedule`] (`TOUCH_ABOVE_BYTES`;
+    /// tests set 0 or `usize::MAX`)
+    touch_above: usize,
     work: WorkCounters,
     /// the farthest any observation's terrain dependency window has reached beyond its block,
     /// cells (never decreases; the margin of the index query of a terrain patch)
     dep_reach: usize,
+}
+
+/// Arena size (bytes of overlay values) from which a schedule first loads what it will read
+/// ([`CoverageEngine::touch_schedule`]). Below it the state sits in the core's L2 (2 MiB on the
+/// machine of BENCHMARKS.md, half of it for the arena) and the pass would cost its
+/// instructions (~0.6 µs per event measured at 100 observations) for no miss saved.
+const TOUCH_ABOVE_BYTES: usize = 1 << 20;
+
+/// Loads `v[a..b]` (a < b), one value per 64-byte line, and returns a value that depends on
+/// every load (for [`CoverageEngine::touch_schedule`]).
+fn touch_lines(v: &[f32], a: usize, b: usize) -> u32 {
+    let mut acc = v[b - 1].to_bits();
+    let mut i = a;
+    while i < b {
+        acc ^= v[i].to_bits();
+        i += 16;
+    }
+    acc
 }
 
 /// Largest block side a bucket of the spatial index may take, cells.
@@ -423,6 +446,8 @@ impl CoverageEngine {
             values: Vec::new(),
             garbage: 0,
             scratch_spans: Vec::new(),
+            scratch_touch: Vec::new(),
+            touch_above: TOUCH_ABOVE_BYTES,
             index: BucketIndex::new(&g, bucket),
             requested_rank: RankIndex::new(),
             requested_raw: RankIndex::new(),
@@ -642,6 +667,11 @@ impl CoverageEngine {
         let to = t.apply(from).map_err(|()| EngineError::InvalidTransition { id, state: from, event: t.name() })?;
         let block = self.hot[s].window;
         let removal = self.config.shed_mode == ShedMode::RemovalLoss;
+        if (from, to) == (ObsState::Requested, Some(ObsState::Pending))
+            && self.values.len() * std::mem::size_of::<f32>() >= self.touch_above
+        {
+            self.touch_schedule(s);
+        }
         self.unrank(s);
         self.count(from, false);
         match to {
@@ -950,6 +980,44 @@ impl CoverageEngine {
         self.scratch_ids = slots;
         self.scratch_old = old;
         self.scratch_spans = spans;
+    }
+
+    /// Loads, ahead of the schedule of slot `s`, what the event will read of memory: the hot
+    /// records of its neighbours, P over its block, the values of the requested neighbours over
+    /// the rows they share with the block, and its own kept c(o, E). Without it, each
+    /// neighbour's work in [`Self::delta_rescore`] (a long run of instructions) starts with two
+    /// dependent misses (its record, then its values at the record's offset), and the misses
+    /// of one neighbour wait behind the work on the previous one. Issued here back to back, in
+    /// short loops with nothing between the loads, they overlap. Reads only; changes nothing
+    /// (a test compares the states an engine reaches with and without it).
+    fn touch_schedule(&mut self, s: usize) {
+        let w = self.hot[s].window;
+        let mut near = std::mem::take(&mut self.scratch_touch);
+        near.clear();
+        for &x in &self.nbrs[s] {
+            let h = &self.hot[x as usize];
+            near.push((h.off, h.window, h.state == ObsState::Requested));
+        }
+        let (p, cols) = (self.pending.data(), self.pending.cols());
+        let mut acc = self.hot[s].exec.to_bits() as u32;
+        for r in w.row0..w.row_end() {
+            let a = r * cols + w.col0;
+            acc ^= touch_lines(p, a, a + w.cols);
+        }
+        for &(off, ow, requested) in &near {
+            let (r0, r1) = (ow.row0.max(w.row0), ow.row_end().min(w.row_end()));
+            let (c0, c1) = (ow.col0.max(w.col0), ow.col_end().min(w.col_end()));
+            if requested && r0 < r1 && c0 < c1 {
+                // Rows r0..r1 of the neighbour's block are contiguous in the arena: one run
+                // from the first shared cell to the last (a few lines more than the shared
+                // columns alone, in one loop).
+                let a = off + (r0 - ow.row0) * ow.cols + (c0 - ow.col0);
+                let b = off + (r1 - 1 - ow.row0) * ow.cols + (c1 - ow.col0);
+                acc ^= touch_lines(&self.values, a, b);
+            }
+        }
+        std::hint::black_box(acc);
+        self.scratch_touch = near;
     }
 
     /// Re-scores the requested (and/or pending) observations whose blocks overlap `w`.
@@ -1443,6 +1511,35 @@ mod tests {
                 assert!((h.contribution - full).abs() <= 1e-9 * full.max(1.0), "observation {}", h.id);
             }
         }
+    }
+
+    #[test]
+    fn loading_ahead_of_a_schedule_changes_nothing() {
+        // The same events on an engine that always runs touch_schedule and on one that never
+        // does: the states are equal to the bit after every event.
+        let (mut with, mut without) = (flat(64), flat(64));
+        with.touch_above = 0;
+        without.touch_above = usize::MAX;
+        let mut events = Vec::new();
+        for id in 0..16u32 {
+            events.push(at(id, 3.1 + 1.9 * id as Real, 5.2 + 1.3 * (id % 5) as Real));
+        }
+        for id in [1, 4, 7, 9, 10, 12] {
+            events.push(Event::Schedule(id));
+        }
+        events.extend([Event::Commit(9), Event::Execute(9), Event::Unschedule(4), Event::Schedule(4)]);
+        events.extend([Event::Schedule(3), Event::Schedule(5), Event::Withdraw(7), Event::Rescind(9)]);
+        events.extend([Event::Commit(10), Event::Rescind(10), Event::Schedule(2), Event::Unschedule(1)]);
+        let mut touched = 0;
+        for ev in &events {
+            assert_eq!(with.apply(ev).is_ok(), without.apply(ev).is_ok(), "{ev:?}");
+            assert!(with.snapshot() == without.snapshot(), "after {ev:?}");
+            if matches!(ev, Event::Schedule(_)) && !with.scratch_touch.is_empty() {
+                touched += 1;
+            }
+            assert!(without.scratch_touch.is_empty());
+        }
+        assert!(touched >= 6, "the pass ran on the schedules with neighbours ({touched})");
     }
 
     #[test]

@@ -231,14 +231,20 @@ impl<T: Ord + Copy> RankIndex<T> {
             return false;
         }
         let ci = self.chunk_of(x);
+        let Ok(pos) = self.chunks[ci].binary_search(x) else { return false };
+        self.remove_at(ci, pos);
+        true
+    }
+
+    /// Removes entry `pos` of chunk `ci`.
+    fn remove_at(&mut self, ci: usize, pos: usize) {
         let c = &mut self.chunks[ci];
-        let Ok(pos) = c.binary_search(x) else { return false };
         c.remove(pos);
         self.len -= 1;
         if c.is_empty() {
             self.chunks.remove(ci);
             self.lasts.remove(ci);
-            return true;
+            return;
         }
         self.lasts[ci] = c[c.len() - 1];
         // A chunk under a quarter full joins a neighbour when the two fit in one.
@@ -250,7 +256,6 @@ impl<T: Ord + Copy> RankIndex<T> {
                 self.lasts.remove(a);
             }
         }
-        true
     }
 
     /// Replaces `old` by `new`; false (and nothing changes) if `old` is not there. When `new`
@@ -269,14 +274,15 @@ impl<T: Ord + Copy> RankIndex<T> {
         let c = &mut self.chunks[ci];
         let Ok(p) = c.binary_search(old) else { return false };
         if !fits {
-            self.remove(old);
+            // A far move: `old`'s place is known, only `new`'s is searched.
+            self.remove_at(ci, p);
             self.insert(new);
             return true;
         }
         let q = c.partition_point(|e| e < &new);
         if c.get(q) == Some(&new) {
             // `new` is already there: what is left to do is removing `old`.
-            self.remove(old);
+            self.remove_at(ci, p);
             return true;
         }
         if q > p {
