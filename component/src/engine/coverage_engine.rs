@@ -724,7 +724,13 @@ impl CoverageEngine {
             }
         }
         if to.is_some() {
-            self.rescore(s);
+            if removal {
+                // The removal-loss re-scores above may have ranked it already.
+                self.rescore(s);
+            } else {
+                // Unranked at the start, and the delta re-scores skip it.
+                self.rank(s);
+            }
         } else {
             self.free_slot(s);
             self.maybe_compact();
