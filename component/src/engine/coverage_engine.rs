@@ -323,10 +323,13 @@ pub struct CoverageEngine {
 }
 
 /// Arena size (bytes of overlay values) from which a schedule first loads what it will read
-/// ([`CoverageEngine::touch_schedule`]). Below it the state sits in the core's L2 (2 MiB on the
-/// machine of BENCHMARKS.md, half of it for the arena) and the pass would cost its
-/// instructions (~0.6 µs per event measured at 100 observations) for no miss saved.
-const TOUCH_ABOVE_BYTES: usize = 1 << 20;
+/// ([`CoverageEngine::touch_schedule`]). The pass pays when an event's data come from memory
+/// rather than from a cache: measured on the machine of BENCHMARKS.md (2 MiB L2 per core, a
+/// large shared L3), it saved 1 to 4 µs per event with 14 to 54 MiB of arena and cost 0.4 to
+/// 1.3 µs with 0.14 to 5.5 MiB, where the data sit in L2 or L3 and the pass only adds its
+/// instructions and the lines of rows that did not change. An empirical threshold between the
+/// two, for that machine; it changes no result, only when the loads are issued.
+const TOUCH_ABOVE_BYTES: usize = 8 << 20;
 
 /// Loads `v[a..b]` (a < b), one value per 64-byte line, and returns a value that depends on
 /// every load (for [`CoverageEngine::touch_schedule`]).
