@@ -325,7 +325,7 @@ pub struct CoverageEngine {
 /// Arena size (bytes of overlay values) from which a schedule first loads what it will read
 /// ([`CoverageEngine::touch_schedule`]). The pass pays when an event's data come from memory
 /// rather than from a cache: measured on the machine of BENCHMARKS.md (2 MiB L2 per core, a
-/// large shared L3), it saved 1 to 4 µs per event with 14 to 54 MiB of arena and cost 0.4 to
+/// large shared L3), it saved 1.6 to 6 µs per event with 14 to 54 MiB of arena and cost 0.4 to
 /// 1.3 µs with 0.14 to 5.5 MiB, where the data sit in L2 or L3 and the pass only adds its
 /// instructions and the lines of rows that did not change. An empirical threshold between the
 /// two, for that machine; it changes no result, only when the loads are issued.
