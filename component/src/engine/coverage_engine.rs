@@ -1001,6 +1001,10 @@ impl CoverageEngine {
     /// (a test compares the states an engine reaches with and without it).
     fn touch_schedule(&mut self, s: usize) {
         let w = self.hot[s].window;
+        if w.is_empty() {
+            // No cell to read (and no neighbour: an empty block is not indexed).
+            return;
+        }
         let mut near = std::mem::take(&mut self.scratch_touch);
         near.clear();
         for &x in &self.nbrs[s] {
