@@ -364,21 +364,20 @@ struct OtherVersionEvent {
 }
 
 #[test]
-fn a_peer_of_another_wire_version_is_refused_by_name() {
+fn a_peer_of_another_wire_version_is_refused_by_name() -> Result<(), Box<dyn std::error::Error>> {
     use iceoryx2::prelude::*;
     assert_eq!(size_of::<OtherVersionEvent>(), size_of::<wire::ObservationEvent>());
     let instance = format!("t{}-{}-wire", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
-    let names = wire::ServiceNames::new(&instance).expect("instance name");
+    let names = wire::ServiceNames::new(&instance)?;
     {
-        let config = super::ports::config_for(&names).expect("config");
-        let node = NodeBuilder::new().config(&config).create::<ipc::Service>().expect("node");
+        let config = super::ports::config_for(&names)?;
+        let node = NodeBuilder::new().config(&config).create::<ipc::Service>()?;
         // a host of another version got there first
         let _other = node
-            .service_builder(&ServiceName::new(&names.events).expect("name"))
+            .service_builder(&ServiceName::new(&names.events)?)
             .publish_subscribe::<OtherVersionEvent>()
-            .open_or_create()
-            .expect("the other version's service");
-        let err = super::ports::open(&node, &names).expect_err("types differ");
+            .open_or_create()?;
+        let Err(err) = super::ports::open(&node, &names) else { panic!("opened services of another type") };
         assert!(
             matches!(err, ServiceError::WireMismatch { context: "events service", wire_version: wire::WIRE_VERSION }),
             "{err:?}"
@@ -393,4 +392,5 @@ fn a_peer_of_another_wire_version_is_refused_by_name() {
         assert!(err.to_string().contains("another wire version"), "{err}");
     }
     remove_shm_files(&instance);
+    Ok(())
 }
