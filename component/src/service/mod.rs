@@ -6,8 +6,9 @@
 //! drains the `events`, `grids` and `requests` streams in host sequence order, validates every
 //! message at the edge ([`edge`]) into engine types, applies it, answers it ([`Answer`]), and after
 //! each applied message publishes a ranking (top K requested, bottom K pending, scores, upper
-//! bound, suggested add and shed, the epoch). At the end of a batch that changed anything it
-//! publishes the executed and pending coverage matrices with a new version, then notifies the host.
+//! bound, suggested add and shed, the epoch). At the end of a batch that could change E or P
+//! (anything but adds) it publishes the executed and pending coverage matrices with a new version;
+//! then it notifies the host.
 //! The housekeeping tick runs `update_connections` (so late subscribers get the history) and
 //! `try_cleanup_dead_nodes` (stale resources of a dead host).
 //!
@@ -446,6 +447,9 @@ impl<E: RankingEngine> Core<E> {
         }
         self.next_expected = Some(sequence.saturating_add(1));
         self.last_sequence = sequence;
+        // An Add makes a requested observation, which is in neither E nor P: the coverage
+        // version stays and the grids are not published again (a copy of every cell, twice).
+        let coverage_may_change = !matches!(&msg, Incoming::Event(ev) if ev.kind == wire::EVENT_ADD);
         let result = match msg {
             Incoming::Event(ev) => {
                 tracing::debug!(kind = ev.kind, id = ev.id, "event");
@@ -472,8 +476,10 @@ impl<E: RankingEngine> Core<E> {
         };
         match result {
             Ok(true) => {
-                self.coverage_version += 1;
-                self.coverage_dirty = true;
+                if coverage_may_change {
+                    self.coverage_version += 1;
+                    self.coverage_dirty = true;
+                }
                 self.refresh_suggestions();
                 self.publish_ranking(false);
             }

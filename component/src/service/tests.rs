@@ -259,6 +259,29 @@ fn events_are_answered_and_ranked_in_order() {
 }
 
 #[test]
+fn an_add_leaves_the_coverage_version_and_grids_alone() {
+    let svc = Running::start("addcov");
+    let mut c = svc.client();
+    let (_, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    let v0 = r.expect("ranking").header.coverage_version;
+    c.wait_coverage(v0, T).expect("coverage");
+    let before = c.pending_coverage().expect("read").map(|p| p.header().version);
+    // adds: requested observations are in neither E nor P
+    let (_, r) = c.call(|c| c.add(2, 0, 1.5, 7.5, 0.0, 0.0), T).expect("add");
+    let r = r.expect("ranking");
+    assert_eq!(r.header.coverage_version, v0, "an add changes neither grid");
+    assert_eq!(r.header.requested, 2);
+    assert_eq!(c.pending_coverage().expect("read").map(|p| p.header().version), before);
+    // a schedule moves it on, and the grids follow
+    let (_, r) = c.call(|c| c.schedule(2), T).expect("schedule");
+    let v1 = r.expect("ranking").header.coverage_version;
+    assert_eq!(v1, v0 + 1);
+    c.wait_coverage(v1, T).expect("coverage");
+    let p = c.pending_coverage().expect("read").expect("published");
+    assert_eq!((p.header().version, p.values().iter().sum::<f32>()), (v1, 1.0));
+}
+
+#[test]
 fn bad_messages_get_named_errors_and_change_nothing() {
     let svc = Running::start("bad");
     let mut c = svc.client();
