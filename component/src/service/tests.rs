@@ -259,26 +259,27 @@ fn events_are_answered_and_ranked_in_order() {
 }
 
 #[test]
-fn an_add_leaves_the_coverage_version_and_grids_alone() {
+fn an_add_leaves_the_coverage_version_and_grids_alone() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("addcov");
     let mut c = svc.client();
-    let (_, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
-    let v0 = r.expect("ranking").header.coverage_version;
-    c.wait_coverage(v0, T).expect("coverage");
-    let before = c.pending_coverage().expect("read").map(|p| p.header().version);
+    let (_, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T)?;
+    let v0 = r.ok_or("no ranking")?.header.coverage_version;
+    c.wait_coverage(v0, T)?;
+    let before = c.pending_coverage()?.map(|p| p.header().version);
     // adds: requested observations are in neither E nor P
-    let (_, r) = c.call(|c| c.add(2, 0, 1.5, 7.5, 0.0, 0.0), T).expect("add");
-    let r = r.expect("ranking");
+    let (_, r) = c.call(|c| c.add(2, 0, 1.5, 7.5, 0.0, 0.0), T)?;
+    let r = r.ok_or("no ranking")?;
     assert_eq!(r.header.coverage_version, v0, "an add changes neither grid");
     assert_eq!(r.header.requested, 2);
-    assert_eq!(c.pending_coverage().expect("read").map(|p| p.header().version), before);
+    assert_eq!(c.pending_coverage()?.map(|p| p.header().version), before);
     // a schedule moves it on, and the grids follow
-    let (_, r) = c.call(|c| c.schedule(2), T).expect("schedule");
-    let v1 = r.expect("ranking").header.coverage_version;
+    let (_, r) = c.call(|c| c.schedule(2), T)?;
+    let v1 = r.ok_or("no ranking")?.header.coverage_version;
     assert_eq!(v1, v0 + 1);
-    c.wait_coverage(v1, T).expect("coverage");
-    let p = c.pending_coverage().expect("read").expect("published");
+    c.wait_coverage(v1, T)?;
+    let p = c.pending_coverage()?.ok_or("no pending grid")?;
     assert_eq!((p.header().version, p.values().iter().sum::<f32>()), (v1, 1.0));
+    Ok(())
 }
 
 #[test]
