@@ -319,7 +319,7 @@ typedef struct {
   // counts rankings of this epoch, from 1
   uint64_t ranking_number;
   // version of the coverage grids this ranking belongs to ([`CoverageHeader::version`]: an add
-  // leaves it, and the grids, as they were)
+  // or a commit leaves it, and the grids, as they were)
   uint64_t coverage_version;
   // score(E)
   double executed_score;
@@ -355,8 +355,8 @@ typedef struct {
 typedef struct {
   // service epoch
   uint64_t epoch;
-  // increases with every applied event or grid that can change E or P (every one but an add,
-  // which changes neither); shared by both matrices
+  // increases with every applied event or grid that can change E or P (every one but an add
+  // or a commit, which change neither); shared by both matrices
   uint64_t version;
   // the last host sequence number applied before this grid
   uint64_t last_sequence;

@@ -366,7 +366,7 @@ pub struct RankingHeader {
     /// counts rankings of this epoch, from 1
     pub ranking_number: u64,
     /// version of the coverage grids this ranking belongs to ([`CoverageHeader::version`]: an add
-    /// leaves it, and the grids, as they were)
+    /// or a commit leaves it, and the grids, as they were)
     pub coverage_version: u64,
     /// score(E)
     pub executed_score: f64,
@@ -413,8 +413,8 @@ pub const MATRIX_PENDING: u16 = 2;
 pub struct CoverageHeader {
     /// service epoch
     pub epoch: u64,
-    /// increases with every applied event or grid that can change E or P (every one but an add,
-    /// which changes neither); shared by both matrices
+    /// increases with every applied event or grid that can change E or P (every one but an add
+    /// or a commit, which change neither); shared by both matrices
     pub version: u64,
     /// the last host sequence number applied before this grid
     pub last_sequence: u64,

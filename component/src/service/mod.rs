@@ -7,7 +7,7 @@
 //! message at the edge ([`edge`]) into engine types, applies it, answers it ([`Answer`]), and after
 //! each applied message publishes a ranking (top K requested, bottom K pending, scores, upper
 //! bound, suggested add and shed, the epoch). At the end of a batch that could change E or P
-//! (anything but adds) it publishes the executed and pending coverage matrices with a new version;
+//! (anything but adds and commits) it publishes the executed and pending coverage matrices with a new version;
 //! then it notifies the host.
 //! The housekeeping tick runs `update_connections` (so late subscribers get the history) and
 //! `try_cleanup_dead_nodes` (stale resources of a dead host).
@@ -447,9 +447,11 @@ impl<E: RankingEngine> Core<E> {
         }
         self.next_expected = Some(sequence.saturating_add(1));
         self.last_sequence = sequence;
-        // An Add makes a requested observation, which is in neither E nor P: the coverage
-        // version stays and the grids are not published again (a copy of every cell, twice).
-        let coverage_may_change = !matches!(&msg, Incoming::Event(ev) if ev.kind == wire::EVENT_ADD);
+        // An Add makes a requested observation, in neither E nor P; a Commit moves a pending one
+        // to committed, both in P: neither changes E or P, so the coverage version stays and the
+        // grids are not published again (a copy of every cell, twice).
+        let coverage_may_change =
+            !matches!(&msg, Incoming::Event(ev) if ev.kind == wire::EVENT_ADD || ev.kind == wire::EVENT_COMMIT);
         let result = match msg {
             Incoming::Event(ev) => {
                 tracing::debug!(kind = ev.kind, id = ev.id, "event");

@@ -259,7 +259,7 @@ fn events_are_answered_and_ranked_in_order() {
 }
 
 #[test]
-fn an_add_leaves_the_coverage_version_and_grids_alone() -> Result<(), Box<dyn std::error::Error>> {
+fn adds_and_commits_leave_the_coverage_version_and_grids_alone() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("addcov");
     let mut c = svc.client();
     let (_, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T)?;
@@ -279,6 +279,12 @@ fn an_add_leaves_the_coverage_version_and_grids_alone() -> Result<(), Box<dyn st
     c.wait_coverage(v1, T)?;
     let p = c.pending_coverage()?.ok_or("no pending grid")?;
     assert_eq!((p.header().version, p.values().iter().sum::<f32>()), (v1, 1.0));
+    // a commit keeps it in the plan: nothing to publish either
+    let (a, r) = c.call(|c| c.commit(2), T)?;
+    assert_eq!(a.code, wire::OK);
+    let r = r.ok_or("no ranking")?;
+    assert_eq!((r.header.coverage_version, r.header.committed), (v1, 1));
+    assert_eq!(c.pending_coverage()?.map(|p| p.header().version), Some(v1));
     Ok(())
 }
 
