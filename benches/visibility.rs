@@ -17,7 +17,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use covrank_component::engine::grid::{Grid, GridGeometry};
-use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32};
+use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32, shrink_lengths};
 use covrank_component::engine::visibility::{
     RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
 };
@@ -44,16 +44,6 @@ fn mirrored(t: &Grid<f32>) -> Grid<f32> {
         })
         .collect();
     Grid::from_vec(geometry, data).expect("grid")
-}
-
-/// `t` with every length divided by `factor` (cell size, origin and heights): the same terrain at
-/// another scale, seen by the same 1.5 m mast.
-fn scaled(t: &Grid<f32>, factor: f64) -> Grid<f32> {
-    let g = t.geometry();
-    let geometry =
-        GridGeometry::new(t.rows(), t.cols(), g.cell_size / factor, g.origin_x / factor, g.origin_y / factor)
-            .expect("geometry");
-    Grid::from_vec(geometry, t.data().iter().map(|&z| (z as f64 / factor) as f32).collect()).expect("grid")
 }
 
 /// The request for the cells within `radius` cells of the centre of cell (r, c).
@@ -117,7 +107,8 @@ fn viewsheds(c: &mut Criterion) {
     let j = jacksboro();
     let j2 = mirrored(&j);
     bench_terrain(c, "jacksboro", &j, &j2);
-    let (jr, jr2) = (scaled(&j, 180.0), scaled(&j2, 180.0));
+    let shrink = |t: &Grid<f32>| shrink_lengths(t, 180.0).expect("rover scale");
+    let (jr, jr2) = (shrink(&j), shrink(&j2));
     bench_terrain(c, "jacksboro-rover-scale", &jr, &jr2);
     let site = SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate();
     bench_terrain(c, "synthetic-craters", &site, &site);

@@ -4,8 +4,7 @@
 
 use std::path::Path;
 
-use covrank_component::engine::grid::{Grid, GridGeometry};
-use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32};
+use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32, shrink_lengths};
 use covrank_component::engine::visibility::{
     RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
 };
@@ -22,17 +21,12 @@ fn main() {
                 .expect("shared jacksboro DEM")
         }
         // the same DEM at rover scale: every length / 180 (0.5 m cells), as in benches/visibility.rs
-        "jacksboro-rover-scale" => {
-            let t = read_raw_f32(
-                &Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"),
-            )
-            .expect("shared jacksboro DEM");
-            let g = t.geometry();
-            let s = 180.0;
-            let geometry = GridGeometry::new(t.rows(), t.cols(), g.cell_size / s, g.origin_x / s, g.origin_y / s)
-                .expect("geometry");
-            Grid::from_vec(geometry, t.data().iter().map(|&z| (z as f64 / s) as f32).collect()).expect("grid")
-        }
+        "jacksboro-rover-scale" => shrink_lengths(
+            &read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"))
+                .expect("shared jacksboro DEM"),
+            180.0,
+        )
+        .expect("rover scale"),
         _ => SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate(),
     };
     let radius: f64 = args[3].parse().expect("radius");

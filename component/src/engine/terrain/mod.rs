@@ -11,6 +11,7 @@
 //!   [`synthetic`]).
 //! * [`downsample`]: the paper's resolution knob k (block means of known cells).
 //! * [`HeightFrame`]: z-up or z-down heights.
+//! * [`shrink_lengths`]: the same terrain at another scale (visibility is scale-free).
 
 use std::path::{Path, PathBuf};
 
@@ -55,6 +56,17 @@ pub fn open(dem: &str, base_dir: &Path) -> Result<Grid<f32>, TerrainError> {
         return Err(TerrainError::Parameter("the DEM path is empty".into()));
     }
     load_dem(&base_dir.join(dem))
+}
+
+/// `t` with every length divided by `factor`: cell size, origin and heights. Lines of sight
+/// between scaled points are the scaled lines of sight, so this is the same terrain at another
+/// scale; a fixed mast sees it differently (180 turns a 90 m DEM into a rover's 0.5 m cells).
+/// A `factor` that is not positive and finite gives an unusable cell size (an error).
+pub fn shrink_lengths(t: &Grid<f32>, factor: f64) -> Result<Grid<f32>, GridError> {
+    let g = t.geometry();
+    let geometry =
+        super::grid::GridGeometry::new(g.rows, g.cols, g.cell_size / factor, g.origin_x / factor, g.origin_y / factor)?;
+    Grid::from_vec(geometry, t.data().iter().map(|&z| (f64::from(z) / factor) as f32).collect())
 }
 
 /// How a DEM's heights are signed.
@@ -171,5 +183,19 @@ mod tests {
         assert!(g.at(0, 1).is_nan());
         HeightFrame::ZUp.to_z_up(&mut g);
         assert_eq!(g.at(0, 0), -1.5);
+    }
+
+    #[test]
+    fn shrinking_lengths_scales_cells_origin_and_heights() {
+        let g = crate::engine::grid::GridGeometry::new(2, 3, 90.0, -900.0, 1800.0).expect("geometry");
+        let t = Grid::from_vec(g, vec![180.0, 90.0, f32::NAN, 0.0, -45.0, 360.0]).expect("grid");
+        let s = shrink_lengths(&t, 180.0).expect("valid factor");
+        let h = s.geometry();
+        assert_eq!((h.rows, h.cols, h.cell_size, h.origin_x, h.origin_y), (2, 3, 0.5, -5.0, 10.0));
+        assert_eq!(&s.data()[..2], &[1.0, 0.5]);
+        assert!(s.data()[2].is_nan());
+        assert_eq!(&s.data()[3..], &[0.0, -0.25, 2.0]);
+        assert!(shrink_lengths(&t, 0.0).is_err());
+        assert!(shrink_lengths(&t, f64::NAN).is_err());
     }
 }

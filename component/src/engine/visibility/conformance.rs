@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use super::*;
 use crate::engine::grid::GridGeometry;
 use crate::engine::math::Point2;
-use crate::engine::terrain::read_raw_f32;
+use crate::engine::terrain::{read_raw_f32, shrink_lengths};
 
 fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
@@ -297,12 +297,9 @@ fn observers(g: &GridGeometry, n: usize, seed: u64) -> Vec<Point2> {
 /// (the same terrain at a smaller scale: 180 turns 90 m cells into a rover's 0.5 m). Returns
 /// (cells, agreeing cells, worst observer's fraction, exact).
 fn dem_agreement(name: &str, z_scale: f32, shrink: f64, n: usize, radius: Option<f64>) -> (usize, usize, f64, usize) {
-    let t = dem(name);
-    let g = t.geometry();
-    let g = GridGeometry::new(g.rows, g.cols, g.cell_size / shrink, g.origin_x / shrink, g.origin_y / shrink)
-        .expect("geometry");
-    let t = Grid::from_vec(g, t.data().iter().map(|&v| ((v * z_scale) as f64 / shrink) as f32).collect())
-        .expect("same size");
+    let mut t = dem(name);
+    t.data_mut().iter_mut().for_each(|v| *v *= z_scale);
+    let t = shrink_lengths(&t, shrink).expect("a valid factor");
     let g = *t.geometry();
     let (mut r3, mut sweep) = (ReferenceR3::new(), SweepViewshed::new());
     let (mut cells, mut same, mut worst, mut exact) = (0, 0, 1.0f64, 0);
