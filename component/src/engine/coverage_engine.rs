@@ -24,7 +24,6 @@
 //! Scores are kept as f64 running sums of exact per-cell changes. `oracle.rs` recomputes
 //! everything from scratch; property tests compare the two after random event sequences.
 
-use std::cmp::Reverse;
 use std::collections::HashMap;
 
 use rand::{Rng, SeedableRng};
@@ -39,8 +38,11 @@ use super::instrument::Instrument;
 use super::lifecycle::{ObsState, Transition};
 use super::math::{Point2, Real};
 use super::overlay::{Overlay, OverlayBuilder};
+use super::prefetch::{prefetch, prefetch_run};
 use super::priority::first_bad_weight;
-use super::ranking::{EngineConfig, Key, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed};
+use super::ranking::{
+    EngineConfig, Key, PackedKey, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed,
+};
 use super::spatial_index::BucketIndex;
 use super::visibility::{ReferenceR3, SweepViewshed, Viewshed, ViewshedRequest, VisibilityError};
 
@@ -298,10 +300,10 @@ pub struct CoverageEngine {
     garbage: usize,
     /// slots by block
     index: BucketIndex,
-    requested_rank: RankIndex<(Reverse<Key>, ObsId)>,
+    requested_rank: RankIndex<PackedKey<true>>,
     /// requested by raw contribution, kept only under RankBy::PerUnitCost (for upper_bound)
-    requested_raw: RankIndex<(Reverse<Key>, ObsId)>,
-    pending_rank: RankIndex<(Key, ObsId)>,
+    requested_raw: RankIndex<PackedKey<true>>,
+    pending_rank: RankIndex<PackedKey<false>>,
     counts: StateCounts,
     builder: OverlayBuilder<EngineViewshed>,
     rng: ChaCha8Rng,
@@ -311,11 +313,11 @@ pub struct CoverageEngine {
     scratch_old: Vec<f32>,
     /// per row of the window of the last matrix change: the changed columns [lo, hi)
     scratch_spans: Vec<(usize, usize)>,
-    /// [`Self::touch_schedule`]'s list of the neighbours' (arena offset, block, requested?)
-    scratch_touch: Vec<(usize, CellWindow, bool)>,
-    /// arena bytes from which a schedule runs [`Self::touch_schedule`] (`TOUCH_ABOVE_BYTES`;
+    /// how many schedules ran [`Self::prefetch_schedule`] (for its test)
+    prefetch_passes: u64,
+    /// arena bytes from which a schedule runs [`Self::prefetch_schedule`] (`PREFETCH_ABOVE_BYTES`;
     /// tests set 0 or `usize::MAX`)
-    touch_above: usize,
+    prefetch_above: usize,
     work: WorkCounters,
     /// the farthest any observation's terrain dependency window has reached beyond its block,
     /// cells (never decreases; the margin of the index query of a terrain patch)
@@ -323,25 +325,13 @@ pub struct CoverageEngine {
 }
 
 /// Arena size (bytes of overlay values) from which a schedule first loads what it will read
-/// ([`CoverageEngine::touch_schedule`]). The pass pays when an event's data come from memory
+/// ([`CoverageEngine::prefetch_schedule`]). The pass pays when an event's data come from memory
 /// rather than from a cache: measured on the machine of BENCHMARKS.md (2 MiB L2 per core, a
 /// large shared L3), it saved 1.6 to 6 µs per event with 14 to 54 MiB of arena and cost 0.4 to
 /// 1.3 µs with 0.14 to 5.5 MiB, where the data sit in L2 or L3 and the pass only adds its
 /// instructions and the lines of rows that did not change. An empirical threshold between the
 /// two, for that machine; it changes no result, only when the loads are issued.
-const TOUCH_ABOVE_BYTES: usize = 8 << 20;
-
-/// Loads `v[a..b]` (a < b), one value per 64-byte line, and returns a value that depends on
-/// every load (for [`CoverageEngine::touch_schedule`]).
-fn touch_lines(v: &[f32], a: usize, b: usize) -> u32 {
-    let mut acc = v[b - 1].to_bits();
-    let mut i = a;
-    while i < b {
-        acc ^= v[i].to_bits();
-        i += 16;
-    }
-    acc
-}
+const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
 
 /// Largest block side a bucket of the spatial index may take, cells.
 const MAX_BUCKET: usize = 256;
@@ -449,8 +439,8 @@ impl CoverageEngine {
             values: Vec::new(),
             garbage: 0,
             scratch_spans: Vec::new(),
-            scratch_touch: Vec::new(),
-            touch_above: TOUCH_ABOVE_BYTES,
+            prefetch_passes: 0,
+            prefetch_above: PREFETCH_ABOVE_BYTES,
             index: BucketIndex::new(&g, bucket),
             requested_rank: RankIndex::new(),
             requested_raw: RankIndex::new(),
@@ -671,9 +661,9 @@ impl CoverageEngine {
         let block = self.hot[s].window;
         let removal = self.config.shed_mode == ShedMode::RemovalLoss;
         if (from, to) == (ObsState::Requested, Some(ObsState::Pending))
-            && self.values.len() * std::mem::size_of::<f32>() >= self.touch_above
+            && self.values.len() * std::mem::size_of::<f32>() >= self.prefetch_above
         {
-            self.touch_schedule(s);
+            self.prefetch_schedule(s);
         }
         self.unrank(s);
         self.count(from, false);
@@ -991,46 +981,52 @@ impl CoverageEngine {
         self.scratch_spans = spans;
     }
 
-    /// Loads, ahead of the schedule of slot `s`, what the event will read of memory: the hot
-    /// records of its neighbours, P over its block, the values of the requested neighbours over
-    /// the rows they share with the block, and its own kept c(o, E). Without it, each
-    /// neighbour's work in [`Self::delta_rescore`] (a long run of instructions) starts with two
-    /// dependent misses (its record, then its values at the record's offset), and the misses
-    /// of one neighbour wait behind the work on the previous one. Issued here back to back, in
-    /// short loops with nothing between the loads, they overlap. Reads only; changes nothing
-    /// (a test compares the states an engine reaches with and without it).
-    fn touch_schedule(&mut self, s: usize) {
+    /// Prefetches, ahead of the schedule of slot `s`, what the event will read of memory: the
+    /// hot records of its neighbours, P over its block, and the values of the requested
+    /// neighbours over the rows they share with the block. Without it, each neighbour's work in
+    /// [`Self::delta_rescore`] (a long run of instructions) starts with two dependent misses
+    /// (its record, then its values at the record's offset), and the misses of one neighbour
+    /// wait behind the work on the previous one. Prefetches retire without waiting for their
+    /// lines, so the lines arrive while the event works. (Prefetching each neighbour's values a
+    /// few neighbours ahead inside the re-score loop instead was slower: 8.1-8.5 against
+    /// 7.9 µs at n = 10 000.) Changes nothing (a test compares the states an engine reaches
+    /// with and without it).
+    fn prefetch_schedule(&mut self, s: usize) {
         let w = self.hot[s].window;
         if w.is_empty() {
             // No cell to read (and no neighbour: an empty block is not indexed).
             return;
         }
-        let mut near = std::mem::take(&mut self.scratch_touch);
-        near.clear();
-        for &x in &self.nbrs[s] {
-            let h = &self.hot[x as usize];
-            near.push((h.off, h.window, h.state == ObsState::Requested));
+        self.prefetch_passes += 1;
+        let nbrs = &self.nbrs[s];
+        for &x in nbrs {
+            prefetch(&self.hot[x as usize]);
         }
         let (p, cols) = (self.pending.data(), self.pending.cols());
-        let mut acc = self.hot[s].exec.to_bits() as u32;
         for r in w.row0..w.row_end() {
             let a = r * cols + w.col0;
-            acc ^= touch_lines(p, a, a + w.cols);
+            prefetch_run(p, a, a + w.cols);
         }
-        for &(off, ow, requested) in &near {
-            let (r0, r1) = (ow.row0.max(w.row0), ow.row_end().min(w.row_end()));
-            let (c0, c1) = (ow.col0.max(w.col0), ow.col_end().min(w.col_end()));
-            if requested && r0 < r1 && c0 < c1 {
-                // Rows r0..r1 of the neighbour's block are contiguous in the arena: one run
-                // from the first shared cell to the last (a few lines more than the shared
-                // columns alone, in one loop).
-                let a = off + (r0 - ow.row0) * ow.cols + (c0 - ow.col0);
-                let b = off + (r1 - 1 - ow.row0) * ow.cols + (c1 - ow.col0);
-                acc ^= touch_lines(&self.values, a, b);
-            }
+        for &x in nbrs {
+            self.prefetch_values(x as usize, &w, ObsState::Requested);
         }
-        std::hint::black_box(acc);
-        self.scratch_touch = near;
+    }
+
+    /// Prefetches the values of slot `x` over the rows its block shares with `w`, if `x` is
+    /// in state `want` (the neighbours [`Self::delta_rescore`] reads).
+    #[inline]
+    fn prefetch_values(&self, x: usize, w: &CellWindow, want: ObsState) {
+        let h = &self.hot[x];
+        let ow = h.window;
+        let (r0, r1) = (ow.row0.max(w.row0), ow.row_end().min(w.row_end()));
+        let (c0, c1) = (ow.col0.max(w.col0), ow.col_end().min(w.col_end()));
+        if h.state == want && r0 < r1 && c0 < c1 {
+            // Rows r0..r1 of the block are contiguous in the arena: one run from the first
+            // shared cell to the last (a few lines more than the shared columns alone).
+            let a = h.off + (r0 - ow.row0) * ow.cols + (c0 - ow.col0);
+            let b = h.off + (r1 - 1 - ow.row0) * ow.cols + (c1 - ow.col0);
+            prefetch_run(&self.values, a, b);
+        }
     }
 
     /// Re-scores the requested (and/or pending) observations whose blocks overlap `w`.
@@ -1058,13 +1054,13 @@ impl CoverageEngine {
         let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.remove(&(Reverse(k), h.id));
+                self.requested_rank.remove(&PackedKey::new(k, h.id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.remove(&(Reverse(Key::new(h.contribution)), h.id));
+                    self.requested_raw.remove(&PackedKey::new(Key::new(h.contribution), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.remove(&(k, h.id));
+                self.pending_rank.remove(&PackedKey::new(k, h.id));
             }
             _ => {}
         }
@@ -1079,13 +1075,13 @@ impl CoverageEngine {
             (Key::new(key_of(self.config.rank_by, old, cost)), Key::new(key_of(self.config.rank_by, c, cost)));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.replace(&(Reverse(ko), id), (Reverse(kn), id));
+                self.requested_rank.replace(&PackedKey::new(ko, id), PackedKey::new(kn, id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.replace(&(Reverse(Key::new(old)), id), (Reverse(Key::new(c)), id));
+                    self.requested_raw.replace(&PackedKey::new(Key::new(old), id), PackedKey::new(Key::new(c), id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.replace(&(ko, id), (kn, id));
+                self.pending_rank.replace(&PackedKey::new(ko, id), PackedKey::new(kn, id));
             }
             _ => {}
         }
@@ -1097,13 +1093,13 @@ impl CoverageEngine {
         let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.insert((Reverse(k), h.id));
+                self.requested_rank.insert(PackedKey::new(k, h.id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.insert((Reverse(Key::new(h.contribution)), h.id));
+                    self.requested_raw.insert(PackedKey::new(Key::new(h.contribution), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.insert((k, h.id));
+                self.pending_rank.insert(PackedKey::new(k, h.id));
             }
             _ => {}
         }
@@ -1205,13 +1201,13 @@ impl CoverageEngine {
     /// Requested observations by c(o, P), highest first (ties: lower id first); the ranking key
     /// is contribution per unit cost under [`RankBy::PerUnitCost`].
     pub fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
-        self.requested_rank.iter().filter_map(|(_, id)| self.entry(*id))
+        self.requested_rank.iter().filter_map(|k| self.entry(k.id()))
     }
 
     /// Pending (not committed) observations by c(o, E) (or removal loss), lowest first (ties:
     /// lower id first); per unit cost under [`RankBy::PerUnitCost`].
     pub fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
-        self.pending_rank.iter().filter_map(|(_, id)| self.entry(*id))
+        self.pending_rank.iter().filter_map(|k| self.entry(k.id()))
     }
 
     /// pending_score + the sum of the k largest requested contributions c(o, P): no set of k
@@ -1222,7 +1218,7 @@ impl CoverageEngine {
             RankBy::Contribution => &self.requested_rank,
             RankBy::PerUnitCost => &self.requested_raw,
         };
-        self.pending_score + raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
+        self.pending_score + raw.iter().take(k).map(|c| c.key()).sum::<f64>()
     }
 
     /// A seeded probabilistic pick among the requested observations (formula in
@@ -1231,10 +1227,10 @@ impl CoverageEngine {
         if self.requested_rank.is_empty() {
             return None;
         }
-        let keys: Vec<f64> = self.requested_rank.iter().map(|(Reverse(k), _)| k.0).collect();
+        let keys: Vec<f64> = self.requested_rank.iter().map(|k| k.key()).collect();
         let u: f64 = self.rng.random();
         let i = pick_add(&keys, u)?;
-        self.requested_rank.iter().nth(i).map(|(_, id)| *id)
+        self.requested_rank.iter().nth(i).map(|k| k.id())
     }
 
     /// A seeded probabilistic pick among the pending (not committed) observations, favouring
@@ -1243,10 +1239,10 @@ impl CoverageEngine {
         if self.pending_rank.is_empty() {
             return None;
         }
-        let keys: Vec<f64> = self.pending_rank.iter().map(|(k, _)| k.0).collect();
+        let keys: Vec<f64> = self.pending_rank.iter().map(|k| k.key()).collect();
         let u: f64 = self.rng.random();
         let i = pick_shed(&keys, u)?;
-        self.pending_rank.iter().nth(i).map(|(_, id)| *id)
+        self.pending_rank.iter().nth(i).map(|k| k.id())
     }
 
     /// E.
@@ -1528,11 +1524,11 @@ mod tests {
 
     #[test]
     fn loading_ahead_of_a_schedule_changes_nothing() {
-        // The same events on an engine that always runs touch_schedule and on one that never
+        // The same events on an engine that always runs prefetch_schedule and on one that never
         // does: the states are equal to the bit after every event.
         let (mut with, mut without) = (flat(64), flat(64));
-        with.touch_above = 0;
-        without.touch_above = usize::MAX;
+        with.prefetch_above = 0;
+        without.prefetch_above = usize::MAX;
         let mut events = Vec::new();
         for id in 0..16u32 {
             events.push(at(id, 3.1 + 1.9 * id as Real, 5.2 + 1.3 * (id % 5) as Real));
@@ -1543,16 +1539,12 @@ mod tests {
         events.extend([Event::Commit(9), Event::Execute(9), Event::Unschedule(4), Event::Schedule(4)]);
         events.extend([Event::Schedule(3), Event::Schedule(5), Event::Withdraw(7), Event::Rescind(9)]);
         events.extend([Event::Commit(10), Event::Rescind(10), Event::Schedule(2), Event::Unschedule(1)]);
-        let mut touched = 0;
         for ev in &events {
             assert_eq!(with.apply(ev).is_ok(), without.apply(ev).is_ok(), "{ev:?}");
             assert!(with.snapshot() == without.snapshot(), "after {ev:?}");
-            if matches!(ev, Event::Schedule(_)) && !with.scratch_touch.is_empty() {
-                touched += 1;
-            }
-            assert!(without.scratch_touch.is_empty());
         }
-        assert!(touched >= 6, "the pass ran on the schedules with neighbours ({touched})");
+        assert_eq!(without.prefetch_passes, 0);
+        assert!(with.prefetch_passes >= 6, "the pass ran on the schedules ({})", with.prefetch_passes);
     }
 
     #[test]

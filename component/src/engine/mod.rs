@@ -24,6 +24,7 @@ pub mod lifecycle;
 pub mod optimum;
 pub mod oracle;
 pub mod overlay;
+pub mod prefetch;
 pub mod priority;
 pub mod ranking;
 pub mod scenario;
