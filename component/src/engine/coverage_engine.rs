@@ -192,6 +192,45 @@ enum Near {
     Window(CellWindow),
     /// those whose blocks overlap this slot's block, itself excluded (its neighbour list)
     Of(usize),
+    /// those of [`Near::Of`] whose ranges are not apart from this slot's ([`Nbr::apart`]):
+    /// the only ones with a value where this slot's overlay has one
+    Reaching(usize),
+}
+
+/// An entry of a neighbour list: the slot of an observation whose block overlaps the owner's,
+/// and whether their ranges are apart.
+///
+/// Apart means the two positions lie farther apart than the sum of the two r2 (with a rounding
+/// margin). An overlay's value is 0 at every cell whose centre lies beyond r2 of its position
+/// (the quality is 0 there), so by the triangle inequality no cell has a non-zero value in
+/// both. Everything an event of one of them changes in E or P lies where its own value is
+/// non-zero, so a neighbour apart from it keeps its contribution exactly: its delta re-score
+/// would read its values and add zeros. About a fifth of the block neighbours are apart
+/// (two discs in overlapping square blocks); skipping them saves their records and values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Nbr(u32);
+
+impl Nbr {
+    const APART: u32 = 1 << 31;
+
+    /// The entry of `slot` (below 2^31, [`CoverageEngine::check_spec`]).
+    fn new(slot: u32, apart: bool) -> Self {
+        Nbr(slot | if apart { Self::APART } else { 0 })
+    }
+
+    fn slot(self) -> u32 {
+        self.0 & !Self::APART
+    }
+
+    fn apart(self) -> bool {
+        self.0 & Self::APART != 0
+    }
+}
+
+/// Are ranges r2 `ra` and `rb` around `a` and `b` apart (no point within both)? With a margin
+/// well above the rounding of the distances an overlay computes per cell.
+fn ranges_apart(a: &Point2, ra: Real, b: &Point2, rb: Real) -> bool {
+    (a - b).norm() > (ra + rb) * (1.0 + 1e-9) + 1e-6
 }
 
 /// A contribution is recomputed in full after this many delta updates, which bounds the
@@ -292,7 +331,7 @@ pub struct CoverageEngine {
     /// per slot, the slots of the other observations whose blocks overlap its block (the
     /// index query of an event around its own block, kept: a few contiguous bytes instead of
     /// the index's buckets)
-    nbrs: Vec<Vec<u32>>,
+    nbrs: Vec<Vec<Nbr>>,
     /// the overlays' weighted values, each row-major over its block at `Hot::off`: the values
     /// an event reads are in one allocation, reached from the hot record without a pointer
     values: Vec<f32>,
@@ -509,8 +548,11 @@ impl CoverageEngine {
         if self.terrain.at(r, c).is_nan() {
             return Err(EngineError::UnknownGround { x: p.x, y: p.y });
         }
-        if self.free.is_empty() && u32::try_from(self.hot.len()).is_err() {
-            return Err(EngineError::Other { field: "id", reason: format!("more than {} observations", u32::MAX) });
+        if self.free.is_empty() && self.hot.len() >= Nbr::APART as usize {
+            return Err(EngineError::Other {
+                field: "id",
+                reason: format!("more than {} observations", Nbr::APART - 1),
+            });
         }
         Ok(())
     }
@@ -531,9 +573,9 @@ impl CoverageEngine {
     /// Removes slot `s` from its neighbours' lists (its own list stays until it is freed).
     fn detach(&mut self, s: usize) {
         let near = std::mem::take(&mut self.nbrs[s]);
-        for &x in &near {
-            let l = &mut self.nbrs[x as usize];
-            if let Some(p) = l.iter().position(|&y| y as usize == s) {
+        for x in &near {
+            let l = &mut self.nbrs[x.slot() as usize];
+            if let Some(p) = l.iter().position(|y| y.slot() as usize == s) {
                 l.swap_remove(p);
             }
         }
@@ -544,7 +586,8 @@ impl CoverageEngine {
     fn near(&self, near: Near, out: &mut Vec<u32>) {
         match near {
             Near::Window(w) => self.index.query(&w, out),
-            Near::Of(s) => out.extend_from_slice(&self.nbrs[s]),
+            Near::Of(s) => out.extend(self.nbrs[s].iter().map(|n| n.slot())),
+            Near::Reaching(s) => out.extend(self.nbrs[s].iter().filter(|n| !n.apart()).map(|n| n.slot())),
         }
     }
 
@@ -620,7 +663,7 @@ impl CoverageEngine {
         };
         self.values.extend_from_slice(&overlay.value);
         let cold = Cold { spec: spec.clone(), overlay, dep };
-        // check_spec made sure a new slot number fits in u32.
+        // check_spec made sure a new slot number is below 2^31 (see `Nbr`).
         let s = match self.free.pop() {
             Some(s) => {
                 self.hot[s as usize] = hot;
@@ -634,12 +677,26 @@ impl CoverageEngine {
                 (self.hot.len() - 1) as u32
             }
         };
+        let mut found = std::mem::take(&mut self.scratch_ids);
+        found.clear();
+        self.index.query(&block, &mut found);
         let mut near = std::mem::take(&mut self.nbrs[s as usize]);
         near.clear();
-        self.index.query(&block, &mut near);
-        for &x in &near {
-            self.nbrs[x as usize].push(s);
+        let r2 = self.instruments[spec.instrument as usize].max_range();
+        for &x in &found {
+            let apart = self.cold[x as usize].as_ref().is_some_and(|c| {
+                ranges_apart(
+                    &spec.position,
+                    r2,
+                    &c.spec.position,
+                    self.instruments[c.spec.instrument as usize].max_range(),
+                )
+            });
+            near.push(Nbr::new(x, apart));
+            self.nbrs[x as usize].push(Nbr::new(s, apart));
         }
+        found.clear();
+        self.scratch_ids = found;
         self.nbrs[s as usize] = near;
         self.slots.insert(spec.id, s);
         self.index.insert(s, block);
@@ -690,8 +747,8 @@ impl CoverageEngine {
             (ObsState::Pending, Some(ObsState::Committed)) => {}
             (ObsState::Committed, Some(ObsState::Executed)) => {
                 // E changes over the block: every overlapping c(o, E) may move, its own too.
-                for &x in &self.nbrs[s] {
-                    self.hot[x as usize].exec = f64::NAN;
+                for x in &self.nbrs[s] {
+                    self.hot[x.slot() as usize].exec = f64::NAN;
                 }
                 self.hot[s].exec = f64::NAN;
                 self.save_old(&block, Matrix::Executed);
@@ -901,8 +958,9 @@ impl CoverageEngine {
     fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix) {
         let mut slots = std::mem::take(&mut self.scratch_ids);
         let start = slots.len();
-        // `w` is the block of `skip`: the observations overlapping it are its neighbours.
-        self.near(Near::Of(skip), &mut slots);
+        // `w` is the block of `skip`, and E or P changed only where its overlay is non-zero:
+        // the neighbours whose ranges reach its range are the ones that can move.
+        self.near(Near::Reaching(skip), &mut slots);
         let old = std::mem::take(&mut self.scratch_old);
         let mut spans = std::mem::take(&mut self.scratch_spans);
         let want = match which {
@@ -999,16 +1057,16 @@ impl CoverageEngine {
         }
         self.prefetch_passes += 1;
         let nbrs = &self.nbrs[s];
-        for &x in nbrs {
-            prefetch(&self.hot[x as usize]);
+        for x in nbrs.iter().filter(|x| !x.apart()) {
+            prefetch(&self.hot[x.slot() as usize]);
         }
         let (p, cols) = (self.pending.data(), self.pending.cols());
         for r in w.row0..w.row_end() {
             let a = r * cols + w.col0;
             prefetch_run(p, a, a + w.cols);
         }
-        for &x in nbrs {
-            self.prefetch_values(x as usize, &w, ObsState::Requested);
+        for x in nbrs.iter().filter(|x| !x.apart()) {
+            self.prefetch_values(x.slot() as usize, &w, ObsState::Requested);
         }
     }
 
@@ -1453,6 +1511,7 @@ mod tests {
     /// slots reused, the arena compacted), terrain and priority patches.
     #[test]
     fn the_value_arena_and_the_neighbour_lists_follow_the_overlays() {
+        let apart = std::cell::Cell::new(0usize);
         let check = |e: &CoverageEngine| {
             for (h, c) in e.live() {
                 assert_eq!(h.window, c.overlay.window, "observation {}", h.id);
@@ -1468,9 +1527,26 @@ mod tests {
                 e.index.query(&h.window, &mut want);
                 want.retain(|&x| x as usize != s);
                 want.sort_unstable();
-                let mut got = e.nbrs[s].clone();
+                let mut got: Vec<u32> = e.nbrs[s].iter().map(|n| n.slot()).collect();
                 got.sort_unstable();
                 assert_eq!(got, want, "neighbours of observation {}", h.id);
+                for n in &e.nbrs[s] {
+                    let x = n.slot() as usize;
+                    assert!(e.nbrs[x].contains(&Nbr::new(s as u32, n.apart())), "symmetric lists");
+                    if n.apart() {
+                        apart.set(apart.get() + 1);
+                        // no cell has a non-zero value in both overlays
+                        let (hx, vx) = (&e.hot[x], e.values_of(x));
+                        let i = h.window.intersection(&hx.window).expect("block neighbours overlap");
+                        for r in i.row0..i.row_end() {
+                            for col in i.col0..i.col_end() {
+                                let a = v[(r - h.window.row0) * h.window.cols + col - h.window.col0];
+                                let b = vx[(r - hx.window.row0) * hx.window.cols + col - hx.window.col0];
+                                assert!(a == 0.0 || b == 0.0, "observations {} and {} apart", h.id, hx.id);
+                            }
+                        }
+                    }
+                }
                 if !h.exec.is_nan() {
                     let full = contribution_of(&h.window, v, e.executed_matrix());
                     assert_eq!(h.exec.to_bits(), full.to_bits(), "kept c(o, E) of observation {}", h.id);
@@ -1520,6 +1596,7 @@ mod tests {
                 assert!((h.contribution - full).abs() <= 1e-9 * full.max(1.0), "observation {}", h.id);
             }
         }
+        assert!(apart.get() > 0, "some block neighbours have ranges apart");
     }
 
     #[test]
