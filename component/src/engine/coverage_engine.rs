@@ -363,13 +363,13 @@ pub struct CoverageEngine {
     dep_reach: usize,
 }
 
-/// Arena size (bytes of overlay values) from which a schedule first loads what it will read
-/// ([`CoverageEngine::prefetch_schedule`]). The pass pays when an event's data come from memory
-/// rather than from a cache: measured on the machine of BENCHMARKS.md (2 MiB L2 per core, a
-/// large shared L3), it saved 1.6 to 6 µs per event with 14 to 54 MiB of arena and cost 0.4 to
-/// 1.3 µs with 0.14 to 5.5 MiB, where the data sit in L2 or L3 and the pass only adds its
-/// instructions and the lines of rows that did not change. An empirical threshold between the
-/// two, for that machine; it changes no result, only when the loads are issued.
+/// Arena size (bytes of overlay values) from which a schedule first prefetches what it will
+/// read ([`CoverageEngine::prefetch_schedule`]). The pass pays when an event's data come from
+/// memory rather than from a cache: measured on the machine of BENCHMARKS.md (2 MiB L2 per
+/// core, a large shared L3), with 14 to 54 MiB of arena it saves several µs per event; with
+/// 0.14 MiB (n = 100 at 1 m) it cost 0.45 µs of 3.8, the data being in L2 already and the
+/// pass adding only its instructions. An empirical threshold between the two, for that
+/// machine; it changes no result, only when lines are requested.
 const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
 
 /// Largest block side a bucket of the spatial index may take, cells.
