@@ -24,6 +24,7 @@
 //! Scores are kept as f64 running sums of exact per-cell changes. `oracle.rs` recomputes
 //! everything from scratch; property tests compare the two after random event sequences.
 
+use std::cmp::Reverse;
 use std::collections::HashMap;
 
 use rand::{Rng, SeedableRng};
@@ -40,9 +41,7 @@ use super::math::{Point2, Real};
 use super::overlay::{Overlay, OverlayBuilder};
 use super::prefetch::{prefetch, prefetch_run};
 use super::priority::first_bad_weight;
-use super::ranking::{
-    EngineConfig, Key, PackedKey, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed,
-};
+use super::ranking::{EngineConfig, Key, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed};
 use super::spatial_index::BucketIndex;
 use super::visibility::{ReferenceR3, SweepViewshed, Viewshed, ViewshedRequest, VisibilityError};
 
@@ -339,10 +338,10 @@ pub struct CoverageEngine {
     garbage: usize,
     /// slots by block
     index: BucketIndex,
-    requested_rank: RankIndex<PackedKey<true>>,
+    requested_rank: RankIndex<(Reverse<Key>, ObsId)>,
     /// requested by raw contribution, kept only under RankBy::PerUnitCost (for upper_bound)
-    requested_raw: RankIndex<PackedKey<true>>,
-    pending_rank: RankIndex<PackedKey<false>>,
+    requested_raw: RankIndex<(Reverse<Key>, ObsId)>,
+    pending_rank: RankIndex<(Key, ObsId)>,
     counts: StateCounts,
     builder: OverlayBuilder<EngineViewshed>,
     rng: ChaCha8Rng,
@@ -1112,13 +1111,13 @@ impl CoverageEngine {
         let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.remove(&PackedKey::new(k, h.id));
+                self.requested_rank.remove(&(Reverse(k), h.id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.remove(&PackedKey::new(Key::new(h.contribution), h.id));
+                    self.requested_raw.remove(&(Reverse(Key::new(h.contribution)), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.remove(&PackedKey::new(k, h.id));
+                self.pending_rank.remove(&(k, h.id));
             }
             _ => {}
         }
@@ -1133,13 +1132,13 @@ impl CoverageEngine {
             (Key::new(key_of(self.config.rank_by, old, cost)), Key::new(key_of(self.config.rank_by, c, cost)));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.replace(&PackedKey::new(ko, id), PackedKey::new(kn, id));
+                self.requested_rank.replace(&(Reverse(ko), id), (Reverse(kn), id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.replace(&PackedKey::new(Key::new(old), id), PackedKey::new(Key::new(c), id));
+                    self.requested_raw.replace(&(Reverse(Key::new(old)), id), (Reverse(Key::new(c)), id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.replace(&PackedKey::new(ko, id), PackedKey::new(kn, id));
+                self.pending_rank.replace(&(ko, id), (kn, id));
             }
             _ => {}
         }
@@ -1151,13 +1150,13 @@ impl CoverageEngine {
         let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.insert(PackedKey::new(k, h.id));
+                self.requested_rank.insert((Reverse(k), h.id));
                 if self.config.rank_by != RankBy::Contribution {
-                    self.requested_raw.insert(PackedKey::new(Key::new(h.contribution), h.id));
+                    self.requested_raw.insert((Reverse(Key::new(h.contribution)), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.insert(PackedKey::new(k, h.id));
+                self.pending_rank.insert((k, h.id));
             }
             _ => {}
         }
@@ -1259,13 +1258,13 @@ impl CoverageEngine {
     /// Requested observations by c(o, P), highest first (ties: lower id first); the ranking key
     /// is contribution per unit cost under [`RankBy::PerUnitCost`].
     pub fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
-        self.requested_rank.iter().filter_map(|k| self.entry(k.id()))
+        self.requested_rank.iter().filter_map(|(_, id)| self.entry(*id))
     }
 
     /// Pending (not committed) observations by c(o, E) (or removal loss), lowest first (ties:
     /// lower id first); per unit cost under [`RankBy::PerUnitCost`].
     pub fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
-        self.pending_rank.iter().filter_map(|k| self.entry(k.id()))
+        self.pending_rank.iter().filter_map(|(_, id)| self.entry(*id))
     }
 
     /// pending_score + the sum of the k largest requested contributions c(o, P): no set of k
@@ -1276,7 +1275,7 @@ impl CoverageEngine {
             RankBy::Contribution => &self.requested_rank,
             RankBy::PerUnitCost => &self.requested_raw,
         };
-        self.pending_score + raw.iter().take(k).map(|c| c.key()).sum::<f64>()
+        self.pending_score + raw.iter().take(k).map(|(Reverse(c), _)| c.0).sum::<f64>()
     }
 
     /// A seeded probabilistic pick among the requested observations (formula in
@@ -1285,10 +1284,10 @@ impl CoverageEngine {
         if self.requested_rank.is_empty() {
             return None;
         }
-        let keys: Vec<f64> = self.requested_rank.iter().map(|k| k.key()).collect();
+        let keys: Vec<f64> = self.requested_rank.iter().map(|(Reverse(k), _)| k.0).collect();
         let u: f64 = self.rng.random();
         let i = pick_add(&keys, u)?;
-        self.requested_rank.iter().nth(i).map(|k| k.id())
+        self.requested_rank.iter().nth(i).map(|(_, id)| *id)
     }
 
     /// A seeded probabilistic pick among the pending (not committed) observations, favouring
@@ -1297,10 +1296,10 @@ impl CoverageEngine {
         if self.pending_rank.is_empty() {
             return None;
         }
-        let keys: Vec<f64> = self.pending_rank.iter().map(|k| k.key()).collect();
+        let keys: Vec<f64> = self.pending_rank.iter().map(|(k, _)| k.0).collect();
         let u: f64 = self.rng.random();
         let i = pick_shed(&keys, u)?;
-        self.pending_rank.iter().nth(i).map(|k| k.id())
+        self.pending_rank.iter().nth(i).map(|(_, id)| *id)
     }
 
     /// E.

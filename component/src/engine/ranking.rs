@@ -49,40 +49,6 @@ impl Ord for Key {
     }
 }
 
-/// A ranking entry (a [`Key`] and an id) packed into one integer whose unsigned order is the
-/// ranking's order: the key's total order in the high 64 bits (ascending, or descending when
-/// `DESCENDING`), then the id ascending (ties rank lower ids first in both directions).
-///
-/// It orders exactly as the tuple `(Key, id)` (or `(Reverse<Key>, id)`) does, but a comparison
-/// is one 128-bit integer compare with no branch, where the tuple's `f64::total_cmp` and its
-/// chained tie-break are a run of dependent operations and branches; the ranked index does
-/// some twenty of them per moved entry.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub struct PackedKey<const DESCENDING: bool>(u128);
-
-impl<const DESCENDING: bool> PackedKey<DESCENDING> {
-    /// The entry of `key` and `id`.
-    pub fn new(key: Key, id: u32) -> Self {
-        let bits = key.0.to_bits();
-        // f64::total_cmp's order as an unsigned one: negative values reversed under the positives
-        let ordered = if bits >> 63 == 1 { !bits } else { bits | 1 << 63 };
-        let high = if DESCENDING { !ordered } else { ordered };
-        Self(u128::from(high) << 64 | u128::from(id))
-    }
-
-    /// The id.
-    pub fn id(self) -> u32 {
-        self.0 as u32
-    }
-
-    /// The key (the value given to [`Self::new`], with -0.0 as 0.0 as [`Key::new`] stores it).
-    pub fn key(self) -> f64 {
-        let high = (self.0 >> 64) as u64;
-        let ordered = if DESCENDING { !high } else { high };
-        f64::from_bits(if ordered >> 63 == 1 { ordered & !(1 << 63) } else { !ordered })
-    }
-}
-
 /// Which quantity ranks pending observations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -342,7 +308,6 @@ impl<T: Ord + Copy> RankIndex<T> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
-    use std::cmp::Reverse;
     use std::collections::BTreeSet;
 
     proptest! {
@@ -376,37 +341,6 @@ mod tests {
             prop_assert!(fast.iter().rev().copied().eq(slow.iter().rev().copied()));
             prop_assert!(fast.chunks.iter().all(|c| !c.is_empty() && c.len() <= CHUNK_MAX));
             prop_assert!(fast.chunks.iter().zip(&fast.lasts).all(|(c, l)| c.last() == Some(l)));
-        }
-    }
-
-    fn any_f64() -> impl Strategy<Value = f64> {
-        prop_oneof![
-            any::<f64>(),
-            Just(0.0),
-            Just(-0.0),
-            Just(f64::INFINITY),
-            Just(f64::NEG_INFINITY),
-            Just(f64::NAN),
-            Just(-f64::NAN),
-            Just(f64::MIN_POSITIVE),
-            Just(-f64::MIN_POSITIVE),
-            (-3i32..3).prop_map(f64::from),
-        ]
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(2000))]
-        #[test]
-        fn packed_keys_order_as_the_tuples(a in any_f64(), b in any_f64(), i in any::<u32>(), j in any::<u32>()) {
-            let (ka, kb) = (Key::new(a), Key::new(b));
-            let (asc_a, asc_b) = (PackedKey::<false>::new(ka, i), PackedKey::<false>::new(kb, j));
-            let (desc_a, desc_b) = (PackedKey::<true>::new(ka, i), PackedKey::<true>::new(kb, j));
-            prop_assert_eq!(asc_a.cmp(&asc_b), (ka, i).cmp(&(kb, j)));
-            prop_assert_eq!(desc_a.cmp(&desc_b), (Reverse(ka), i).cmp(&(Reverse(kb), j)));
-            prop_assert_eq!(asc_a.id(), i);
-            prop_assert_eq!(desc_a.id(), i);
-            prop_assert_eq!(asc_a.key().to_bits(), ka.0.to_bits());
-            prop_assert_eq!(desc_a.key().to_bits(), ka.0.to_bits());
         }
     }
 
