@@ -716,9 +716,8 @@ impl CoverageEngine {
         let to = t.apply(from).map_err(|()| EngineError::InvalidTransition { id, state: from, event: t.name() })?;
         let block = self.hot[s].window;
         let removal = self.config.shed_mode == ShedMode::RemovalLoss;
-        if (from, to) == (ObsState::Requested, Some(ObsState::Pending))
-            && self.values.len() * std::mem::size_of::<f32>() >= self.prefetch_above
-        {
+        let ahead = self.values.len() * std::mem::size_of::<f32>() >= self.prefetch_above;
+        if ahead && (from, to) == (ObsState::Requested, Some(ObsState::Pending)) {
             self.prefetch_schedule(s);
         }
         self.unrank(s);
@@ -738,7 +737,7 @@ impl CoverageEngine {
                 self.save_old(&block, Matrix::Pending);
                 let h = &self.hot[s];
                 self.pending_score += max_into_of(&mut self.pending, &block, &self.values[h.off..h.off + block.len()]);
-                self.delta_rescore(&block, s, Matrix::Pending);
+                self.delta_rescore(&block, s, Matrix::Pending, ahead);
                 if removal {
                     self.rescore_window(&block, false, true);
                 }
@@ -757,7 +756,7 @@ impl CoverageEngine {
                 if removal {
                     self.rescore_window(&block, false, true);
                 } else {
-                    self.delta_rescore(&block, s, Matrix::Executed);
+                    self.delta_rescore(&block, s, Matrix::Executed, ahead);
                 }
             }
             (ObsState::Requested, None) => {}
@@ -766,7 +765,7 @@ impl CoverageEngine {
                 self.save_old(&block, Matrix::Pending);
                 // The planned overlays over the block are its neighbours' (it left the plan).
                 self.rebuild(&block, Near::Of(s));
-                self.delta_rescore(&block, s, Matrix::Pending);
+                self.delta_rescore(&block, s, Matrix::Pending, ahead);
                 if removal {
                     self.rescore_window(&block, false, true);
                 }
@@ -954,7 +953,7 @@ impl CoverageEngine {
     /// span of changed columns, and a block reads its values over the spans only. The sum
     /// visits the changed cells in the same order as a sweep over the whole intersection that
     /// skips unchanged cells, so the result is the same to the bit.
-    fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix) {
+    fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix, ahead: bool) {
         let mut slots = std::mem::take(&mut self.scratch_ids);
         let start = slots.len();
         // `w` is the block of `skip`, and E or P changed only where its overlay is non-zero:
@@ -969,6 +968,7 @@ impl CoverageEngine {
         // Changed columns per row of w, and the rows [first, last) holding any.
         spans.clear();
         let (mut first, mut last) = (w.row_end(), w.row0);
+        let (mut col_lo, mut col_hi) = (w.col_end(), w.col0);
         {
             let m = match which {
                 Matrix::Pending => &self.pending,
@@ -983,11 +983,23 @@ impl CoverageEngine {
                         let hi = news.iter().zip(olds).rposition(|(n, o)| n != o).map_or(lo, |h| h + 1);
                         first = first.min(r);
                         last = r + 1;
+                        col_lo = col_lo.min(w.col0 + lo);
+                        col_hi = col_hi.max(w.col0 + hi);
                         (w.col0 + lo, w.col0 + hi)
                     }
                     None => (w.col0, w.col0),
                 };
                 spans.push(span);
+            }
+        }
+        if ahead && first < last {
+            // What the loop below reads: each neighbour's values over the changed rows and
+            // columns (prefetched here, once the changes are known, so no line outside them).
+            let changed = CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo };
+            for &x in &slots[start..] {
+                if x as usize != skip {
+                    self.prefetch_values(x as usize, &changed, want);
+                }
             }
         }
         for &s in &slots[start..] {
@@ -1038,16 +1050,17 @@ impl CoverageEngine {
         self.scratch_spans = spans;
     }
 
-    /// Prefetches, ahead of the schedule of slot `s`, what the event will read of memory: the
-    /// hot records of its neighbours, P over its block, and the values of the requested
-    /// neighbours over the rows they share with the block. Without it, each neighbour's work in
-    /// [`Self::delta_rescore`] (a long run of instructions) starts with two dependent misses
-    /// (its record, then its values at the record's offset), and the misses of one neighbour
-    /// wait behind the work on the previous one. Prefetches retire without waiting for their
-    /// lines, so the lines arrive while the event works. (Prefetching each neighbour's values a
-    /// few neighbours ahead inside the re-score loop instead was slower: 8.1-8.5 against
-    /// 7.9 µs at n = 10 000.) Changes nothing (a test compares the states an engine reaches
-    /// with and without it).
+    /// Prefetches, ahead of the schedule of slot `s`, what the event reads first: the hot
+    /// records of its reaching neighbours and P over its block. [`Self::delta_rescore`]
+    /// prefetches the neighbours' values once it knows which rows and columns changed. Without
+    /// this, each neighbour's work (a long run of instructions) starts with two dependent
+    /// misses (its record, then its values at the record's offset), and the misses of one
+    /// neighbour wait behind the work on the previous one. Prefetches retire without waiting
+    /// for their lines, so the lines arrive while the event works. (Measured alternatives:
+    /// prefetching each neighbour's values a few neighbours ahead inside the re-score loop was
+    /// slower, 8.1-8.5 against 7.9 µs at n = 10 000; prefetching all shared rows here, before
+    /// the changes are known, 2-4 % slower than only the changed ones.) Changes nothing (a
+    /// test compares the states an engine reaches with and without it).
     fn prefetch_schedule(&mut self, s: usize) {
         let w = self.hot[s].window;
         if w.is_empty() {
@@ -1063,9 +1076,6 @@ impl CoverageEngine {
         for r in w.row0..w.row_end() {
             let a = r * cols + w.col0;
             prefetch_run(p, a, a + w.cols);
-        }
-        for x in nbrs.iter().filter(|x| !x.apart()) {
-            self.prefetch_values(x.slot() as usize, &w, ObsState::Requested);
         }
     }
 
