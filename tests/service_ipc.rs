@@ -241,8 +241,8 @@ fn service_rankings_equal_the_in_process_engine() {
     assert!(after_priority < before, "{after_priority} < {before}");
     assert_ne!(after_wall, after_priority);
     // the shared coverage grids match the engine's matrices
-    let version = ipc.client.latest_ranking().expect("ranking").expect("some").header.coverage_version;
-    ipc.client.wait_coverage(version, T).expect("coverage");
+    let latest = ipc.client.latest_ranking().expect("ranking").expect("some").header;
+    ipc.client.wait_coverage(&latest, T).expect("coverage");
     let e = ipc.client.executed_coverage().expect("read").expect("published");
     assert_eq!(e.values(), local.engine.executed_matrix().data());
     assert_eq!(e.header().rows as usize, local.engine.geometry().rows);

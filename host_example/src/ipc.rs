@@ -18,7 +18,8 @@ pub struct IpcRanker {
     view: RankingView,
     states: BTreeMap<ObsId, ObsState>,
     timeout: Duration,
-    coverage_version: u64,
+    /// the header of the latest ranking (the coverage versions it belongs to)
+    latest: wire::RankingHeader,
 }
 
 impl std::fmt::Debug for IpcRanker {
@@ -65,7 +66,7 @@ impl IpcRanker {
             view: RankingView::default(),
             states: BTreeMap::new(),
             timeout,
-            coverage_version: 0,
+            latest: wire::RankingHeader::default(),
         };
         r.absorb(&first);
         Ok(r)
@@ -73,7 +74,7 @@ impl IpcRanker {
 
     fn absorb(&mut self, r: &Ranking) {
         let h = &r.header;
-        self.coverage_version = h.coverage_version;
+        self.latest = *h;
         self.view.applied = h.last_sequence;
         self.view.executed_score = h.executed_score;
         self.view.pending_score = h.pending_score;
@@ -86,8 +87,8 @@ impl IpcRanker {
 
     fn matrix(&mut self, executed: bool) -> Result<Grid<f32>, RankerError> {
         let g = self.geometry;
-        // the grids are published after the ranking: wait for the version the ranking names
-        self.client.wait_coverage(self.coverage_version, self.timeout).map_err(transport)?;
+        // the grids are published after the ranking: wait for the versions the ranking names
+        self.client.wait_coverage(&self.latest, self.timeout).map_err(transport)?;
         let view = if executed { self.client.executed_coverage() } else { self.client.pending_coverage() };
         let v =
             view.map_err(transport)?.ok_or_else(|| RankerError::Transport("no coverage grid published yet".into()))?;

@@ -8,22 +8,22 @@
 // iceoryx2 type names of the messages (pass them, with sizeof and _Alignof, when opening the
 // services through iceoryx2's C API); they carry the wire version, so mismatched builds cannot
 // attach to each other's services.
-#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v1::ObservationEvent"
-#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v1::GridHeader"
-#define COVRANK_TYPE_NAME_REQUEST "covrank::v1::Request"
-#define COVRANK_TYPE_NAME_ANSWER "covrank::v1::Answer"
-#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v1::RankEntry"
-#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v1::RankingHeader"
-#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v1::CoverageHeader"
+#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v2::ObservationEvent"
+#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v2::GridHeader"
+#define COVRANK_TYPE_NAME_REQUEST "covrank::v2::Request"
+#define COVRANK_TYPE_NAME_ANSWER "covrank::v2::Answer"
+#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v2::RankEntry"
+#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v2::RankingHeader"
+#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v2::CoverageHeader"
 
 
 // Version of this wire contract; bumped on any layout or meaning change.
 //
-// It is part of every message's iceoryx2 type name (`covrank::v1::…`, the `TYPE_NAME_*`
+// It is part of every message's iceoryx2 type name (`covrank::v2::…`, the `TYPE_NAME_*`
 // constants), so a host and a service built against different versions cannot attach to each
 // other's services: iceoryx2 refuses to open a service whose payload or header type name
 // differs, and the covrank client and service report that as a wire-version mismatch.
-#define COVRANK_WIRE_VERSION 1
+#define COVRANK_WIRE_VERSION 2
 
 // [`ObservationEvent::kind`]: a new observation (state requested). Uses every field.
 #define COVRANK_EVENT_ADD 1
@@ -318,9 +318,16 @@ typedef struct {
   uint64_t last_sequence;
   // counts rankings of this epoch, from 1
   uint64_t ranking_number;
-  // version of the coverage grids this ranking belongs to ([`CoverageHeader::version`]: an add
-  // or a commit leaves it, and the grids, as they were)
-  uint64_t coverage_version;
+  // version of E this ranking belongs to: the executed grid with this
+  // [`CoverageHeader::version`] (or a later one) shows E as it is after
+  // [`Self::last_sequence`]. It moves on only when E changes (an execute, a terrain or
+  // priority patch under executed overlays): the grid is published again only then
+  uint64_t executed_version;
+  // version of P this ranking belongs to, as [`Self::executed_version`] is E's. It moves on
+  // only when P changes (a schedule, or a planned observation leaving the plan, that moves a
+  // cell; patches under planned or executed overlays); an add, a commit or an execute leave
+  // it (an executed observation was in P already)
+  uint64_t pending_version;
   // score(E)
   double executed_score;
   // score(P)
@@ -355,8 +362,9 @@ typedef struct {
 typedef struct {
   // service epoch
   uint64_t epoch;
-  // increases with every applied event or grid that can change E or P (every one but an add
-  // or a commit, which change neither); shared by both matrices
+  // this matrix's version ([`RankingHeader::executed_version`] or
+  // [`RankingHeader::pending_version`]): increases whenever the matrix changes, and the
+  // matrix is published exactly then (and on a resync)
   uint64_t version;
   // the last host sequence number applied before this grid
   uint64_t last_sequence;

@@ -35,27 +35,27 @@ use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Version of this wire contract; bumped on any layout or meaning change.
 ///
-/// It is part of every message's iceoryx2 type name (`covrank::v1::…`, the `TYPE_NAME_*`
+/// It is part of every message's iceoryx2 type name (`covrank::v2::…`, the `TYPE_NAME_*`
 /// constants), so a host and a service built against different versions cannot attach to each
 /// other's services: iceoryx2 refuses to open a service whose payload or header type name
 /// differs, and the covrank client and service report that as a wire-version mismatch.
-pub const WIRE_VERSION: u32 = 1;
+pub const WIRE_VERSION: u32 = 2;
 
 /// iceoryx2 type name of [`ObservationEvent`] (C hosts pass it with the type's size and
 /// alignment when they open the `events` service).
-pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v1::ObservationEvent";
+pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v2::ObservationEvent";
 /// iceoryx2 type name of [`GridHeader`] (the `grids` service's user header).
-pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v1::GridHeader";
+pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v2::GridHeader";
 /// iceoryx2 type name of [`Request`].
-pub const TYPE_NAME_REQUEST: &str = "covrank::v1::Request";
+pub const TYPE_NAME_REQUEST: &str = "covrank::v2::Request";
 /// iceoryx2 type name of [`Answer`].
-pub const TYPE_NAME_ANSWER: &str = "covrank::v1::Answer";
+pub const TYPE_NAME_ANSWER: &str = "covrank::v2::Answer";
 /// iceoryx2 type name of [`RankEntry`] (the `rankings` service's payload element).
-pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v1::RankEntry";
+pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v2::RankEntry";
 /// iceoryx2 type name of [`RankingHeader`] (the `rankings` service's user header).
-pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v1::RankingHeader";
+pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v2::RankingHeader";
 /// iceoryx2 type name of [`CoverageHeader`] (the coverage services' user header).
-pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v1::CoverageHeader";
+pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v2::CoverageHeader";
 
 // ---------------------------------------------------------------------------------------------
 // Observation events
@@ -81,7 +81,7 @@ pub const EVENT_WITHDRAW: u16 = 7;
 /// instrument are ignored (send zeros).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::ObservationEvent")]
+#[type_name("covrank::v2::ObservationEvent")]
 pub struct ObservationEvent {
     /// host sequence number (one counter over events, grids and requests)
     pub sequence: u64,
@@ -118,7 +118,7 @@ pub const GRID_PATCH: u16 = 1;
 /// columns `col0 .. col0 + cols`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::GridHeader")]
+#[type_name("covrank::v2::GridHeader")]
 pub struct GridHeader {
     /// host sequence number
     pub sequence: u64,
@@ -155,7 +155,7 @@ pub const REQUEST_RESYNC: u16 = 2;
 /// A request, host -> service (`requests` stream). Sequenced like events.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::Request")]
+#[type_name("covrank::v2::Request")]
 pub struct Request {
     /// host sequence number
     pub sequence: u64,
@@ -277,7 +277,7 @@ pub const FIELD_NAME_LEN: usize = 16;
 /// The answer to one host message, service -> host (`answers` stream).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::Answer")]
+#[type_name("covrank::v2::Answer")]
 pub struct Answer {
     /// the host sequence number of the message answered
     pub sequence: u64,
@@ -328,7 +328,7 @@ pub const STATE_EXECUTED: u8 = 3;
 /// One ranked observation.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::RankEntry")]
+#[type_name("covrank::v2::RankEntry")]
 pub struct RankEntry {
     /// c(o, P) for a requested observation, c(o, E) (or the removal loss) for a pending one
     pub contribution: f64,
@@ -356,7 +356,7 @@ pub const NO_ID: u32 = 0xFFFF_FFFF;
 /// entries (lowest first).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::RankingHeader")]
+#[type_name("covrank::v2::RankingHeader")]
 pub struct RankingHeader {
     /// service epoch: new for every service start (time and process id); a host that sees it change
     /// resynchronises
@@ -365,9 +365,16 @@ pub struct RankingHeader {
     pub last_sequence: u64,
     /// counts rankings of this epoch, from 1
     pub ranking_number: u64,
-    /// version of the coverage grids this ranking belongs to ([`CoverageHeader::version`]: an add
-    /// or a commit leaves it, and the grids, as they were)
-    pub coverage_version: u64,
+    /// version of E this ranking belongs to: the executed grid with this
+    /// [`CoverageHeader::version`] (or a later one) shows E as it is after
+    /// [`Self::last_sequence`]. It moves on only when E changes (an execute, a terrain or
+    /// priority patch under executed overlays): the grid is published again only then
+    pub executed_version: u64,
+    /// version of P this ranking belongs to, as [`Self::executed_version`] is E's. It moves on
+    /// only when P changes (a schedule, or a planned observation leaving the plan, that moves a
+    /// cell; patches under planned or executed overlays); an add, a commit or an execute leave
+    /// it (an executed observation was in P already)
+    pub pending_version: u64,
     /// score(E)
     pub executed_score: f64,
     /// score(P)
@@ -409,12 +416,13 @@ pub const MATRIX_PENDING: u16 = 2;
 /// row-major values of the working grid.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v1::CoverageHeader")]
+#[type_name("covrank::v2::CoverageHeader")]
 pub struct CoverageHeader {
     /// service epoch
     pub epoch: u64,
-    /// increases with every applied event or grid that can change E or P (every one but an add
-    /// or a commit, which change neither); shared by both matrices
+    /// this matrix's version ([`RankingHeader::executed_version`] or
+    /// [`RankingHeader::pending_version`]): increases whenever the matrix changes, and the
+    /// matrix is published exactly then (and on a resync)
     pub version: u64,
     /// the last host sequence number applied before this grid
     pub last_sequence: u64,
@@ -446,7 +454,7 @@ const _: () = {
     assert!(size_of::<Request>() == 16 && align_of::<Request>() == 8);
     assert!(size_of::<Answer>() == 48 && align_of::<Answer>() == 8);
     assert!(size_of::<RankEntry>() == 24 && align_of::<RankEntry>() == 8);
-    assert!(size_of::<RankingHeader>() == 96 && align_of::<RankingHeader>() == 8);
+    assert!(size_of::<RankingHeader>() == 104 && align_of::<RankingHeader>() == 8);
     assert!(size_of::<CoverageHeader>() == 72 && align_of::<CoverageHeader>() == 8);
 };
 

@@ -618,18 +618,18 @@ impl Client {
         Ok(slot.as_ref().map(|sample| CoverageView { sample }))
     }
 
-    /// Waits until both coverage grids have at least `version`.
-    pub fn wait_coverage(&mut self, version: u64, timeout: Duration) -> Result<(), ClientError> {
+    /// Waits until the coverage grids belong to the ranking `header` or a later one: E at least
+    /// at its `executed_version` and P at least at its `pending_version`, both of its epoch.
+    pub fn wait_coverage(&mut self, header: &wire::RankingHeader, timeout: Duration) -> Result<(), ClientError> {
         let deadline = Instant::now() + timeout;
         loop {
             let e = self.executed_coverage()?.map(|c| (c.header().version, c.header().epoch));
             let p = self.pending_coverage()?.map(|c| (c.header().version, c.header().epoch));
-            let epoch = self.epoch;
             if let (Some(e), Some(p)) = (e, p)
-                && e.0 >= version
-                && p.0 >= version
-                && e.1 == epoch
-                && p.1 == epoch
+                && e.0 >= header.executed_version
+                && p.0 >= header.pending_version
+                && e.1 == header.epoch
+                && p.1 == header.epoch
             {
                 return Ok(());
             }

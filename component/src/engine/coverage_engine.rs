@@ -30,9 +30,7 @@ use std::collections::HashMap;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::coverage::{
-    contribution_of, delta_run, max_into_of, max_into_window_of, write_window, write_window_changed,
-};
+use super::coverage::{contribution_of, delta_run, max_into_of, max_into_window_of, write_window_changed};
 use super::error::EngineError;
 use super::grid::{CellWindow, Grid, GridError, GridGeometry, GridPatch};
 use super::instrument::Instrument;
@@ -320,6 +318,9 @@ pub struct CoverageEngine {
     pending: Grid<f32>,
     executed_score: f64,
     pending_score: f64,
+    /// how many writes changed E, and P (see [`Self::executed_version`])
+    executed_version: u64,
+    pending_version: u64,
     /// id -> slot (the index into `hot` and `cold`)
     slots: HashMap<ObsId, u32, IdHash>,
     /// per slot; a free slot's entry is stale
@@ -469,6 +470,8 @@ impl CoverageEngine {
             pending: Grid::filled(g, 0.0),
             executed_score: 0.0,
             pending_score: 0.0,
+            executed_version: 0,
+            pending_version: 0,
             slots: HashMap::with_hasher(IdHash),
             hot: Vec::new(),
             cold: Vec::new(),
@@ -736,7 +739,10 @@ impl CoverageEngine {
             (ObsState::Requested, Some(ObsState::Pending)) => {
                 self.save_old(&block, Matrix::Pending);
                 let h = &self.hot[s];
-                self.pending_score += max_into_of(&mut self.pending, &block, &self.values[h.off..h.off + block.len()]);
+                let d = max_into_of(&mut self.pending, &block, &self.values[h.off..h.off + block.len()]);
+                // a cell that rose adds a positive amount: d is 0 exactly when none did
+                self.pending_version += u64::from(d != 0.0);
+                self.pending_score += d;
                 self.delta_rescore(&block, s, Matrix::Pending, ahead);
                 if removal {
                     self.rescore_window(&block, false, true);
@@ -751,8 +757,9 @@ impl CoverageEngine {
                 self.hot[s].exec = f64::NAN;
                 self.save_old(&block, Matrix::Executed);
                 let h = &self.hot[s];
-                self.executed_score +=
-                    max_into_of(&mut self.executed, &block, &self.values[h.off..h.off + block.len()]);
+                let d = max_into_of(&mut self.executed, &block, &self.values[h.off..h.off + block.len()]);
+                self.executed_version += u64::from(d != 0.0);
+                self.executed_score += d;
                 if removal {
                     self.rescore_window(&block, false, true);
                 } else {
@@ -920,7 +927,10 @@ impl CoverageEngine {
         }
         let (de, changed) = write_window_changed(&mut self.executed, w, &e);
         self.executed_score += de;
-        self.pending_score += write_window(&mut self.pending, w, &p);
+        self.executed_version += u64::from(changed);
+        let (dp, p_changed) = write_window_changed(&mut self.pending, w, &p);
+        self.pending_score += dp;
+        self.pending_version += u64::from(p_changed);
         if changed {
             for &s in &slots[start..] {
                 self.hot[s as usize].exec = f64::NAN;
@@ -1255,6 +1265,18 @@ impl CoverageEngine {
 
     // ----- queries -----
 
+    /// The version of E: how many of the engine's writes have changed E (at least one cell's
+    /// bits) since it was made. It moves on with every event that changes E and with no other,
+    /// so a host or a service can tell whether E needs to be read or sent again.
+    pub fn executed_version(&self) -> u64 {
+        self.executed_version
+    }
+
+    /// The version of P, as [`Self::executed_version`] is E's.
+    pub fn pending_version(&self) -> u64 {
+        self.pending_version
+    }
+
     /// score(E).
     pub fn executed_score(&self) -> f64 {
         self.executed_score
@@ -1447,6 +1469,50 @@ mod tests {
         assert_eq!(e.executed_score(), e.pending_score());
         e.apply(&Event::Withdraw(2)).expect("withdraw");
         assert_eq!(e.counts(), StateCounts { requested: 0, pending: 0, committed: 0, executed: 1 });
+    }
+
+    #[test]
+    fn the_matrix_versions_move_exactly_when_the_matrices_change() {
+        let mut e = flat(48);
+        let versions = |e: &CoverageEngine| (e.executed_version(), e.pending_version());
+        let (mut last_e, mut last_p) = (e.executed_matrix().clone(), e.pending_matrix().clone());
+        let mut last = versions(&e);
+        let events = [
+            at(1, 12.1, 12.1),
+            at(2, 12.1, 12.1),
+            at(3, 14.6, 12.1),
+            Event::Schedule(1),
+            // a copy of a planned panorama raises no cell of P
+            Event::Schedule(2),
+            Event::Commit(1),
+            Event::Execute(1),
+            Event::Schedule(3),
+            Event::Unschedule(3),
+            // P keeps 1's cells through 2 (and E): no cell of P falls
+            Event::Unschedule(2),
+            Event::TerrainPatch(GridPatch {
+                window: CellWindow { row0: 20, col0: 30, rows: 3, cols: 3 },
+                values: vec![1.5; 9],
+            }),
+            Event::PriorityPatch(GridPatch {
+                window: CellWindow { row0: 20, col0: 20, rows: 2, cols: 2 },
+                values: vec![0.5; 4],
+            }),
+        ];
+        let mut moved = (0, 0);
+        for ev in &events {
+            e.apply(ev).expect("valid");
+            let now = versions(&e);
+            let (e_changed, p_changed) =
+                (!same_bits(&last_e, e.executed_matrix()), !same_bits(&last_p, e.pending_matrix()));
+            assert_eq!(now.0 > last.0, e_changed, "E version after {ev:?}");
+            assert_eq!(now.1 > last.1, p_changed, "P version after {ev:?}");
+            assert!(now.0 >= last.0 && now.1 >= last.1, "versions never fall");
+            moved = (moved.0 + usize::from(e_changed), moved.1 + usize::from(p_changed));
+            (last_e, last_p, last) = (e.executed_matrix().clone(), e.pending_matrix().clone(), now);
+        }
+        assert!(moved.0 >= 2 && moved.1 >= 3, "the sequence changes E and P several times ({moved:?})");
+        assert!(moved.1 < events.len(), "and leaves P alone on some events");
     }
 
     #[test]

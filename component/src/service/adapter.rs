@@ -29,6 +29,10 @@ pub trait RankingEngine {
     fn executed_score(&self) -> f64;
     /// score(P)
     fn pending_score(&self) -> f64;
+    /// E's version: moves on exactly when E changes ([`CoverageEngine::executed_version`])
+    fn executed_version(&self) -> u64;
+    /// P's version, likewise
+    fn pending_version(&self) -> u64;
     /// Requested observations, best first.
     fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_;
     /// Pending observations, first to shed first.
@@ -61,6 +65,12 @@ impl RankingEngine for CoverageEngine {
     }
     fn executed_score(&self) -> f64 {
         CoverageEngine::executed_score(self)
+    }
+    fn executed_version(&self) -> u64 {
+        CoverageEngine::executed_version(self)
+    }
+    fn pending_version(&self) -> u64 {
+        CoverageEngine::pending_version(self)
     }
     fn pending_score(&self) -> f64 {
         CoverageEngine::pending_score(self)

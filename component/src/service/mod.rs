@@ -170,8 +170,8 @@ struct Core<E> {
     next_expected: Option<u64>,
     last_sequence: u64,
     ranking_number: u64,
-    coverage_version: u64,
-    coverage_dirty: bool,
+    /// the versions of E and P last published (`None`: publish again, at start and on resync)
+    published: [Option<u64>; 2],
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
     handled: u64,
@@ -265,8 +265,7 @@ impl<E: RankingEngine> CoverageService<E> {
             next_expected: None,
             last_sequence: 0,
             ranking_number: 0,
-            coverage_version: 0,
-            coverage_dirty: true,
+            published: [None, None],
             suggestion: (None, None),
             handled: 0,
             epoch: new_epoch(),
@@ -411,9 +410,7 @@ impl<E: RankingEngine> Core<E> {
             n += 1;
         }
         if n > 0 {
-            if self.coverage_dirty {
-                self.publish_coverage();
-            }
+            self.publish_coverage();
             self.notify();
         }
         n
@@ -447,11 +444,6 @@ impl<E: RankingEngine> Core<E> {
         }
         self.next_expected = Some(sequence.saturating_add(1));
         self.last_sequence = sequence;
-        // An Add makes a requested observation, in neither E nor P; a Commit moves a pending one
-        // to committed, both in P: neither changes E or P, so the coverage version stays and the
-        // grids are not published again (a copy of every cell, twice).
-        let coverage_may_change =
-            !matches!(&msg, Incoming::Event(ev) if ev.kind == wire::EVENT_ADD || ev.kind == wire::EVENT_COMMIT);
         let result = match msg {
             Incoming::Event(ev) => {
                 tracing::debug!(kind = ev.kind, id = ev.id, "event");
@@ -470,7 +462,7 @@ impl<E: RankingEngine> Core<E> {
                     RequestKind::FullRanking => self.publish_ranking(true),
                     RequestKind::Resync => {
                         self.publish_ranking(true);
-                        self.coverage_dirty = true;
+                        self.published = [None, None];
                     }
                 }
                 false
@@ -478,10 +470,6 @@ impl<E: RankingEngine> Core<E> {
         };
         match result {
             Ok(true) => {
-                if coverage_may_change {
-                    self.coverage_version += 1;
-                    self.coverage_dirty = true;
-                }
                 self.refresh_suggestions();
                 self.publish_ranking(false);
             }
@@ -528,7 +516,8 @@ impl<E: RankingEngine> Core<E> {
             epoch: self.epoch,
             last_sequence: self.last_sequence,
             ranking_number: self.ranking_number,
-            coverage_version: self.coverage_version,
+            executed_version: self.engine.executed_version(),
+            pending_version: self.engine.pending_version(),
             executed_score: self.engine.executed_score(),
             pending_score: self.engine.pending_score(),
             upper_bound: self.engine.upper_bound(self.config.top_k),
@@ -595,16 +584,31 @@ impl<E: RankingEngine> Core<E> {
         }
     }
 
-    /// Publishes E and P with the current coverage version (one memcpy each into the loan).
+    /// Publishes each of E and P whose version moved since it was last published (or every one
+    /// after a resync request or at start): one memcpy of the grid into the loan. A schedule
+    /// copies P only, an execute E only, an add or a commit neither.
     fn publish_coverage(&mut self) {
         let g = *self.engine.geometry();
         let c32 = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
-        for which in [wire::MATRIX_EXECUTED, wire::MATRIX_PENDING] {
-            let (publisher, grid, score) = if which == wire::MATRIX_EXECUTED {
-                (&self.executed, self.engine.executed_matrix(), self.engine.executed_score())
+        for (i, which) in [wire::MATRIX_EXECUTED, wire::MATRIX_PENDING].into_iter().enumerate() {
+            let (publisher, grid, score, version) = if which == wire::MATRIX_EXECUTED {
+                (
+                    &self.executed,
+                    self.engine.executed_matrix(),
+                    self.engine.executed_score(),
+                    self.engine.executed_version(),
+                )
             } else {
-                (&self.pending, self.engine.pending_matrix(), self.engine.pending_score())
+                (
+                    &self.pending,
+                    self.engine.pending_matrix(),
+                    self.engine.pending_score(),
+                    self.engine.pending_version(),
+                )
             };
+            if self.published[i] == Some(version) {
+                continue;
+            }
             let mut sample = match publisher.loan_slice_uninit(grid.data().len()) {
                 Ok(s) => s,
                 Err(e) => {
@@ -614,7 +618,7 @@ impl<E: RankingEngine> Core<E> {
             };
             *sample.user_header_mut() = wire::CoverageHeader {
                 epoch: self.epoch,
-                version: self.coverage_version,
+                version,
                 last_sequence: self.last_sequence,
                 score,
                 cell_size: g.cell_size,
@@ -625,11 +629,11 @@ impl<E: RankingEngine> Core<E> {
                 matrix: which,
                 _pad: [0; 6],
             };
-            if let Err(e) = sample.write_from_slice(grid.data()).send() {
-                tracing::warn!(error = ?e, matrix = which, "coverage not sent");
+            match sample.write_from_slice(grid.data()).send() {
+                Ok(_) => self.published[i] = Some(version),
+                Err(e) => tracing::warn!(error = ?e, matrix = which, "coverage not sent"),
             }
         }
-        self.coverage_dirty = false;
     }
 
     fn housekeeping(&mut self, node: &Node<ipc::Service>, ticks: u64) {

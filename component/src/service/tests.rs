@@ -21,6 +21,8 @@ struct CellEngine {
     executed: Grid<f32>,
     pending: Grid<f32>,
     obs: BTreeMap<ObsId, (ObservationSpec, ObsState)>,
+    /// how many recomputations changed E, and P
+    versions: (u64, u64),
 }
 
 impl CellEngine {
@@ -32,12 +34,19 @@ impl CellEngine {
             executed: Grid::filled(g, 0.0),
             pending: Grid::filled(g, 0.0),
             obs: BTreeMap::new(),
+            versions: (0, 0),
         }
     }
     fn cell(&self, spec: &ObservationSpec) -> (usize, usize) {
         self.terrain.geometry().cell_of(&spec.position).unwrap_or((0, 0))
     }
     fn recompute(&mut self) {
+        let (e0, p0) = (self.executed.data().to_vec(), self.pending.data().to_vec());
+        self.recompute_grids();
+        self.versions.0 += u64::from(e0 != self.executed.data());
+        self.versions.1 += u64::from(p0 != self.pending.data());
+    }
+    fn recompute_grids(&mut self) {
         self.executed.data_mut().fill(0.0);
         self.pending.data_mut().fill(0.0);
         for (spec, state) in self.obs.values() {
@@ -124,6 +133,12 @@ impl RankingEngine for CellEngine {
     }
     fn pending_score(&self) -> f64 {
         self.pending.data().iter().map(|v| f64::from(*v)).sum()
+    }
+    fn executed_version(&self) -> u64 {
+        self.versions.0
+    }
+    fn pending_version(&self) -> u64 {
+        self.versions.1
     }
     fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
         self.ranked(ObsState::Requested, &self.pending, true).into_iter()
@@ -252,39 +267,71 @@ fn events_are_answered_and_ranked_in_order() {
     let full = c.full_ranking(T).expect("full");
     assert_eq!(full.requested.len(), 5);
     assert_eq!(full.pending.len(), 1);
-    c.wait_coverage(full.header.coverage_version, T).expect("coverage");
+    c.wait_coverage(&full.header, T).expect("coverage");
     let p = c.pending_coverage().expect("read").expect("published");
     assert_eq!(p.values().iter().sum::<f32>(), 1.0);
     assert_eq!(p.header().rows, 8);
 }
 
 #[test]
-fn adds_and_commits_leave_the_coverage_version_and_grids_alone() -> Result<(), Box<dyn std::error::Error>> {
+fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("addcov");
     let mut c = svc.client();
     let (_, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T)?;
-    let v0 = r.ok_or("no ranking")?.header.coverage_version;
-    c.wait_coverage(v0, T)?;
-    let before = c.pending_coverage()?.map(|p| p.header().version);
-    // adds: requested observations are in neither E nor P
+    let r = r.ok_or("no ranking")?;
+    c.wait_coverage(&r.header, T)?;
+    let versions = |h: &wire::RankingHeader| (h.executed_version, h.pending_version);
+    let v0 = versions(&r.header);
+    // (the latest sample of each grid: its version and its last sequence number)
+    let grids = |c: &mut Client| -> Result<_, Box<dyn std::error::Error>> {
+        let e = c.executed_coverage()?.map(|g| (g.header().version, g.header().last_sequence));
+        let p = c.pending_coverage()?.map(|g| (g.header().version, g.header().last_sequence));
+        Ok((e, p))
+    };
+    let published = grids(&mut c)?;
+    // an add: a requested observation is in neither E nor P
     let (_, r) = c.call(|c| c.add(2, 0, 1.5, 7.5, 0.0, 0.0), T)?;
     let r = r.ok_or("no ranking")?;
-    assert_eq!(r.header.coverage_version, v0, "an add changes neither grid");
+    assert_eq!(versions(&r.header), v0, "an add changes neither grid");
     assert_eq!(r.header.requested, 2);
-    assert_eq!(c.pending_coverage()?.map(|p| p.header().version), before);
-    // a schedule moves it on, and the grids follow
+    // a schedule moves P on, and only P is sent again
     let (_, r) = c.call(|c| c.schedule(2), T)?;
-    let v1 = r.ok_or("no ranking")?.header.coverage_version;
-    assert_eq!(v1, v0 + 1);
-    c.wait_coverage(v1, T)?;
-    let p = c.pending_coverage()?.ok_or("no pending grid")?;
-    assert_eq!((p.header().version, p.values().iter().sum::<f32>()), (v1, 1.0));
-    // a commit keeps it in the plan: nothing to publish either
+    let h1 = r.ok_or("no ranking")?.header;
+    assert_eq!(versions(&h1), (v0.0, v0.1 + 1));
+    c.wait_coverage(&h1, T)?;
+    let (e, p) = grids(&mut c)?;
+    assert_eq!(e, published.0, "E was not sent again");
+    assert_eq!(p.map(|p| p.0), Some(h1.pending_version));
+    assert_eq!(c.pending_coverage()?.ok_or("no pending grid")?.values().iter().sum::<f32>(), 1.0);
+    // a commit keeps it in the plan: nothing to publish
     let (a, r) = c.call(|c| c.commit(2), T)?;
     assert_eq!(a.code, wire::OK);
     let r = r.ok_or("no ranking")?;
-    assert_eq!((r.header.coverage_version, r.header.committed), (v1, 1));
-    assert_eq!(c.pending_coverage()?.map(|p| p.header().version), Some(v1));
+    assert_eq!((versions(&r.header), r.header.committed), (versions(&h1), 1));
+    assert_eq!(grids(&mut c)?, (e, p));
+    // an execute changes E only (the observation was in P already)
+    let (_, r) = c.call(|c| c.execute(2), T)?;
+    let h2 = r.ok_or("no ranking")?.header;
+    assert_eq!(versions(&h2), (v0.0 + 1, h1.pending_version));
+    c.wait_coverage(&h2, T)?;
+    let (e2, p2) = grids(&mut c)?;
+    assert_eq!(e2.map(|e| e.0), Some(h2.executed_version));
+    assert_eq!(p2, p, "P was not sent again");
+    assert_eq!(c.executed_coverage()?.ok_or("no executed grid")?.values().iter().sum::<f32>(), 1.0);
+    // a resync sends both again, at the same versions
+    let r = c.resync(T)?;
+    assert_eq!(versions(&r.header), versions(&h2));
+    let deadline = std::time::Instant::now() + T;
+    loop {
+        let (e3, p3) = grids(&mut c)?;
+        let fresh = |g: Option<(u64, u64)>, old: Option<(u64, u64)>| g.is_some_and(|g| Some(g) != old);
+        if fresh(e3, e2) && fresh(p3, p2) {
+            assert_eq!((e3.map(|e| e.0), p3.map(|p| p.0)), (e2.map(|e| e.0), p2.map(|p| p.0)));
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "a resync publishes both grids");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
     Ok(())
 }
 
