@@ -1060,8 +1060,8 @@ impl CoverageEngine {
         self.scratch_spans = spans;
     }
 
-    /// Prefetches, ahead of the schedule of slot `s`, what the event reads first: the hot
-    /// records of its reaching neighbours and P over its block. [`Self::delta_rescore`]
+    /// Prefetches, ahead of the schedule of slot `s`, what the event reads first: P over its
+    /// block, its own values, and the hot records of its reaching neighbours. [`Self::delta_rescore`]
     /// prefetches the neighbours' values once it knows which rows and columns changed. Without
     /// this, each neighbour's work (a long run of instructions) starts with two dependent
     /// misses (its record, then its values at the record's offset), and the misses of one
@@ -1078,14 +1078,17 @@ impl CoverageEngine {
             return;
         }
         self.prefetch_passes += 1;
-        let nbrs = &self.nbrs[s];
-        for x in nbrs.iter().filter(|x| !x.apart()) {
-            prefetch(&self.hot[x.slot() as usize]);
-        }
+        // in the order the event reads them: P over the block and its own values (saving P and
+        // raising it), then the neighbours' records (the re-scores)
         let (p, cols) = (self.pending.data(), self.pending.cols());
         for r in w.row0..w.row_end() {
             let a = r * cols + w.col0;
             prefetch_run(p, a, a + w.cols);
+        }
+        let off = self.hot[s].off;
+        prefetch_run(&self.values, off, off + w.len());
+        for x in self.nbrs[s].iter().filter(|x| !x.apart()) {
+            prefetch(&self.hot[x.slot() as usize]);
         }
     }
 
