@@ -980,10 +980,7 @@ impl CoverageEngine {
         let (mut first, mut last) = (w.row_end(), w.row0);
         let (mut col_lo, mut col_hi) = (w.col_end(), w.col0);
         {
-            let m = match which {
-                Matrix::Pending => &self.pending,
-                Matrix::Executed => &self.executed,
-            };
+            let m = self.matrix(which);
             for (i, r) in (w.row0..w.row_end()).enumerate() {
                 let news = &m.row(r)[w.col0..w.col_end()];
                 let olds = &old[i * w.cols..(i + 1) * w.cols];
@@ -1007,8 +1004,21 @@ impl CoverageEngine {
             // columns (prefetched here, once the changes are known, so no line outside them).
             let changed = CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo };
             for &x in &slots[start..] {
-                if x as usize != skip {
-                    self.prefetch_values(x as usize, &changed, want);
+                let x = x as usize;
+                let h = &self.hot[x];
+                if x == skip || h.state != want {
+                    continue;
+                }
+                if h.deltas >= REFRESH_AFTER_DELTAS {
+                    // due for a full re-score: all its values and the matrix over its block
+                    let (ow, m) = (h.window, self.matrix(which));
+                    prefetch_run(&self.values, h.off, h.off + ow.len());
+                    for r in ow.row0..ow.row_end() {
+                        let a = r * m.cols() + ow.col0;
+                        prefetch_run(m.data(), a, a + ow.cols);
+                    }
+                } else {
+                    self.prefetch_values(x, &changed, want);
                 }
             }
         }
@@ -1025,10 +1035,7 @@ impl CoverageEngine {
             let ow = h.window;
             let Some(i) = ow.intersection(w) else { continue };
             self.work.delta_rescores += 1;
-            let m = match which {
-                Matrix::Pending => &self.pending,
-                Matrix::Executed => &self.executed,
-            };
+            let m = self.matrix(which);
             let value = &self.values[h.off..h.off + ow.len()];
             let mut d = 0.0f64;
             let mut cells = 0usize;
@@ -1087,8 +1094,24 @@ impl CoverageEngine {
         }
         let off = self.hot[s].off;
         prefetch_run(&self.values, off, off + w.len());
+        if self.hot[s].exec.is_nan() && self.config.shed_mode == ShedMode::Contribution {
+            // no kept c(o, E): ranking it as pending sums its values over E
+            let e = self.executed.data();
+            for r in w.row0..w.row_end() {
+                let a = r * cols + w.col0;
+                prefetch_run(e, a, a + w.cols);
+            }
+        }
         for x in self.nbrs[s].iter().filter(|x| !x.apart()) {
             prefetch(&self.hot[x.slot() as usize]);
+        }
+    }
+
+    /// E or P.
+    fn matrix(&self, which: Matrix) -> &Grid<f32> {
+        match which {
+            Matrix::Pending => &self.pending,
+            Matrix::Executed => &self.executed,
         }
     }
 
@@ -1694,10 +1717,16 @@ mod tests {
         events.extend([Event::Commit(9), Event::Execute(9), Event::Unschedule(4), Event::Schedule(4)]);
         events.extend([Event::Schedule(3), Event::Schedule(5), Event::Withdraw(7), Event::Rescind(9)]);
         events.extend([Event::Commit(10), Event::Rescind(10), Event::Schedule(2), Event::Unschedule(1)]);
+        // enough schedules around the same neighbours for their delta counts to reach a refresh
+        for _ in 0..REFRESH_AFTER_DELTAS {
+            events.extend([Event::Schedule(6), Event::Unschedule(6)]);
+        }
         for ev in &events {
             assert_eq!(with.apply(ev).is_ok(), without.apply(ev).is_ok(), "{ev:?}");
             assert!(with.snapshot() == without.snapshot(), "after {ev:?}");
         }
+        // every event ranks at most one observation of its own: the rest are refreshes
+        assert!(with.work().full_rescores > events.len() as u64, "neighbours reached a refresh");
         assert_eq!(without.prefetch_passes, 0);
         assert!(with.prefetch_passes >= 6, "the pass ran on the schedules ({})", with.prefetch_passes);
     }
