@@ -769,6 +769,9 @@ impl CoverageEngine {
             (ObsState::Requested, None) => {}
             // Leaving the plan: pending/committed -> requested or gone.
             _ => {
+                if ahead {
+                    self.prefetch_rebuild(s);
+                }
                 self.save_old(&block, Matrix::Pending);
                 // The planned overlays over the block are its neighbours' (it left the plan).
                 self.rebuild(&block, Near::Of(s));
@@ -1104,6 +1107,28 @@ impl CoverageEngine {
         }
         for x in self.nbrs[s].iter().filter(|x| !x.apart()) {
             prefetch(&self.hot[x.slot() as usize]);
+        }
+    }
+
+    /// Prefetches what the rebuild of slot `s`'s block reads when it leaves the plan: the hot
+    /// records of all its block neighbours, E and P over the block, and the values of the
+    /// planned and executed neighbours over it (see [`Self::prefetch_schedule`]).
+    fn prefetch_rebuild(&self, s: usize) {
+        let w = self.hot[s].window;
+        for x in &self.nbrs[s] {
+            prefetch(&self.hot[x.slot() as usize]);
+        }
+        for m in [&self.pending, &self.executed] {
+            for r in w.row0..w.row_end() {
+                let a = r * m.cols() + w.col0;
+                prefetch_run(m.data(), a, a + w.cols);
+            }
+        }
+        for x in &self.nbrs[s] {
+            let h = &self.hot[x.slot() as usize];
+            if h.state != ObsState::Requested {
+                self.prefetch_values(x.slot() as usize, &w, h.state);
+            }
         }
     }
 
