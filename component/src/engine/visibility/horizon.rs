@@ -134,8 +134,9 @@ struct Ctx<'a> {
     c0: usize,
     target_height: Real,
     max_d2: Real,
-    h_rows: &'a [Real],
-    h_cols: &'a [Real],
+    src: Source<'a>,
+    h_rows: &'a mut [Real],
+    h_cols: &'a mut [Real],
     t_rows: &'a mut [f32],
     t_cols: &'a mut [f32],
     /// one line's answer codes (scratch)
@@ -229,10 +230,12 @@ fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -
 fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, j_hi: usize) {
     let (mlen, nlen) = (fam.mlen, fam.nlen);
     let (h_maj, t_maj, t_oth) = if fam.rows {
-        (ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
+        (&mut *ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
     } else {
-        (ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
+        (&mut *ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
     };
+    fill_line(&ctx.src, fam, k, &mut h_maj[k * nlen..(k + 1) * nlen]);
+    let h_maj = &*h_maj;
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
@@ -242,9 +245,17 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
     let half = (ctx.max_d2 - dm * dm).sqrt();
     let j_lo = j_lo.max((fam.on - half).ceil().max(0.0) as usize);
     let j_hi = j_hi.min((fam.on + half).floor() as usize);
+    // the span's cells out of range keep the neutral ridge parameter 0.5 (a later line can read
+    // them as posts; nothing is left from an earlier call)
     if half.is_nan() || j_lo > j_hi {
+        t_maj[k * nlen + span_lo..=k * nlen + span_hi].fill(0.5);
+        for j in [span_lo, span_hi] {
+            t_oth[j * mlen + k] = 0.5;
+        }
         return;
     }
+    t_maj[k * nlen + span_lo..k * nlen + j_lo].fill(0.5);
+    t_maj[k * nlen + j_hi + 1..=k * nlen + span_hi].fill(0.5);
     ctx.stats.propagated += j_hi - j_lo + 1;
     let cur_h = &h_maj[k * nlen..(k + 1) * nlen];
     // the rounding margin of a comparison with the sight line
@@ -297,84 +308,168 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let (mut a, mut f) = split(clamp0(np_first, n_last));
         // the ridge lines of the last cells (cells in a row mostly share them)
         let (mut last_t, mut last_ridge) = (f32::NAN, Ridge::NONE);
+        // and the last b's that was not a's (the next cell's a, mostly)
+        let (mut b_t, mut b_ridge) = (f32::NAN, Ridge::NONE);
         // where the last cell's segment crossed that line (carried while the eye's minor
         // coordinate lies over the box, so no crossing needs the edge clamp)
         let inside = fam.on >= 0.0 && fam.on <= n_last;
         let (mut rr, mut rg) = (0usize, 0.0);
         let mut jf = j_lo as Real;
         let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
-        for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
-            let dn = jf - fam.on;
-            let zt = hq + ctx.target_height;
-            // the crossing at P, between posts a and a + 1 of the previous line
-            if !carried {
-                (a, f) = split(clamp0(jf * np_step + np0, n_last));
-            }
-            jf += 1.0;
-            let ha = prev_h[a];
-            let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] - ha) };
-            // (an unknown post never blocks: a NaN compares false)
-            let yp = p_scale * hp;
-            let mut best = if yp > NONE { yp } else { NONE };
-            let mut best_t = t_p;
-            // the crossings of this cell's own segment with the major lines nearest the ridges of
-            // a and b (one line when they share it)
-            let t_a = prev_t[a];
-            if t_a != last_t {
-                last_t = t_a;
-                let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
-                last_ridge = Ridge::of_line(&line_geo, ka);
-                (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
-            } else if inside {
-                // the same line as the last cell's: its crossing moved on by t
-                rg += last_ridge.t;
-                if rg >= 1.0 {
-                    rg -= 1.0;
-                    rr += 1;
+        if carried && inside && np_last < n_last - 0.5 {
+            // the common case, no crossing near the box's edge: the loop below with its edge
+            // cases folded away, P's posts and the ridge line's read through slices that move on
+            // with them (same crossings, same arithmetic)
+            let (on, th, t_p32) = (fam.on, ctx.target_height, t_p as f32);
+            // (P's post a stays below the line's last post, so a + 1 is on the line)
+            let (mut pa, mut ta) = (&h_maj[kp * nlen + a..], &prev_t[a..]);
+            // the ridge line from the crossing's post on (empty: no crossing)
+            let mut rw: &[Real] = &[];
+            for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
+                let zt = hq + th;
+                let (&[ha, hb, ..], &[t_a, t_b, ..]) = (pa, ta) else {
+                    unreachable!("P lies before the previous line's last post")
+                };
+                let hp = if f < 1e-12 { ha } else { ha + f * (hb - ha) };
+                let yp = p_scale * hp;
+                let mut best = if yp > NONE { yp } else { NONE };
+                let mut best_t = t_p32;
+                if t_a != last_t {
+                    last_t = t_a;
+                    last_ridge = if t_a == b_t {
+                        b_ridge
+                    } else {
+                        let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
+                        Ridge::of_line(&line_geo, ka)
+                    };
+                    (rr, rg) = split(clamp0(on + last_ridge.t * (Real::from(j as u32) - on), n_last));
+                    rw = if last_ridge.between { &h_maj[last_ridge.line * nlen + rr..] } else { &[] };
+                } else {
+                    rg += last_ridge.t;
+                    if rg >= 1.0 {
+                        rg -= 1.0;
+                        rw = rw.get(1..).unwrap_or_default();
+                    }
                 }
-            } else {
-                (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
-            }
-            if last_ridge.between {
-                let i = last_ridge.line * nlen + rr;
-                let h0 = h_maj[i];
-                let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
-                let v = h * last_ridge.scale;
-                if v > best {
-                    (best, best_t) = (v, last_ridge.t);
+                if let &[h0, h1, ..] = rw {
+                    let h = if rg < 1e-12 { h0 } else { h0 + rg * (h1 - h0) };
+                    let v = h * last_ridge.scale;
+                    if v > best {
+                        (best, best_t) = (v, last_ridge.t32);
+                    }
                 }
-            }
-            if f >= 1e-12 {
-                let t_b = prev_t[a + 1];
-                if t_b != t_a {
-                    let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
-                    if kb != last_ridge.line {
-                        let rb = Ridge::of_line(&line_geo, kb);
-                        let v = rb.crossing(&line_geo, dn);
+                if f >= 1e-12 && t_b != t_a {
+                    if t_b != b_t {
+                        b_t = t_b;
+                        let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
+                        b_ridge = Ridge::of_line(&line_geo, kb);
+                    }
+                    if b_ridge.line != last_ridge.line {
+                        let v = b_ridge.crossing(&line_geo, Real::from(j as u32) - on);
                         if v > best {
-                            (best, best_t) = (v, rb.t);
+                            (best, best_t) = (v, b_ridge.t32);
                         }
                     }
                 }
-            }
-            if carried {
                 f += np_step;
                 if f >= 1.0 {
                     f -= 1.0;
-                    a += 1;
+                    (pa, ta) = (&pa[1..], &ta[1..]);
                 }
+                let mut visible = zt > best + eps;
+                if (zt - best).abs() <= eps {
+                    ctx.stats.exact += 1;
+                    let (row, col) = if fam.rows { (k, j) } else { (j, k) };
+                    let (row, col) = (row + ctx.r0, col + ctx.c0);
+                    visible =
+                        exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
+                }
+                *t_out = best_t;
+                *code_out = code_of(visible);
             }
-            // (an unknown target compares false: hidden; its ridge still serves the cells behind)
-            let mut visible = zt > best + eps;
-            if (zt - best).abs() <= eps {
-                // within rounding of the sight line: R3's own arithmetic decides
-                ctx.stats.exact += 1;
-                let (row, col) = if fam.rows { (k, j) } else { (j, k) };
-                let (row, col) = (row + ctx.r0, col + ctx.c0);
-                visible = exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
+        } else {
+            for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
+                let dn = jf - fam.on;
+                let zt = hq + ctx.target_height;
+                // the crossing at P, between posts a and a + 1 of the previous line
+                if !carried {
+                    (a, f) = split(clamp0(jf * np_step + np0, n_last));
+                }
+                jf += 1.0;
+                let ha = prev_h[a];
+                let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] - ha) };
+                // (an unknown post never blocks: a NaN compares false)
+                let yp = p_scale * hp;
+                let mut best = if yp > NONE { yp } else { NONE };
+                let mut best_t = t_p;
+                // the crossings of this cell's own segment with the major lines nearest the ridges of
+                // a and b (one line when they share it)
+                let t_a = prev_t[a];
+                if t_a != last_t {
+                    last_t = t_a;
+                    // (mostly the last cell's b: a moved on to it)
+                    last_ridge = if t_a == b_t {
+                        b_ridge
+                    } else {
+                        let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
+                        Ridge::of_line(&line_geo, ka)
+                    };
+                    (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
+                } else if inside {
+                    // the same line as the last cell's: its crossing moved on by t
+                    rg += last_ridge.t;
+                    if rg >= 1.0 {
+                        rg -= 1.0;
+                        rr += 1;
+                    }
+                } else {
+                    (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
+                }
+                if last_ridge.between {
+                    let i = last_ridge.line * nlen + rr;
+                    let h0 = h_maj[i];
+                    let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
+                    let v = h * last_ridge.scale;
+                    if v > best {
+                        (best, best_t) = (v, last_ridge.t);
+                    }
+                }
+                if f >= 1e-12 {
+                    let t_b = prev_t[a + 1];
+                    if t_b != t_a {
+                        if t_b != b_t {
+                            b_t = t_b;
+                            let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
+                            b_ridge = Ridge::of_line(&line_geo, kb);
+                        }
+                        if b_ridge.line != last_ridge.line {
+                            let v = b_ridge.crossing(&line_geo, dn);
+                            if v > best {
+                                (best, best_t) = (v, b_ridge.t);
+                            }
+                        }
+                    }
+                }
+                if carried {
+                    f += np_step;
+                    if f >= 1.0 {
+                        f -= 1.0;
+                        a += 1;
+                    }
+                }
+                // (an unknown target compares false: hidden; its ridge still serves the cells behind)
+                let mut visible = zt > best + eps;
+                if (zt - best).abs() <= eps {
+                    // within rounding of the sight line: R3's own arithmetic decides
+                    ctx.stats.exact += 1;
+                    let (row, col) = if fam.rows { (k, j) } else { (j, k) };
+                    let (row, col) = (row + ctx.r0, col + ctx.c0);
+                    visible =
+                        exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
+                }
+                *t_out = best_t as f32;
+                *code_out = code_of(visible);
             }
-            *t_out = best_t as f32;
-            *code_out = code_of(visible);
         }
     }
     for j in [span_lo, span_hi] {
@@ -395,10 +490,70 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let (r_lo, r_hi) = ((j_lo + row0).max(w.row0), (j_hi + row0).min(w.row_end() - 1));
         if col >= w.col0 && col < w.col_end() && r_lo <= r_hi {
             // one window column: every w.cols-th byte from the first row's
-            let column = ctx.out[(r_lo - w.row0) * w.cols + col - w.col0..].iter_mut().step_by(w.cols);
-            for (o, &code) in column.zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
-                *o = code;
+            // (the first byte of each chunk, the last chunk ending there)
+            let first = (r_lo - w.row0) * w.cols + col - w.col0;
+            let column = &mut ctx.out[first..=first + (r_hi - r_lo) * w.cols];
+            for (o, &code) in column.chunks_mut(w.cols).zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
+                if let Some(o) = o.first_mut() {
+                    *o = code;
+                }
             }
+        }
+    }
+}
+
+/// Where the box's heights come from.
+#[derive(Clone, Copy)]
+struct Source<'a> {
+    terrain: &'a Grid<f32>,
+    /// the box's origin in the grid
+    r0: usize,
+    c0: usize,
+    /// the eye's height
+    z: Real,
+    /// the squared range (cells), a little beyond it for rounding
+    max_d2: Real,
+}
+
+/// Copies into `dst` (box line `k` of family `fam`, in its layout) the heights over the eye that
+/// any crossing can read on that line: a target's segment crosses a line at major distance `e`
+/// within `e` of the eye's minor coordinate (the cells a line spans lie within its own distance
+/// along the minor axis: the rectangle grows nearest first), and within the range's chord there
+/// (the segment lies in the disc); one post more for the interpolation, one for rounding.
+/// The rest of the line is never read, so it is not copied.
+fn fill_line(src: &Source<'_>, fam: &Family, k: usize, dst: &mut [Real]) {
+    let Source { terrain, r0, c0, z, max_d2 } = *src;
+    let e = (k as Real - fam.om).abs();
+    let half = (max_d2 - e * e).sqrt();
+    // (beyond the range nothing reads the line but its eye-most posts)
+    let reach = if half.is_nan() { 0.0 } else { half.min(e) };
+    let lo = (fam.on - reach - 2.0).max(0.0) as usize;
+    let hi = ((fam.on + reach + 3.0).max(0.0) as usize).min(fam.nlen - 1);
+    if lo > hi {
+        return;
+    }
+    let dst = &mut dst[lo..=hi];
+    if fam.rows {
+        let src = &terrain.row(r0 + k)[c0 + lo..=c0 + hi];
+        for (d, &v) in dst.iter_mut().zip(src) {
+            *d = v as Real - z;
+        }
+    } else {
+        // one box column: every cols-th post of the terrain, from row r0 + lo
+        let cols = terrain.cols();
+        let mut src = &terrain.data()[(r0 + lo) * cols + c0 + k..];
+        // four posts at a time (one bounds check), then the rest
+        let mut quads = dst.chunks_exact_mut(4);
+        for d in &mut quads {
+            let s = &src[..3 * cols + 1];
+            d[0] = s[0] as Real - z;
+            d[1] = s[cols] as Real - z;
+            d[2] = s[2 * cols] as Real - z;
+            d[3] = s[3 * cols] as Real - z;
+            src = &src[(4 * cols).min(src.len())..];
+        }
+        for (d, col) in quads.into_remainder().iter_mut().zip(src.chunks(cols)) {
+            *d = col[0] as Real - z;
         }
     }
 }
@@ -429,17 +584,20 @@ struct Ridge {
     /// the segments' parameter there, and the factor from a height over the eye to a slope
     t: Real,
     scale: Real,
+    /// `t` as stored for the cells behind
+    t32: f32,
 }
 
 impl Ridge {
-    const NONE: Ridge = Ridge { line: usize::MAX, between: false, t: 0.5, scale: 0.0 };
+    const NONE: Ridge = Ridge { line: usize::MAX, between: false, t: 0.5, scale: 0.0, t32: 0.5 };
 
     /// Major line `line` for the cells of the line described by `g`.
     #[inline(always)]
     fn of_line(g: &LineGeo<'_>, line: usize) -> Ridge {
         let e = (line as Real - g.om) * g.sign;
         if e > 0.0 && e < g.u {
-            Ridge { line, between: true, t: e * g.inv_u, scale: g.u * g.inv_m[line] }
+            let t = e * g.inv_u;
+            Ridge { line, between: true, t, scale: g.u * g.inv_m[line], t32: t as f32 }
         } else {
             Ridge { line, between: false, ..Ridge::NONE }
         }
@@ -542,23 +700,20 @@ impl Viewshed for HorizonViewshed {
             return Ok(());
         }
         let (br, bc) = (b.rows, b.cols);
-        // the box's heights in both layouts
-        self.h_rows.clear();
-        for r in r0..=r1 {
-            self.h_rows.extend(terrain.row(r)[c0..=c1].iter().map(|&v| v as Real - o.z));
+        // the box's heights (over the eye) and ridges in both layouts; each line fills what is
+        // read of it when it is reached, so nothing here is initialised
+        // (one post of padding: a crossing's post pair can start at the last post)
+        for v in [&mut self.h_rows, &mut self.h_cols] {
+            if v.len() < b.len() + 1 {
+                v.resize(b.len() + 1, 0.0);
+            }
         }
-        self.h_cols.clear();
-        self.h_cols.resize(b.len(), 0.0);
-        for (r, row) in self.h_rows.chunks_exact(bc).enumerate() {
-            for (c, &v) in row.iter().enumerate() {
-                self.h_cols[c * br + r] = v;
+        for t in [&mut self.t_rows, &mut self.t_cols] {
+            if t.len() < b.len() {
+                t.resize(b.len(), 0.5);
             }
         }
         self.codes.resize(br.max(bc), 0);
-        for t in [&mut self.t_rows, &mut self.t_cols] {
-            t.clear();
-            t.resize(b.len(), 0.5);
-        }
         // the eye in box-local coordinates
         let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
         self.inv_col.clear();
@@ -580,10 +735,11 @@ impl Viewshed for HorizonViewshed {
                 c0,
                 target_height: req.target_height,
                 max_d2,
-                h_rows: &self.h_rows,
-                h_cols: &self.h_cols,
-                t_rows: &mut self.t_rows,
-                t_cols: &mut self.t_cols,
+                src: Source { terrain, r0, c0, z: o.z, max_d2 },
+                h_rows: &mut self.h_rows[..b.len() + 1],
+                h_cols: &mut self.h_cols[..b.len() + 1],
+                t_rows: &mut self.t_rows[..b.len()],
+                t_cols: &mut self.t_cols[..b.len()],
                 codes: &mut self.codes,
                 window: w,
                 out: &mut *out,
@@ -593,6 +749,9 @@ impl Viewshed for HorizonViewshed {
             // the eye's own cell, then grow the rectangle [rlo, rhi] x [clo, chi] (box-local) by
             // the row or column nearest the eye
             let (orc, occ) = (orc - r0, occ - c0);
+            // the eye's row is no row line (the rectangle starts with it), but row lines' ridges
+            // can lie on it
+            fill_line(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
             line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
             let (mut rlo, mut rhi, mut clo, mut chi) = (orc, orc, occ, occ);
             let max_d = if md.is_finite() { md + 1e-6 } else { Real::INFINITY };
@@ -666,5 +825,48 @@ mod tests {
         assert_eq!(clamp0(-0.3, 5.0), 0.0);
         assert_eq!(clamp0(7.0, 5.0), 5.0);
         assert_eq!(clamp0(2.5, 5.0), 2.5);
+    }
+
+    /// Fills the scratch with `h` heights and `t` ridges, as a previous call could leave it.
+    fn poison(v: &mut HorizonViewshed, h: Real, t: f32) {
+        const LEN: usize = 400 * 400 + 1;
+        (v.h_rows, v.h_cols) = (vec![h; LEN], vec![h; LEN]);
+        (v.t_rows, v.t_cols) = (vec![t; LEN], vec![t; LEN]);
+    }
+
+    #[test]
+    fn nothing_is_read_from_an_earlier_call() {
+        // Each line copies only the heights its crossings can read and writes the ridges of its
+        // whole span, nothing is initialised per call: scratch full of heights far above (below)
+        // the eye and of other ridges must not change a single answer, for observers in the
+        // middle and at the edges (the clamped crossings) of the grid, with and without a range.
+        use crate::engine::terrain::SyntheticSite;
+        let t = SyntheticSite::parse("synthetic:craters?seed=3&size=150&cell=0.5").expect("spec").generate();
+        let g = t.geometry();
+        let mut cases = 0;
+        for (row, col) in [(75.3, 74.8), (0.2, 60.0), (149.4, 3.7), (40.0, 149.45), (10.5, 0.0), (120.0, 130.0)] {
+            let p = crate::engine::math::Point2::new(g.origin_x + (col + 0.5) * 0.5, g.origin_y - (row + 0.5) * 0.5);
+            let origin = SightOrigin::standing_at(&t, &p, 1.5).expect("observer");
+            for range in [30.0, 70.0, Real::INFINITY] {
+                let window =
+                    if range.is_finite() { g.window_within(&p, range * 0.5).expect("window") } else { g.full_window() };
+                let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window };
+                let mut fresh = vec![9u8; window.len()];
+                let mut h = HorizonViewshed::new();
+                h.compute(&t, &req, &mut fresh).expect("valid");
+                if h.stats().propagated == 0 {
+                    // (a small box, answered by the ray sweep)
+                    continue;
+                }
+                for (hp, tp) in [(1e6, 0.97), (Real::NAN, 0.03), (-1e6, 0.5)] {
+                    poison(&mut h, hp, tp);
+                    let mut out = vec![9u8; window.len()];
+                    h.compute(&t, &req, &mut out).expect("valid");
+                    assert!(out == fresh, "observer ({row}, {col}), range {range}, scratch {hp} / {tp}");
+                    cases += 1;
+                }
+            }
+        }
+        assert_eq!(cases, 42, "cases propagated");
     }
 }
