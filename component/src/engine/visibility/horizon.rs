@@ -168,6 +168,32 @@ fn split(x: Real) -> (usize, Real) {
     if f >= 1.0 { (a + 1, 0.0) } else { (a, f) }
 }
 
+/// `x.floor()` without the library call (the baseline x86-64 has no rounding instruction):
+/// `x` rounded to nearest, less one if that rounded up.
+#[inline(always)]
+fn floor_fast(x: Real) -> Real {
+    if x.abs() >= 2_251_799_813_685_248.0 || x.is_nan() {
+        // (|x| >= 2^51, infinite or NaN)
+        return x.floor();
+    }
+    let r = (x + ROUND) - ROUND;
+    if r > x { r - 1.0 } else { r }
+}
+
+/// `x.ceil()` without the library call.
+#[inline(always)]
+fn ceil_fast(x: Real) -> Real {
+    -floor_fast(-x)
+}
+
+/// [`ViewshedRequest::is_beyond`], the same arithmetic, with cheaper integer conversions.
+#[inline(always)]
+fn beyond(req: &ViewshedRequest, row: usize, col: usize) -> bool {
+    let dr = Real::from(row as u32) - req.origin.row;
+    let dc = Real::from(col as u32) - req.origin.col;
+    dr * dr + dc * dc > req.max_distance_cells * req.max_distance_cells
+}
+
 /// `x` clamped to `[0, hi]` (`x` not NaN), as two plain comparisons.
 #[inline(always)]
 fn clamp0(x: Real, hi: Real) -> Real {
@@ -243,8 +269,8 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
     let u = dm.abs();
     // the cells of this line within range
     let half = (ctx.max_d2 - dm * dm).sqrt();
-    let j_lo = j_lo.max((fam.on - half).ceil().max(0.0) as usize);
-    let j_hi = j_hi.min((fam.on + half).floor() as usize);
+    let j_lo = j_lo.max(ceil_fast(fam.on - half).max(0.0) as usize);
+    let j_hi = j_hi.min(floor_fast(fam.on + half) as usize);
     // the span's cells out of range keep the neutral ridge parameter 0.5 (a later line can read
     // them as posts; nothing is left from an earlier call)
     if half.is_nan() || j_lo > j_hi {
@@ -317,75 +343,35 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let mut jf = j_lo as Real;
         let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
         if carried && inside && np_last < n_last - 0.5 {
-            // the common case, no crossing near the box's edge: the loop below with its edge
-            // cases folded away, P's posts and the ridge line's read through slices that move on
-            // with them (same crossings, same arithmetic)
-            let (on, th, t_p32) = (fam.on, ctx.target_height, t_p as f32);
-            // (P's post a stays below the line's last post, so a + 1 is on the line)
-            let (mut pa, mut ta) = (&h_maj[kp * nlen + a..], &prev_t[a..]);
-            // the ridge line from the crossing's post on (empty: no crossing)
-            let mut rw: &[Real] = &[];
-            for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
-                let zt = hq + th;
-                let (&[ha, hb, ..], &[t_a, t_b, ..]) = (pa, ta) else {
-                    unreachable!("P lies before the previous line's last post")
-                };
-                let hp = if f < 1e-12 { ha } else { ha + f * (hb - ha) };
-                let yp = p_scale * hp;
-                let mut best = if yp > NONE { yp } else { NONE };
-                let mut best_t = t_p32;
-                if t_a != last_t {
-                    last_t = t_a;
-                    last_ridge = if t_a == b_t {
-                        b_ridge
-                    } else {
-                        let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
-                        Ridge::of_line(&line_geo, ka)
-                    };
-                    (rr, rg) = split(clamp0(on + last_ridge.t * (Real::from(j as u32) - on), n_last));
-                    rw = if last_ridge.between { &h_maj[last_ridge.line * nlen + rr..] } else { &[] };
-                } else {
-                    rg += last_ridge.t;
-                    if rg >= 1.0 {
-                        rg -= 1.0;
-                        rw = rw.get(1..).unwrap_or_default();
-                    }
-                }
-                if let &[h0, h1, ..] = rw {
-                    let h = if rg < 1e-12 { h0 } else { h0 + rg * (h1 - h0) };
-                    let v = h * last_ridge.scale;
-                    if v > best {
-                        (best, best_t) = (v, last_ridge.t32);
-                    }
-                }
-                if f >= 1e-12 && t_b != t_a {
-                    if t_b != b_t {
-                        b_t = t_b;
-                        let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
-                        b_ridge = Ridge::of_line(&line_geo, kb);
-                    }
-                    if b_ridge.line != last_ridge.line {
-                        let v = b_ridge.crossing(&line_geo, Real::from(j as u32) - on);
-                        if v > best {
-                            (best, best_t) = (v, b_ridge.t32);
-                        }
-                    }
-                }
-                f += np_step;
-                if f >= 1.0 {
-                    f -= 1.0;
-                    (pa, ta) = (&pa[1..], &ta[1..]);
-                }
-                let mut visible = zt > best + eps;
-                if (zt - best).abs() <= eps {
-                    ctx.stats.exact += 1;
-                    let (row, col) = if fam.rows { (k, j) } else { (j, k) };
-                    let (row, col) = (row + ctx.r0, col + ctx.c0);
-                    visible =
-                        exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
-                }
-                *t_out = best_t;
-                *code_out = code_of(visible);
+            // the common case, no crossing near the box's edge
+            let fast = FastLine {
+                geo: &line_geo,
+                // (P's post a stays below the line's last post, so a + 1 is on the line)
+                prev_h: &h_maj[kp * nlen + a..],
+                prev_t: &prev_t[a..],
+                f,
+                np_step,
+                p_scale,
+                t_p: t_p as f32,
+                eps,
+                target_height: ctx.target_height,
+                ridge0,
+                ridge_step,
+                m_last,
+                j_lo,
+            };
+            let (terrain, o, r0, c0, th) = (ctx.terrain, ctx.o, ctx.r0, ctx.c0, ctx.target_height);
+            let exact = &mut ctx.stats.exact;
+            let mut tie = |j: usize| {
+                *exact += 1;
+                let (row, col) = if fam.rows { (k + r0, j + c0) } else { (j + r0, k + c0) };
+                exact_r3(terrain, &o, row, col, terrain.at(row, col) as Real + th)
+            };
+            let cells = (&cur_h[j_lo..=j_hi], &mut cur_t[j_lo..=j_hi], &mut ans_maj[j_lo..=j_hi]);
+            if th == 0.0 {
+                fast_cells::<true>(&fast, cells.0, cells.1, cells.2, &mut tie);
+            } else {
+                fast_cells::<false>(&fast, cells.0, cells.1, cells.2, &mut tie);
             }
         } else {
             for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
@@ -499,6 +485,118 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 }
             }
         }
+    }
+}
+
+/// What [`fast_cells`] needs of a line besides its cells.
+struct FastLine<'a> {
+    geo: &'a LineGeo<'a>,
+    /// the previous line's heights and ridges from the first cell's post `a` on
+    prev_h: &'a [Real],
+    prev_t: &'a [f32],
+    /// the first cell's fraction of P between posts `a` and `a + 1`, and its step per cell
+    f: Real,
+    np_step: Real,
+    /// P's factor from height to slope and its parameter
+    p_scale: Real,
+    t_p: f32,
+    eps: Real,
+    target_height: Real,
+    /// the major coordinate of a post's ridge: `ridge0 + ridge_step * t*` (floor)
+    ridge0: Real,
+    ridge_step: Real,
+    m_last: Real,
+    /// the first cell's minor coordinate
+    j_lo: usize,
+}
+
+/// The cell loop of [`line`] for a line none of whose crossings needs the clamp at the box's
+/// edge (the eye's minor coordinate lies over the box and P before the previous line's last
+/// post): the same crossings and the same arithmetic as the general loop there, its edge cases
+/// folded away, P's posts and the ridge line read through slices that move on with them. Kept
+/// out of line so that its register allocation does not depend on the code around it. `tie`
+/// answers a cell within rounding of the sight line (R3 itself).
+#[inline(never)]
+fn fast_cells<const ON_GROUND: bool>(
+    p: &FastLine<'_>,
+    cur_h: &[Real],
+    cur_t: &mut [f32],
+    codes: &mut [u8],
+    tie: &mut dyn FnMut(usize) -> bool,
+) {
+    let g = p.geo;
+    let (on, n_last, nlen, h_maj) = (g.on, g.n_last, g.nlen, g.h_maj);
+    let (eps, th, t_p32, p_scale, np_step) = (p.eps, p.target_height, p.t_p, p.p_scale, p.np_step);
+    let mut f = p.f;
+    let (mut pa, mut ta) = (p.prev_h, p.prev_t);
+    // the ridge lines of the last cells (cells in a row mostly share them), and the last b's
+    // that was not a's (the next cell's a, mostly)
+    let (mut last_t, mut last_ridge) = (f32::NAN, Ridge::NONE);
+    let (mut b_t, mut b_ridge) = (f32::NAN, Ridge::NONE);
+    // where the last cell's segment crossed that line: the ridge line from the crossing's post
+    // on (empty: no crossing) and the fraction
+    let mut rw: &[Real] = &[];
+    let mut rg = 0.0;
+    let cells = cur_h.iter().zip(cur_t.iter_mut()).zip(codes.iter_mut());
+    for (j, ((&hq, t_out), code_out)) in (p.j_lo..).zip(cells) {
+        // (a target height of 0 adds nothing: the same comparisons)
+        let zt = if ON_GROUND { hq } else { hq + th };
+        let (&[ha, hb, ..], &[t_a, t_b, ..]) = (pa, ta) else {
+            unreachable!("P lies before the previous line's last post")
+        };
+        let hp = if f < 1e-12 { ha } else { ha + f * (hb - ha) };
+        let yp = p_scale * hp;
+        let mut best = if yp > NONE { yp } else { NONE };
+        let mut best_t = t_p32;
+        if t_a != last_t {
+            last_t = t_a;
+            last_ridge = if t_a == b_t {
+                b_ridge
+            } else {
+                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * t_a as Real, p.m_last));
+                Ridge::of_line(g, ka)
+            };
+            let rr;
+            (rr, rg) = split(clamp0(on + last_ridge.t * (Real::from(j as u32) - on), n_last));
+            rw = if last_ridge.between { &h_maj[last_ridge.line * nlen + rr..] } else { &[] };
+        } else {
+            rg += last_ridge.t;
+            if rg >= 1.0 {
+                rg -= 1.0;
+                rw = rw.get(1..).unwrap_or_default();
+            }
+        }
+        if let &[h0, h1, ..] = rw {
+            let h = if rg < 1e-12 { h0 } else { h0 + rg * (h1 - h0) };
+            let v = h * last_ridge.scale;
+            if v > best {
+                (best, best_t) = (v, last_ridge.t32);
+            }
+        }
+        if f >= 1e-12 && t_b != t_a {
+            if t_b != b_t {
+                b_t = t_b;
+                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * t_b as Real, p.m_last));
+                b_ridge = Ridge::of_line(g, kb);
+            }
+            if b_ridge.line != last_ridge.line {
+                let v = b_ridge.crossing(g, Real::from(j as u32) - on);
+                if v > best {
+                    (best, best_t) = (v, b_ridge.t32);
+                }
+            }
+        }
+        f += np_step;
+        if f >= 1.0 {
+            f -= 1.0;
+            (pa, ta) = (&pa[1..], &ta[1..]);
+        }
+        let mut visible = zt > best + eps;
+        if (zt - best).abs() <= eps {
+            visible = tie(j);
+        }
+        *t_out = best_t;
+        *code_out = code_of(visible);
     }
 }
 
@@ -625,14 +723,14 @@ fn in_range_run(req: &ViewshedRequest, r: usize) -> Option<(usize, usize)> {
     let w = req.window;
     let (first, last) = (w.col0, w.col_end() - 1);
     let (lo, hi) = if req.max_distance_cells.is_finite() {
-        let dr = r as Real - req.origin.row;
+        let dr = Real::from(r as u32) - req.origin.row;
         let half2 = req.max_distance_cells * req.max_distance_cells - dr * dr;
         if half2 < 0.0 {
             return None;
         }
         let half = half2.sqrt();
-        let lo = (req.origin.col - half).ceil().max(first as Real);
-        let hi = (req.origin.col + half).floor().min(last as Real);
+        let lo = ceil_fast(req.origin.col - half).max(first as Real);
+        let hi = floor_fast(req.origin.col + half).min(last as Real);
         if lo > hi {
             // the chord misses every column of the window (up to rounding, settled below)
             let c = (req.origin.col.round().max(first as Real) as usize).min(last);
@@ -645,16 +743,16 @@ fn in_range_run(req: &ViewshedRequest, r: usize) -> Option<(usize, usize)> {
     };
     let (mut lo, mut hi) = (lo, hi);
     // settle the ends: is_beyond grows with the distance from the eye's column
-    while lo > first && !req.is_beyond(r, lo - 1) {
+    while lo > first && !beyond(req, r, lo - 1) {
         lo -= 1;
     }
-    while hi < last && !req.is_beyond(r, hi + 1) {
+    while hi < last && !beyond(req, r, hi + 1) {
         hi += 1;
     }
-    while lo <= hi && req.is_beyond(r, lo) {
+    while lo <= hi && beyond(req, r, lo) {
         lo += 1;
     }
-    while hi >= lo && req.is_beyond(r, hi) {
+    while hi >= lo && beyond(req, r, hi) {
         if hi == 0 {
             return None;
         }
@@ -825,6 +923,29 @@ mod tests {
         assert_eq!(clamp0(-0.3, 5.0), 0.0);
         assert_eq!(clamp0(7.0, 5.0), 5.0);
         assert_eq!(clamp0(2.5, 5.0), 2.5);
+    }
+
+    #[test]
+    fn the_fast_floor_and_ceil_are_the_library_ones() {
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 3.0, 1e-300, -1e-300, 0.49999999999999994];
+        xs.extend([4503599627370495.5, 2251799813685247.5, -2251799813685247.5, 1e300, -1e300]);
+        xs.extend([Real::INFINITY, Real::NEG_INFINITY, 123456.789, -98765.4321, 7.0 - 1e-15, -7.0 + 1e-15]);
+        xs.extend((0..2000).map(|i| (i as Real - 1000.0) * 0.37 + 0.001 * (i % 7) as Real));
+        // (equal values; a zero's sign can differ, which no use of theirs sees)
+        for x in xs {
+            assert_eq!(floor_fast(x), x.floor(), "floor {x}");
+            assert_eq!(ceil_fast(x), x.ceil(), "ceil {x}");
+        }
+        assert!(floor_fast(Real::NAN).is_nan() && ceil_fast(Real::NAN).is_nan());
+        let req = ViewshedRequest {
+            origin: SightOrigin { row: 10.3, col: 7.6, z: 0.0 },
+            target_height: 0.0,
+            max_distance_cells: 5.5,
+            window: CellWindow { row0: 0, col0: 0, rows: 30, cols: 30 },
+        };
+        for (r, c) in (0..30).flat_map(|r| (0..30).map(move |c| (r, c))) {
+            assert_eq!(beyond(&req, r, c), req.is_beyond(r, c), "({r}, {c})");
+        }
     }
 
     /// Fills the scratch with `h` heights and `t` ridges, as a previous call could leave it.
