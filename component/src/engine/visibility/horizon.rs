@@ -531,8 +531,10 @@ fn fast_cells<const ON_GROUND: bool>(
     let (mut pa, mut ta) = (p.prev_h, p.prev_t);
     // the ridge lines of the last cells (cells in a row mostly share them), and the last b's
     // that was not a's (the next cell's a, mostly)
-    let (mut last_t, mut last_ridge) = (f32::NAN, Ridge::NONE);
-    let (mut b_t, mut b_ridge) = (f32::NAN, Ridge::NONE);
+    // (ridge parameters are positive, never NaN: they compare as their bits, a NaN's for none)
+    let (mut last_t, mut last_ridge) = (u32::MAX, Ridge::NONE);
+    let (mut b_t, mut b_ridge) = (u32::MAX, Ridge::NONE);
+    let t_p32 = t_p32.to_bits();
     // where the last cell's segment crossed that line: the ridge line from the crossing's post
     // on (empty: no crossing) and the fraction
     let mut rw: &[Real] = &[];
@@ -544,6 +546,7 @@ fn fast_cells<const ON_GROUND: bool>(
         let (&[ha, hb, ..], &[t_a, t_b, ..]) = (pa, ta) else {
             unreachable!("P lies before the previous line's last post")
         };
+        let (t_a, t_b) = (t_a.to_bits(), t_b.to_bits());
         let hp = if f < 1e-12 { ha } else { ha + f * (hb - ha) };
         let yp = p_scale * hp;
         let mut best = if yp > NONE { yp } else { NONE };
@@ -553,7 +556,7 @@ fn fast_cells<const ON_GROUND: bool>(
             last_ridge = if t_a == b_t {
                 b_ridge
             } else {
-                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * t_a as Real, p.m_last));
+                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_a) as Real, p.m_last));
                 Ridge::of_line(g, ka)
             };
             let rr;
@@ -570,19 +573,19 @@ fn fast_cells<const ON_GROUND: bool>(
             let h = if rg < 1e-12 { h0 } else { h0 + rg * (h1 - h0) };
             let v = h * last_ridge.scale;
             if v > best {
-                (best, best_t) = (v, last_ridge.t32);
+                (best, best_t) = (v, last_ridge.t32.to_bits());
             }
         }
         if f >= 1e-12 && t_b != t_a {
             if t_b != b_t {
                 b_t = t_b;
-                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * t_b as Real, p.m_last));
+                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b) as Real, p.m_last));
                 b_ridge = Ridge::of_line(g, kb);
             }
             if b_ridge.line != last_ridge.line {
                 let v = b_ridge.crossing(g, Real::from(j as u32) - on);
                 if v > best {
-                    (best, best_t) = (v, b_ridge.t32);
+                    (best, best_t) = (v, b_ridge.t32.to_bits());
                 }
             }
         }
@@ -595,7 +598,7 @@ fn fast_cells<const ON_GROUND: bool>(
         if (zt - best).abs() <= eps {
             visible = tie(j);
         }
-        *t_out = best_t;
+        *t_out = f32::from_bits(best_t);
         *code_out = code_of(visible);
     }
 }
