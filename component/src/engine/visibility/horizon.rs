@@ -29,7 +29,9 @@
 //! Cells are visited by growing a rectangle around the observer's cell one row or column at a
 //! time, always the one nearest the eye, so every cell's `a` and `b` (strictly nearer along the
 //! major axis) come first; the box's heights and ridges are held in both layouts so a row line
-//! and a column line each read contiguous memory. Boxes under 48 x 48 cells go to the ray
+//! and a column line each read contiguous memory, each line copying into its layout, when it is
+//! reached, only the heights its crossings can read (the disc's cells about once in all; no
+//! copy or transpose of the whole box). Boxes under 48 x 48 cells go to the ray
 //! sweep [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does
 //! not allocate.
 
