@@ -29,7 +29,9 @@
 //! Cells are visited by growing a rectangle around the observer's cell one row or column at a
 //! time, always the one nearest the eye, so every cell's `a` and `b` (strictly nearer along the
 //! major axis) come first; the box's heights and ridges are held in both layouts so a row line
-//! and a column line each read contiguous memory. Boxes under 48 x 48 cells go to the ray
+//! and a column line each read contiguous memory, each line copying into its layout, when it is
+//! reached, only the heights its crossings can read (the disc's cells about once in all; no
+//! copy or transpose of the whole box). Boxes under 48 x 48 cells go to the ray
 //! sweep [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does
 //! not allocate.
 
@@ -134,8 +136,9 @@ struct Ctx<'a> {
     c0: usize,
     target_height: Real,
     max_d2: Real,
-    h_rows: &'a [Real],
-    h_cols: &'a [Real],
+    src: Source<'a>,
+    h_rows: &'a mut [Real],
+    h_cols: &'a mut [Real],
     t_rows: &'a mut [f32],
     t_cols: &'a mut [f32],
     /// one line's answer codes (scratch)
@@ -165,6 +168,32 @@ fn split(x: Real) -> (usize, Real) {
     let s = (x - 0.5) + ROUND;
     let (a, f) = (s.to_bits() as u32 as usize, x - (s - ROUND));
     if f >= 1.0 { (a + 1, 0.0) } else { (a, f) }
+}
+
+/// `x.floor()` without the library call (the baseline x86-64 has no rounding instruction):
+/// `x` rounded to nearest, less one if that rounded up.
+#[inline(always)]
+fn floor_fast(x: Real) -> Real {
+    if x.abs() >= 2_251_799_813_685_248.0 || x.is_nan() {
+        // (|x| >= 2^51, infinite or NaN)
+        return x.floor();
+    }
+    let r = (x + ROUND) - ROUND;
+    if r > x { r - 1.0 } else { r }
+}
+
+/// `x.ceil()` without the library call.
+#[inline(always)]
+fn ceil_fast(x: Real) -> Real {
+    -floor_fast(-x)
+}
+
+/// [`ViewshedRequest::is_beyond`], the same arithmetic, with cheaper integer conversions.
+#[inline(always)]
+fn beyond(req: &ViewshedRequest, row: usize, col: usize) -> bool {
+    let dr = Real::from(row as u32) - req.origin.row;
+    let dc = Real::from(col as u32) - req.origin.col;
+    dr * dr + dc * dc > req.max_distance_cells * req.max_distance_cells
 }
 
 /// `x` clamped to `[0, hi]` (`x` not NaN), as two plain comparisons.
@@ -229,10 +258,12 @@ fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize) -
 fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, j_hi: usize) {
     let (mlen, nlen) = (fam.mlen, fam.nlen);
     let (h_maj, t_maj, t_oth) = if fam.rows {
-        (ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
+        (&mut *ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
     } else {
-        (ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
+        (&mut *ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
     };
+    fill_line(&ctx.src, fam, k, &mut h_maj[k * nlen..(k + 1) * nlen]);
+    let h_maj = &*h_maj;
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
@@ -240,11 +271,19 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
     let u = dm.abs();
     // the cells of this line within range
     let half = (ctx.max_d2 - dm * dm).sqrt();
-    let j_lo = j_lo.max((fam.on - half).ceil().max(0.0) as usize);
-    let j_hi = j_hi.min((fam.on + half).floor() as usize);
+    let j_lo = j_lo.max(ceil_fast(fam.on - half).max(0.0) as usize);
+    let j_hi = j_hi.min(floor_fast(fam.on + half) as usize);
+    // the span's cells out of range keep the neutral ridge parameter 0.5 (a later line can read
+    // them as posts; nothing is left from an earlier call)
     if half.is_nan() || j_lo > j_hi {
+        t_maj[k * nlen + span_lo..=k * nlen + span_hi].fill(0.5);
+        for j in [span_lo, span_hi] {
+            t_oth[j * mlen + k] = 0.5;
+        }
         return;
     }
+    t_maj[k * nlen + span_lo..k * nlen + j_lo].fill(0.5);
+    t_maj[k * nlen + j_hi + 1..=k * nlen + span_hi].fill(0.5);
     ctx.stats.propagated += j_hi - j_lo + 1;
     let cur_h = &h_maj[k * nlen..(k + 1) * nlen];
     // the rounding margin of a comparison with the sight line
@@ -297,84 +336,128 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let (mut a, mut f) = split(clamp0(np_first, n_last));
         // the ridge lines of the last cells (cells in a row mostly share them)
         let (mut last_t, mut last_ridge) = (f32::NAN, Ridge::NONE);
+        // and the last b's that was not a's (the next cell's a, mostly)
+        let (mut b_t, mut b_ridge) = (f32::NAN, Ridge::NONE);
         // where the last cell's segment crossed that line (carried while the eye's minor
         // coordinate lies over the box, so no crossing needs the edge clamp)
         let inside = fam.on >= 0.0 && fam.on <= n_last;
         let (mut rr, mut rg) = (0usize, 0.0);
         let mut jf = j_lo as Real;
         let cells = cur_h[j_lo..=j_hi].iter().zip(cur_t[j_lo..=j_hi].iter_mut()).zip(ans_maj[j_lo..=j_hi].iter_mut());
-        for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
-            let dn = jf - fam.on;
-            let zt = hq + ctx.target_height;
-            // the crossing at P, between posts a and a + 1 of the previous line
-            if !carried {
-                (a, f) = split(clamp0(jf * np_step + np0, n_last));
-            }
-            jf += 1.0;
-            let ha = prev_h[a];
-            let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] - ha) };
-            // (an unknown post never blocks: a NaN compares false)
-            let yp = p_scale * hp;
-            let mut best = if yp > NONE { yp } else { NONE };
-            let mut best_t = t_p;
-            // the crossings of this cell's own segment with the major lines nearest the ridges of
-            // a and b (one line when they share it)
-            let t_a = prev_t[a];
-            if t_a != last_t {
-                last_t = t_a;
-                let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
-                last_ridge = Ridge::of_line(&line_geo, ka);
-                (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
-            } else if inside {
-                // the same line as the last cell's: its crossing moved on by t
-                rg += last_ridge.t;
-                if rg >= 1.0 {
-                    rg -= 1.0;
-                    rr += 1;
-                }
+        if carried && inside && np_last < n_last - 0.5 {
+            // the common case, no crossing near the box's edge
+            let fast = FastLine {
+                geo: &line_geo,
+                // (P's post a stays below the line's last post, so a + 1 is on the line)
+                prev_h: &h_maj[kp * nlen + a..],
+                prev_t: &prev_t[a..],
+                f,
+                np_step,
+                p_scale,
+                t_p: t_p as f32,
+                eps,
+                target_height: ctx.target_height,
+                ridge0,
+                ridge_step,
+                m_last,
+                j_lo,
+            };
+            let (terrain, o, r0, c0, th) = (ctx.terrain, ctx.o, ctx.r0, ctx.c0, ctx.target_height);
+            let exact = &mut ctx.stats.exact;
+            let mut tie = |j: usize| {
+                *exact += 1;
+                let (row, col) = if fam.rows { (k + r0, j + c0) } else { (j + r0, k + c0) };
+                exact_r3(terrain, &o, row, col, terrain.at(row, col) as Real + th)
+            };
+            let cells = (&cur_h[j_lo..=j_hi], &mut cur_t[j_lo..=j_hi], &mut ans_maj[j_lo..=j_hi]);
+            if th == 0.0 {
+                fast_cells::<true>(&fast, cells.0, cells.1, cells.2, &mut tie);
             } else {
-                (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
+                fast_cells::<false>(&fast, cells.0, cells.1, cells.2, &mut tie);
             }
-            if last_ridge.between {
-                let i = last_ridge.line * nlen + rr;
-                let h0 = h_maj[i];
-                let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
-                let v = h * last_ridge.scale;
-                if v > best {
-                    (best, best_t) = (v, last_ridge.t);
+        } else {
+            for (j, ((&hq, t_out), code_out)) in (j_lo..).zip(cells) {
+                let dn = jf - fam.on;
+                let zt = hq + ctx.target_height;
+                // the crossing at P, between posts a and a + 1 of the previous line
+                if !carried {
+                    (a, f) = split(clamp0(jf * np_step + np0, n_last));
                 }
-            }
-            if f >= 1e-12 {
-                let t_b = prev_t[a + 1];
-                if t_b != t_a {
-                    let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
-                    if kb != last_ridge.line {
-                        let rb = Ridge::of_line(&line_geo, kb);
-                        let v = rb.crossing(&line_geo, dn);
-                        if v > best {
-                            (best, best_t) = (v, rb.t);
+                jf += 1.0;
+                let ha = prev_h[a];
+                let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] - ha) };
+                // (an unknown post never blocks: a NaN compares false)
+                let yp = p_scale * hp;
+                let mut best = if yp > NONE { yp } else { NONE };
+                let mut best_t = t_p;
+                // the crossings of this cell's own segment with the major lines nearest the ridges of
+                // a and b (one line when they share it)
+                let t_a = prev_t[a];
+                if t_a != last_t {
+                    last_t = t_a;
+                    // (mostly the last cell's b: a moved on to it)
+                    last_ridge = if t_a == b_t {
+                        b_ridge
+                    } else {
+                        let (ka, _) = split(clamp0(ridge0 + ridge_step * t_a as Real, m_last));
+                        Ridge::of_line(&line_geo, ka)
+                    };
+                    (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
+                } else if inside {
+                    // the same line as the last cell's: its crossing moved on by t
+                    rg += last_ridge.t;
+                    if rg >= 1.0 {
+                        rg -= 1.0;
+                        rr += 1;
+                    }
+                } else {
+                    (rr, rg) = split(clamp0(fam.on + last_ridge.t * dn, n_last));
+                }
+                if last_ridge.between {
+                    let i = last_ridge.line * nlen + rr;
+                    let h0 = h_maj[i];
+                    let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
+                    let v = h * last_ridge.scale;
+                    if v > best {
+                        (best, best_t) = (v, last_ridge.t);
+                    }
+                }
+                if f >= 1e-12 {
+                    let t_b = prev_t[a + 1];
+                    if t_b != t_a {
+                        if t_b != b_t {
+                            b_t = t_b;
+                            let (kb, _) = split(clamp0(ridge0 + ridge_step * t_b as Real, m_last));
+                            b_ridge = Ridge::of_line(&line_geo, kb);
+                        }
+                        if b_ridge.line != last_ridge.line {
+                            let v = b_ridge.crossing(&line_geo, dn);
+                            if v > best {
+                                (best, best_t) = (v, b_ridge.t);
+                            }
                         }
                     }
                 }
-            }
-            if carried {
-                f += np_step;
-                if f >= 1.0 {
-                    f -= 1.0;
-                    a += 1;
+                if carried {
+                    f += np_step;
+                    if f >= 1.0 {
+                        f -= 1.0;
+                        a += 1;
+                    }
                 }
+                // (an unknown target compares false: hidden; its ridge still serves the cells behind)
+                let mut visible = zt > best + eps;
+                if (zt - best).abs() <= eps {
+                    // within rounding of the sight line: R3's own arithmetic decides
+                    ctx.stats.exact += 1;
+                    let (row, col) = if fam.rows { (k, j) } else { (j, k) };
+                    let (row, col) = (row + ctx.r0, col + ctx.c0);
+                    visible =
+                        exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
+                }
+                *t_out = best_t as f32;
+                *code_out = code_of(visible);
             }
-            // (an unknown target compares false: hidden; its ridge still serves the cells behind)
-            let mut visible = zt > best + eps;
-            if (zt - best).abs() <= eps {
-                // within rounding of the sight line: R3's own arithmetic decides
-                ctx.stats.exact += 1;
-                let (row, col) = if fam.rows { (k, j) } else { (j, k) };
-                let (row, col) = (row + ctx.r0, col + ctx.c0);
-                visible = exact_r3(ctx.terrain, &ctx.o, row, col, ctx.terrain.at(row, col) as Real + ctx.target_height);
-            }
-            *t_out = best_t as f32;
-            *code_out = code_of(visible);
         }
     }
     for j in [span_lo, span_hi] {
@@ -395,10 +478,185 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
         let (r_lo, r_hi) = ((j_lo + row0).max(w.row0), (j_hi + row0).min(w.row_end() - 1));
         if col >= w.col0 && col < w.col_end() && r_lo <= r_hi {
             // one window column: every w.cols-th byte from the first row's
-            let column = ctx.out[(r_lo - w.row0) * w.cols + col - w.col0..].iter_mut().step_by(w.cols);
-            for (o, &code) in column.zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
-                *o = code;
+            // (the first byte of each chunk, the last chunk ending there)
+            let first = (r_lo - w.row0) * w.cols + col - w.col0;
+            let column = &mut ctx.out[first..=first + (r_hi - r_lo) * w.cols];
+            for (o, &code) in column.chunks_mut(w.cols).zip(&ctx.codes[r_lo - row0..=r_hi - row0]) {
+                if let Some(o) = o.first_mut() {
+                    *o = code;
+                }
             }
+        }
+    }
+}
+
+/// What [`fast_cells`] needs of a line besides its cells.
+struct FastLine<'a> {
+    geo: &'a LineGeo<'a>,
+    /// the previous line's heights and ridges from the first cell's post `a` on
+    prev_h: &'a [Real],
+    prev_t: &'a [f32],
+    /// the first cell's fraction of P between posts `a` and `a + 1`, and its step per cell
+    f: Real,
+    np_step: Real,
+    /// P's factor from height to slope and its parameter
+    p_scale: Real,
+    t_p: f32,
+    eps: Real,
+    target_height: Real,
+    /// the major coordinate of a post's ridge: `ridge0 + ridge_step * t*` (floor)
+    ridge0: Real,
+    ridge_step: Real,
+    m_last: Real,
+    /// the first cell's minor coordinate
+    j_lo: usize,
+}
+
+/// The cell loop of [`line`] for a line none of whose crossings needs the clamp at the box's
+/// edge (the eye's minor coordinate lies over the box and P before the previous line's last
+/// post): the same crossings and the same arithmetic as the general loop there, its edge cases
+/// folded away, P's posts and the ridge line read through slices that move on with them. Kept
+/// out of line so that its register allocation does not depend on the code around it. `tie`
+/// answers a cell within rounding of the sight line (R3 itself).
+#[inline(never)]
+fn fast_cells<const ON_GROUND: bool>(
+    p: &FastLine<'_>,
+    cur_h: &[Real],
+    cur_t: &mut [f32],
+    codes: &mut [u8],
+    tie: &mut dyn FnMut(usize) -> bool,
+) {
+    let g = p.geo;
+    let (on, n_last, nlen, h_maj) = (g.on, g.n_last, g.nlen, g.h_maj);
+    let (eps, th, t_p32, p_scale, np_step) = (p.eps, p.target_height, p.t_p, p.p_scale, p.np_step);
+    let mut f = p.f;
+    let (mut pa, mut ta) = (p.prev_h, p.prev_t);
+    // the ridge lines of the last cells (cells in a row mostly share them), and the last b's
+    // that was not a's (the next cell's a, mostly)
+    // (ridge parameters are positive, never NaN: they compare as their bits, a NaN's for none)
+    let (mut last_t, mut last_ridge) = (u32::MAX, Ridge::NONE);
+    let (mut b_t, mut b_ridge) = (u32::MAX, Ridge::NONE);
+    let t_p32 = t_p32.to_bits();
+    // where the last cell's segment crossed that line: the ridge line from the crossing's post
+    // on (empty: no crossing) and the fraction
+    let mut rw: &[Real] = &[];
+    let mut rg = 0.0;
+    let cells = cur_h.iter().zip(cur_t.iter_mut()).zip(codes.iter_mut());
+    for (j, ((&hq, t_out), code_out)) in (p.j_lo..).zip(cells) {
+        // (a target height of 0 adds nothing: the same comparisons)
+        let zt = if ON_GROUND { hq } else { hq + th };
+        let (&[ha, hb, ..], &[t_a, t_b, ..]) = (pa, ta) else {
+            unreachable!("P lies before the previous line's last post")
+        };
+        let (t_a, t_b) = (t_a.to_bits(), t_b.to_bits());
+        let hp = if f < 1e-12 { ha } else { ha + f * (hb - ha) };
+        let yp = p_scale * hp;
+        let mut best = if yp > NONE { yp } else { NONE };
+        let mut best_t = t_p32;
+        if t_a != last_t {
+            last_t = t_a;
+            last_ridge = if t_a == b_t {
+                b_ridge
+            } else {
+                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_a) as Real, p.m_last));
+                Ridge::of_line(g, ka)
+            };
+            let rr;
+            (rr, rg) = split(clamp0(on + last_ridge.t * (Real::from(j as u32) - on), n_last));
+            rw = if last_ridge.between { &h_maj[last_ridge.line * nlen + rr..] } else { &[] };
+        } else {
+            rg += last_ridge.t;
+            if rg >= 1.0 {
+                rg -= 1.0;
+                rw = rw.get(1..).unwrap_or_default();
+            }
+        }
+        if let &[h0, h1, ..] = rw {
+            let h = if rg < 1e-12 { h0 } else { h0 + rg * (h1 - h0) };
+            let v = h * last_ridge.scale;
+            if v > best {
+                (best, best_t) = (v, last_ridge.t32.to_bits());
+            }
+        }
+        if f >= 1e-12 && t_b != t_a {
+            if t_b != b_t {
+                b_t = t_b;
+                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b) as Real, p.m_last));
+                b_ridge = Ridge::of_line(g, kb);
+            }
+            if b_ridge.line != last_ridge.line {
+                let v = b_ridge.crossing(g, Real::from(j as u32) - on);
+                if v > best {
+                    (best, best_t) = (v, b_ridge.t32.to_bits());
+                }
+            }
+        }
+        f += np_step;
+        if f >= 1.0 {
+            f -= 1.0;
+            (pa, ta) = (&pa[1..], &ta[1..]);
+        }
+        let mut visible = zt > best + eps;
+        if (zt - best).abs() <= eps {
+            visible = tie(j);
+        }
+        *t_out = f32::from_bits(best_t);
+        *code_out = code_of(visible);
+    }
+}
+
+/// Where the box's heights come from.
+#[derive(Clone, Copy)]
+struct Source<'a> {
+    terrain: &'a Grid<f32>,
+    /// the box's origin in the grid
+    r0: usize,
+    c0: usize,
+    /// the eye's height
+    z: Real,
+    /// the squared range (cells), a little beyond it for rounding
+    max_d2: Real,
+}
+
+/// Copies into `dst` (box line `k` of family `fam`, in its layout) the heights over the eye that
+/// any crossing can read on that line: a target's segment crosses a line at major distance `e`
+/// within `e` of the eye's minor coordinate (the cells a line spans lie within its own distance
+/// along the minor axis: the rectangle grows nearest first), and within the range's chord there
+/// (the segment lies in the disc); one post more for the interpolation, one for rounding.
+/// The rest of the line is never read, so it is not copied.
+fn fill_line(src: &Source<'_>, fam: &Family, k: usize, dst: &mut [Real]) {
+    let Source { terrain, r0, c0, z, max_d2 } = *src;
+    let e = (k as Real - fam.om).abs();
+    let half = (max_d2 - e * e).sqrt();
+    // (beyond the range nothing reads the line but its eye-most posts)
+    let reach = if half.is_nan() { 0.0 } else { half.min(e) };
+    let lo = (fam.on - reach - 2.0).max(0.0) as usize;
+    let hi = ((fam.on + reach + 3.0).max(0.0) as usize).min(fam.nlen - 1);
+    if lo > hi {
+        return;
+    }
+    let dst = &mut dst[lo..=hi];
+    if fam.rows {
+        let src = &terrain.row(r0 + k)[c0 + lo..=c0 + hi];
+        for (d, &v) in dst.iter_mut().zip(src) {
+            *d = v as Real - z;
+        }
+    } else {
+        // one box column: every cols-th post of the terrain, from row r0 + lo
+        let cols = terrain.cols();
+        let mut src = &terrain.data()[(r0 + lo) * cols + c0 + k..];
+        // four posts at a time (one bounds check), then the rest
+        let mut quads = dst.chunks_exact_mut(4);
+        for d in &mut quads {
+            let s = &src[..3 * cols + 1];
+            d[0] = s[0] as Real - z;
+            d[1] = s[cols] as Real - z;
+            d[2] = s[2 * cols] as Real - z;
+            d[3] = s[3 * cols] as Real - z;
+            src = &src[(4 * cols).min(src.len())..];
+        }
+        for (d, col) in quads.into_remainder().iter_mut().zip(src.chunks(cols)) {
+            *d = col[0] as Real - z;
         }
     }
 }
@@ -429,17 +687,20 @@ struct Ridge {
     /// the segments' parameter there, and the factor from a height over the eye to a slope
     t: Real,
     scale: Real,
+    /// `t` as stored for the cells behind
+    t32: f32,
 }
 
 impl Ridge {
-    const NONE: Ridge = Ridge { line: usize::MAX, between: false, t: 0.5, scale: 0.0 };
+    const NONE: Ridge = Ridge { line: usize::MAX, between: false, t: 0.5, scale: 0.0, t32: 0.5 };
 
     /// Major line `line` for the cells of the line described by `g`.
     #[inline(always)]
     fn of_line(g: &LineGeo<'_>, line: usize) -> Ridge {
         let e = (line as Real - g.om) * g.sign;
         if e > 0.0 && e < g.u {
-            Ridge { line, between: true, t: e * g.inv_u, scale: g.u * g.inv_m[line] }
+            let t = e * g.inv_u;
+            Ridge { line, between: true, t, scale: g.u * g.inv_m[line], t32: t as f32 }
         } else {
             Ridge { line, between: false, ..Ridge::NONE }
         }
@@ -467,14 +728,14 @@ fn in_range_run(req: &ViewshedRequest, r: usize) -> Option<(usize, usize)> {
     let w = req.window;
     let (first, last) = (w.col0, w.col_end() - 1);
     let (lo, hi) = if req.max_distance_cells.is_finite() {
-        let dr = r as Real - req.origin.row;
+        let dr = Real::from(r as u32) - req.origin.row;
         let half2 = req.max_distance_cells * req.max_distance_cells - dr * dr;
         if half2 < 0.0 {
             return None;
         }
         let half = half2.sqrt();
-        let lo = (req.origin.col - half).ceil().max(first as Real);
-        let hi = (req.origin.col + half).floor().min(last as Real);
+        let lo = ceil_fast(req.origin.col - half).max(first as Real);
+        let hi = floor_fast(req.origin.col + half).min(last as Real);
         if lo > hi {
             // the chord misses every column of the window (up to rounding, settled below)
             let c = (req.origin.col.round().max(first as Real) as usize).min(last);
@@ -487,16 +748,16 @@ fn in_range_run(req: &ViewshedRequest, r: usize) -> Option<(usize, usize)> {
     };
     let (mut lo, mut hi) = (lo, hi);
     // settle the ends: is_beyond grows with the distance from the eye's column
-    while lo > first && !req.is_beyond(r, lo - 1) {
+    while lo > first && !beyond(req, r, lo - 1) {
         lo -= 1;
     }
-    while hi < last && !req.is_beyond(r, hi + 1) {
+    while hi < last && !beyond(req, r, hi + 1) {
         hi += 1;
     }
-    while lo <= hi && req.is_beyond(r, lo) {
+    while lo <= hi && beyond(req, r, lo) {
         lo += 1;
     }
-    while hi >= lo && req.is_beyond(r, hi) {
+    while hi >= lo && beyond(req, r, hi) {
         if hi == 0 {
             return None;
         }
@@ -542,23 +803,20 @@ impl Viewshed for HorizonViewshed {
             return Ok(());
         }
         let (br, bc) = (b.rows, b.cols);
-        // the box's heights in both layouts
-        self.h_rows.clear();
-        for r in r0..=r1 {
-            self.h_rows.extend(terrain.row(r)[c0..=c1].iter().map(|&v| v as Real - o.z));
+        // the box's heights (over the eye) and ridges in both layouts; each line fills what is
+        // read of it when it is reached, so nothing here is initialised
+        // (one post of padding: a crossing's post pair can start at the last post)
+        for v in [&mut self.h_rows, &mut self.h_cols] {
+            if v.len() < b.len() + 1 {
+                v.resize(b.len() + 1, 0.0);
+            }
         }
-        self.h_cols.clear();
-        self.h_cols.resize(b.len(), 0.0);
-        for (r, row) in self.h_rows.chunks_exact(bc).enumerate() {
-            for (c, &v) in row.iter().enumerate() {
-                self.h_cols[c * br + r] = v;
+        for t in [&mut self.t_rows, &mut self.t_cols] {
+            if t.len() < b.len() {
+                t.resize(b.len(), 0.5);
             }
         }
         self.codes.resize(br.max(bc), 0);
-        for t in [&mut self.t_rows, &mut self.t_cols] {
-            t.clear();
-            t.resize(b.len(), 0.5);
-        }
         // the eye in box-local coordinates
         let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
         self.inv_col.clear();
@@ -580,10 +838,11 @@ impl Viewshed for HorizonViewshed {
                 c0,
                 target_height: req.target_height,
                 max_d2,
-                h_rows: &self.h_rows,
-                h_cols: &self.h_cols,
-                t_rows: &mut self.t_rows,
-                t_cols: &mut self.t_cols,
+                src: Source { terrain, r0, c0, z: o.z, max_d2 },
+                h_rows: &mut self.h_rows[..b.len() + 1],
+                h_cols: &mut self.h_cols[..b.len() + 1],
+                t_rows: &mut self.t_rows[..b.len()],
+                t_cols: &mut self.t_cols[..b.len()],
                 codes: &mut self.codes,
                 window: w,
                 out: &mut *out,
@@ -593,6 +852,9 @@ impl Viewshed for HorizonViewshed {
             // the eye's own cell, then grow the rectangle [rlo, rhi] x [clo, chi] (box-local) by
             // the row or column nearest the eye
             let (orc, occ) = (orc - r0, occ - c0);
+            // the eye's row is no row line (the rectangle starts with it), but row lines' ridges
+            // can lie on it
+            fill_line(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
             line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
             let (mut rlo, mut rhi, mut clo, mut chi) = (orc, orc, occ, occ);
             let max_d = if md.is_finite() { md + 1e-6 } else { Real::INFINITY };
@@ -666,5 +928,71 @@ mod tests {
         assert_eq!(clamp0(-0.3, 5.0), 0.0);
         assert_eq!(clamp0(7.0, 5.0), 5.0);
         assert_eq!(clamp0(2.5, 5.0), 2.5);
+    }
+
+    #[test]
+    fn the_fast_floor_and_ceil_are_the_library_ones() {
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 3.0, 1e-300, -1e-300, 0.49999999999999994];
+        xs.extend([4503599627370495.5, 2251799813685247.5, -2251799813685247.5, 1e300, -1e300]);
+        xs.extend([Real::INFINITY, Real::NEG_INFINITY, 123456.789, -98765.4321, 7.0 - 1e-15, -7.0 + 1e-15]);
+        xs.extend((0..2000).map(|i| (i as Real - 1000.0) * 0.37 + 0.001 * (i % 7) as Real));
+        // (equal values; a zero's sign can differ, which no use of theirs sees)
+        for x in xs {
+            assert_eq!(floor_fast(x), x.floor(), "floor {x}");
+            assert_eq!(ceil_fast(x), x.ceil(), "ceil {x}");
+        }
+        assert!(floor_fast(Real::NAN).is_nan() && ceil_fast(Real::NAN).is_nan());
+        let req = ViewshedRequest {
+            origin: SightOrigin { row: 10.3, col: 7.6, z: 0.0 },
+            target_height: 0.0,
+            max_distance_cells: 5.5,
+            window: CellWindow { row0: 0, col0: 0, rows: 30, cols: 30 },
+        };
+        for (r, c) in (0..30).flat_map(|r| (0..30).map(move |c| (r, c))) {
+            assert_eq!(beyond(&req, r, c), req.is_beyond(r, c), "({r}, {c})");
+        }
+    }
+
+    /// Fills the scratch with `h` heights and `t` ridges, as a previous call could leave it.
+    fn poison(v: &mut HorizonViewshed, h: Real, t: f32) {
+        const LEN: usize = 400 * 400 + 1;
+        (v.h_rows, v.h_cols) = (vec![h; LEN], vec![h; LEN]);
+        (v.t_rows, v.t_cols) = (vec![t; LEN], vec![t; LEN]);
+    }
+
+    #[test]
+    fn nothing_is_read_from_an_earlier_call() {
+        // Each line copies only the heights its crossings can read and writes the ridges of its
+        // whole span, nothing is initialised per call: scratch full of heights far above (below)
+        // the eye and of other ridges must not change a single answer, for observers in the
+        // middle and at the edges (the clamped crossings) of the grid, with and without a range.
+        use crate::engine::terrain::SyntheticSite;
+        let t = SyntheticSite::parse("synthetic:craters?seed=3&size=150&cell=0.5").expect("spec").generate();
+        let g = t.geometry();
+        let mut cases = 0;
+        for (row, col) in [(75.3, 74.8), (0.2, 60.0), (149.4, 3.7), (40.0, 149.45), (10.5, 0.0), (120.0, 130.0)] {
+            let p = crate::engine::math::Point2::new(g.origin_x + (col + 0.5) * 0.5, g.origin_y - (row + 0.5) * 0.5);
+            let origin = SightOrigin::standing_at(&t, &p, 1.5).expect("observer");
+            for range in [30.0, 70.0, Real::INFINITY] {
+                let window =
+                    if range.is_finite() { g.window_within(&p, range * 0.5).expect("window") } else { g.full_window() };
+                let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window };
+                let mut fresh = vec![9u8; window.len()];
+                let mut h = HorizonViewshed::new();
+                h.compute(&t, &req, &mut fresh).expect("valid");
+                if h.stats().propagated == 0 {
+                    // (a small box, answered by the ray sweep)
+                    continue;
+                }
+                for (hp, tp) in [(1e6, 0.97), (Real::NAN, 0.03), (-1e6, 0.5)] {
+                    poison(&mut h, hp, tp);
+                    let mut out = vec![9u8; window.len()];
+                    h.compute(&t, &req, &mut out).expect("valid");
+                    assert!(out == fresh, "observer ({row}, {col}), range {range}, scratch {hp} / {tp}");
+                    cases += 1;
+                }
+            }
+        }
+        assert_eq!(cases, 42, "cases propagated");
     }
 }
