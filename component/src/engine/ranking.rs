@@ -196,6 +196,36 @@ impl<T: Ord + Copy> RankIndex<T> {
         self.lasts.partition_point(|l| l < x).min(self.chunks.len().saturating_sub(1))
     }
 
+    /// [`Self::chunk_of`]`(x)`, searched by galloping from chunk `from` (any index): a few
+    /// comparisons when the answer is near `from`, as for a key that moved a little.
+    fn chunk_from(&self, x: &T, from: usize) -> usize {
+        let (n, l) = (self.lasts.len(), &self.lasts);
+        if n == 0 {
+            return 0;
+        }
+        let from = from.min(n - 1);
+        let p = if l[from] < *x {
+            // the answer lies after `from`; l[lo - 1] < x throughout
+            let (mut lo, mut step) = (from + 1, 1);
+            while lo + step - 1 < n && l[lo + step - 1] < *x {
+                lo += step;
+                step *= 2;
+            }
+            let hi = (lo + step - 1).min(n);
+            lo + l[lo..hi].partition_point(|e| e < x)
+        } else {
+            // the answer is `from` or before it; l[hi] >= x throughout
+            let (mut hi, mut step) = (from, 1);
+            while hi >= step && l[hi - step] >= *x {
+                hi -= step;
+                step *= 2;
+            }
+            let lo = if hi >= step { hi - step + 1 } else { 0 };
+            lo + l[lo..hi].partition_point(|e| e < x)
+        };
+        p.min(n - 1)
+    }
+
     /// Adds `x`; false (and nothing changes) if it is already there.
     pub fn insert(&mut self, x: T) -> bool {
         if self.chunks.is_empty() {
@@ -205,6 +235,12 @@ impl<T: Ord + Copy> RankIndex<T> {
             return true;
         }
         let ci = self.chunk_of(&x);
+        self.insert_in(ci, x)
+    }
+
+    /// Inserts `x` into chunk `ci`, which must be [`Self::chunk_of`]`(x)` (the index is not
+    /// empty).
+    fn insert_in(&mut self, ci: usize, x: T) -> bool {
         let c = &mut self.chunks[ci];
         let pos = c.partition_point(|e| e < &x);
         if c.get(pos) == Some(&x) {
@@ -274,9 +310,13 @@ impl<T: Ord + Copy> RankIndex<T> {
         let c = &mut self.chunks[ci];
         let Ok(p) = c.binary_search(old) else { return false };
         if !fits {
-            // A far move: `old`'s place is known, only `new`'s is searched.
+            // A far move: `old`'s place is known, only `new`'s is searched, from there.
             self.remove_at(ci, p);
-            self.insert(new);
+            if self.chunks.is_empty() {
+                return self.insert(new);
+            }
+            let cj = self.chunk_from(&new, ci);
+            self.insert_in(cj, new);
             return true;
         }
         let q = c.partition_point(|e| e < &new);
@@ -341,6 +381,13 @@ mod tests {
             prop_assert!(fast.iter().rev().copied().eq(slow.iter().rev().copied()));
             prop_assert!(fast.chunks.iter().all(|c| !c.is_empty() && c.len() <= CHUNK_MAX));
             prop_assert!(fast.chunks.iter().zip(&fast.lasts).all(|(c, l)| c.last() == Some(l)));
+            // galloping from any chunk finds the chunk a search from scratch finds
+            for k in 0..400u32 {
+                let x = key(k);
+                for from in [0, 1, fast.lasts.len() / 2, fast.lasts.len().saturating_sub(1), fast.lasts.len() + 3] {
+                    prop_assert_eq!(fast.chunk_from(&x, from), fast.chunk_of(&x));
+                }
+            }
         }
     }
 
