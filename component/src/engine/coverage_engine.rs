@@ -153,15 +153,23 @@ struct Hot {
     cost: f64,
     /// the observation's id
     id: ObsId,
-    /// delta updates since the last full computation of `contribution`
-    deltas: u16,
+    /// delta updates since the last full computation of `contribution` (at most
+    /// [`REFRESH_AFTER_DELTAS`])
+    deltas: u8,
     state: ObsState,
+    /// the chunk of its ranking entry when it was last placed (a search hint; it goes stale
+    /// as chunks split and merge, which costs the search a few steps, never a wrong answer)
+    rank_hint: u16,
     /// c(o, E) as a full sum computes it now, or NaN when unknown (contribution shed mode
     /// only): what the pending ranking needs when the observation is scheduled, without a read
     /// of E. Set when computed in full, NaN whenever E changes over the block or the overlay
     /// changes (execute, a rebuild that changes E, terrain and priority patches).
     exec: f64,
 }
+
+// What an event reads of a neighbour's record fits its first cache line; the kept c(o, E)
+// starts the second.
+const _: () = assert!(std::mem::offset_of!(Hot, exec) == 64 && std::mem::size_of::<Hot>() == 128);
 
 /// The rest of an observation (read by queries, terrain and priority patches).
 #[derive(Debug, Clone)]
@@ -233,7 +241,7 @@ fn ranges_apart(a: &Point2, ra: Real, b: &Point2, rb: Real) -> bool {
 /// A contribution is recomputed in full after this many delta updates, which bounds the
 /// rounding drift of the running sums (each delta is exact per cell; only the order of f64
 /// additions differs from a full sum).
-const REFRESH_AFTER_DELTAS: u16 = 32;
+const REFRESH_AFTER_DELTAS: u8 = 32;
 
 /// Hashing for u32 ids: a multiplicative (Fibonacci) hash. Ids come from the host, but the
 /// engine's map only needs speed, not resistance to adversarial collisions (a host that wanted
@@ -661,6 +669,7 @@ impl CoverageEngine {
             id: spec.id,
             deltas: 0,
             state: ObsState::Requested,
+            rank_hint: 0,
             exec: f64::NAN,
         };
         self.values.extend_from_slice(&overlay.value);
@@ -1182,13 +1191,13 @@ impl CoverageEngine {
         let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.remove(&(Reverse(k), h.id));
+                self.requested_rank.remove_near(&(Reverse(k), h.id), Some(usize::from(h.rank_hint)));
                 if self.config.rank_by != RankBy::Contribution {
                     self.requested_raw.remove(&(Reverse(Key::new(h.contribution)), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.remove(&(k, h.id));
+                self.pending_rank.remove_near(&(k, h.id), Some(usize::from(h.rank_hint)));
             }
             _ => {}
         }
@@ -1197,21 +1206,28 @@ impl CoverageEngine {
     /// Sets the contribution of ranked slot `s` to `c`, moving its ranking entry.
     fn rerank(&mut self, s: usize, c: f64) {
         let h = &mut self.hot[s];
-        let (old, id, cost) = (h.contribution, h.id, h.cost);
+        let (old, id, cost, hint) = (h.contribution, h.id, h.cost, Some(usize::from(h.rank_hint)));
         h.contribution = c;
         let (ko, kn) =
             (Key::new(key_of(self.config.rank_by, old, cost)), Key::new(key_of(self.config.rank_by, c, cost)));
-        match h.state {
+        let placed = match h.state {
             ObsState::Requested => {
-                self.requested_rank.replace(&(Reverse(ko), id), (Reverse(kn), id));
+                let placed = self.requested_rank.replace_near(&(Reverse(ko), id), (Reverse(kn), id), hint);
                 if self.config.rank_by != RankBy::Contribution {
                     self.requested_raw.replace(&(Reverse(Key::new(old)), id), (Reverse(Key::new(c)), id));
                 }
+                placed
             }
-            ObsState::Pending => {
-                self.pending_rank.replace(&(ko, id), (kn, id));
-            }
-            _ => {}
+            ObsState::Pending => self.pending_rank.replace_near(&(ko, id), (kn, id), hint),
+            _ => None,
+        };
+        self.set_rank_hint(s, placed);
+    }
+
+    /// Keeps the chunk a ranking call placed slot `s`'s entry in, as the hint for the next.
+    fn set_rank_hint(&mut self, s: usize, placed: Option<usize>) {
+        if let Some(ci) = placed {
+            self.hot[s].rank_hint = u16::try_from(ci).unwrap_or(u16::MAX);
         }
     }
 
@@ -1219,18 +1235,18 @@ impl CoverageEngine {
     fn insert_rank(&mut self, s: usize) {
         let h = &self.hot[s];
         let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
-        match h.state {
+        let placed = match h.state {
             ObsState::Requested => {
-                self.requested_rank.insert((Reverse(k), h.id));
+                let placed = self.requested_rank.insert_near((Reverse(k), h.id), None);
                 if self.config.rank_by != RankBy::Contribution {
                     self.requested_raw.insert((Reverse(Key::new(h.contribution)), h.id));
                 }
+                placed
             }
-            ObsState::Pending => {
-                self.pending_rank.insert((k, h.id));
-            }
-            _ => {}
-        }
+            ObsState::Pending => self.pending_rank.insert_near((k, h.id), None),
+            _ => None,
+        };
+        self.set_rank_hint(s, placed);
     }
 
     /// Computes the contribution of slot `s` in its current state and ranks it (it must not be

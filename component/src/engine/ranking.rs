@@ -228,45 +228,65 @@ impl<T: Ord + Copy> RankIndex<T> {
 
     /// Adds `x`; false (and nothing changes) if it is already there.
     pub fn insert(&mut self, x: T) -> bool {
+        self.insert_near(x, None).is_some()
+    }
+
+    /// [`Self::insert`], its chunk searched from chunk `hint` (see [`Self::replace_near`]);
+    /// the chunk `x` went to, `None` if it was already there.
+    pub fn insert_near(&mut self, x: T, hint: Option<usize>) -> Option<usize> {
         if self.chunks.is_empty() {
             self.chunks.push(vec![x]);
             self.lasts.push(x);
             self.len = 1;
-            return true;
+            return Some(0);
         }
-        let ci = self.chunk_of(&x);
+        let ci = self.locate(&x, hint);
         self.insert_in(ci, x)
     }
 
+    /// The chunk that holds `x` or would: searched from `hint` when there is one.
+    fn locate(&self, x: &T, hint: Option<usize>) -> usize {
+        match hint {
+            Some(h) => self.chunk_from(x, h),
+            None => self.chunk_of(x),
+        }
+    }
+
     /// Inserts `x` into chunk `ci`, which must be [`Self::chunk_of`]`(x)` (the index is not
-    /// empty).
-    fn insert_in(&mut self, ci: usize, x: T) -> bool {
+    /// empty); the chunk that holds it then (`None`: it was there already).
+    fn insert_in(&mut self, ci: usize, x: T) -> Option<usize> {
         let c = &mut self.chunks[ci];
         let pos = c.partition_point(|e| e < &x);
         if c.get(pos) == Some(&x) {
-            return false;
+            return None;
         }
         c.insert(pos, x);
         self.len += 1;
         if c.len() > CHUNK_MAX {
             let tail = c.split_off(c.len() / 2);
+            let into_tail = pos >= c.len();
             // Both halves are non-empty.
             let (head_last, tail_last) = (c[c.len() - 1], tail[tail.len() - 1]);
             self.lasts[ci] = head_last;
             self.chunks.insert(ci + 1, tail);
             self.lasts.insert(ci + 1, tail_last);
-        } else {
-            self.lasts[ci] = c[c.len() - 1];
+            return Some(ci + usize::from(into_tail));
         }
-        true
+        self.lasts[ci] = c[c.len() - 1];
+        Some(ci)
     }
 
     /// Removes `x`; false if it was not there.
     pub fn remove(&mut self, x: &T) -> bool {
+        self.remove_near(x, None)
+    }
+
+    /// [`Self::remove`], its chunk searched from chunk `hint` (see [`Self::replace_near`]).
+    pub fn remove_near(&mut self, x: &T, hint: Option<usize>) -> bool {
         if self.chunks.is_empty() {
             return false;
         }
-        let ci = self.chunk_of(x);
+        let ci = self.locate(x, hint);
         let Ok(pos) = self.chunks[ci].binary_search(x) else { return false };
         self.remove_at(ci, pos);
         true
@@ -299,31 +319,35 @@ impl<T: Ord + Copy> RankIndex<T> {
     /// the entries between the two places shift by one in that chunk, with no second search
     /// and no second cold chunk; otherwise it is a remove and an insert.
     pub fn replace(&mut self, old: &T, new: T) -> bool {
+        self.replace_near(old, new, None).is_some()
+    }
+
+    /// [`Self::replace`] with `old`'s chunk searched by galloping from chunk `hint` (any
+    /// index: a hint only saves comparisons when it is near, and never changes the result), as
+    /// a caller that kept the chunk an earlier call returned can pass it. Returns the chunk that
+    /// holds `new` afterwards (`None`: `old` was not there), the hint for the next call.
+    pub fn replace_near(&mut self, old: &T, new: T, hint: Option<usize>) -> Option<usize> {
         if self.chunks.is_empty() {
-            return false;
+            return None;
         }
+        let ci = self.locate(old, hint);
         if *old == new {
-            return self.chunks[self.chunk_of(old)].binary_search(old).is_ok();
+            return self.chunks[ci].binary_search(old).is_ok().then_some(ci);
         }
-        let ci = self.chunk_of(old);
         let fits = (ci == 0 || self.lasts[ci - 1] < new) && (ci + 1 == self.chunks.len() || new <= self.lasts[ci]);
         let c = &mut self.chunks[ci];
-        let Ok(p) = c.binary_search(old) else { return false };
+        let Ok(p) = c.binary_search(old) else { return None };
         if !fits {
             // A far move: `old`'s place is known, only `new`'s is searched, from there.
             self.remove_at(ci, p);
-            if self.chunks.is_empty() {
-                return self.insert(new);
-            }
-            let cj = self.chunk_from(&new, ci);
-            self.insert_in(cj, new);
-            return true;
+            let from = Some(ci);
+            return Some(self.insert_near(new, from).unwrap_or_else(|| self.locate(&new, from)));
         }
         let q = c.partition_point(|e| e < &new);
         if c.get(q) == Some(&new) {
             // `new` is already there: what is left to do is removing `old`.
             self.remove_at(ci, p);
-            return true;
+            return Some(self.locate(&new, Some(ci)));
         }
         if q > p {
             // old < new: c[p + 1..q] move down one place over `old`, `new` goes just above them.
@@ -335,7 +359,7 @@ impl<T: Ord + Copy> RankIndex<T> {
             c[q] = new;
         }
         self.lasts[ci] = c[c.len() - 1];
-        true
+        Some(ci)
     }
 
     /// The entries in order.
@@ -371,7 +395,13 @@ mod tests {
                         if had {
                             slow.insert(y);
                         }
-                        prop_assert_eq!(fast.replace(&x, y), had);
+                        // a hint anywhere (often stale) changes nothing but the search
+                        let hint = (b % 7 != 0).then_some((a as usize * 31 + b as usize) % (fast.lasts.len() + 2));
+                        let got = fast.replace_near(&x, y, hint);
+                        prop_assert_eq!(got.is_some(), had);
+                        if let Some(ci) = got {
+                            prop_assert_eq!(ci, fast.chunk_of(&y), "the returned chunk holds new");
+                        }
                     }
                 }
                 prop_assert_eq!(fast.len(), slow.len());
