@@ -238,39 +238,40 @@ fn remove_shm_files(instance: &str) {
 const T: Duration = Duration::from_secs(10);
 
 #[test]
-fn events_are_answered_and_ranked_in_order() {
+fn events_are_answered_and_ranked_in_order() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("order");
     let mut c = svc.client();
-    let (a, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    let (a, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T)?;
     assert_eq!(a.code, wire::OK);
-    let r = r.expect("ranking");
+    let r = r.ok_or("no ranking")?;
     assert_eq!(r.requested.len(), 1);
     assert_eq!((r.requested[0].id, r.requested[0].contribution), (1, 1.0));
     assert_eq!(r.suggested_add(), Some(1));
     // a burst without waiting: every one answered, in order, the last ranking reflects all
     let mut seqs = Vec::new();
     for id in 2..=6u32 {
-        seqs.push(c.add(id, 0, f64::from(id) + 0.5, 7.5, 0.0, 0.0).expect("send"));
+        seqs.push(c.add(id, 0, f64::from(id) + 0.5, 7.5, 0.0, 0.0)?);
     }
-    seqs.push(c.schedule(2).expect("send"));
-    seqs.push(c.schedule(99).expect("send"));
+    seqs.push(c.schedule(2)?);
+    seqs.push(c.schedule(99)?);
     for s in &seqs[..6] {
-        assert_eq!(c.wait_answer(*s, T).expect("answer").code, wire::OK);
+        assert_eq!(c.wait_answer(*s, T)?.code, wire::OK);
     }
-    let bad = c.wait_answer(seqs[6], T).expect("answer");
+    let bad = c.wait_answer(seqs[6], T)?;
     assert_eq!((bad.code, bad.field_name_str()), (wire::ERR_UNKNOWN_ID, "id"));
-    let r = c.wait_ranking(seqs[5], false, T).expect("ranking");
+    let r = c.wait_ranking(seqs[5], false, T)?;
     assert_eq!(r.header.requested, 5);
     assert_eq!(r.header.pending, 1);
     assert_eq!(r.requested.len(), 3, "top K = 3");
     assert_eq!(r.header.pending_score, 1.0);
-    let full = c.full_ranking(T).expect("full");
+    let full = c.full_ranking(T)?;
     assert_eq!(full.requested.len(), 5);
     assert_eq!(full.pending.len(), 1);
-    c.wait_coverage(&full.header, T).expect("coverage");
-    let p = c.pending_coverage().expect("read").expect("published");
+    c.wait_coverage(&full.header, T)?;
+    let p = c.pending_coverage()?.ok_or("no pending grid")?;
     assert_eq!(p.values().iter().sum::<f32>(), 1.0);
     assert_eq!(p.header().rows, 8);
+    Ok(())
 }
 
 #[test]
