@@ -70,22 +70,8 @@ pub fn max_into_window_of(buf: &mut [f32], w: &CellWindow, ow: &CellWindow, valu
     }
 }
 
-/// Writes `buf` (row-major over `w`) into `m`; returns the change of score(M).
-pub fn write_window(m: &mut Grid<f32>, w: &CellWindow, buf: &[f32]) -> f64 {
-    let cols = m.cols();
-    let data = m.data_mut();
-    let mut delta = 0.0f64;
-    for i in 0..w.rows {
-        let base = (w.row0 + i) * cols + w.col0;
-        for (mv, &b) in data[base..base + w.cols].iter_mut().zip(&buf[i * w.cols..(i + 1) * w.cols]) {
-            delta += b as f64 - *mv as f64;
-            *mv = b;
-        }
-    }
-    delta
-}
-
-/// [`write_window`], also telling whether any cell of `m` changed.
+/// Writes `buf` (row-major over `w`) into `m`; returns the change of score(M) and whether any
+/// cell of `m` changed (its bits).
 pub fn write_window_changed(m: &mut Grid<f32>, w: &CellWindow, buf: &[f32]) -> (f64, bool) {
     let cols = m.cols();
     let data = m.data_mut();
