@@ -39,7 +39,7 @@ use super::math::{Point2, Real};
 use super::overlay::{Overlay, OverlayBuilder};
 use super::prefetch::{prefetch, prefetch_run};
 use super::priority::first_bad_weight;
-use super::ranking::{EngineConfig, Key, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed};
+use super::ranking::{EngineConfig, Key, Place, RankBy, RankEntry, RankIndex, ShedMode, key_of, pick_add, pick_shed};
 use super::spatial_index::BucketIndex;
 use super::visibility::{ReferenceR3, SweepViewshed, Viewshed, ViewshedRequest, VisibilityError};
 
@@ -149,22 +149,27 @@ struct Hot {
     off: usize,
     /// c(o, P) when requested, c(o, E) or removal loss when pending, 0 otherwise
     contribution: f64,
-    /// the spec's cost (for per-unit-cost keys)
-    cost: f64,
     /// the observation's id
     id: ObsId,
     /// delta updates since the last full computation of `contribution` (at most
     /// [`REFRESH_AFTER_DELTAS`])
     deltas: u8,
     state: ObsState,
-    /// the chunk of its ranking entry when it was last placed (a search hint; it goes stale
-    /// as chunks split and merge, which costs the search a few steps, never a wrong answer)
-    rank_hint: u16,
-    /// c(o, E) as a full sum computes it now, or NaN when unknown (contribution shed mode
-    /// only): what the pending ranking needs when the observation is scheduled, without a read
-    /// of E. Set when computed in full, NaN whenever E changes over the block or the overlay
-    /// changes (execute, a rebuild that changes E, terrain and priority patches).
+    /// where its ranking entry was when last placed, chunk and index in the chunk (a search
+    /// hint, [`Place`]: a stale one costs the search a few steps, never a wrong answer)
+    rank_chunk: u16,
+    rank_pos: u8,
+    /// c(o, E) now, or NaN when unknown (contribution shed mode only): what the pending
+    /// ranking needs when the observation is scheduled, without a read of E. Set when computed
+    /// in full; moved by the exact per-cell change when an execute raises E over the block
+    /// (like a delta re-score, [`CoverageEngine::delta_rescore`]); NaN once it took
+    /// [`REFRESH_AFTER_DELTAS`] such moves, and whenever a rebuild changes E or the overlay
+    /// changes (terrain and priority patches).
     exec: f64,
+    /// the moves `exec` took since its full computation
+    exec_deltas: u8,
+    /// the spec's cost (read for per-unit-cost keys only)
+    cost: f64,
 }
 
 // What an event reads of a neighbour's record fits its first cache line; the kept c(o, E)
@@ -236,6 +241,13 @@ impl Nbr {
 /// well above the rounding of the distances an overlay computes per cell.
 fn ranges_apart(a: &Point2, ra: Real, b: &Point2, rb: Real) -> bool {
     (a - b).norm() > (ra + rb) * (1.0 + 1e-9) + 1e-6
+}
+
+/// Does a delta re-score for a change of E or P move the observation of record `h`: its
+/// contribution (state `want`: requested for P, pending for E) or, when `keeps_exec` (E rose,
+/// contribution mode), its kept c(o, E)?
+fn moves(h: &Hot, want: ObsState, keeps_exec: bool) -> bool {
+    h.state == want || (keeps_exec && !h.exec.is_nan() && h.state != ObsState::Executed)
 }
 
 /// A contribution is recomputed in full after this many delta updates, which bounds the
@@ -669,8 +681,10 @@ impl CoverageEngine {
             id: spec.id,
             deltas: 0,
             state: ObsState::Requested,
-            rank_hint: 0,
+            rank_chunk: 0,
+            rank_pos: 0,
             exec: f64::NAN,
+            exec_deltas: 0,
         };
         self.values.extend_from_slice(&overlay.value);
         let cold = Cold { spec: spec.clone(), overlay, dep };
@@ -716,6 +730,7 @@ impl CoverageEngine {
         if self.config.shed_mode == ShedMode::Contribution {
             let s = s as usize;
             self.hot[s].exec = contribution_of(&block, self.values_of(s), &self.executed);
+            self.hot[s].exec_deltas = 0;
             self.work.cells += block.len() as u64;
         }
         tracing::trace!(id = spec.id, "observation added");
@@ -759,9 +774,13 @@ impl CoverageEngine {
             }
             (ObsState::Pending, Some(ObsState::Committed)) => {}
             (ObsState::Committed, Some(ObsState::Executed)) => {
-                // E changes over the block: every overlapping c(o, E) may move, its own too.
-                for x in &self.nbrs[s] {
-                    self.hot[x.slot() as usize].exec = f64::NAN;
+                // E changes over the block: every overlapping c(o, E) may move. The delta
+                // re-score below moves the kept ones (contribution mode); its own is no longer
+                // needed.
+                if removal {
+                    for x in &self.nbrs[s] {
+                        self.hot[x.slot() as usize].exec = f64::NAN;
+                    }
                 }
                 self.hot[s].exec = f64::NAN;
                 self.save_old(&block, Matrix::Executed);
@@ -987,6 +1006,8 @@ impl CoverageEngine {
             Matrix::Pending => ObsState::Requested,
             Matrix::Executed => ObsState::Pending,
         };
+        // E rising also moves the kept c(o, E) of the observations that keep one.
+        let keeps_exec = which == Matrix::Executed && self.config.shed_mode == ShedMode::Contribution;
         // Changed columns per row of w, and the rows [first, last) holding any.
         spans.clear();
         let (mut first, mut last) = (w.row_end(), w.row0);
@@ -1018,10 +1039,10 @@ impl CoverageEngine {
             for &x in &slots[start..] {
                 let x = x as usize;
                 let h = &self.hot[x];
-                if x == skip || h.state != want {
+                if x == skip || !moves(h, want, keeps_exec) {
                     continue;
                 }
-                if h.deltas >= REFRESH_AFTER_DELTAS {
+                if h.state == want && h.deltas >= REFRESH_AFTER_DELTAS {
                     // due for a full re-score: all its values and the matrix over its block
                     let (ow, m) = (h.window, self.matrix(which));
                     prefetch_run(&self.values, h.off, h.off + ow.len());
@@ -1030,18 +1051,31 @@ impl CoverageEngine {
                         prefetch_run(m.data(), a, a + ow.cols);
                     }
                 } else {
-                    self.prefetch_values(x, &changed, want);
+                    self.prefetch_values(x, &changed);
+                    if h.state == want {
+                        // its ranking entry, which a non-zero delta moves
+                        self.prefetch_rank(x);
+                    }
                 }
             }
         }
         for &s in &slots[start..] {
             let s = s as usize;
             let h = self.hot[s];
-            if s == skip || h.state != want {
+            if s == skip || !moves(&h, want, keeps_exec) {
                 continue;
             }
-            if h.deltas >= REFRESH_AFTER_DELTAS {
+            let moves_exec = keeps_exec && !h.exec.is_nan();
+            let moves_contribution = h.state == want;
+            if moves_contribution && h.deltas >= REFRESH_AFTER_DELTAS {
+                if keeps_exec {
+                    // the kept c(o, E) has not moved yet: sum it over the new E
+                    self.hot[s].exec = f64::NAN;
+                }
                 self.rescore(s);
+                continue;
+            }
+            if !(moves_contribution || moves_exec) {
                 continue;
             }
             let ow = h.window;
@@ -1069,9 +1103,17 @@ impl CoverageEngine {
             if d == 0.0 {
                 continue;
             }
-            let c = (h.contribution + d).max(0.0);
-            self.rerank(s, c);
-            self.hot[s].deltas += 1;
+            if moves_exec {
+                let hs = &mut self.hot[s];
+                hs.exec_deltas += 1;
+                // moved, or dropped once it took its last move: the next use sums it in full
+                hs.exec = if hs.exec_deltas < REFRESH_AFTER_DELTAS { (hs.exec + d).max(0.0) } else { f64::NAN };
+            }
+            if moves_contribution {
+                let c = (h.contribution + d).max(0.0);
+                self.rerank(s, c);
+                self.hot[s].deltas += 1;
+            }
         }
         slots.truncate(start);
         self.scratch_ids = slots;
@@ -1097,6 +1139,13 @@ impl CoverageEngine {
             return;
         }
         self.prefetch_passes += 1;
+        // its ranking entries: the requested one it leaves and the pending one it takes (when
+        // its key, the kept c(o, E), is known)
+        let h = &self.hot[s];
+        self.requested_rank.prefetch_remove(self.rank_place(s));
+        if self.config.shed_mode == ShedMode::Contribution && !h.exec.is_nan() {
+            self.pending_rank.prefetch_insert(&(self.key(h, h.exec), h.id));
+        }
         // in the order the event reads them: P over the block and its own values (saving P and
         // raising it), then the neighbours' records (the re-scores)
         let (p, cols) = (self.pending.data(), self.pending.cols());
@@ -1136,7 +1185,7 @@ impl CoverageEngine {
         for x in &self.nbrs[s] {
             let h = &self.hot[x.slot() as usize];
             if h.state != ObsState::Requested {
-                self.prefetch_values(x.slot() as usize, &w, h.state);
+                self.prefetch_values(x.slot() as usize, &w);
             }
         }
     }
@@ -1149,15 +1198,14 @@ impl CoverageEngine {
         }
     }
 
-    /// Prefetches the values of slot `x` over the rows its block shares with `w`, if `x` is
-    /// in state `want` (the neighbours [`Self::delta_rescore`] reads).
+    /// Prefetches the values of slot `x` over the rows its block shares with `w`.
     #[inline]
-    fn prefetch_values(&self, x: usize, w: &CellWindow, want: ObsState) {
+    fn prefetch_values(&self, x: usize, w: &CellWindow) {
         let h = &self.hot[x];
         let ow = h.window;
         let (r0, r1) = (ow.row0.max(w.row0), ow.row_end().min(w.row_end()));
         let (c0, c1) = (ow.col0.max(w.col0), ow.col_end().min(w.col_end()));
-        if h.state == want && r0 < r1 && c0 < c1 {
+        if r0 < r1 && c0 < c1 {
             // Rows r0..r1 of the block are contiguous in the arena: one run from the first
             // shared cell to the last (a few lines more than the shared columns alone).
             let a = h.off + (r0 - ow.row0) * ow.cols + (c0 - ow.col0);
@@ -1185,19 +1233,36 @@ impl CoverageEngine {
         self.scratch_ids = slots;
     }
 
+    /// The ranking key of contribution `c` for record `h` (its cost is read only for
+    /// per-unit-cost keys: it lies outside the record's first cache line).
+    #[inline]
+    fn key(&self, h: &Hot, c: f64) -> Key {
+        Key::new(match self.config.rank_by {
+            RankBy::Contribution => c,
+            RankBy::PerUnitCost => key_of(RankBy::PerUnitCost, c, h.cost),
+        })
+    }
+
+    /// Where slot `s`'s ranking entry was last placed (the search hint).
+    fn rank_place(&self, s: usize) -> Place {
+        let h = &self.hot[s];
+        Place { chunk: usize::from(h.rank_chunk), pos: usize::from(h.rank_pos) }
+    }
+
     /// Removes slot `s` from the ranking of its state.
     fn unrank(&mut self, s: usize) {
+        let hint = Some(self.rank_place(s));
         let h = &self.hot[s];
-        let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
+        let k = self.key(h, h.contribution);
         match h.state {
             ObsState::Requested => {
-                self.requested_rank.remove_near(&(Reverse(k), h.id), Some(usize::from(h.rank_hint)));
+                self.requested_rank.remove_near(&(Reverse(k), h.id), hint);
                 if self.config.rank_by != RankBy::Contribution {
                     self.requested_raw.remove(&(Reverse(Key::new(h.contribution)), h.id));
                 }
             }
             ObsState::Pending => {
-                self.pending_rank.remove_near(&(k, h.id), Some(usize::from(h.rank_hint)));
+                self.pending_rank.remove_near(&(k, h.id), hint);
             }
             _ => {}
         }
@@ -1205,12 +1270,12 @@ impl CoverageEngine {
 
     /// Sets the contribution of ranked slot `s` to `c`, moving its ranking entry.
     fn rerank(&mut self, s: usize, c: f64) {
-        let h = &mut self.hot[s];
-        let (old, id, cost, hint) = (h.contribution, h.id, h.cost, Some(usize::from(h.rank_hint)));
-        h.contribution = c;
-        let (ko, kn) =
-            (Key::new(key_of(self.config.rank_by, old, cost)), Key::new(key_of(self.config.rank_by, c, cost)));
-        let placed = match h.state {
+        let hint = Some(self.rank_place(s));
+        let h = &self.hot[s];
+        let (old, id, state) = (h.contribution, h.id, h.state);
+        let (ko, kn) = (self.key(h, old), self.key(h, c));
+        self.hot[s].contribution = c;
+        let placed = match state {
             ObsState::Requested => {
                 let placed = self.requested_rank.replace_near(&(Reverse(ko), id), (Reverse(kn), id), hint);
                 if self.config.rank_by != RankBy::Contribution {
@@ -1221,20 +1286,34 @@ impl CoverageEngine {
             ObsState::Pending => self.pending_rank.replace_near(&(ko, id), (kn, id), hint),
             _ => None,
         };
-        self.set_rank_hint(s, placed);
+        self.set_rank_place(s, placed);
     }
 
-    /// Keeps the chunk a ranking call placed slot `s`'s entry in, as the hint for the next.
-    fn set_rank_hint(&mut self, s: usize, placed: Option<usize>) {
-        if let Some(ci) = placed {
-            self.hot[s].rank_hint = u16::try_from(ci).unwrap_or(u16::MAX);
+    /// Keeps the place a ranking call put slot `s`'s entry at, as the hint for the next.
+    fn set_rank_place(&mut self, s: usize, placed: Option<Place>) {
+        if let Some(p) = placed {
+            let h = &mut self.hot[s];
+            h.rank_chunk = u16::try_from(p.chunk).unwrap_or(u16::MAX);
+            h.rank_pos = u8::try_from(p.pos).unwrap_or(u8::MAX);
+        }
+    }
+
+    /// Starts fetching slot `s`'s ranking entry (where it was last placed) ahead of a
+    /// [`Self::rerank`].
+    #[inline]
+    fn prefetch_rank(&self, s: usize) {
+        let place = self.rank_place(s);
+        match self.hot[s].state {
+            ObsState::Requested => self.requested_rank.prefetch(place),
+            ObsState::Pending => self.pending_rank.prefetch(place),
+            _ => {}
         }
     }
 
     /// Inserts slot `s` into the ranking of its state with its stored contribution.
     fn insert_rank(&mut self, s: usize) {
         let h = &self.hot[s];
-        let k = Key::new(key_of(self.config.rank_by, h.contribution, h.cost));
+        let k = self.key(h, h.contribution);
         let placed = match h.state {
             ObsState::Requested => {
                 let placed = self.requested_rank.insert_near((Reverse(k), h.id), None);
@@ -1246,16 +1325,16 @@ impl CoverageEngine {
             ObsState::Pending => self.pending_rank.insert_near((k, h.id), None),
             _ => None,
         };
-        self.set_rank_hint(s, placed);
+        self.set_rank_place(s, placed);
     }
 
     /// Computes the contribution of slot `s` in its current state and ranks it (it must not be
     /// ranked yet).
     fn rank(&mut self, s: usize) {
-        let (c, cells) = self.compute_contribution(s);
+        let (c, cells, deltas) = self.compute_contribution(s);
         let h = &mut self.hot[s];
         h.contribution = c;
-        h.deltas = 0;
+        h.deltas = deltas;
         self.work.full_rescores += 1;
         self.work.cells += cells as u64;
         self.insert_rank(s);
@@ -1267,23 +1346,27 @@ impl CoverageEngine {
         self.rank(s);
     }
 
-    /// The contribution of slot `s` in its state, in full, and the cells read for it.
-    fn compute_contribution(&mut self, s: usize) -> (f64, usize) {
+    /// The contribution of slot `s` in its state, the cells read for it, and the delta moves
+    /// it carries (those of a kept c(o, E); 0 for a full sum).
+    fn compute_contribution(&mut self, s: usize) -> (f64, usize, u8) {
         let h = &self.hot[s];
         let n = h.window.len();
         match h.state {
-            ObsState::Requested => (contribution_of(&h.window, self.values_of(s), &self.pending), n),
+            ObsState::Requested => (contribution_of(&h.window, self.values_of(s), &self.pending), n, 0),
             ObsState::Pending => match self.config.shed_mode {
-                // The kept c(o, E) is, to the bit, the full sum over unchanged E and overlay.
-                ShedMode::Contribution if !h.exec.is_nan() => (h.exec, 0),
+                // The kept c(o, E): the full sum, moved by the exact change of each execute
+                // since (fewer than REFRESH_AFTER_DELTAS of them).
+                ShedMode::Contribution if !h.exec.is_nan() => (h.exec, 0, h.exec_deltas),
                 ShedMode::Contribution => {
                     let c = contribution_of(&h.window, self.values_of(s), &self.executed);
-                    self.hot[s].exec = c;
-                    (c, n)
+                    let h = &mut self.hot[s];
+                    h.exec = c;
+                    h.exec_deltas = 0;
+                    (c, n, 0)
                 }
-                ShedMode::RemovalLoss => (self.removal_loss(s), n),
+                ShedMode::RemovalLoss => (self.removal_loss(s), n, 0),
             },
-            ObsState::Committed | ObsState::Executed => (0.0, n),
+            ObsState::Committed | ObsState::Executed => (0.0, n, 0),
         }
     }
 
@@ -1648,6 +1731,45 @@ mod tests {
         assert!(deltas < REFRESH_AFTER_DELTAS, "the running sum was refreshed ({deltas} deltas pending)");
     }
 
+    /// Executes move the kept c(o, E) of their neighbours by the exact change (whatever their
+    /// state), drop it once it took REFRESH_AFTER_DELTAS moves, and the pending ranking reads
+    /// it: scheduling the observation at any point ranks it by the full c(o, E).
+    #[test]
+    fn kept_exec_contributions_follow_executes_and_are_dropped_past_the_refresh() {
+        let mut e = flat(64);
+        e.apply(&at(1, 16.1, 15.9)).expect("add");
+        let s1 = e.slot(1).expect("exists");
+        let (mut moved, mut dropped) = (0usize, false);
+        for k in 0..2 * REFRESH_AFTER_DELTAS as u32 + 8 {
+            let a = (k as Real * 7.3).to_radians();
+            let id = 100 + k;
+            e.apply(&at(id, 16.0 + 10.0 * a.cos(), 16.0 + 10.0 * a.sin())).expect("add");
+            for ev in [Event::Schedule(id), Event::Commit(id), Event::Execute(id)] {
+                e.apply(&ev).expect("lifecycle");
+            }
+            let h = e.hot[s1];
+            let full = contribution(e.overlay(1).expect("exists"), e.executed_matrix());
+            if h.exec.is_nan() {
+                dropped = true;
+            } else {
+                assert!(h.exec_deltas < REFRESH_AFTER_DELTAS, "step {k}: {} moves", h.exec_deltas);
+                assert!((h.exec - full).abs() <= 1e-12 * full.max(1.0), "step {k}: kept {} vs {full}", h.exec);
+                moved = moved.max(usize::from(h.exec_deltas));
+            }
+            if k % 9 == 4 {
+                // ranked as pending by c(o, E), then back
+                e.apply(&Event::Schedule(1)).expect("schedule");
+                let got = e.pending_ranking().find(|r| r.id == 1).expect("ranked").contribution;
+                assert!((got - full).abs() <= 1e-12 * full.max(1.0), "step {k}: ranked {got} vs {full}");
+                e.apply(&Event::Unschedule(1)).expect("unschedule");
+            }
+        }
+        assert!(moved > 4, "executes moved the kept c(o, E) ({moved} moves at most)");
+        assert!(dropped, "the kept c(o, E) was dropped past the refresh");
+        e.apply(&Event::Schedule(1)).expect("schedule");
+        assert!(!e.hot[s1].exec.is_nan(), "summed again when needed");
+    }
+
     /// The arena copy of every live overlay equals the overlay and every neighbour list equals
     /// the index query around the block, through withdrawals (freed
     /// slots reused, the arena compacted), terrain and priority patches.
@@ -1690,8 +1812,15 @@ mod tests {
                     }
                 }
                 if !h.exec.is_nan() {
+                    // to the bit as summed, and within rounding once moved by executes
                     let full = contribution_of(&h.window, v, e.executed_matrix());
-                    assert_eq!(h.exec.to_bits(), full.to_bits(), "kept c(o, E) of observation {}", h.id);
+                    assert!(h.exec_deltas < REFRESH_AFTER_DELTAS, "kept c(o, E) of {} refreshed", h.id);
+                    if h.exec_deltas == 0 {
+                        assert_eq!(h.exec.to_bits(), full.to_bits(), "kept c(o, E) of observation {}", h.id);
+                    } else {
+                        let tol = 1e-12 * full.abs().max(1.0);
+                        assert!((h.exec - full).abs() <= tol, "kept c(o, E) of {}: {} vs {}", h.id, h.exec, full);
+                    }
                 }
             }
             assert!(e.garbage * 2 < e.values.len().max(1), "compacted: {} of {}", e.garbage, e.values.len());
@@ -1709,6 +1838,7 @@ mod tests {
             check(&e);
         }
         assert!(e.live().any(|(h, _)| !h.exec.is_nan()), "some c(o, E) is kept");
+        assert!(e.live().any(|(h, _)| !h.exec.is_nan() && h.exec_deltas > 0), "an execute moved a kept c(o, E)");
         for id in [0, 1, 2, 3, 5, 6, 8] {
             e.apply(&Event::Withdraw(id)).expect("withdraw");
             check(&e);

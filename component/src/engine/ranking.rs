@@ -149,7 +149,47 @@ fn pick_weighted(weights: impl Iterator<Item = f64>, total: f64, u: f64, n: usiz
 }
 
 /// Most entries a [`RankIndex`] chunk holds before it splits in two.
-const CHUNK_MAX: usize = 64;
+pub const CHUNK_MAX: usize = 64;
+
+/// Where an entry of a [`RankIndex`] was when last placed: its chunk and its index in the
+/// chunk. A search hint only: it goes stale as entries shift and chunks split and merge, which
+/// costs the search a few steps, never a wrong answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Place {
+    /// the chunk
+    pub chunk: usize,
+    /// the index in the chunk (below [`CHUNK_MAX`] + 1)
+    pub pos: usize,
+}
+
+/// The first index `i` of sorted `s` with `s[i] >= x` (`s.len()` if none), found by galloping
+/// from index `from` (any value): a few comparisons, all near `from`, when the answer is near.
+fn partition_from<T: Ord>(s: &[T], x: &T, from: usize) -> usize {
+    let n = s.len();
+    if n == 0 {
+        return 0;
+    }
+    let from = from.min(n - 1);
+    if s[from] < *x {
+        // the answer lies after `from`; s[lo - 1] < x throughout
+        let (mut lo, mut step) = (from + 1, 1);
+        while lo + step - 1 < n && s[lo + step - 1] < *x {
+            lo += step;
+            step *= 2;
+        }
+        let hi = (lo + step - 1).min(n);
+        lo + s[lo..hi].partition_point(|e| e < x)
+    } else {
+        // the answer is `from` or before it; s[hi] >= x throughout
+        let (mut hi, mut step) = (from, 1);
+        while hi >= step && s[hi - step] >= *x {
+            hi -= step;
+            step *= 2;
+        }
+        let lo = if hi >= step { hi - step + 1 } else { 0 };
+        lo + s[lo..hi].partition_point(|e| e < x)
+    }
+}
 
 /// The ordered index behind each ranking: a set kept as sorted chunks of at most
 /// `CHUNK_MAX` (64) entries plus a dense array of every chunk's last entry.
@@ -199,31 +239,44 @@ impl<T: Ord + Copy> RankIndex<T> {
     /// [`Self::chunk_of`]`(x)`, searched by galloping from chunk `from` (any index): a few
     /// comparisons when the answer is near `from`, as for a key that moved a little.
     fn chunk_from(&self, x: &T, from: usize) -> usize {
-        let (n, l) = (self.lasts.len(), &self.lasts);
-        if n == 0 {
-            return 0;
+        partition_from(&self.lasts, x, from).min(self.lasts.len().saturating_sub(1))
+    }
+
+    /// Starts fetching the entries an insert of `x` reads and shifts: those of its chunk from
+    /// its place on (found by a search of the chunk ends, which are kept warm).
+    pub fn prefetch_insert(&self, x: &T) {
+        if self.chunks.is_empty() {
+            return;
         }
-        let from = from.min(n - 1);
-        let p = if l[from] < *x {
-            // the answer lies after `from`; l[lo - 1] < x throughout
-            let (mut lo, mut step) = (from + 1, 1);
-            while lo + step - 1 < n && l[lo + step - 1] < *x {
-                lo += step;
-                step *= 2;
-            }
-            let hi = (lo + step - 1).min(n);
-            lo + l[lo..hi].partition_point(|e| e < x)
-        } else {
-            // the answer is `from` or before it; l[hi] >= x throughout
-            let (mut hi, mut step) = (from, 1);
-            while hi >= step && l[hi - step] >= *x {
-                hi -= step;
-                step *= 2;
-            }
-            let lo = if hi >= step { hi - step + 1 } else { 0 };
-            lo + l[lo..hi].partition_point(|e| e < x)
-        };
-        p.min(n - 1)
+        let c = &self.chunks[self.chunk_of(x)];
+        for e in c.iter().step_by(64 / std::mem::size_of::<T>().clamp(1, 64)) {
+            super::prefetch::prefetch(e);
+        }
+        if let Some(e) = c.last() {
+            super::prefetch::prefetch(e);
+        }
+    }
+
+    /// Starts fetching the entries a removal from `place` reads and shifts: those of its chunk
+    /// from that index on.
+    pub fn prefetch_remove(&self, place: Place) {
+        let Some(c) = self.chunks.get(place.chunk) else { return };
+        let tail = c.get(place.pos.min(c.len())..).unwrap_or_default();
+        for e in tail.iter().step_by(64 / std::mem::size_of::<T>().clamp(1, 64)) {
+            super::prefetch::prefetch(e);
+        }
+        if let Some(e) = tail.last() {
+            super::prefetch::prefetch(e);
+        }
+    }
+
+    /// Starts fetching the cache line of the entry at `place` (if there is one) into the
+    /// core's caches, ahead of a [`Self::replace_near`] with that hint.
+    #[inline]
+    pub fn prefetch(&self, place: Place) {
+        if let Some(x) = self.chunks.get(place.chunk).and_then(|c| c.get(place.pos)) {
+            super::prefetch::prefetch(x);
+        }
     }
 
     /// Adds `x`; false (and nothing changes) if it is already there.
@@ -231,17 +284,18 @@ impl<T: Ord + Copy> RankIndex<T> {
         self.insert_near(x, None).is_some()
     }
 
-    /// [`Self::insert`], its chunk searched from chunk `hint` (see [`Self::replace_near`]);
-    /// the chunk `x` went to, `None` if it was already there.
-    pub fn insert_near(&mut self, x: T, hint: Option<usize>) -> Option<usize> {
+    /// [`Self::insert`], searched from `hint` (see [`Self::replace_near`]); where `x` went,
+    /// `None` if it was already there.
+    pub fn insert_near(&mut self, x: T, hint: Option<Place>) -> Option<Place> {
         if self.chunks.is_empty() {
             self.chunks.push(vec![x]);
             self.lasts.push(x);
             self.len = 1;
-            return Some(0);
+            return Some(Place { chunk: 0, pos: 0 });
         }
-        let ci = self.locate(&x, hint);
-        self.insert_in(ci, x)
+        let ci = self.locate(&x, hint.map(|h| h.chunk));
+        let from = hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos);
+        self.insert_in(ci, x, from)
     }
 
     /// The chunk that holds `x` or would: searched from `hint` when there is one.
@@ -253,10 +307,11 @@ impl<T: Ord + Copy> RankIndex<T> {
     }
 
     /// Inserts `x` into chunk `ci`, which must be [`Self::chunk_of`]`(x)` (the index is not
-    /// empty); the chunk that holds it then (`None`: it was there already).
-    fn insert_in(&mut self, ci: usize, x: T) -> Option<usize> {
+    /// empty), its place searched from index `from`; where it is then (`None`: it was there
+    /// already).
+    fn insert_in(&mut self, ci: usize, x: T, from: usize) -> Option<Place> {
         let c = &mut self.chunks[ci];
-        let pos = c.partition_point(|e| e < &x);
+        let pos = partition_from(c, &x, from);
         if c.get(pos) == Some(&x) {
             return None;
         }
@@ -268,12 +323,13 @@ impl<T: Ord + Copy> RankIndex<T> {
             // Both halves are non-empty.
             let (head_last, tail_last) = (c[c.len() - 1], tail[tail.len() - 1]);
             self.lasts[ci] = head_last;
+            let head = c.len();
             self.chunks.insert(ci + 1, tail);
             self.lasts.insert(ci + 1, tail_last);
-            return Some(ci + usize::from(into_tail));
+            return Some(if into_tail { Place { chunk: ci + 1, pos: pos - head } } else { Place { chunk: ci, pos } });
         }
         self.lasts[ci] = c[c.len() - 1];
-        Some(ci)
+        Some(Place { chunk: ci, pos })
     }
 
     /// Removes `x`; false if it was not there.
@@ -281,15 +337,23 @@ impl<T: Ord + Copy> RankIndex<T> {
         self.remove_near(x, None)
     }
 
-    /// [`Self::remove`], its chunk searched from chunk `hint` (see [`Self::replace_near`]).
-    pub fn remove_near(&mut self, x: &T, hint: Option<usize>) -> bool {
+    /// [`Self::remove`], searched from `hint` (see [`Self::replace_near`]).
+    pub fn remove_near(&mut self, x: &T, hint: Option<Place>) -> bool {
         if self.chunks.is_empty() {
             return false;
         }
-        let ci = self.locate(x, hint);
-        let Ok(pos) = self.chunks[ci].binary_search(x) else { return false };
+        let Some((ci, pos)) = self.find(x, hint) else { return false };
         self.remove_at(ci, pos);
         true
+    }
+
+    /// The chunk and index of `x`, searched from `hint`; `None` if it is not there.
+    fn find(&self, x: &T, hint: Option<Place>) -> Option<(usize, usize)> {
+        let ci = self.locate(x, hint.map(|h| h.chunk));
+        let from = hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos);
+        let c = &self.chunks[ci];
+        let pos = partition_from(c, x, from);
+        (c.get(pos) == Some(x)).then_some((ci, pos))
     }
 
     /// Removes entry `pos` of chunk `ci`.
@@ -322,44 +386,54 @@ impl<T: Ord + Copy> RankIndex<T> {
         self.replace_near(old, new, None).is_some()
     }
 
-    /// [`Self::replace`] with `old`'s chunk searched by galloping from chunk `hint` (any
-    /// index: a hint only saves comparisons when it is near, and never changes the result), as
-    /// a caller that kept the chunk an earlier call returned can pass it. Returns the chunk that
-    /// holds `new` afterwards (`None`: `old` was not there), the hint for the next call.
-    pub fn replace_near(&mut self, old: &T, new: T, hint: Option<usize>) -> Option<usize> {
+    /// [`Self::replace`] with `old` searched by galloping from `hint` (any place: a hint only
+    /// saves comparisons when it is near, and never changes the result), as a caller that kept
+    /// the place an earlier call returned can pass it. A fresh hint finds `old` with one
+    /// comparison, and `new`'s place (a contribution moves a little) with a few more in the
+    /// same cache lines. Returns where `new` is afterwards (`None`: `old` was not there), the
+    /// hint for the next call.
+    pub fn replace_near(&mut self, old: &T, new: T, hint: Option<Place>) -> Option<Place> {
         if self.chunks.is_empty() {
             return None;
         }
-        let ci = self.locate(old, hint);
+        let (ci, p) = self.find(old, hint)?;
         if *old == new {
-            return self.chunks[ci].binary_search(old).is_ok().then_some(ci);
+            return Some(Place { chunk: ci, pos: p });
         }
         let fits = (ci == 0 || self.lasts[ci - 1] < new) && (ci + 1 == self.chunks.len() || new <= self.lasts[ci]);
-        let c = &mut self.chunks[ci];
-        let Ok(p) = c.binary_search(old) else { return None };
         if !fits {
             // A far move: `old`'s place is known, only `new`'s is searched, from there.
             self.remove_at(ci, p);
-            let from = Some(ci);
-            return Some(self.insert_near(new, from).unwrap_or_else(|| self.locate(&new, from)));
+            let from = Some(Place { chunk: ci, pos: p });
+            return Some(self.insert_near(new, from).unwrap_or_else(|| self.place_of(&new, from)));
         }
-        let q = c.partition_point(|e| e < &new);
+        let c = &mut self.chunks[ci];
+        let q = partition_from(c, &new, p);
         if c.get(q) == Some(&new) {
             // `new` is already there: what is left to do is removing `old`.
             self.remove_at(ci, p);
-            return Some(self.locate(&new, Some(ci)));
+            return Some(self.place_of(&new, Some(Place { chunk: ci, pos: q })));
         }
-        if q > p {
+        let pos = if q > p {
             // old < new: c[p + 1..q] move down one place over `old`, `new` goes just above them.
             c.copy_within(p + 1..q, p);
             c[q - 1] = new;
+            q - 1
         } else {
             // new < old: c[q..p] move up one place over `old`, `new` goes at q.
             c.copy_within(q..p, q + 1);
             c[q] = new;
-        }
+            q
+        };
         self.lasts[ci] = c[c.len() - 1];
-        Some(ci)
+        Some(Place { chunk: ci, pos })
+    }
+
+    /// Where `x` is, or would go, searched from `hint` (the index is not empty).
+    fn place_of(&self, x: &T, hint: Option<Place>) -> Place {
+        let ci = self.locate(x, hint.map(|h| h.chunk));
+        let from = hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos);
+        Place { chunk: ci, pos: partition_from(&self.chunks[ci], x, from) }
     }
 
     /// The entries in order.
@@ -386,8 +460,20 @@ mod tests {
             for (op, a, b) in ops {
                 let (x, y) = (key(a), key(b));
                 match op {
-                    0 => prop_assert_eq!(fast.insert(x), slow.insert(x)),
-                    1 => prop_assert_eq!(fast.remove(&x), slow.remove(&x)),
+                    0 if b % 2 == 0 => prop_assert_eq!(fast.insert(x), slow.insert(x)),
+                    0 => {
+                        let hint = Place { chunk: b as usize % (fast.lasts.len() + 2), pos: a as usize % (CHUNK_MAX + 3) };
+                        let placed = fast.insert_near(x, Some(hint));
+                        prop_assert_eq!(placed.is_some(), slow.insert(x));
+                        if let Some(pl) = placed {
+                            prop_assert_eq!(fast.chunks[pl.chunk].get(pl.pos), Some(&x), "the returned place holds it");
+                        }
+                    }
+                    1 if b % 2 == 0 => prop_assert_eq!(fast.remove(&x), slow.remove(&x)),
+                    1 => {
+                        let hint = Place { chunk: a as usize % (fast.lasts.len() + 2), pos: b as usize % (CHUNK_MAX + 3) };
+                        prop_assert_eq!(fast.remove_near(&x, Some(hint)), slow.remove(&x));
+                    }
                     _ => {
                         // Small moves (the same chunk, mostly) and large ones.
                         let y = if b % 2 == 0 { key(a.saturating_add(b % 5)) } else { y };
@@ -396,11 +482,15 @@ mod tests {
                             slow.insert(y);
                         }
                         // a hint anywhere (often stale) changes nothing but the search
-                        let hint = (b % 7 != 0).then_some((a as usize * 31 + b as usize) % (fast.lasts.len() + 2));
+                        let hint = (b % 7 != 0).then_some(Place {
+                            chunk: (a as usize * 31 + b as usize) % (fast.lasts.len() + 2),
+                            pos: (a as usize * 17 + b as usize * 5) % (CHUNK_MAX + 3),
+                        });
                         let got = fast.replace_near(&x, y, hint);
                         prop_assert_eq!(got.is_some(), had);
-                        if let Some(ci) = got {
-                            prop_assert_eq!(ci, fast.chunk_of(&y), "the returned chunk holds new");
+                        if let Some(pl) = got {
+                            prop_assert_eq!(pl.chunk, fast.chunk_of(&y), "the returned chunk holds new");
+                            prop_assert_eq!(fast.chunks[pl.chunk].get(pl.pos), Some(&y), "the returned place holds new");
                         }
                     }
                 }
@@ -416,6 +506,12 @@ mod tests {
                 let x = key(k);
                 for from in [0, 1, fast.lasts.len() / 2, fast.lasts.len().saturating_sub(1), fast.lasts.len() + 3] {
                     prop_assert_eq!(fast.chunk_from(&x, from), fast.chunk_of(&x));
+                }
+                // and from any index of its chunk, the place a search from scratch finds
+                if let Some(c) = fast.chunks.get(fast.chunk_of(&x)) {
+                    for from in [0, 1, c.len() / 2, c.len().saturating_sub(1), c.len() + 3] {
+                        prop_assert_eq!(partition_from(c, &x, from), c.partition_point(|e| e < &x));
+                    }
                 }
             }
         }
