@@ -159,6 +159,12 @@ struct Hot {
     /// hint, [`Place`]: a stale one costs the search a few steps, never a wrong answer)
     rank_chunk: u16,
     rank_pos: u8,
+}
+
+/// What an event reads of an observation besides its [`Hot`] record, dense by slot: an
+/// event reads it for its own observation (and an execute for its neighbours).
+#[derive(Debug, Clone, Copy)]
+struct Kept {
     /// c(o, E) now, or NaN when unknown (contribution shed mode only): what the pending
     /// ranking needs when the observation is scheduled, without a read of E. Set when computed
     /// in full; moved by the exact per-cell change when an execute raises E over the block
@@ -166,15 +172,14 @@ struct Hot {
     /// [`REFRESH_AFTER_DELTAS`] such moves, and whenever a rebuild changes E or the overlay
     /// changes (terrain and priority patches).
     exec: f64,
+    /// the spec's cost (for per-unit-cost keys)
+    cost: f64,
     /// the moves `exec` took since its full computation
     exec_deltas: u8,
-    /// the spec's cost (read for per-unit-cost keys only)
-    cost: f64,
 }
 
-// What an event reads of a neighbour's record fits its first cache line; the kept c(o, E)
-// starts the second.
-const _: () = assert!(std::mem::offset_of!(Hot, exec) == 64 && std::mem::size_of::<Hot>() == 128);
+// What an event reads of a neighbour's record is one cache line.
+const _: () = assert!(std::mem::size_of::<Hot>() == 64);
 
 /// The rest of an observation (read by queries, terrain and priority patches).
 #[derive(Debug, Clone)]
@@ -245,9 +250,10 @@ fn ranges_apart(a: &Point2, ra: Real, b: &Point2, rb: Real) -> bool {
 
 /// Does a delta re-score for a change of E or P move the observation of record `h`: its
 /// contribution (state `want`: requested for P, pending for E) or, when `keeps_exec` (E rose,
-/// contribution mode), its kept c(o, E)?
-fn moves(h: &Hot, want: ObsState, keeps_exec: bool) -> bool {
-    h.state == want || (keeps_exec && !h.exec.is_nan() && h.state != ObsState::Executed)
+/// contribution mode), its kept c(o, E) (`kept`, read only then)?
+#[inline]
+fn moves(h: &Hot, kept: &Kept, want: ObsState, keeps_exec: bool) -> bool {
+    h.state == want || (keeps_exec && !kept.exec.is_nan() && h.state != ObsState::Executed)
 }
 
 /// A contribution is recomputed in full after this many delta updates, which bounds the
@@ -345,6 +351,8 @@ pub struct CoverageEngine {
     slots: HashMap<ObsId, u32, IdHash>,
     /// per slot; a free slot's entry is stale
     hot: Vec<Hot>,
+    /// by slot: the kept c(o, E) and the cost
+    kept: Vec<Kept>,
     /// per slot; `None` when free
     cold: Vec<Option<Cold>>,
     free: Vec<u32>,
@@ -494,6 +502,7 @@ impl CoverageEngine {
             pending_version: 0,
             slots: HashMap::with_hasher(IdHash),
             hot: Vec::new(),
+            kept: Vec::new(),
             cold: Vec::new(),
             free: Vec::new(),
             nbrs: Vec::new(),
@@ -677,26 +686,26 @@ impl CoverageEngine {
             window: block,
             off: self.values.len(),
             contribution: 0.0,
-            cost: spec.cost,
             id: spec.id,
             deltas: 0,
             state: ObsState::Requested,
             rank_chunk: 0,
             rank_pos: 0,
-            exec: f64::NAN,
-            exec_deltas: 0,
         };
+        let kept = Kept { exec: f64::NAN, cost: spec.cost, exec_deltas: 0 };
         self.values.extend_from_slice(&overlay.value);
         let cold = Cold { spec: spec.clone(), overlay, dep };
         // check_spec made sure a new slot number is below 2^31 (see `Nbr`).
         let s = match self.free.pop() {
             Some(s) => {
                 self.hot[s as usize] = hot;
+                self.kept[s as usize] = kept;
                 self.cold[s as usize] = Some(cold);
                 s
             }
             None => {
                 self.hot.push(hot);
+                self.kept.push(kept);
                 self.cold.push(Some(cold));
                 self.nbrs.push(Vec::new());
                 (self.hot.len() - 1) as u32
@@ -729,8 +738,8 @@ impl CoverageEngine {
         self.rank(s as usize);
         if self.config.shed_mode == ShedMode::Contribution {
             let s = s as usize;
-            self.hot[s].exec = contribution_of(&block, self.values_of(s), &self.executed);
-            self.hot[s].exec_deltas = 0;
+            self.kept[s].exec = contribution_of(&block, self.values_of(s), &self.executed);
+            self.kept[s].exec_deltas = 0;
             self.work.cells += block.len() as u64;
         }
         tracing::trace!(id = spec.id, "observation added");
@@ -779,10 +788,10 @@ impl CoverageEngine {
                 // needed.
                 if removal {
                     for x in &self.nbrs[s] {
-                        self.hot[x.slot() as usize].exec = f64::NAN;
+                        self.kept[x.slot() as usize].exec = f64::NAN;
                     }
                 }
-                self.hot[s].exec = f64::NAN;
+                self.kept[s].exec = f64::NAN;
                 self.save_old(&block, Matrix::Executed);
                 let h = &self.hot[s];
                 let d = max_into_of(&mut self.executed, &block, &self.values[h.off..h.off + block.len()]);
@@ -856,7 +865,7 @@ impl CoverageEngine {
             // The block depends on the geometry and the spec only, so the index entry holds.
             debug_assert_eq!(ov.window, self.hot[s].window, "a terrain patch moved a block");
             self.store_values(s, ov.window, &ov.value);
-            self.hot[s].exec = f64::NAN;
+            self.kept[s].exec = f64::NAN;
             blocks.push((ov.window, self.hot[s].state));
             if let Some(c) = &mut self.cold[s] {
                 c.overlay = ov;
@@ -897,8 +906,8 @@ impl CoverageEngine {
             let s = s as usize;
             if let Some(c) = &mut self.cold[s] {
                 c.overlay.reweight(&self.priority, &pw);
-                let h = &mut self.hot[s];
-                h.exec = f64::NAN;
+                self.kept[s].exec = f64::NAN;
+                let h = &self.hot[s];
                 self.values[h.off..h.off + h.window.len()].copy_from_slice(&c.overlay.value);
             }
         }
@@ -964,7 +973,7 @@ impl CoverageEngine {
         self.pending_version += u64::from(p_changed);
         if changed {
             for &s in &slots[start..] {
-                self.hot[s as usize].exec = f64::NAN;
+                self.kept[s as usize].exec = f64::NAN;
             }
         }
         slots.truncate(start);
@@ -1039,7 +1048,7 @@ impl CoverageEngine {
             for &x in &slots[start..] {
                 let x = x as usize;
                 let h = &self.hot[x];
-                if x == skip || !moves(h, want, keeps_exec) {
+                if x == skip || !moves(h, &self.kept[x], want, keeps_exec) {
                     continue;
                 }
                 if h.state == want && h.deltas >= REFRESH_AFTER_DELTAS {
@@ -1062,15 +1071,15 @@ impl CoverageEngine {
         for &s in &slots[start..] {
             let s = s as usize;
             let h = self.hot[s];
-            if s == skip || !moves(&h, want, keeps_exec) {
+            if s == skip || !moves(&h, &self.kept[s], want, keeps_exec) {
                 continue;
             }
-            let moves_exec = keeps_exec && !h.exec.is_nan();
+            let moves_exec = keeps_exec && !self.kept[s].exec.is_nan();
             let moves_contribution = h.state == want;
             if moves_contribution && h.deltas >= REFRESH_AFTER_DELTAS {
                 if keeps_exec {
                     // the kept c(o, E) has not moved yet: sum it over the new E
-                    self.hot[s].exec = f64::NAN;
+                    self.kept[s].exec = f64::NAN;
                 }
                 self.rescore(s);
                 continue;
@@ -1104,7 +1113,7 @@ impl CoverageEngine {
                 continue;
             }
             if moves_exec {
-                let hs = &mut self.hot[s];
+                let hs = &mut self.kept[s];
                 hs.exec_deltas += 1;
                 // moved, or dropped once it took its last move: the next use sums it in full
                 hs.exec = if hs.exec_deltas < REFRESH_AFTER_DELTAS { (hs.exec + d).max(0.0) } else { f64::NAN };
@@ -1143,8 +1152,9 @@ impl CoverageEngine {
         // its key, the kept c(o, E), is known)
         let h = &self.hot[s];
         self.requested_rank.prefetch_remove(self.rank_place(s));
-        if self.config.shed_mode == ShedMode::Contribution && !h.exec.is_nan() {
-            self.pending_rank.prefetch_insert(&(self.key(h, h.exec), h.id));
+        let exec = self.kept[s].exec;
+        if self.config.shed_mode == ShedMode::Contribution && !exec.is_nan() {
+            self.pending_rank.prefetch_insert(&(self.key(s, exec), h.id));
         }
         // in the order the event reads them: P over the block and its own values (saving P and
         // raising it), then the neighbours' records (the re-scores)
@@ -1155,7 +1165,7 @@ impl CoverageEngine {
         }
         let off = self.hot[s].off;
         prefetch_run(&self.values, off, off + w.len());
-        if self.hot[s].exec.is_nan() && self.config.shed_mode == ShedMode::Contribution {
+        if self.kept[s].exec.is_nan() && self.config.shed_mode == ShedMode::Contribution {
             // no kept c(o, E): ranking it as pending sums its values over E
             let e = self.executed.data();
             for r in w.row0..w.row_end() {
@@ -1236,10 +1246,10 @@ impl CoverageEngine {
     /// The ranking key of contribution `c` for record `h` (its cost is read only for
     /// per-unit-cost keys: it lies outside the record's first cache line).
     #[inline]
-    fn key(&self, h: &Hot, c: f64) -> Key {
+    fn key(&self, s: usize, c: f64) -> Key {
         Key::new(match self.config.rank_by {
             RankBy::Contribution => c,
-            RankBy::PerUnitCost => key_of(RankBy::PerUnitCost, c, h.cost),
+            RankBy::PerUnitCost => key_of(RankBy::PerUnitCost, c, self.kept[s].cost),
         })
     }
 
@@ -1253,7 +1263,7 @@ impl CoverageEngine {
     fn unrank(&mut self, s: usize) {
         let hint = Some(self.rank_place(s));
         let h = &self.hot[s];
-        let k = self.key(h, h.contribution);
+        let k = self.key(s, h.contribution);
         match h.state {
             ObsState::Requested => {
                 self.requested_rank.remove_near(&(Reverse(k), h.id), hint);
@@ -1273,7 +1283,7 @@ impl CoverageEngine {
         let hint = Some(self.rank_place(s));
         let h = &self.hot[s];
         let (old, id, state) = (h.contribution, h.id, h.state);
-        let (ko, kn) = (self.key(h, old), self.key(h, c));
+        let (ko, kn) = (self.key(s, old), self.key(s, c));
         self.hot[s].contribution = c;
         let placed = match state {
             ObsState::Requested => {
@@ -1313,7 +1323,7 @@ impl CoverageEngine {
     /// Inserts slot `s` into the ranking of its state with its stored contribution.
     fn insert_rank(&mut self, s: usize) {
         let h = &self.hot[s];
-        let k = self.key(h, h.contribution);
+        let k = self.key(s, h.contribution);
         let placed = match h.state {
             ObsState::Requested => {
                 let placed = self.requested_rank.insert_near((Reverse(k), h.id), None);
@@ -1356,12 +1366,15 @@ impl CoverageEngine {
             ObsState::Pending => match self.config.shed_mode {
                 // The kept c(o, E): the full sum, moved by the exact change of each execute
                 // since (fewer than REFRESH_AFTER_DELTAS of them).
-                ShedMode::Contribution if !h.exec.is_nan() => (h.exec, 0, h.exec_deltas),
+                ShedMode::Contribution if !self.kept[s].exec.is_nan() => {
+                    let k = &self.kept[s];
+                    (k.exec, 0, k.exec_deltas)
+                }
                 ShedMode::Contribution => {
                     let c = contribution_of(&h.window, self.values_of(s), &self.executed);
-                    let h = &mut self.hot[s];
-                    h.exec = c;
-                    h.exec_deltas = 0;
+                    let k = &mut self.kept[s];
+                    k.exec = c;
+                    k.exec_deltas = 0;
                     (c, n, 0)
                 }
                 ShedMode::RemovalLoss => (self.removal_loss(s), n, 0),
@@ -1409,7 +1422,7 @@ impl CoverageEngine {
     fn entry(&self, id: ObsId) -> Option<RankEntry> {
         self.slot(id).map(|s| {
             let h = &self.hot[s];
-            RankEntry { id, contribution: h.contribution, state: h.state, cost: h.cost }
+            RankEntry { id, contribution: h.contribution, state: h.state, cost: self.kept[s].cost }
         })
     }
 
@@ -1747,7 +1760,7 @@ mod tests {
             for ev in [Event::Schedule(id), Event::Commit(id), Event::Execute(id)] {
                 e.apply(&ev).expect("lifecycle");
             }
-            let h = e.hot[s1];
+            let h = e.kept[s1];
             let full = contribution(e.overlay(1).expect("exists"), e.executed_matrix());
             if h.exec.is_nan() {
                 dropped = true;
@@ -1767,7 +1780,7 @@ mod tests {
         assert!(moved > 4, "executes moved the kept c(o, E) ({moved} moves at most)");
         assert!(dropped, "the kept c(o, E) was dropped past the refresh");
         e.apply(&Event::Schedule(1)).expect("schedule");
-        assert!(!e.hot[s1].exec.is_nan(), "summed again when needed");
+        assert!(!e.kept[s1].exec.is_nan(), "summed again when needed");
     }
 
     /// The arena copy of every live overlay equals the overlay and every neighbour list equals
@@ -1811,15 +1824,17 @@ mod tests {
                         }
                     }
                 }
-                if !h.exec.is_nan() {
+                let k = e.kept[s];
+                assert_eq!(k.cost.to_bits(), c.spec.cost.to_bits(), "cost of observation {}", h.id);
+                if !k.exec.is_nan() {
                     // to the bit as summed, and within rounding once moved by executes
                     let full = contribution_of(&h.window, v, e.executed_matrix());
-                    assert!(h.exec_deltas < REFRESH_AFTER_DELTAS, "kept c(o, E) of {} refreshed", h.id);
-                    if h.exec_deltas == 0 {
-                        assert_eq!(h.exec.to_bits(), full.to_bits(), "kept c(o, E) of observation {}", h.id);
+                    assert!(k.exec_deltas < REFRESH_AFTER_DELTAS, "kept c(o, E) of {} refreshed", h.id);
+                    if k.exec_deltas == 0 {
+                        assert_eq!(k.exec.to_bits(), full.to_bits(), "kept c(o, E) of observation {}", h.id);
                     } else {
                         let tol = 1e-12 * full.abs().max(1.0);
-                        assert!((h.exec - full).abs() <= tol, "kept c(o, E) of {}: {} vs {}", h.id, h.exec, full);
+                        assert!((k.exec - full).abs() <= tol, "kept c(o, E) of {}: {} vs {}", h.id, k.exec, full);
                     }
                 }
             }
@@ -1837,8 +1852,9 @@ mod tests {
             e.apply(&ev).expect("lifecycle");
             check(&e);
         }
-        assert!(e.live().any(|(h, _)| !h.exec.is_nan()), "some c(o, E) is kept");
-        assert!(e.live().any(|(h, _)| !h.exec.is_nan() && h.exec_deltas > 0), "an execute moved a kept c(o, E)");
+        let kept = |e: &CoverageEngine| e.live().map(|(h, _)| e.kept[e.slot(h.id).expect("live")]).collect::<Vec<_>>();
+        assert!(kept(&e).iter().any(|k| !k.exec.is_nan()), "some c(o, E) is kept");
+        assert!(kept(&e).iter().any(|k| !k.exec.is_nan() && k.exec_deltas > 0), "an execute moved a kept c(o, E)");
         for id in [0, 1, 2, 3, 5, 6, 8] {
             e.apply(&Event::Withdraw(id)).expect("withdraw");
             check(&e);
