@@ -5,6 +5,10 @@
 //! `valgrind --tool=callgrind --cache-sim=yes --toggle-collect='*engine_events::timed_schedule*'`
 //! only the schedule events are counted (the set-up and the untimed unschedule are not), so
 //! the per-function cache misses of one event at n = 100 and n = 10 000 compare directly.
+//!
+//! `engine_events <n> <cell_m> <count> execute` instead commits and executes `count` of the
+//! pending observations (every third, in id order; an execute cannot be undone, so each is a
+//! different observation on the same site) and prints the median execute time.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -22,8 +26,8 @@ fn timed_schedule(engine: &mut CoverageEngine, id: u32) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    if args.len() != 4 {
-        eprintln!("usage: engine_events <n> <cell_m> <pairs>");
+    if args.len() != 4 && !(args.len() == 5 && args[4] == "execute") {
+        eprintln!("usage: engine_events <n> <cell_m> <pairs> | engine_events <n> <cell_m> <count> execute");
         std::process::exit(2);
     }
     let n: usize = args[1].parse().expect("n");
@@ -36,6 +40,10 @@ fn main() {
         pending.len(),
         setup.as_secs_f64()
     );
+    if args.len() == 5 {
+        executes(&mut engine, &pending, n, cell, pairs);
+        return;
+    }
     let before = engine.work();
     let mut times = Vec::with_capacity(pairs);
     let mut k = 0usize;
@@ -56,5 +64,29 @@ fn main() {
         (after.full_rescores - before.full_rescores) as f64 / pairs.max(1) as f64,
         (after.delta_rescores - before.delta_rescores) as f64 / pairs.max(1) as f64,
         (after.cells - before.cells) as f64 / pairs.max(1) as f64
+    );
+}
+
+/// Commits and executes `count` pending observations (every third); prints the median execute.
+fn executes(engine: &mut CoverageEngine, pending: &[u32], n: usize, cell: f64, count: usize) {
+    let before = engine.work();
+    let mut times = Vec::with_capacity(count);
+    for &id in pending.iter().step_by(3).take(count) {
+        engine.apply(&Event::Commit(id)).expect("commit");
+        let t = Instant::now();
+        engine.apply(&Event::Execute(black_box(id))).expect("execute");
+        times.push(t.elapsed().as_secs_f64());
+    }
+    let after = engine.work();
+    times.sort_by(f64::total_cmp);
+    let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
+    let m = times.len().max(1) as f64;
+    eprintln!(
+        "n={n} cell={cell} executes={}: execute median {:.2} us; per execute {:.1} full + {:.1} delta re-scores, {:.0} cells",
+        times.len(),
+        median * 1e6,
+        (after.full_rescores - before.full_rescores) as f64 / m,
+        (after.delta_rescores - before.delta_rescores) as f64 / m,
+        (after.cells - before.cells) as f64 / m
     );
 }
