@@ -18,9 +18,9 @@ pub fn prefetch<T>(x: &T) {
 
 /// Prefetches `v[a..b]` (a < b <= v.len()), one element per 64-byte line and the last one.
 #[inline]
-pub fn prefetch_run(v: &[f32], a: usize, b: usize) {
+pub fn prefetch_run<T>(v: &[T], a: usize, b: usize) {
     let Some(run) = v.get(a..b) else { return };
-    for x in run.iter().step_by(16) {
+    for x in run.iter().step_by((64 / std::mem::size_of::<T>().max(1)).max(1)) {
         prefetch(x);
     }
     if let Some(last) = run.last() {

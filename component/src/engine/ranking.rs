@@ -21,6 +21,8 @@
 
 use std::cmp::Ordering;
 
+use super::prefetch::{prefetch, prefetch_run};
+
 /// An f64 with a total order (`f64::total_cmp`); -0.0 is stored as 0.0.
 #[derive(Debug, Clone, Copy)]
 pub struct Key(pub f64);
@@ -149,7 +151,7 @@ fn pick_weighted(weights: impl Iterator<Item = f64>, total: f64, u: f64, n: usiz
 }
 
 /// Most entries a [`RankIndex`] chunk holds before it splits in two.
-pub const CHUNK_MAX: usize = 64;
+const CHUNK_MAX: usize = 64;
 
 /// Where an entry of a [`RankIndex`] was when last placed: its chunk and its index in the
 /// chunk. A search hint only: it goes stale as entries shift and chunks split and merge, which
@@ -160,6 +162,12 @@ pub struct Place {
     pub chunk: usize,
     /// the index in the chunk (below [`CHUNK_MAX`] + 1)
     pub pos: usize,
+}
+
+/// Where a search in chunk `ci` starts: the hint's index when the hint is in that chunk, else
+/// the middle.
+fn start_in(ci: usize, hint: Option<Place>) -> usize {
+    hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos)
 }
 
 /// The first index `i` of sorted `s` with `s[i] >= x` (`s.len()` if none), found by galloping
@@ -249,25 +257,14 @@ impl<T: Ord + Copy> RankIndex<T> {
             return;
         }
         let c = &self.chunks[self.chunk_of(x)];
-        for e in c.iter().step_by(64 / std::mem::size_of::<T>().clamp(1, 64)) {
-            super::prefetch::prefetch(e);
-        }
-        if let Some(e) = c.last() {
-            super::prefetch::prefetch(e);
-        }
+        prefetch_run(c, 0, c.len());
     }
 
     /// Starts fetching the entries a removal from `place` reads and shifts: those of its chunk
     /// from that index on.
     pub fn prefetch_remove(&self, place: Place) {
         let Some(c) = self.chunks.get(place.chunk) else { return };
-        let tail = c.get(place.pos.min(c.len())..).unwrap_or_default();
-        for e in tail.iter().step_by(64 / std::mem::size_of::<T>().clamp(1, 64)) {
-            super::prefetch::prefetch(e);
-        }
-        if let Some(e) = tail.last() {
-            super::prefetch::prefetch(e);
-        }
+        prefetch_run(c, place.pos, c.len());
     }
 
     /// Starts fetching the cache line of the entry at `place` (if there is one) into the
@@ -275,7 +272,7 @@ impl<T: Ord + Copy> RankIndex<T> {
     #[inline]
     pub fn prefetch(&self, place: Place) {
         if let Some(x) = self.chunks.get(place.chunk).and_then(|c| c.get(place.pos)) {
-            super::prefetch::prefetch(x);
+            prefetch(x);
         }
     }
 
@@ -294,8 +291,7 @@ impl<T: Ord + Copy> RankIndex<T> {
             return Some(Place { chunk: 0, pos: 0 });
         }
         let ci = self.locate(&x, hint.map(|h| h.chunk));
-        let from = hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos);
-        self.insert_in(ci, x, from)
+        self.insert_in(ci, x, start_in(ci, hint))
     }
 
     /// The chunk that holds `x` or would: searched from `hint` when there is one.
@@ -350,9 +346,8 @@ impl<T: Ord + Copy> RankIndex<T> {
     /// The chunk and index of `x`, searched from `hint`; `None` if it is not there.
     fn find(&self, x: &T, hint: Option<Place>) -> Option<(usize, usize)> {
         let ci = self.locate(x, hint.map(|h| h.chunk));
-        let from = hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos);
         let c = &self.chunks[ci];
-        let pos = partition_from(c, x, from);
+        let pos = partition_from(c, x, start_in(ci, hint));
         (c.get(pos) == Some(x)).then_some((ci, pos))
     }
 
@@ -432,8 +427,7 @@ impl<T: Ord + Copy> RankIndex<T> {
     /// Where `x` is, or would go, searched from `hint` (the index is not empty).
     fn place_of(&self, x: &T, hint: Option<Place>) -> Place {
         let ci = self.locate(x, hint.map(|h| h.chunk));
-        let from = hint.filter(|h| h.chunk == ci).map_or(CHUNK_MAX / 2, |h| h.pos);
-        Place { chunk: ci, pos: partition_from(&self.chunks[ci], x, from) }
+        Place { chunk: ci, pos: partition_from(&self.chunks[ci], x, start_in(ci, hint)) }
     }
 
     /// The entries in order.
