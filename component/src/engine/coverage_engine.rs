@@ -784,13 +784,8 @@ impl CoverageEngine {
             (ObsState::Pending, Some(ObsState::Committed)) => {}
             (ObsState::Committed, Some(ObsState::Executed)) => {
                 // E changes over the block: every overlapping c(o, E) may move. The delta
-                // re-score below moves the kept ones (contribution mode); its own is no longer
-                // needed.
-                if removal {
-                    for x in &self.nbrs[s] {
-                        self.kept[x.slot() as usize].exec = f64::NAN;
-                    }
-                }
+                // re-score below moves the kept ones (only the contribution mode keeps any);
+                // its own is no longer needed.
                 self.kept[s].exec = f64::NAN;
                 self.save_old(&block, Matrix::Executed);
                 let h = &self.hot[s];
@@ -1243,8 +1238,8 @@ impl CoverageEngine {
         self.scratch_ids = slots;
     }
 
-    /// The ranking key of contribution `c` for record `h` (its cost is read only for
-    /// per-unit-cost keys: it lies outside the record's first cache line).
+    /// The ranking key of contribution `c` for slot `s` (its cost, in [`Kept`], is read only
+    /// for per-unit-cost keys).
     #[inline]
     fn key(&self, s: usize, c: f64) -> Key {
         Key::new(match self.config.rank_by {
