@@ -160,7 +160,7 @@ const CHUNK_MAX: usize = 64;
 pub struct Place {
     /// the chunk
     pub chunk: usize,
-    /// the index in the chunk (below [`CHUNK_MAX`] + 1)
+    /// the index in the chunk (at most the chunk size limit, 64)
     pub pos: usize,
 }
 
