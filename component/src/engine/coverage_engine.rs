@@ -1079,9 +1079,6 @@ impl CoverageEngine {
                 self.rescore(s);
                 continue;
             }
-            if !(moves_contribution || moves_exec) {
-                continue;
-            }
             let ow = h.window;
             let Some(i) = ow.intersection(w) else { continue };
             self.work.delta_rescores += 1;
