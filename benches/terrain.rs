@@ -31,7 +31,7 @@ fn downsample(c: &mut Criterion) {
 fn geotiff_io(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("covrank-bench-terrain-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.tif");
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/jacksboro_tm_90m_330x330.tif");
     let grid = SyntheticSite::parse("synthetic:craters?seed=7&size=1024").expect("valid spec").generate();
     let deflate = dir.join("site_deflate.tif");
     let plain = dir.join("site_none.tif");

@@ -26,7 +26,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 const RADII: [usize; 4] = [25, 50, 100, 200];
 
 fn jacksboro() -> Grid<f32> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32");
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/jacksboro_tm_90m_330x330.f32");
     read_raw_f32(&p).expect("shared jacksboro DEM")
 }
 

@@ -17,12 +17,12 @@ fn main() {
     }
     let t = match args[1].as_str() {
         "jacksboro" => {
-            read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"))
+            read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/jacksboro_tm_90m_330x330.f32"))
                 .expect("shared jacksboro DEM")
         }
         // the same DEM at rover scale: every length / 180 (0.5 m cells), as in benches/visibility.rs
         "jacksboro-rover-scale" => shrink_lengths(
-            &read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/jacksboro_tm_90m_330x330.f32"))
+            &read_raw_f32(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/jacksboro_tm_90m_330x330.f32"))
                 .expect("shared jacksboro DEM"),
             180.0,
         )

@@ -1,4 +1,4 @@
-//! `covrank viewshed` run as a separate process on the shared volcano DEM: the files it writes
+//! `covrank viewshed` run as a separate process on the volcano DEM of `tests/data`: the files it writes
 //! equal an in-process computation, and bad input fails with a message.
 
 use std::path::{Path, PathBuf};
@@ -9,8 +9,12 @@ use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::read_raw_f32;
 use covrank_component::engine::visibility::{ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
 
+/// A file of the real test DEMs: `$COVRANK_TEST_DATA`, or `tests/data`.
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(name)
+    match std::env::var_os("COVRANK_TEST_DATA") {
+        Some(d) => PathBuf::from(d).join(name),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name),
+    }
 }
 
 /// A fresh directory for one test's files.

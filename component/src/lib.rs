@@ -11,3 +11,6 @@ pub mod engine;
 
 pub mod client;
 pub mod service;
+
+#[cfg(test)]
+mod test_data;

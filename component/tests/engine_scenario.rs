@@ -5,8 +5,12 @@ use std::path::{Path, PathBuf};
 
 use covrank_component::engine::{EngineConfig, ObsState, Scenario, ScenarioError};
 
+/// A file of the real test DEMs: `$COVRANK_TEST_DATA`, or the workspace's `tests/data`.
 fn shared(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(name)
+    match std::env::var_os("COVRANK_TEST_DATA") {
+        Some(d) => PathBuf::from(d).join(name),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(name),
+    }
 }
 
 fn temp_dir(tag: &str) -> PathBuf {

@@ -1,7 +1,7 @@
 //! Shared builders for the engine's integration tests.
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use covrank_component::engine::instrument::{Instrument, InstrumentSpec};
 use covrank_component::engine::terrain::read_raw_f32;
@@ -48,11 +48,19 @@ pub fn random_terrain(rows: usize, cols: usize, seed: u64, nan_fraction: f64) ->
     Grid::from_vec(g, data).expect("sized")
 }
 
-/// A real DEM from shared/data reinterpreted at rover scale: `cell` metres per cell, heights
+/// The folder of the real test DEMs: `$COVRANK_TEST_DATA`, or the workspace's `tests/data`.
+pub fn data_dir() -> PathBuf {
+    match std::env::var_os("COVRANK_TEST_DATA") {
+        Some(d) => PathBuf::from(d),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data"),
+    }
+}
+
+/// A real DEM from the workspace's `tests/data` (`$COVRANK_TEST_DATA` overrides) reinterpreted at rover scale: `cell` metres per cell, heights
 /// scaled by the same factor (visibility is scale-free), cropped to `rows` x `cols`.
 pub fn real_terrain(name: &str, cell: f64, rows: usize, cols: usize) -> Grid<f32> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(format!("{name}.f32"));
-    let dem = read_raw_f32(&p).expect("shared DEM reads");
+    let p = data_dir().join(format!("{name}.f32"));
+    let dem = read_raw_f32(&p).expect("test DEM reads");
     let scale = cell / dem.geometry().cell_size;
     let (rows, cols) = (rows.min(dem.rows()), cols.min(dem.cols()));
     let g = GridGeometry::new(rows, cols, cell, 0.0, rows as f64 * cell).expect("valid");

@@ -220,7 +220,7 @@ mod tests {
 
     #[test]
     fn matches_the_raw_volcano_when_written_as_ascii() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/volcano_maungawhau_10m.f32");
+        let p = crate::test_data::dir().join("volcano_maungawhau_10m.f32");
         let raw = super::super::raw::read_raw_f32(&p).expect("volcano");
         let geo = raw.geometry();
         let mut text = format!(

@@ -780,7 +780,7 @@ mod tests {
     use crate::engine::terrain::raw::read_raw_f32;
 
     fn data_dir() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+        crate::test_data::dir()
     }
 
     /// A per-test temporary directory, removed on drop.

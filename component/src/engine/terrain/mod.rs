@@ -143,7 +143,7 @@ mod tests {
     use super::*;
 
     fn data_dir() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+        crate::test_data::dir()
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! The sidecar (same stem, `.json`) gives `rows`, `cols`, the cell size (`cell_size`, or
 //! `cell_size_x` = `cell_size_y`) and the top-left corner (`x_origin_top_left_corner`,
 //! `y_origin_top_left_corner`, or `origin_x` / `origin_y`); optional `nodata`. This is the layout
-//! of the DEMs in `shared/data/`. Unknown keys are allowed (those files carry provenance).
+//! of the DEMs in `tests/data/`. Unknown keys are allowed (those files carry provenance).
 
 use std::path::Path;
 
@@ -94,7 +94,7 @@ mod tests {
 
     #[test]
     fn reads_the_shared_volcano() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/volcano_maungawhau_10m.f32");
+        let p = crate::test_data::dir().join("volcano_maungawhau_10m.f32");
         let g = read_raw_f32(&p).expect("volcano reads");
         assert_eq!((g.rows(), g.cols()), (87, 61));
         assert_eq!(g.geometry().cell_size, 10.0);
@@ -106,7 +106,7 @@ mod tests {
     #[test]
     fn sidecar_origins_are_read_exactly() {
         // needs serde_json's float_roundtrip: its default parser is off by one ulp here
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/jacksboro_tm_90m_330x330.f32");
+        let p = crate::test_data::dir().join("jacksboro_tm_90m_330x330.f32");
         let g = read_raw_f32(&p).expect("jacksboro reads");
         assert_eq!(g.geometry().origin_x, -14877.224834043453);
         assert_eq!(g.geometry().origin_y.to_bits(), 15017.187665411559f64.to_bits());

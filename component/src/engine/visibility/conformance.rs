@@ -2,7 +2,7 @@
 //! (expected answers on constructed terrain, bad input), then the production algorithm against
 //! the oracle (real DEMs, random terrain, other tools' viewsheds).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use proptest::prelude::*;
 
@@ -12,7 +12,7 @@ use crate::engine::math::Point2;
 use crate::engine::terrain::{read_raw_f32, shrink_lengths};
 
 fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+    crate::test_data::dir()
 }
 
 fn dem(name: &str) -> Grid<f32> {

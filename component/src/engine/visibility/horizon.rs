@@ -21,7 +21,7 @@
 //! Every term is one of R3's crossings of `T`'s own segment, so the estimate never exceeds
 //! `Y(T)`: a cell answered hidden **is** hidden (exactly, up to a rounding margin whose ties go
 //! to R3 itself); a visible answer can only be wrong where `T`'s ridge is none of its
-//! neighbours', rare on terrain (on the shared DEMs and the synthetic site 99.7-99.99 % of
+//! neighbours', rare on terrain (on the test DEMs and the synthetic site 99.7-99.99 % of
 //! the cells agree with R3, see the tests and `BENCHMARKS.md`; planes and bowls agree exactly).
 //! Cells within 3 lines of the eye get their exact horizon (and ridge) from R3's crossings.
 //! O(1) per cell: at most three crossings, no divisions, no float-to-int conversions.

@@ -32,7 +32,7 @@
 //!
 //! The bound is first order (a minor-line crossing of a shallow ray can slide by more than a
 //! segment), so it is a tolerance rather than a proof on rugged terrain; on planes it is exact
-//! and the answer equals R3, and on the real DEMs in `shared/data` it agreed with R3 on every
+//! and the answer equals R3, and on the real DEMs in `tests/data` it agreed with R3 on every
 //! cell tested (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is
 //! reused: after the first call for a given box size [`Viewshed::compute`] does not allocate.
 
