@@ -2,15 +2,11 @@
 //! pictures decode, coverage rises, resources stay within their limits, and every observation
 //! went through legal lifecycle transitions (Fig. 3) and ended executed or requested.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("covrank-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
+use std::path::Path;
+
+use common::{TempDir, covrank_command, example_scenario};
 
 fn decode_png(p: &Path) -> (u32, u32) {
     let f = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
@@ -39,10 +35,10 @@ fn legal(from: Option<&str>, to: Option<&str>) -> bool {
 
 #[test]
 fn quick_demo_writes_pictures_and_a_consistent_summary() {
-    let out = temp_dir("demo-quick");
-    let status = Command::new(env!("CARGO_BIN_EXE_covrank"))
+    let out = TempDir::new("demo-quick");
+    let status = covrank_command()
         .args(["demo", "--quick", "--in-process", "--out"])
-        .arg(&out)
+        .arg(out.path())
         .output()
         .expect("covrank runs");
     assert!(status.status.success(), "demo failed: {}", String::from_utf8_lossy(&status.stderr));
@@ -98,7 +94,6 @@ fn quick_demo_writes_pictures_and_a_consistent_summary() {
     }
     assert_eq!(n_exec as u64, executed);
     assert_eq!(v["planner"]["events_refused"].as_u64(), Some(0));
-    std::fs::remove_dir_all(&out).ok();
 }
 
 fn mean_coverage(table: &str, strategy: &str) -> f64 {
@@ -109,12 +104,12 @@ fn mean_coverage(table: &str, strategy: &str) -> f64 {
 
 #[test]
 fn coverage_planner_beats_the_baselines_on_the_quick_site_and_a_scenario_file() {
-    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/demo_small.toml");
+    let scenario = example_scenario("demo_small.toml");
     for extra in [vec!["--quick".to_string()], vec!["--scenario".to_string(), scenario.display().to_string()]] {
-        let out = temp_dir("demo-compare");
-        let o = Command::new(env!("CARGO_BIN_EXE_covrank"))
+        let out = TempDir::new("demo-compare");
+        let o = covrank_command()
             .args(["demo", "--in-process", "--compare", "--seeds", "3", "--out"])
-            .arg(&out)
+            .arg(out.path())
             .args(&extra)
             .output()
             .expect("covrank runs");
@@ -125,6 +120,5 @@ fn coverage_planner_beats_the_baselines_on_the_quick_site_and_a_scenario_file() 
             let b = mean_coverage(&table, baseline);
             assert!(coverage > b, "{extra:?}: coverage {coverage} <= {baseline} {b}\n{table}");
         }
-        std::fs::remove_dir_all(&out).ok();
     }
 }

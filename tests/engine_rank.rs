@@ -1,11 +1,13 @@
 //! `covrank rank` on the shipped example scenario: text and JSON output.
 
-use std::process::Command;
+mod common;
+
+use common::{covrank, covrank_command, example_scenario};
 
 fn rank(args: &[&str]) -> std::process::Output {
-    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenarios/small.toml");
-    Command::new(env!("CARGO_BIN_EXE_covrank"))
-        .args(["rank", "--scenario", scenario])
+    covrank_command()
+        .args(["rank", "--scenario"])
+        .arg(example_scenario("small.toml"))
         .args(args)
         .output()
         .expect("covrank runs")
@@ -55,10 +57,7 @@ fn text_output_names_scores_and_rankings() {
 
 #[test]
 fn a_missing_scenario_is_a_clear_error() {
-    let out = Command::new(env!("CARGO_BIN_EXE_covrank"))
-        .args(["rank", "--scenario", "/nonexistent/x.toml"])
-        .output()
-        .expect("covrank runs");
+    let out = covrank(&["rank", "--scenario", "/nonexistent/x.toml"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/x.toml"));
 }

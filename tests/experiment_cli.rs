@@ -2,21 +2,13 @@
 //! columns and sane values (finite, in range, correlation 1 at the finest resolution), the plots
 //! are written, the problem-set results repeat for the same seed, and bad input fails clearly.
 
+mod common;
+
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
-/// A fresh directory for one test's files.
-fn temp_dir(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("covrank-experiment-cli-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
-
-fn covrank(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_covrank")).args(args).output().expect("covrank runs")
-}
+use common::{TempDir, covrank};
 
 fn quick(out: &Path, seed: &str) -> Output {
     let out = out.to_str().expect("utf-8 temp path");
@@ -48,8 +40,8 @@ fn num(row: &HashMap<String, String>, key: &str) -> f64 {
 
 #[test]
 fn quick_run_writes_sane_csvs_and_plots() {
-    let dir = temp_dir("sane");
-    let o = quick(&dir, "5");
+    let dir = TempDir::new("experiment-sane");
+    let o = quick(dir.path(), "5");
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("Fig. 11") && stdout.contains("rho"), "no summary table: {stdout}");
 
@@ -136,14 +128,13 @@ fn quick_run_writes_sane_csvs_and_plots() {
         assert!(s.starts_with("<svg ") && s.trim_end().ends_with("</svg>"), "{name} is not an SVG document");
         assert!(s.contains("<polyline"), "{name} draws no line");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn the_same_seed_gives_the_same_rankings() {
-    let (d1, d2) = (temp_dir("seed1"), temp_dir("seed2"));
-    quick(&d1, "11");
-    quick(&d2, "11");
+    let (d1, d2) = (TempDir::new("experiment-seed1"), TempDir::new("experiment-seed2"));
+    quick(d1.path(), "11");
+    quick(d2.path(), "11");
     let c1 = std::fs::read_to_string(d1.join("fig11c.csv")).expect("written");
     let c2 = std::fs::read_to_string(d2.join("fig11c.csv")).expect("written");
     assert_eq!(c1, c2, "fig11c.csv depends only on the seed");
@@ -152,14 +143,12 @@ fn the_same_seed_gives_the_same_rankings() {
     let s1 = std::fs::read_to_string(d1.join("fig11c_sets.csv")).expect("written");
     let s2 = std::fs::read_to_string(d2.join("fig11c_sets.csv")).expect("written");
     assert_eq!(strip(&s1), strip(&s2));
-    let _ = std::fs::remove_dir_all(&d1);
-    let _ = std::fs::remove_dir_all(&d2);
 }
 
 #[test]
 fn bad_counts_are_refused_with_a_message() {
-    let dir = temp_dir("bad");
-    let out = dir.to_str().expect("utf-8");
+    let dir = TempDir::new("experiment-bad");
+    let out = dir.str();
     let o = covrank(&["experiment", "fig11", "--quick", "--out", out, "--sets", "0"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--sets 0"), "{}", String::from_utf8_lossy(&o.stderr));
@@ -167,5 +156,4 @@ fn bad_counts_are_refused_with_a_message() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--observations 1"));
     assert!(!dir.join("fig11c.csv").exists(), "nothing is written on bad input");
-    let _ = std::fs::remove_dir_all(&dir);
 }

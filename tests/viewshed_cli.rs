@@ -1,32 +1,16 @@
 //! `covrank viewshed` run as a separate process on the volcano DEM of `tests/data`: the files it writes
 //! equal an in-process computation, and bad input fails with a message.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use std::path::Path;
 
 use covrank_component::engine::grid::Grid;
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::read_raw_f32;
 use covrank_component::engine::visibility::{ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
 
-/// A file of the real test DEMs: `$COVRANK_TEST_DATA`, or `tests/data`.
-fn data(name: &str) -> PathBuf {
-    match std::env::var_os("COVRANK_TEST_DATA") {
-        Some(d) => PathBuf::from(d).join(name),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name),
-    }
-}
-
-/// A fresh directory for one test's files.
-fn temp_dir(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("covrank-viewshed-cli-{}-{test}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
-
-fn covrank(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_covrank")).args(args).output().expect("covrank runs")
-}
+use common::{TempDir, covrank, data};
 
 fn volcano() -> Grid<f32> {
     read_raw_f32(&data("volcano_maungawhau_10m.f32")).expect("volcano reads")
@@ -49,7 +33,7 @@ fn expected(v: &mut dyn Viewshed, x: f64, y: f64, height: f64, max_distance_m: f
 
 #[test]
 fn raw_output_equals_the_in_process_viewshed() {
-    let dir = temp_dir("raw");
+    let dir = TempDir::new("viewshed-raw");
     for (dem, x, y, extra, reference) in [
         ("volcano_maungawhau_10m.f32", "275", "295", vec![], false),
         ("volcano_maungawhau_10m.tif", "305", "195", vec!["--height", "2.5"], false),
@@ -79,12 +63,11 @@ fn raw_output_equals_the_in_process_viewshed() {
             assert!(written.contains(&2) && written.contains(&1));
         }
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn geotiff_and_png_outputs_are_written() {
-    let dir = temp_dir("tif-png");
+    let dir = TempDir::new("viewshed-tif-png");
     let dem = data("volcano_maungawhau_10m.tif");
     let dem = dem.to_str().expect("utf-8");
     let tif = dir.join("v.tif");
@@ -111,12 +94,11 @@ fn geotiff_and_png_outputs_are_written() {
     assert_eq!(info.width % 61, 0);
     assert_eq!(info.height % 87, 0);
     assert_eq!(info.width / 61, info.height / 87);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn bad_input_fails_with_a_message() {
-    let dir = temp_dir("bad");
+    let dir = TempDir::new("viewshed-bad");
     let dem = data("volcano_maungawhau_10m.f32");
     let dem = dem.to_str().expect("utf-8");
     let out = dir.join("v.u8");
@@ -147,5 +129,4 @@ fn bad_input_fails_with_a_message() {
     let run = covrank(&["viewshed", "--dem", "/nonexistent/dem.tif", "--x", "1", "--y", "1", "--out", out]);
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("/nonexistent/dem.tif"));
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,4 +1,6 @@
-//! Helpers of the multi-process service tests: the service as a child process (sleep mode, pinned
+//! Helpers of the root integration tests: the test data ([`data`]), a temporary directory removed
+//! on drop ([`TempDir`]) and the covrank binary ([`covrank`]); for the multi-process service tests,
+//! the service as a child process (sleep mode, pinned
 //! to core 0 with `taskset` where there are two cores), the test as the host (pinned to core 1),
 //! a unique instance prefix per test, a watchdog, clean shutdown and /dev/shm cleanup on drop.
 #![allow(dead_code)]
@@ -161,4 +163,66 @@ impl Drop for ServiceProcess {
         self.watchdog_cancel.store(true, Ordering::Relaxed);
         remove_shm_files(&self.prefix);
     }
+}
+
+// ----- test data, temporary directories, the covrank binary -----
+
+/// A file of the real test data: `$COVRANK_TEST_DATA/name`, or the repository's `tests/data/name`.
+pub fn data(name: &str) -> PathBuf {
+    match std::env::var_os("COVRANK_TEST_DATA") {
+        Some(d) => PathBuf::from(d).join(name),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name),
+    }
+}
+
+/// A file of `examples/scenarios`.
+pub fn example_scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios").join(name)
+}
+
+/// A fresh, empty directory under the system's temporary directory, unique per process, test and
+/// call; removed with everything in it when dropped (also when the test panics).
+#[derive(Debug)]
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// Creates `covrank-<test>-<pid>-<n>` (emptied first if a crashed run left it).
+    pub fn new(test: &str) -> Self {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let d = std::env::temp_dir().join(format!("covrank-{test}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("temp dir {}: {e}", d.display()));
+        Self(d)
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+
+    /// A path inside the directory.
+    pub fn join(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// The directory as UTF-8 (for argument lists).
+    pub fn str(&self) -> &str {
+        self.0.to_str().expect("utf-8 temp path")
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A command running the covrank binary of this build.
+pub fn covrank_command() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_covrank"))
+}
+
+/// Runs the covrank binary with `args` to completion and returns what it printed.
+pub fn covrank<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Output {
+    covrank_command().args(args).output().expect("covrank runs")
 }
