@@ -2,6 +2,7 @@
 //! service, with pictures, a timeline and a summary; `--compare` runs the same missions with
 //! baseline choice rules.
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -42,8 +43,8 @@ pub struct DemoArgs {
     /// Also run the baselines (priority order, nearest first, random) over several seeds.
     #[arg(long)]
     pub compare: bool,
-    /// Number of seeds for --compare.
-    #[arg(long, default_value_t = 5)]
+    /// Number of seeds for --compare (at least 1).
+    #[arg(long, default_value_t = 5, value_parser = crate::at_least_one::<u64>)]
     pub seeds: u64,
     /// Seed of the built-in site and of the surprises.
     #[arg(long, default_value_t = 1)]
@@ -57,7 +58,8 @@ pub struct DemoArgs {
     pub quick: bool,
     /// How the coverage planner picks from the service's ranking: per-time (contribution per
     /// second of mission time, the default), top (highest contribution), probabilistic (the
-    /// paper's rule, the service's suggestion).
+    /// service's probabilistic suggestion to add, the bottom entry to shed) or paper (the
+    /// paper's probabilistic rule for both adding and shedding).
     #[arg(long, value_enum, default_value_t = PickArg::PerTime)]
     pub pick: PickArg,
     /// Rank pending observations by their true removal loss instead of the paper's c(o, E).
@@ -101,6 +103,7 @@ impl ServiceChild {
             .arg("serve")
             .arg("--scenario")
             .arg(scenario)
+            .args(crate::serve_log_flags())
             .args(["--prefix", &prefix, "--top-k", &top_k.to_string(), "--seed", &seed.to_string()])
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::null())
@@ -201,6 +204,8 @@ fn summary_json(site: &Site, o: &Outcome, transport: &str) -> serde_json::Value 
         "final_requested": requested,
         "coverage_true_terrain": o.true_score,
         "coverage_engine_view": o.log.executed_score,
+        "coverage_unit": COVERAGE_UNIT,
+        "cell_size_m": site.a_priori.geometry().cell_size,
         "distance_m": o.log.distance_m,
         "mission_time_used_s": o.log.end_time_s,
         "mission_duration_s": m.duration_s,
@@ -226,6 +231,11 @@ fn summary_json(site: &Site, o: &Outcome, transport: &str) -> serde_json::Value 
     })
 }
 
+/// What a coverage score counts (the engine's score(E), `engine::coverage`).
+const COVERAGE_UNIT: &str = "cell-weights: the sum over the working-grid cells of the best quality x field of view x \
+     visibility x priority among the executed observations (each factor in [0, 1]; a cell seen at full quality \
+     with priority 1 counts 1); times the cell area, quality- and priority-weighted square metres";
+
 fn summary_text(v: &serde_json::Value) -> String {
     let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let p = &v["planner"];
@@ -233,7 +243,9 @@ fn summary_text(v: &serde_json::Value) -> String {
     format!(
         "covrank demo: {site} over {transport}\n\
          observations executed: {ex} of {cand} candidates\n\
-         coverage score (true terrain): {cov:.1}   (ranker's view with learnt terrain: {view:.1})\n\
+         coverage score (true terrain): {cov:.1} cell-weights ({cov_m2:.1} weighted m^2 at {cell} m cells; \
+         ranker's view with learnt terrain: {view:.1})\n\
+         score unit: {unit}\n\
          distance driven: {dist:.1} m\n\
          mission time used: {tu:.0} of {td:.0} s\n\
          battery: lowest {bmin:.1} Wh (reserve {res:.1}, capacity {cap:.0})\n\
@@ -248,6 +260,9 @@ fn summary_text(v: &serde_json::Value) -> String {
         cand = v["candidates"],
         cov = f("coverage_true_terrain"),
         view = f("coverage_engine_view"),
+        cov_m2 = f("coverage_true_terrain") * f("cell_size_m") * f("cell_size_m"),
+        cell = f("cell_size_m"),
+        unit = COVERAGE_UNIT,
         dist = f("distance_m"),
         tu = f("mission_time_used_s"),
         td = f("mission_duration_s"),
@@ -325,10 +340,8 @@ fn timeline_csv(log: &MissionLog) -> String {
 }
 
 /// Runs `covrank demo`.
-#[allow(clippy::print_stdout)]
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let size = if args.quick { SiteSize::Quick } else { SiteSize::Full };
     let pick = match args.pick {
         PickArg::PerTime => PickRule::PerTime,
@@ -336,17 +349,19 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         PickArg::Probabilistic => PickRule::Probabilistic,
         PickArg::Paper => PickRule::Paper,
     };
+    // the site first: a bad scenario leaves no output folder behind (its errors name the file)
     let site = match &args.scenario {
-        Some(p) => Site::from_scenario(p).with_context(|| format!("loading {}", p.display()))?,
+        Some(p) => Site::from_scenario(p)?,
         None => builtin(args.seed, size),
     };
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let service_scenario = site.write_service_scenario(&args.out.join("site"))?;
     let service_scenario = service_scenario.canonicalize().unwrap_or(service_scenario);
     let shed_mode = if args.removal_loss { ShedMode::RemovalLoss } else { ShedMode::Contribution };
     let knobs = Knobs { pick, shed_mode };
     let service_mode = !args.in_process && shed_mode == ShedMode::Contribution;
     if !args.in_process && !service_mode {
-        eprintln!("note: `covrank serve` ranks by the paper's c(o, E); --removal-loss runs in-process");
+        tracing::warn!("`covrank serve` ranks by the paper's c(o, E); --removal-loss runs in-process");
     }
     let mut prefix = None;
     let (o, transport) = if service_mode {
@@ -367,20 +382,21 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let text = summary_text(&v);
     std::fs::write(args.out.join("summary.txt"), &text)?;
     std::fs::write(args.out.join("timeline.csv"), timeline_csv(&o.log))?;
-    print!("{text}");
-    println!("pictures:");
+    let mut out = std::io::stdout().lock();
+    write!(out, "{text}")?;
+    writeln!(out, "pictures:")?;
     for p in &pics {
-        println!("  {}", p.display());
+        writeln!(out, "  {}", p.display())?;
     }
-    println!("service scenario (for `covrank serve`): {}", service_scenario.display());
+    writeln!(out, "service scenario (for `covrank serve`): {}", service_scenario.display())?;
     if args.compare {
         let fixed = args.scenario.as_ref().map(|_| site.clone());
         let table = compare(fixed.as_ref(), size, knobs, args.seeds)?;
         std::fs::write(args.out.join("compare.txt"), &table)?;
-        print!("{table}");
+        write!(out, "{table}")?;
     }
-    println!("summary: {}", args.out.join("summary.txt").display());
-    println!("done in {:.2} s", t0.elapsed().as_secs_f64());
+    writeln!(out, "summary: {}", args.out.join("summary.txt").display())?;
+    writeln!(out, "done in {:.2} s", t0.elapsed().as_secs_f64())?;
     Ok(())
 }
 

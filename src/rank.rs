@@ -1,5 +1,6 @@
-//! `covrank rank --scenario S [--json]`: builds the engine from a scenario and prints the scores,
-//! both rankings and the upper bound.
+//! `covrank rank --scenario S [--json] [--k K] [--shed-mode M] [--rank-by R]`: builds the engine
+//! from a scenario and prints the scores, both rankings (each headed by what orders it) and the
+//! upper bound.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -17,13 +18,14 @@ pub struct RankArgs {
     /// print JSON instead of text
     #[arg(long)]
     pub json: bool,
-    /// k of the upper bound: the best score reachable by adding k more observations
-    #[arg(long, default_value_t = 1)]
+    /// k of the upper bound: the best score reachable by adding k more observations (at least 1)
+    #[arg(long, default_value_t = 1, value_parser = crate::at_least_one::<usize>)]
     pub k: usize,
-    /// pending ranking key: contribution (c(o, E), the paper) or removal-loss
+    /// what ranks the pending observations: contribution (c(o, E), the paper) or removal-loss
+    /// (score(P) - score(P without o))
     #[arg(long, value_enum, default_value_t = ShedArg::Contribution)]
     pub shed_mode: ShedArg,
-    /// rank by contribution or contribution per unit cost
+    /// whether both rankings divide by the observations' cost: contribution or per-unit-cost
     #[arg(long, value_enum, default_value_t = RankByArg::Contribution)]
     pub rank_by: RankByArg,
 }
@@ -71,9 +73,28 @@ fn report(engine: &CoverageEngine, k: usize) -> Report {
     }
 }
 
+/// The headings of the two lists: what each is ordered by, and what the numbers are (the
+/// contribution itself, also when the order divides it by the cost).
+fn headings(args: &RankArgs) -> (String, String) {
+    let (requested, pending) = match args.shed_mode {
+        ShedArg::Contribution => ("c(o, P)", "c(o, E)"),
+        ShedArg::RemovalLoss => ("c(o, P)", "removal loss score(P) - score(P without o)"),
+    };
+    match args.rank_by {
+        RankByArg::Contribution => {
+            (format!("requested (highest {requested} first):"), format!("pending (lowest {pending} first):"))
+        }
+        RankByArg::PerUnitCost => (
+            format!("requested (highest {requested} / cost first; shown: {requested}):"),
+            format!("pending (lowest {pending} / cost first; shown: {pending}):"),
+        ),
+    }
+}
+
 /// Runs `covrank rank`.
 pub fn run(args: &RankArgs) -> anyhow::Result<()> {
-    let scenario = Scenario::load(&args.scenario).with_context(|| format!("loading {}", args.scenario.display()))?;
+    // the scenario's errors name its file
+    let scenario = Scenario::load(&args.scenario)?;
     let config = EngineConfig {
         shed_mode: match args.shed_mode {
             ShedArg::Contribution => ShedMode::Contribution,
@@ -85,7 +106,8 @@ pub fn run(args: &RankArgs) -> anyhow::Result<()> {
         },
         seed: 0,
     };
-    let engine = scenario.build(&config).with_context(|| format!("building {}", args.scenario.display()))?;
+    let engine =
+        scenario.build(&config).with_context(|| format!("building the engine of {}", args.scenario.display()))?;
     let r = report(&engine, args.k);
     let mut out = std::io::stdout().lock();
     if args.json {
@@ -104,11 +126,12 @@ pub fn run(args: &RankArgs) -> anyhow::Result<()> {
     writeln!(out, "executed score    {:.4}", r.executed_score)?;
     writeln!(out, "pending score     {:.4}", r.pending_score)?;
     writeln!(out, "upper bound (k={}) {:.4}", args.k, r.upper_bound)?;
-    writeln!(out, "requested (highest c(o, P) first):")?;
+    let (requested, pending) = headings(args);
+    writeln!(out, "{requested}")?;
     for e in &r.requested {
         writeln!(out, "  {:>8}  {:.4}", e.id, e.contribution)?;
     }
-    writeln!(out, "pending (lowest first):")?;
+    writeln!(out, "{pending}")?;
     for e in &r.pending {
         writeln!(out, "  {:>8}  {:.4}", e.id, e.contribution)?;
     }

@@ -19,8 +19,8 @@ pub struct ServeArgs {
     /// how the event loop waits: sleep on a WaitSet (default), spin (a core), or spin then sleep
     #[arg(long, value_enum, default_value_t = ModeArg::Sleep)]
     pub mode: ModeArg,
-    /// K: requested and pending entries per ranking (and the k of the upper bound)
-    #[arg(long, default_value_t = 32)]
+    /// K: requested and pending entries per ranking (and the k of the upper bound), at least 1
+    #[arg(long, default_value_t = 32, value_parser = crate::at_least_one::<usize>)]
     pub top_k: usize,
     /// seed of the probabilistic add/shed suggestions
     #[arg(long, default_value_t = 0)]

@@ -86,6 +86,9 @@ pub fn run(args: &ViewshedArgs) -> anyhow::Result<()> {
         Some(m) if m.is_nan() || m < 0.0 => bail!("--max-distance {m} must be a number of metres >= 0"),
         Some(m) => m / geometry.cell_size,
     };
+    if !(args.height.is_finite() && args.height >= 0.0) {
+        bail!("--height {} must be a finite number >= 0 (metres above the ground)", args.height);
+    }
     if !(args.target_height.is_finite() && args.target_height >= 0.0) {
         bail!("--target-height {} must be a finite number of metres >= 0", args.target_height);
     }
