@@ -1,4 +1,4 @@
-//! The scenario file (DESIGN.md section 4): terrain, priority, instruments and observations,
+//! The scenario file (`docs/scenario.md`): terrain, priority, instruments and observations,
 //! TOML or JSON by extension, unknown keys an error, paths relative to the scenario file.
 
 use std::path::{Path, PathBuf};
