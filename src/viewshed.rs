@@ -7,7 +7,6 @@
 //! `--target-height`. The DEM's own resolution; `--reference` uses the exact R3 definition instead
 //! of the production sweep.
 
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -15,6 +14,7 @@ use anyhow::{Context, bail};
 use covrank_component::engine::grid::{CellWindow, Grid};
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::{load_dem, write_geotiff_u8};
+use covrank_host_example::viewshed_picture::{self, ViewshedScene};
 use covrank_component::engine::visibility::{
     ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest, Visibility,
 };
@@ -106,7 +106,7 @@ pub fn run(args: &ViewshedArgs) -> anyhow::Result<()> {
         window: geometry.full_window(),
     };
     let codes = compute(&terrain, &req, args.reference)?;
-    write(&args.out, format, &terrain, &origin, &codes)?;
+    write(&args.out, format, &terrain, args, &codes)?;
 
     let count = |v: Visibility| codes.iter().filter(|&&c| c == v.code()).count();
     eprintln!(
@@ -180,69 +180,28 @@ fn write(
     path: &Path,
     format: OutFormat,
     terrain: &Grid<f32>,
-    origin: &SightOrigin,
+    args: &ViewshedArgs,
     codes: &[u8],
 ) -> anyhow::Result<()> {
     match format {
         OutFormat::Raw => std::fs::write(path, codes).with_context(|| format!("cannot write {}", path.display())),
         OutFormat::GeoTiff => write_geotiff_u8(path, terrain.geometry(), codes)
             .with_context(|| format!("cannot write {}", path.display())),
-        OutFormat::Png => write_png(path, terrain, origin, codes),
-    }
-}
-
-/// Colours of the picture.
-const HIDDEN_RGB: [u8; 3] = [40, 40, 48];
-const VISIBLE_RGB: [u8; 3] = [236, 236, 228];
-const BEYOND_RGB: [u8; 3] = [128, 128, 128];
-const OBSERVER_RGB: [u8; 3] = [220, 30, 30];
-
-/// A picture: hidden dark, visible light, beyond grey, the observer a red cross. Small DEMs are
-/// enlarged by an integer factor (cells stay square) so the longer side is about 512 pixels.
-fn write_png(path: &Path, terrain: &Grid<f32>, origin: &SightOrigin, codes: &[u8]) -> anyhow::Result<()> {
-    let g = terrain.geometry();
-    let scale = (512 / g.rows.max(g.cols)).clamp(1, 8);
-    let (w, h) = (g.cols * scale, g.rows * scale);
-    let (w32, h32) = (u32::try_from(w), u32::try_from(h));
-    let (Ok(w32), Ok(h32)) = (w32, h32) else {
-        bail!("{}: a {w} x {h} picture is too large for PNG", path.display());
-    };
-    let mut rgb = vec![0u8; w * h * 3];
-    for (i, &code) in codes.iter().enumerate() {
-        let colour = match code {
-            1 => VISIBLE_RGB,
-            2 => BEYOND_RGB,
-            _ => HIDDEN_RGB,
-        };
-        let (r, c) = (i / g.cols, i % g.cols);
-        for dy in 0..scale {
-            let row = (r * scale + dy) * w;
-            for dx in 0..scale {
-                let p = (row + c * scale + dx) * 3;
-                rgb[p..p + 3].copy_from_slice(&colour);
-            }
+        OutFormat::Png => {
+            let source = args.dem.file_name().map_or_else(|| args.dem.display().to_string(), |n| n.to_string_lossy().into());
+            let scene = ViewshedScene {
+                terrain,
+                codes,
+                observer: Point2::new(args.x, args.y),
+                observer_height: args.height,
+                target_height: args.target_height,
+                max_distance: args.max_distance,
+                source: &source,
+            };
+            // the error names the file already
+            Ok(viewshed_picture::write_png(&scene, path)?)
         }
     }
-    // the observer: a cross of arm length max(3 px, 2 cells) centred on its exact position
-    let cx = ((origin.col + 0.5) * scale as f64) as i64;
-    let cy = ((origin.row + 0.5) * scale as f64) as i64;
-    let arm = (2 * scale as i64).max(3);
-    for d in -arm..=arm {
-        for (x, y) in [(cx + d, cy), (cx, cy + d)] {
-            if (0..w as i64).contains(&x) && (0..h as i64).contains(&y) {
-                let p = (y as usize * w + x as usize) * 3;
-                rgb[p..p + 3].copy_from_slice(&OBSERVER_RGB);
-            }
-        }
-    }
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut enc = png::Encoder::new(BufWriter::new(file), w32, h32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().with_context(|| format!("cannot write {}", path.display()))?;
-    writer.write_image_data(&rgb).with_context(|| format!("cannot write {}", path.display()))?;
-    writer.finish().with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
 }
 
 #[cfg(test)]

@@ -105,12 +105,29 @@ fn geotiff_and_png_outputs_are_written() {
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let file = std::fs::File::open(&png_path).expect("png written");
     let dec = png::Decoder::new(std::io::BufReader::new(file));
-    let reader = dec.read_info().expect("a PNG");
-    let info = reader.info();
-    // enlarged by an integer factor, cells square
-    assert_eq!(info.width % 61, 0);
-    assert_eq!(info.height % 87, 0);
-    assert_eq!(info.width / 61, info.height / 87);
+    let mut reader = dec.read_info().expect("a PNG");
+    let mut rgb = vec![0; reader.output_buffer_size().expect("size")];
+    let info = reader.next_frame(&mut rgb).expect("pixels");
+    // the map's cells are square blocks of whole pixels, laid out as the picture module says
+    let geometry = *volcano().geometry();
+    let layout = covrank_host_example::viewshed_picture::layout(&geometry);
+    assert_eq!((info.width, info.height), layout.size);
+    // visible cells read warm (amber over the relief), hidden ones cool (indigo)
+    let codes = expected(&mut SweepViewshed::new(), 275.0, 295.0, 1.5, f64::INFINITY);
+    let (mut agree, mut n) = (0, 0);
+    for r in 10..geometry.rows - 10 {
+        for c in 10..geometry.cols - 10 {
+            let p = layout.pixels_per_cell;
+            let (x, y) = (layout.plot_origin.0 + c as u32 * p + p / 2, layout.plot_origin.1 + r as u32 * p + p / 2);
+            let i = 3 * (y * info.width + x) as usize;
+            let (red, blue) = (rgb[i], rgb[i + 2]);
+            let warm = red > blue;
+            n += 1;
+            agree += usize::from(warm == (codes[r * geometry.cols + c] == 1));
+        }
+    }
+    // all but the few cells under the observer's marker
+    assert!(agree + 6 >= n, "{agree} of {n} cells in the colour of their class");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -71,10 +71,13 @@
 //! * [`mission`]: resources (battery, solar day curve, data, drive) and observation needs.
 //! * [`rover`]: the simulated rover and its surprises; [`run`]: one mission end to end.
 //! * [`site`]: the built-in site (true terrain, a priori map, priorities, candidates), scenarios.
-//! * [`raster`], [`pictures`]: PNG drawing and the demo's figures.
+//! * [`raster`], [`figure`], [`pictures`]: pixels and PNG output, charts with axes, scale bars,
+//!   north arrows and legends in the bundled font, and the demo's figures;
+//!   [`viewshed_picture`]: the picture of a viewshed over hillshaded terrain.
 #![forbid(unsafe_code)]
 
 pub mod contract;
+pub mod figure;
 pub mod in_process;
 pub mod instrument;
 pub mod ipc;
@@ -88,5 +91,6 @@ pub mod rover;
 pub mod run;
 pub mod site;
 pub mod tsp;
+pub mod viewshed_picture;
 
 pub use ranker::{CoverageRanker, RankerError, RankingView};

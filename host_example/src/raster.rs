@@ -1,5 +1,6 @@
-//! A small raster drawing kit for the demo's pictures: an RGB canvas, lines, discs, rectangles,
-//! a 5x7 bitmap font, colour ramps, hillshading and PNG output (the `png` crate).
+//! Pixels of the pictures: an RGB image (what plotters' bitmap backend draws on), grids turned
+//! into images, colour ramps, hillshading and PNG output (the `png` crate). The axes, legends and
+//! text are drawn by [`crate::figure`].
 
 use std::path::Path;
 
@@ -55,166 +56,118 @@ pub enum RasterError {
         /// why
         source: png::EncodingError,
     },
+    /// Drawing the axes, text or markers failed.
+    #[error("cannot draw {path}: {reason}")]
+    Draw {
+        /// the file
+        path: String,
+        /// why
+        reason: String,
+    },
+    /// The values to draw do not fit the grid.
+    #[error("{path}: {found} viewshed codes for a grid of {expected} cells")]
+    Size {
+        /// the file
+        path: String,
+        /// cells of the grid
+        expected: usize,
+        /// values given
+        found: usize,
+    },
+    /// The bundled font could not be read.
+    #[error("the bundled font cannot be read")]
+    Font,
+    /// The picture would be larger than a PNG (or memory) allows.
+    #[error("{path}: a {width} x {height} picture is too large")]
+    TooLarge {
+        /// the file
+        path: String,
+        /// width asked for, pixels
+        width: u64,
+        /// height asked for, pixels
+        height: u64,
+    },
 }
 
-/// An RGB image, row 0 at the top.
+/// An RGB image, row 0 at the top, 3 bytes a pixel (the layout plotters' bitmap backend draws on).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Canvas {
-    width: usize,
-    height: usize,
-    px: Vec<Rgb>,
+pub struct RgbImage {
+    width: u32,
+    height: u32,
+    bytes: Vec<u8>,
 }
 
-impl Canvas {
-    /// A canvas filled with `bg`.
-    pub fn new(width: usize, height: usize, bg: Rgb) -> Self {
-        Self { width, height, px: vec![bg; width * height] }
+impl RgbImage {
+    /// An image filled with `bg`.
+    pub fn new(width: u32, height: u32, bg: Rgb) -> Self {
+        let n = width as usize * height as usize;
+        Self { width, height, bytes: bg.iter().copied().cycle().take(3 * n).collect() }
     }
     /// width in pixels
-    pub fn width(&self) -> usize {
+    pub fn width(&self) -> u32 {
         self.width
     }
     /// height in pixels
-    pub fn height(&self) -> usize {
+    pub fn height(&self) -> u32 {
         self.height
     }
     /// The colour at (x, y), if inside.
-    pub fn get(&self, x: usize, y: usize) -> Option<Rgb> {
-        (x < self.width && y < self.height).then(|| self.px[y * self.width + x])
+    pub fn get(&self, x: u32, y: u32) -> Option<Rgb> {
+        (x < self.width && y < self.height).then(|| {
+            let i = 3 * (y as usize * self.width as usize + x as usize);
+            [self.bytes[i], self.bytes[i + 1], self.bytes[i + 2]]
+        })
     }
     /// Sets a pixel; outside is ignored.
-    pub fn set(&mut self, x: i64, y: i64, c: Rgb) {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            self.px[y as usize * self.width + x as usize] = c;
+    pub fn set(&mut self, x: u32, y: u32, c: Rgb) {
+        if x < self.width && y < self.height {
+            let i = 3 * (y as usize * self.width as usize + x as usize);
+            self.bytes[i..i + 3].copy_from_slice(&c);
         }
     }
-    /// Fills a rectangle.
-    pub fn fill_rect(&mut self, x: i64, y: i64, w: i64, h: i64, c: Rgb) {
-        for yy in y..y + h {
-            for xx in x..x + w {
-                self.set(xx, yy, c);
+    /// The pixels, row-major RGB.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+    /// The pixels, row-major RGB, taken.
+    pub fn into_bytes(self) -> Vec<u8> {
+        self.bytes
+    }
+    /// The pixels, mutable (for a drawing backend).
+    pub fn bytes_mut(&mut self) -> &mut [u8] {
+        &mut self.bytes
+    }
+    /// The picture of a grid `width` x `height` pixels, north (row 0) up: each pixel takes the
+    /// colour `color(index, value)` of the cell under its centre.
+    pub fn of_grid<T: Copy>(g: &Grid<T>, width: u32, height: u32, color: impl Fn(usize, T) -> Rgb) -> Self {
+        let (rows, cols) = (g.rows(), g.cols());
+        let cell: Vec<Rgb> = g.data().iter().enumerate().map(|(i, &v)| color(i, v)).collect();
+        let col_of: Vec<usize> =
+            (0..width as usize).map(|x| ((2 * x + 1) * cols / (2 * width as usize).max(1)).min(cols - 1)).collect();
+        let mut img = Self::new(width, height, colors::WHITE);
+        if rows == 0 || cols == 0 {
+            return img;
+        }
+        let row_bytes = 3 * width as usize;
+        for y in 0..height as usize {
+            let r = ((2 * y + 1) * rows / (2 * height as usize)).min(rows - 1);
+            let line = &mut img.bytes[y * row_bytes..(y + 1) * row_bytes];
+            for (x, &c) in col_of.iter().enumerate() {
+                line[3 * x..3 * x + 3].copy_from_slice(&cell[r * cols + c]);
             }
         }
+        img
     }
-    /// Outlines a rectangle.
-    pub fn rect(&mut self, x: i64, y: i64, w: i64, h: i64, c: Rgb) {
-        self.line(x as f64, y as f64, (x + w - 1) as f64, y as f64, c, 1);
-        self.line(x as f64, (y + h - 1) as f64, (x + w - 1) as f64, (y + h - 1) as f64, c, 1);
-        self.line(x as f64, y as f64, x as f64, (y + h - 1) as f64, c, 1);
-        self.line((x + w - 1) as f64, y as f64, (x + w - 1) as f64, (y + h - 1) as f64, c, 1);
-    }
-    /// A line `thickness` pixels wide.
-    pub fn line(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, c: Rgb, thickness: i64) {
-        let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-        let h = thickness / 2;
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            let (x, y) = ((x0 + t * (x1 - x0)).round() as i64, (y0 + t * (y1 - y0)).round() as i64);
-            for dy in -h..thickness - h {
-                for dx in -h..thickness - h {
-                    self.set(x + dx, y + dy, c);
-                }
-            }
-        }
-    }
-    /// A polyline.
-    pub fn polyline(&mut self, pts: &[(f64, f64)], c: Rgb, thickness: i64) {
-        for w in pts.windows(2) {
-            self.line(w[0].0, w[0].1, w[1].0, w[1].1, c, thickness);
-        }
-    }
-    /// A filled disc.
-    pub fn disc(&mut self, cx: f64, cy: f64, r: f64, c: Rgb) {
-        let ri = r.ceil() as i64;
-        for dy in -ri..=ri {
-            for dx in -ri..=ri {
-                if (dx * dx + dy * dy) as f64 <= r * r {
-                    self.set(cx.round() as i64 + dx, cy.round() as i64 + dy, c);
-                }
-            }
-        }
-    }
-    /// A filled circular sector: radius `r` pixels, centred on bearing `az_deg` (clockwise from
-    /// up/north), `width_deg` wide.
-    pub fn sector(&mut self, cx: f64, cy: f64, r: f64, az_deg: f64, width_deg: f64, c: Rgb) {
-        let ri = r.ceil() as i64;
-        for dy in -ri..=ri {
-            for dx in -ri..=ri {
-                let d = ((dx * dx + dy * dy) as f64).sqrt();
-                if d > r || d < 1.0 {
-                    continue;
-                }
-                let b = (dx as f64).atan2(-(dy as f64)).to_degrees();
-                let diff = (b - az_deg).rem_euclid(360.0);
-                let diff = if diff > 180.0 { 360.0 - diff } else { diff };
-                if diff <= width_deg / 2.0 {
-                    self.set(cx.round() as i64 + dx, cy.round() as i64 + dy, c);
-                }
-            }
-        }
-    }
-    /// A ring (circle outline) `thickness` wide.
-    pub fn ring(&mut self, cx: f64, cy: f64, r: f64, c: Rgb, thickness: f64) {
-        let ri = (r + thickness).ceil() as i64;
-        for dy in -ri..=ri {
-            for dx in -ri..=ri {
-                let d = ((dx * dx + dy * dy) as f64).sqrt();
-                if d <= r + thickness / 2.0 && d >= r - thickness / 2.0 {
-                    self.set(cx.round() as i64 + dx, cy.round() as i64 + dy, c);
-                }
-            }
-        }
-    }
-    /// Text in the 5x7 font at `scale` pixels per font pixel; returns the width drawn.
-    pub fn text(&mut self, x: i64, y: i64, s: &str, c: Rgb, scale: i64) -> i64 {
-        let mut cx = x;
-        for ch in s.chars() {
-            let g = glyph(ch);
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..5 {
-                    if bits & (0x10 >> col) != 0 {
-                        self.fill_rect(cx + col * scale, y + row as i64 * scale, scale, scale, c);
-                    }
-                }
-            }
-            cx += 6 * scale;
-        }
-        cx - x
-    }
-    /// Draws a grid with `scale` pixels per cell at (x, y), colouring each value with `color`.
-    pub fn grid<T: Copy>(&mut self, g: &Grid<T>, x: i64, y: i64, scale: i64, color: impl Fn(usize, T) -> Rgb) {
-        for r in 0..g.rows() {
-            for c in 0..g.cols() {
-                let i = r * g.cols() + c;
-                let col = color(i, g.at(r, c));
-                self.fill_rect(x + c as i64 * scale, y + r as i64 * scale, scale, scale, col);
-            }
-        }
-    }
-    /// A horizontal colour-ramp legend with its end labels.
-    #[allow(clippy::too_many_arguments)]
-    pub fn legend(&mut self, x: i64, y: i64, w: i64, ramp: fn(f64) -> Rgb, lo: &str, hi: &str, title: &str) {
-        for k in 0..w {
-            let c = ramp(k as f64 / (w - 1).max(1) as f64);
-            self.fill_rect(x + k, y, 1, 12, c);
-        }
-        self.rect(x - 1, y - 1, w + 2, 14, colors::BLACK);
-        self.text(x, y + 16, lo, colors::BLACK, 1);
-        let hw = 6 * hi.len() as i64;
-        self.text(x + w - hw, y + 16, hi, colors::BLACK, 1);
-        let tw = 6 * title.len() as i64;
-        self.text(x + (w - tw) / 2, y + 16, title, colors::BLACK, 1);
-    }
-    /// Writes the canvas as an 8-bit RGB PNG.
+    /// Writes the image as an 8-bit RGB PNG.
     pub fn write_png(&self, path: &Path) -> Result<(), RasterError> {
         let name = path.display().to_string();
         let f = std::fs::File::create(path).map_err(|source| RasterError::Io { path: name.clone(), source })?;
-        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), self.width as u32, self.height as u32);
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), self.width, self.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::High);
         let mut w = enc.write_header().map_err(|source| RasterError::Png { path: name.clone(), source })?;
-        let bytes: Vec<u8> = self.px.iter().flat_map(|p| p.iter().copied()).collect();
-        w.write_image_data(&bytes).map_err(|source| RasterError::Png { path: name.clone(), source })?;
+        w.write_image_data(&self.bytes).map_err(|source| RasterError::Png { path: name.clone(), source })?;
         w.finish().map_err(|source| RasterError::Png { path: name, source })
     }
 }
@@ -248,15 +201,28 @@ pub fn sand(t: f64) -> Rgb {
     ramp(&[[90, 60, 40], [160, 120, 80], [215, 185, 140], [245, 230, 205]], t)
 }
 
-/// Lambertian hillshade of a terrain grid in [0, 1] (sun from the north-west, 45 deg up, heights
-/// exaggerated 3 times so rocks show); unknown cells give NaN.
-pub fn hillshade(t: &Grid<f32>) -> Vec<f64> {
+/// Alpha compositing: `top` with opacity `alpha` over `base`.
+pub fn over(base: Rgb, top: Rgb, alpha: f64) -> Rgb {
+    mix(base, top, alpha)
+}
+
+/// A grey of brightness `shade` in [0, 1] (NaN, an unknown cell, gives mid grey).
+pub fn grey(shade: f64) -> Rgb {
+    let v = if shade.is_nan() { 0.5 } else { shade.clamp(0.0, 1.0) };
+    let g = (40.0 + 215.0 * v).round() as u8;
+    [g, g, g]
+}
+
+/// Lambertian hillshade of a terrain grid in [0, 1]: sun from the north-west (azimuth 315 deg),
+/// 45 deg above the horizon, heights multiplied by `z_factor` (3 makes the rocks of a rover site
+/// show; 1 for a DEM at its true relief). Unknown cells and their neighbours give NaN.
+pub fn hillshade(t: &Grid<f32>, z_factor: f64) -> Vec<f64> {
     let (rows, cols) = (t.rows(), t.cols());
     let s = t.geometry().cell_size;
     let h = |r: isize, c: isize| -> f64 {
         let r = r.clamp(0, rows as isize - 1) as usize;
         let c = c.clamp(0, cols as isize - 1) as usize;
-        3.0 * t.at(r, c) as f64
+        z_factor * t.at(r, c) as f64
     };
     let (az, alt) = (315f64.to_radians(), 45f64.to_radians());
     let mut out = Vec::with_capacity(rows * cols);
@@ -284,64 +250,6 @@ pub fn finite_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     if lo > hi { (0.0, 1.0) } else { (lo, hi) }
 }
 
-/// The 5x7 glyph of `ch` (rows top to bottom, bit 4 the leftmost column); lowercase is drawn as
-/// uppercase, unknown characters as a box.
-fn glyph(ch: char) -> [u8; 7] {
-    match ch.to_ascii_uppercase() {
-        ' ' => [0, 0, 0, 0, 0, 0, 0],
-        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
-        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
-        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
-        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
-        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
-        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
-        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
-        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
-        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
-        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
-        'A' => [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
-        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
-        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
-        'D' => [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C],
-        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
-        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
-        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
-        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
-        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
-        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
-        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
-        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
-        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
-        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
-        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
-        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
-        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
-        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
-        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
-        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
-        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
-        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
-        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
-        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
-        'Y' => [0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04],
-        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
-        '.' => [0, 0, 0, 0, 0, 0x0C, 0x0C],
-        ',' => [0, 0, 0, 0, 0x0C, 0x04, 0x08],
-        ':' => [0, 0x0C, 0x0C, 0, 0x0C, 0x0C, 0],
-        '-' => [0, 0, 0, 0x1F, 0, 0, 0],
-        '+' => [0, 0x04, 0x04, 0x1F, 0x04, 0x04, 0],
-        '=' => [0, 0, 0x1F, 0, 0x1F, 0, 0],
-        '/' => [0, 0x01, 0x02, 0x04, 0x08, 0x10, 0],
-        '%' => [0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03],
-        '(' => [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02],
-        ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
-        '_' => [0, 0, 0, 0, 0, 0, 0x1F],
-        '>' => [0x08, 0x04, 0x02, 0x01, 0x02, 0x04, 0x08],
-        '<' => [0x02, 0x04, 0x08, 0x10, 0x08, 0x04, 0x02],
-        _ => [0x1F, 0x11, 0x11, 0x11, 0x11, 0x11, 0x1F],
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -349,36 +257,55 @@ mod tests {
 
     #[test]
     fn png_round_trips_through_the_decoder() {
-        let mut c = Canvas::new(20, 10, colors::WHITE);
-        c.line(0.0, 0.0, 19.0, 9.0, colors::RED, 1);
-        c.text(1, 1, "A1", colors::BLACK, 1);
+        let mut img = RgbImage::new(20, 10, colors::WHITE);
+        img.set(0, 0, colors::RED);
+        img.set(19, 9, colors::BLUE);
+        img.set(20, 0, colors::BLACK); // outside: ignored
         let dir = std::env::temp_dir().join(format!("covrank-raster-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
         let path = dir.join("t.png");
-        c.write_png(&path).expect("written");
+        img.write_png(&path).expect("written");
         let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).expect("open")));
         let mut r = dec.read_info().expect("header");
         let mut buf = vec![0; r.output_buffer_size().expect("size")];
         let info = r.next_frame(&mut buf).expect("frame");
         assert_eq!((info.width, info.height), (20, 10));
         assert_eq!(&buf[0..3], &colors::RED);
+        assert_eq!(&buf[buf.len() - 3..], &colors::BLUE);
+        assert_eq!(&buf[3..6], &colors::WHITE);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_grid_picture_keeps_north_up_and_each_cell_in_its_block() {
+        // 2 rows x 3 columns, 4 pixels a cell: row 0 (north) at the top
+        let g = GridGeometry::new(2, 3, 1.0, 0.0, 2.0).expect("geometry");
+        let t = Grid::from_vec(g, vec![0u8, 1, 2, 3, 4, 5]).expect("grid");
+        let img = RgbImage::of_grid(&t, 12, 8, |i, v| [i as u8, v * 10, 0]);
+        assert_eq!((img.width(), img.height()), (12, 8));
+        for (x, y, cell) in [(0, 0, 0u8), (11, 0, 2), (4, 3, 1), (0, 4, 3), (11, 7, 5), (7, 7, 4)] {
+            assert_eq!(img.get(x, y), Some([cell, cell * 10, 0]), "pixel ({x}, {y})");
+        }
+        assert_eq!(img.get(12, 0), None);
     }
 
     #[test]
     fn hillshade_of_flat_terrain_is_uniform_and_ramps_are_bounded() {
         let g = GridGeometry::new(5, 5, 1.0, 0.0, 5.0).expect("geometry");
         let t = Grid::filled(g, 3.0f32);
-        let h = hillshade(&t);
+        let h = hillshade(&t, 3.0);
         assert!(h.iter().all(|v| (v - 45f64.to_radians().sin()).abs() < 1e-12));
-        let mut c = Canvas::new(41, 41, colors::WHITE);
-        c.sector(20.0, 20.0, 15.0, 90.0, 30.0, colors::RED);
-        assert_eq!(c.get(30, 20), Some(colors::RED)); // east of the centre
-        assert_eq!(c.get(10, 20), Some(colors::WHITE)); // west
-        assert_eq!(c.get(20, 10), Some(colors::WHITE)); // north
+        // a slope facing the sun (north-west, heights rising to the south-east) is brighter
+        // than one facing away
+        let facing_nw = Grid::from_vec(g, (0..25).map(|i| ((i / 5) + (i % 5)) as f32 * 0.3).collect()).expect("grid");
+        let facing_se = Grid::from_vec(g, (0..25).map(|i| -(((i / 5) + (i % 5)) as f32) * 0.3).collect()).expect("grid");
+        assert!(hillshade(&facing_nw, 1.0)[12] > hillshade(&facing_se, 1.0)[12] + 0.3);
+        assert!(hillshade(&Grid::filled(g, f32::NAN), 1.0).iter().all(|v| v.is_nan()));
+        assert_eq!(grey(f64::NAN), grey(0.5));
         assert_eq!(viridis(0.0), [68, 1, 84]);
         assert_eq!(viridis(1.0), [253, 231, 37]);
         assert_eq!(viridis(f64::NAN), viridis(0.0));
         assert_eq!(heat(2.0), heat(1.0));
+        assert_eq!(over([0, 0, 0], [200, 100, 50], 0.5), [100, 50, 25]);
     }
 }
