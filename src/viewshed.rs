@@ -14,10 +14,10 @@ use anyhow::{Context, bail};
 use covrank_component::engine::grid::{CellWindow, Grid};
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::{load_dem, write_geotiff_u8};
-use covrank_host_example::viewshed_picture::{self, ViewshedScene};
 use covrank_component::engine::visibility::{
     ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest, Visibility,
 };
+use covrank_host_example::viewshed_picture::{self, ViewshedScene};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Arguments of `covrank viewshed`.
@@ -176,19 +176,14 @@ fn progress(work: f64, len: u64, what: &str) -> ProgressBar {
 }
 
 /// Writes the codes in the chosen format.
-fn write(
-    path: &Path,
-    format: OutFormat,
-    terrain: &Grid<f32>,
-    args: &ViewshedArgs,
-    codes: &[u8],
-) -> anyhow::Result<()> {
+fn write(path: &Path, format: OutFormat, terrain: &Grid<f32>, args: &ViewshedArgs, codes: &[u8]) -> anyhow::Result<()> {
     match format {
         OutFormat::Raw => std::fs::write(path, codes).with_context(|| format!("cannot write {}", path.display())),
         OutFormat::GeoTiff => write_geotiff_u8(path, terrain.geometry(), codes)
             .with_context(|| format!("cannot write {}", path.display())),
         OutFormat::Png => {
-            let source = args.dem.file_name().map_or_else(|| args.dem.display().to_string(), |n| n.to_string_lossy().into());
+            let source =
+                args.dem.file_name().map_or_else(|| args.dem.display().to_string(), |n| n.to_string_lossy().into());
             let scene = ViewshedScene {
                 terrain,
                 codes,

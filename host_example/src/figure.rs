@@ -1,5 +1,5 @@
 //! Figures: plotters charts drawn on an [`RgbImage`] with the bundled DejaVu Sans font (rendered
-//! through ab_glyph, so no system font is needed), and the parts every map shares: axes in metres
+//! with ab_glyph, so no system font is needed), and the parts every map shares: axes in metres
 //! with ticks at round numbers, a scale bar, a north arrow, colour bars with their units, and
 //! legends of markers and colours.
 //!
@@ -11,10 +11,10 @@ use std::error::Error;
 use std::path::Path;
 use std::sync::OnceLock;
 
+use ab_glyph::{Font, FontRef, PxScale, ScaleFont, point};
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::contract::{GridGeometry, Point2};
 use crate::raster::{RasterError, Rgb, RgbImage, colors};
@@ -28,29 +28,101 @@ pub type MapCoord = Cartesian2d<Ticked, Ticked>;
 /// A map chart on a figure.
 pub type MapChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, MapCoord>;
 
-/// The family the bundled font is registered under.
-const FONT_FAMILY: &str = "sans-serif";
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`).
 static DEJAVU_SANS: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 /// Larger figures are refused (about 200 MB of pixels).
 const MAX_PIXELS: u64 = 64 << 20;
 
-/// Registers the bundled font with plotters, once per process.
-fn ensure_font() -> Result<(), RasterError> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok =
-        *REGISTERED.get_or_init(|| plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok());
-    if ok { Ok(()) } else { Err(RasterError::Font) }
+/// The bundled font, parsed once per process.
+fn font() -> Result<&'static FontRef<'static>, RasterError> {
+    static FONT: OnceLock<Option<FontRef<'static>>> = OnceLock::new();
+    FONT.get_or_init(|| FontRef::try_from_slice(DEJAVU_SANS).ok()).as_ref().ok_or(RasterError::Font)
 }
 
-/// Black text of `size` pixels in the bundled font.
-pub fn text(size: f64) -> TextStyle<'static> {
-    (FONT_FAMILY, size).into_font().color(&BLACK)
+/// How a piece of text is drawn: its size in pixels (the em), its colour, where its anchor
+/// point is (fractions of its width and line height from the top left: 0.5, 0.5 centres it) and
+/// whether it runs upwards (rotated a quarter turn anticlockwise, as a y-axis title).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Label {
+    /// em size, pixels
+    pub size: f32,
+    /// colour
+    pub color: Rgb,
+    /// anchor across the text: 0 left, 1 right
+    pub h: f32,
+    /// anchor down the line: 0 top, 1 bottom
+    pub v: f32,
+    /// runs upwards
+    pub upwards: bool,
 }
 
-/// Text of `size` pixels centred on its position.
-pub fn text_centred(size: f64) -> TextStyle<'static> {
-    text(size).pos(Pos::new(HPos::Center, VPos::Center))
+impl Label {
+    /// Black text of `size` pixels anchored at its top left.
+    pub fn new(size: f32) -> Self {
+        Self { size, color: colors::BLACK, h: 0.0, v: 0.0, upwards: false }
+    }
+    /// The same text anchored at fractions (h, v) of its box.
+    pub fn at(self, h: f32, v: f32) -> Self {
+        Self { h, v, ..self }
+    }
+    /// The same text centred on its anchor.
+    pub fn centred(self) -> Self {
+        self.at(0.5, 0.5)
+    }
+    /// The same text running upwards.
+    pub fn upwards(self) -> Self {
+        Self { upwards: true, ..self }
+    }
+}
+
+/// The width and line height of `s` at `size` pixels.
+pub fn text_size(s: &str, size: f32) -> Result<(u32, u32), RasterError> {
+    let f = font()?.as_scaled(PxScale::from(size));
+    let (mut caret, mut prev) = (0.0f32, None);
+    for ch in s.chars() {
+        let id = f.glyph_id(ch);
+        if let Some(p) = prev {
+            caret += f.kern(p, id);
+        }
+        caret += f.h_advance(id);
+        prev = Some(id);
+    }
+    Ok((caret.ceil() as u32, (f.ascent() - f.descent()).ceil() as u32))
+}
+
+/// Draws `s` on `a` with its anchor at (x, y), pixels of `a`: glyphs at their kerned advances
+/// and side bearings, anti-aliased over what is below.
+pub fn write(a: &Area<'_>, s: &str, l: Label, (x, y): (i32, i32)) -> DrawResult {
+    let font = font()?;
+    let scale = PxScale::from(l.size);
+    let f = font.as_scaled(scale);
+    let (ascent, height) = (f.ascent(), f.ascent() - f.descent());
+    let mut coverage: Vec<(i32, i32, f32)> = Vec::new();
+    let (mut caret, mut prev) = (0.0f32, None);
+    for ch in s.chars() {
+        let id = f.glyph_id(ch);
+        if let Some(p) = prev {
+            caret += f.kern(p, id);
+        }
+        let glyph = id.with_scale_and_position(scale, point(caret, ascent));
+        caret += f.h_advance(id);
+        prev = Some(id);
+        if let Some(outline) = font.outline_glyph(glyph) {
+            let b = outline.px_bounds();
+            let (gx, gy) = (b.min.x as i32, b.min.y as i32);
+            outline.draw(|px, py, c| coverage.push((gx + px as i32, gy + py as i32, c)));
+        }
+    }
+    let (ox, oy) = ((caret * l.h).round() as i32, (height * l.v).round() as i32);
+    let color = rgb(l.color);
+    for (tx, ty, c) in coverage {
+        if c > 0.01 {
+            let (tx, ty) = (tx - ox, ty - oy);
+            let p = if l.upwards { (x + ty, y - tx) } else { (x + tx, y + ty) };
+            a.draw_pixel(p, &color.mix(f64::from(c.min(1.0))))?;
+        }
+    }
+    Ok(())
 }
 
 /// A plotters colour.
@@ -66,7 +138,7 @@ pub fn render(
     path: &Path,
     draw: impl FnOnce(&Area<'_>) -> DrawResult,
 ) -> Result<RgbImage, RasterError> {
-    ensure_font()?;
+    font()?;
     if width == 0 || height == 0 || u64::from(width) * u64::from(height) > MAX_PIXELS {
         return Err(RasterError::TooLarge {
             path: path.display().to_string(),
@@ -85,7 +157,12 @@ pub fn render(
 }
 
 /// [`render`], then writes the PNG.
-pub fn save(path: &Path, width: u32, height: u32, draw: impl FnOnce(&Area<'_>) -> DrawResult) -> Result<(), RasterError> {
+pub fn save(
+    path: &Path,
+    width: u32,
+    height: u32,
+    draw: impl FnOnce(&Area<'_>) -> DrawResult,
+) -> Result<(), RasterError> {
     render(width, height, path, draw)?.write_png(path)
 }
 
@@ -122,10 +199,10 @@ pub fn tick_step(lo: f64, hi: f64, max_ticks: usize) -> f64 {
 
 /// Tick values at the multiples of [`tick_step`] within [lo, hi], ascending.
 pub fn ticks(lo: f64, hi: f64, max_ticks: usize) -> Vec<f64> {
-    let (lo, hi) = (lo.min(hi), lo.max(hi));
     if !(lo.is_finite() && hi.is_finite()) {
         return Vec::new();
     }
+    let (lo, hi) = (lo.min(hi), lo.max(hi));
     let step = tick_step(lo, hi, max_ticks);
     let (a, b) = multiples(lo, hi, step);
     (a..=b).map(|k| if k == 0 { 0.0 } else { k as f64 * step }).collect()
@@ -260,31 +337,70 @@ pub fn extent(g: &GridGeometry) -> (f64, f64, f64, f64) {
 /// Draws a map panel's title and axes on `area` (sized by [`map_panel_size`]) and returns the
 /// chart, in metres. Draw the raster with [`draw_raster`] before the markers.
 pub fn map_chart<'a, 'b>(area: &'a Area<'b>, g: &GridGeometry, title: &str) -> DrawResult<MapChart<'a, 'b>> {
-    area.draw_text(title, &text(17.0), (MAP_LEFT as i32, 6))?;
+    write(area, title, Label::new(17.0), (MAP_LEFT as i32, 4))?;
     let (x0, x1, y0, y1) = extent(g);
     let (w, h) = area.dim_in_pixel();
     let (pw, ph) = (w.saturating_sub(MAP_LEFT + MAP_RIGHT), h.saturating_sub(MAP_TOP + MAP_BOTTOM));
     // room for a label every 70 px across, 40 px up
     let (nx, ny) = ((pw / 70).max(2) as usize, (ph / 40).max(2) as usize);
     let (xa, ya) = (Ticked::new(x0, x1, nx), Ticked::new(y0, y1, ny));
-    let (sx, sy) = (xa.spacing(), ya.spacing());
     let mut chart = ChartBuilder::on(area)
         .margin_top(MAP_TOP)
         .margin_right(MAP_RIGHT)
         .x_label_area_size(MAP_BOTTOM)
         .y_label_area_size(MAP_LEFT)
-        .build_cartesian_2d(xa, ya)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (east), m")
-        .y_desc("y (north), m")
-        .label_style(text(13.0))
-        .axis_desc_style(text(14.0))
-        .x_label_formatter(&|v| tick_label(*v, sx))
-        .y_label_formatter(&|v| tick_label(*v, sy))
-        .draw()?;
+        .build_cartesian_2d(xa.clone(), ya.clone())?;
+    axes(area, &mut chart, None)?;
+    label_axes(area, &chart, Some((&xa, "x (east), m")), Some((&ya, "y (north), m")))?;
     Ok(chart)
+}
+
+/// The tick marks and axis lines of a chart, and its grid lines in `grid` when given.
+pub fn axes(_area: &Area<'_>, chart: &mut MapChart<'_, '_>, grid: Option<Rgb>) -> DrawResult {
+    let invisible = ("sans-serif", 13).into_font().color(&TRANSPARENT);
+    let mut mesh = chart.configure_mesh();
+    mesh.label_style(invisible).light_line_style(TRANSPARENT).set_all_tick_mark_size(5);
+    match grid {
+        Some(c) => mesh.bold_line_style(rgb(c)),
+        None => mesh.disable_mesh(),
+    };
+    mesh.draw()?;
+    Ok(())
+}
+
+/// The tick labels and titles of a chart's axes, on `area` (the area the chart was built on).
+pub fn label_axes(
+    area: &Area<'_>,
+    chart: &MapChart<'_, '_>,
+    x: Option<(&Ticked, &str)>,
+    y: Option<(&Ticked, &str)>,
+) -> DrawResult {
+    let (bx, by) = area.get_base_pixel();
+    let (l, t, r, b) = plot_rect(chart);
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    if let Some((axis, title)) = x {
+        for &v in axis.ticks() {
+            let (px, _) = chart.backend_coord(&(v, yr.start));
+            write(area, &tick_label(v, axis.spacing()), Label::new(13.0).at(0.5, 0.0), (px - bx, b - by + 7))?;
+        }
+        if !title.is_empty() {
+            write(area, title, Label::new(14.0).at(0.5, 0.0), ((l + r) / 2 - bx, b - by + 24))?;
+        }
+    }
+    if let Some((axis, title)) = y {
+        let mut widest = 0;
+        for &v in axis.ticks() {
+            let (_, py) = chart.backend_coord(&(xr.start, v));
+            let s = tick_label(v, axis.spacing());
+            widest = widest.max(text_size(&s, 13.0)?.0 as i32);
+            write(area, &s, Label::new(13.0).at(1.0, 0.5), (l - bx - 8, py - by))?;
+        }
+        if !title.is_empty() {
+            let h = text_size(title, 14.0)?.1 as i32;
+            write(area, title, Label::new(14.0).at(0.5, 0.0).upwards(), (l - bx - 14 - widest - h, (t + b) / 2 - by))?;
+        }
+    }
+    Ok(())
 }
 
 /// Fills the plotting area of `chart` with the picture `image(width, height)` makes.
@@ -310,33 +426,79 @@ fn plot_rect<DB: DrawingBackend, CT: CoordTranslate>(chart: &ChartContext<'_, DB
     (xr.start, yr.start, xr.end, yr.end)
 }
 
-/// A scale bar (lower left) and a north arrow (upper right) inside a map's plotting area.
-pub fn map_furniture(root: &Area<'_>, chart: &MapChart<'_, '_>, g: &GridGeometry) -> DrawResult {
-    let (l, t, r, b) = plot_rect(chart);
+/// A rectangle of pixels: left, top, right, bottom.
+pub type PixelRect = (i32, i32, i32, i32);
+
+/// Boxes of `size` pixels `inset` pixels inside the corners of `plot`: lower left, lower right,
+/// upper left, upper right.
+pub fn corner_boxes(plot: PixelRect, (w, h): (i32, i32), inset: i32) -> [PixelRect; 4] {
+    let (l, t, r, b) = plot;
+    let at = |x: i32, y: i32| (x, y, x + w, y + h);
+    [
+        at(l + inset, b - inset - h),
+        at(r - inset - w, b - inset - h),
+        at(l + inset, t + inset),
+        at(r - inset - w, t + inset),
+    ]
+}
+
+/// Of the `candidates` (in order of preference), the one that covers the fewest of the points
+/// `avoid` (grown by `clearance` pixels) without overlapping a box `taken`.
+pub fn free_place(candidates: &[PixelRect], avoid: &[(i32, i32)], clearance: i32, taken: &[PixelRect]) -> PixelRect {
+    let overlaps = |a: &PixelRect, b: &PixelRect| a.0 < b.2 && b.0 < a.2 && a.1 < b.3 && b.1 < a.3;
+    let covered = |c: &PixelRect| {
+        avoid
+            .iter()
+            .filter(|&&(x, y)| {
+                x >= c.0 - clearance && x <= c.2 + clearance && y >= c.1 - clearance && y <= c.3 + clearance
+            })
+            .count()
+    };
+    candidates
+        .iter()
+        .filter(|c| !taken.iter().any(|t| overlaps(c, t)))
+        .min_by_key(|c| covered(c))
+        .or(candidates.first())
+        .copied()
+        .unwrap_or_default()
+}
+
+/// A scale bar and a north arrow inside a map's plotting area, in the corners that cover the
+/// fewest of the pixels `avoid` (the markers): the scale bar preferably lower left, the north
+/// arrow upper right.
+pub fn map_furniture(root: &Area<'_>, chart: &MapChart<'_, '_>, g: &GridGeometry, avoid: &[(i32, i32)]) -> DrawResult {
+    let plot = plot_rect(chart);
+    let (l, _, r, _) = plot;
     let (x0, x1, _, _) = extent(g);
     let width_m = x1 - x0;
     let len = scale_bar_length(width_m);
     let len_px = (len / width_m * f64::from(r - l)).round() as i32;
     let label = format!("{} m", tick_label(len, len));
-    let (tw, _) = root.estimate_text_size(&label, &text(13.0))?;
+    let (tw, _) = text_size(&label, 13.0)?;
     let box_w = len_px.max(tw as i32) + 16;
-    let (bx, by) = (l + 8, b - 8 - 36);
+    let bar = free_place(&corner_boxes(plot, (box_w, 36), 8), avoid, 6, &[]);
+    let arrow_corners = corner_boxes(plot, (32, 52), 8);
+    let arrow = free_place(&[arrow_corners[3], arrow_corners[2], arrow_corners[1], arrow_corners[0]], avoid, 6, &[bar]);
     let backing = ShapeStyle::from(&WHITE.mix(0.85)).filled();
-    root.draw(&Rectangle::new([(bx, by), (bx + box_w, by + 36)], backing))?;
-    root.draw(&Rectangle::new([(bx, by), (bx + box_w, by + 36)], BLACK.stroke_width(1)))?;
+    for (x0, y0, x1, y1) in [bar, arrow] {
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], backing))?;
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], BLACK.stroke_width(1)))?;
+    }
+    let (bx, by) = (bar.0, bar.1);
     let (sx, sy) = (bx + (box_w - len_px) / 2, by + 24);
     root.draw(&Rectangle::new([(sx, sy), (sx + len_px / 2, sy + 6)], BLACK.filled()))?;
     root.draw(&Rectangle::new([(sx, sy), (sx + len_px, sy + 6)], BLACK.stroke_width(1)))?;
-    root.draw_text(&label, &text_centred(13.0), (bx + box_w / 2, by + 11))?;
+    write(root, &label, Label::new(13.0).centred(), (bx + box_w / 2, by + 12))?;
     // north arrow: a split triangle under an N
-    let (cx, top) = (r - 24, t + 8);
-    root.draw(&Rectangle::new([(cx - 16, top), (cx + 16, top + 52)], backing))?;
-    root.draw(&Rectangle::new([(cx - 16, top), (cx + 16, top + 52)], BLACK.stroke_width(1)))?;
-    root.draw_text("N", &text_centred(15.0), (cx, top + 11))?;
+    let (cx, top) = (arrow.0 + 16, arrow.1);
+    write(root, "N", Label::new(15.0).centred(), (cx, top + 11))?;
     let (tip, base) = ((cx, top + 20), top + 46);
     root.draw(&Polygon::new(vec![tip, (cx - 9, base), (cx, base - 7)], BLACK.filled()))?;
     root.draw(&Polygon::new(vec![tip, (cx + 9, base), (cx, base - 7)], WHITE.filled()))?;
-    root.draw(&PathElement::new(vec![tip, (cx - 9, base), (cx, base - 7), (cx + 9, base), tip], BLACK.stroke_width(1)))?;
+    root.draw(&PathElement::new(
+        vec![tip, (cx - 9, base), (cx, base - 7), (cx + 9, base), tip],
+        BLACK.stroke_width(1),
+    ))?;
     Ok(())
 }
 
@@ -456,7 +618,9 @@ pub fn dashed(a: &Area<'_>, pts: &[(i32, i32)], c: Rgb, width: u32, dash: f64) -
             let phase = (along + s) % (2.0 * dash);
             let run = if phase < dash { (dash - phase).min(len - s) } else { (2.0 * dash - phase).min(len - s) };
             if phase < dash {
-                let at = |u: f64| ((p.0 + (q.0 - p.0) * u / len).round() as i32, (p.1 + (q.1 - p.1) * u / len).round() as i32);
+                let at = |u: f64| {
+                    ((p.0 + (q.0 - p.0) * u / len).round() as i32, (p.1 + (q.1 - p.1) * u / len).round() as i32)
+                };
                 a.draw(&PathElement::new(vec![at(s), at(s + run)], rgb(c).stroke_width(width)))?;
             }
             s += run.max(1e-6);
@@ -508,7 +672,7 @@ const ENTRY_GAP: u32 = 20;
 /// The height of a legend row, pixels.
 pub const LEGEND_ROW: u32 = 22;
 /// The text size of legends and colour bars.
-pub const LEGEND_TEXT: f64 = 14.0;
+pub const LEGEND_TEXT: f32 = 14.0;
 
 /// Where legend entries go when they flow left to right in rows at most `avail` pixels wide:
 /// for each entry of width `widths[i]` (key and label), its x offset and its row. An entry wider
@@ -529,9 +693,7 @@ pub fn flow(widths: &[u32], avail: u32) -> Vec<(u32, u32)> {
 
 /// The height [`legend`] takes for `entries` after an optional `title` in rows `avail` wide.
 pub fn legend_height(avail: u32, title: Option<&str>, entries: &[Entry]) -> Result<u32, RasterError> {
-    ensure_font()?;
-    let style = text(LEGEND_TEXT);
-    let width = |s: &str| style.font.box_size(s).map(|b| b.0).map_err(|_| RasterError::Font);
+    let width = |s: &str| text_size(s, LEGEND_TEXT).map(|b| b.0);
     let mut widths = Vec::with_capacity(entries.len() + 1);
     if let Some(t) = title {
         widths.push(width(t)?);
@@ -545,26 +707,25 @@ pub fn legend_height(avail: u32, title: Option<&str>, entries: &[Entry]) -> Resu
 /// Draws a legend with its top-left corner at (x, y), flowing in rows `avail` pixels wide, after
 /// an optional `title` on the first row; returns the height used.
 pub fn legend(a: &Area<'_>, (x, y): (i32, i32), avail: u32, title: Option<&str>, entries: &[Entry]) -> DrawResult<u32> {
-    let style = text(LEGEND_TEXT);
     let mut widths = Vec::with_capacity(entries.len() + 1);
     if let Some(t) = title {
-        widths.push(a.estimate_text_size(t, &style)?.0);
+        widths.push(text_size(t, LEGEND_TEXT)?.0);
     }
     for e in entries {
-        widths.push(KEY_W + KEY_GAP + a.estimate_text_size(&e.label, &style)?.0);
+        widths.push(KEY_W + KEY_GAP + text_size(&e.label, LEGEND_TEXT)?.0);
     }
     let places = flow(&widths, avail);
     let mut rows = 0;
-    let label_style = text(LEGEND_TEXT).pos(Pos::new(HPos::Left, VPos::Center));
+    let label_style = Label::new(LEGEND_TEXT).at(0.0, 0.5);
     for (k, &(dx, row)) in places.iter().enumerate() {
         let (ex, ey) = (x + dx as i32, y + (row * LEGEND_ROW + LEGEND_ROW / 2) as i32);
         rows = rows.max(row + 1);
         match (title, k) {
-            (Some(t), 0) => a.draw_text(t, &label_style, (ex, ey))?,
+            (Some(t), 0) => write(a, t, label_style, (ex, ey))?,
             _ => {
                 let e = &entries[k - usize::from(title.is_some())];
                 draw_key(a, e.key, (ex + (KEY_W / 2) as i32, ey))?;
-                a.draw_text(&e.label, &label_style, (ex + (KEY_W + KEY_GAP) as i32, ey))?;
+                write(a, &e.label, label_style, (ex + (KEY_W + KEY_GAP) as i32, ey))?;
             }
         }
     }
@@ -587,21 +748,13 @@ pub fn colour_bar(
     let hi = if hi - lo > 1e-9 * lo.abs().max(1.0) { hi } else { lo + 1.0 };
     let area = a.clone().shrink((x, y), (width, COLOUR_BAR_H));
     let axis = Ticked::new(lo, hi, (width / 60).max(2) as usize);
-    let step = axis.spacing();
     let mut chart = ChartBuilder::on(&area)
         .margin_left(12)
         .margin_right(12)
         .x_label_area_size(COLOUR_BAR_H - 16)
-        .build_cartesian_2d(axis, 0f64..1f64)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .disable_y_axis()
-        .x_desc(label)
-        .label_style(text(13.0))
-        .axis_desc_style(text(LEGEND_TEXT))
-        .x_label_formatter(&|v| tick_label(*v, step))
-        .draw()?;
+        .build_cartesian_2d(axis.clone(), Ticked::with_ticks(0.0, 1.0, Vec::new()))?;
+    axes(&area, &mut chart, None)?;
+    label_axes(&area, &chart, Some((&axis, label)), None)?;
     let (w, h) = chart.plotting_area().dim_in_pixel();
     let mut img = RgbImage::new(w, h, colors::WHITE);
     for px in 0..w {
@@ -670,6 +823,24 @@ mod tests {
     }
 
     #[test]
+    fn the_scale_bar_and_north_arrow_take_free_corners() {
+        let plot = (0, 0, 400, 300);
+        let corners = corner_boxes(plot, (60, 30), 8);
+        assert_eq!(corners[0], (8, 262, 68, 292));
+        assert_eq!(corners[3], (332, 8, 392, 38));
+        // nothing to avoid: the first choice
+        assert_eq!(free_place(&corners, &[], 6, &[]), corners[0]);
+        // a marker in the lower left (or just outside it, within the clearance) moves the box
+        assert_eq!(free_place(&corners, &[(30, 280)], 6, &[]), corners[1]);
+        assert_eq!(free_place(&corners, &[(72, 280)], 6, &[]), corners[1]);
+        assert_eq!(free_place(&corners, &[(80, 280)], 6, &[]), corners[0]);
+        // a box already placed is not overlapped; when every corner is busy, the least busy
+        assert_eq!(free_place(&corners, &[], 6, &[corners[0]]), corners[1]);
+        let busy = [(30, 280), (31, 280), (350, 280), (350, 281), (30, 20), (350, 20), (351, 20)];
+        assert_eq!(free_place(&corners, &busy, 6, &[]), corners[2]);
+    }
+
+    #[test]
     fn legend_entries_flow_into_rows() {
         // 100 + 20 + 100 fits in 230; the third wraps; a too-wide entry sits alone
         assert_eq!(flow(&[100, 100, 100], 230), vec![(0, 0), (120, 0), (0, 1)]);
@@ -688,8 +859,14 @@ mod tests {
             let panel = root.clone().shrink((0, 0), (w, h));
             let mut chart = map_chart(&panel, &g, "A map")?;
             draw_raster(&mut chart, |pw, ph| RgbImage::new(pw, ph, colors::GREEN))?;
-            map_furniture(root, &chart, &g)?;
-            legend(root, (MAP_LEFT as i32, legend_top), w - MAP_LEFT, None, &[Entry::new(Key::Swatch(colors::RED), "red")])?;
+            map_furniture(root, &chart, &g, &[])?;
+            legend(
+                root,
+                (MAP_LEFT as i32, legend_top),
+                w - MAP_LEFT,
+                None,
+                &[Entry::new(Key::Swatch(colors::RED), "red")],
+            )?;
             Ok(())
         })
         .expect("rendered");
@@ -702,7 +879,10 @@ mod tests {
         assert_eq!(inside(pw - 60, ph - 3), Some(colors::GREEN), "the scale bar stays in the lower left");
         // the axis labels are drawn in the left and bottom margins
         let dark = |x0: u32, y0: u32, x1: u32, y1: u32| {
-            (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| img.get(x, y).is_some_and(|c| c[0] < 100)).count()
+            (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| img.get(x, y).is_some_and(|c| c[0] < 100))
+                .count()
         };
         assert!(dark(0, MAP_TOP, MAP_LEFT - 4, MAP_TOP + ph) > 50, "y tick labels");
         assert!(dark(MAP_LEFT, MAP_TOP + ph + 4, MAP_LEFT + pw, h) > 50, "x tick labels");

@@ -11,12 +11,11 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::contract::{Grid, GridGeometry, ObsState, Point2};
 use crate::figure::{
-    self, Area, COLOUR_BAR_H, DrawResult, Entry, Key, LEGEND_ROW, MAP_LEFT, MapChart, MapCoord,
-    colour_bar, map_chart, map_furniture, map_panel_size, pixels_per_cell, rgb, text,
+    self, Area, COLOUR_BAR_H, DrawResult, Entry, Key, LEGEND_ROW, MAP_LEFT, MapChart, MapCoord, colour_bar, map_chart,
+    map_furniture, map_panel_size, pixels_per_cell, rgb,
 };
 use crate::plan::Step;
 use crate::raster::{RasterError, Rgb, RgbImage, colors, finite_range, heat, hillshade, mix, sand, viridis};
@@ -79,11 +78,19 @@ fn shape_entries(site: &Site, color: Rgb) -> Vec<Entry> {
     out
 }
 
-/// Draws every candidate: a ring for a panorama, a wedge for a pointing, in the colour of its state.
-fn markers(root: &Area<'_>, chart: &MapChart<'_, '_>, site: &Site, state: &dyn Fn(u32) -> Option<ObsState>) -> DrawResult {
+/// Draws every candidate: a ring for a panorama, a wedge for a pointing, in the colour of its
+/// state; returns where they are (the scale bar and north arrow keep clear of them).
+fn markers(
+    root: &Area<'_>,
+    chart: &MapChart<'_, '_>,
+    site: &Site,
+    state: &dyn Fn(u32) -> Option<ObsState>,
+) -> DrawResult<Vec<(i32, i32)>> {
+    let mut at = Vec::with_capacity(site.candidates.len() + 1);
     for c in &site.candidates {
         let fov = site.instruments.get(c.spec.instrument as usize).map_or(360.0, |i| i.fov_deg);
         let p = figure::px(chart, &c.position());
+        at.push(p);
         let color = state_color(state(c.id()));
         if fov >= 360.0 {
             figure::ring(root, p, 5, color)?;
@@ -91,7 +98,10 @@ fn markers(root: &Area<'_>, chart: &MapChart<'_, '_>, site: &Site, state: &dyn F
             figure::wedge(root, p, 18.0, c.spec.azimuth_deg, fov.max(8.0), color)?;
         }
     }
-    figure::square(root, figure::px(chart, &site.mission.start()), 5, colors::CYAN)
+    let start = figure::px(chart, &site.mission.start());
+    at.push(start);
+    figure::square(root, start, 5, colors::CYAN)?;
+    Ok(at)
 }
 
 /// The layout of a figure of `n` map panels side by side over a legend region.
@@ -150,8 +160,8 @@ pub fn terrain_figure(site: &Site, path: &Path) -> Result<(), RasterError> {
             let area = layout.area(root, k as u32);
             let mut chart = map_chart(&area, &g, name)?;
             draw_terrain(&mut chart, t, range)?;
-            markers(root, &chart, site, &|_| Some(ObsState::Requested))?;
-            map_furniture(root, &chart, &g)?;
+            let avoid = markers(root, &chart, site, &|_| Some(ObsState::Requested))?;
+            map_furniture(root, &chart, &g, &avoid)?;
         }
         let (at, w) = layout.below(0);
         colour_bar(root, at, w.min(360), range, &|e| shaded(sand(e), 0.7), "elevation, m")?;
@@ -175,8 +185,8 @@ pub fn priority_figure(site: &Site, path: &Path) -> Result<(), RasterError> {
         figure::draw_raster(&mut chart, |w, h| {
             RgbImage::of_grid(&site.priority, w, h, |i, v| mix(heat(v as f64), shaded(heat(v as f64), hs[i]), 0.4))
         })?;
-        markers(root, &chart, site, &|_| Some(ObsState::Requested))?;
-        map_furniture(root, &chart, &g)?;
+        let avoid = markers(root, &chart, site, &|_| Some(ObsState::Requested))?;
+        map_furniture(root, &chart, &g, &avoid)?;
         let (at, w) = layout.below(0);
         colour_bar(root, at, w.min(360), (0.0, 1.0), &heat, "priority weight (0 to 1)")?;
         figure::legend(root, (at.0, at.1 + COLOUR_BAR_H as i32 + 4), w, None, &shapes)?;
@@ -188,7 +198,11 @@ fn draw_coverage(chart: &mut MapChart<'_, '_>, site: &Site, m: &Grid<f32>) -> Dr
     let hs = hillshade(&site.a_priori, Z_FACTOR);
     figure::draw_raster(chart, |w, h| {
         RgbImage::of_grid(m, w, h, |i, v| {
-            if v > 0.0 { mix(viridis(v as f64), shaded(viridis(v as f64), hs[i]), 0.35) } else { shaded(colors::LIGHT, hs[i]) }
+            if v > 0.0 {
+                mix(viridis(v as f64), shaded(viridis(v as f64), hs[i]), 0.35)
+            } else {
+                shaded(colors::LIGHT, hs[i])
+            }
         })
     })
 }
@@ -220,18 +234,22 @@ pub fn coverage_figure(site: &Site, snap: &Snapshot, driven_path: &[Point2], pat
     let states: BTreeMap<u32, ObsState> = snap.states.iter().copied().collect();
     let t = snap.time_s / 60.0;
     figure::save(path, layout.width(), layout.figure_height(legend_h), |root| {
-        let titles = [format!("Executed coverage E at T+{t:.0} min"), "Pending coverage P (E and the plan)".to_string()];
+        let titles =
+            [format!("Executed coverage E at T+{t:.0} min"), "Pending coverage P (E and the plan)".to_string()];
         for (k, (m, title)) in [&snap.executed, &snap.pending].into_iter().zip(titles).enumerate() {
             let area = layout.area(root, k as u32);
             let mut chart = map_chart(&area, &g, &title)?;
             draw_coverage(&mut chart, site, m)?;
-            figure::path(root, &to_px(&chart, driven_path), colors::RED, 2)?;
+            let driven = to_px(&chart, driven_path);
+            figure::path(root, &driven, colors::RED, 2)?;
             let mut route = vec![snap.position];
             route.extend(snap.planned_path.iter().copied());
-            figure::dashed(root, &to_px(&chart, &route), colors::BLUE, 2, 6.0)?;
-            markers(root, &chart, site, &|id| states.get(&id).copied())?;
+            let route = to_px(&chart, &route);
+            figure::dashed(root, &route, colors::BLUE, 2, 6.0)?;
+            let mut avoid = markers(root, &chart, site, &|id| states.get(&id).copied())?;
             figure::disc(root, figure::px(&chart, &snap.position), 4, colors::MAGENTA)?;
-            map_furniture(root, &chart, &g)?;
+            avoid.extend(driven.into_iter().chain(route));
+            map_furniture(root, &chart, &g, &avoid)?;
         }
         let (at, w) = layout.below(0);
         coverage_bar(root, at, w)?;
@@ -248,10 +266,13 @@ pub fn final_figure(site: &Site, log: &MissionLog, path: &Path) -> Result<(), Ra
     let Some(last) = &log.last else { return Ok(()) };
     let g = *last.executed.geometry();
     let layout = Panels::new(&g, 1);
-    let mut entries =
-        vec![Entry::new(Key::Swatch(colors::GREEN), "executed (number: order)"), Entry::new(Key::Swatch(colors::WHITE), "not executed")];
+    let mut entries = vec![
+        Entry::new(Key::Swatch(colors::GREEN), "executed (number: order)"),
+        Entry::new(Key::Swatch(colors::WHITE), "not executed"),
+    ];
     entries.extend(shape_entries(site, colors::WHITE));
     entries.push(Entry::new(Key::Line(colors::RED), format!("driven, {:.0} m", log.distance_m)));
+    entries.push(Entry::new(Key::Swatch(shaded(colors::LIGHT, 0.7)), "not covered"));
     let (_, avail) = layout.below(0);
     let legend_h = COLOUR_BAR_H + figure::legend_height(avail, None, &entries)? + 8;
     let executed: BTreeSet<u32> = log.executed.iter().copied().collect();
@@ -260,23 +281,25 @@ pub fn final_figure(site: &Site, log: &MissionLog, path: &Path) -> Result<(), Ra
         let area = layout.area(root, 0);
         let mut chart = map_chart(&area, &g, &title)?;
         draw_coverage(&mut chart, site, &last.executed)?;
-        figure::path(root, &to_px(&chart, &log.path), colors::RED, 2)?;
-        markers(root, &chart, site, &|id| {
+        let driven = to_px(&chart, &log.path);
+        figure::path(root, &driven, colors::RED, 2)?;
+        let mut avoid = markers(root, &chart, site, &|id| {
             Some(if executed.contains(&id) { ObsState::Executed } else { ObsState::Requested })
         })?;
-        let style = text(12.0);
+        avoid.extend(driven);
+        let style = figure::Label::new(12.0);
         for (k, id) in log.executed.iter().enumerate() {
             if let Some(c) = site.candidates.iter().find(|c| c.id() == *id) {
                 let (x, y) = figure::px(&chart, &c.position());
                 let label = format!("{}", k + 1);
-                let (tw, _) = root.estimate_text_size(&label, &style)?;
+                let (tw, _) = figure::text_size(&label, style.size)?;
                 let (x0, y0) = (x + 7, y - 19);
                 root.draw(&Rectangle::new([(x0, y0), (x0 + tw as i32 + 5, y0 + 15)], WHITE.mix(0.9).filled()))?;
                 root.draw(&Rectangle::new([(x0, y0), (x0 + tw as i32 + 5, y0 + 15)], BLACK.stroke_width(1)))?;
-                root.draw_text(&label, &style, (x0 + 3, y0 + 2))?;
+                figure::write(root, &label, style, (x0 + 3, y0 + 1))?;
             }
         }
-        map_furniture(root, &chart, &g)?;
+        map_furniture(root, &chart, &g, &avoid)?;
         let (at, w) = layout.below(0);
         coverage_bar(root, at, w)?;
         figure::legend(root, (at.0, at.1 + COLOUR_BAR_H as i32 + 4), w, None, &entries)?;
@@ -295,59 +318,68 @@ fn step_color(s: &Step) -> Rgb {
 /// A chart over mission time.
 type TimeChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, MapCoord>;
 
-const PLOT_LEFT: u32 = 78;
-const PLOT_RIGHT: u32 = 20;
+const PLOT_LEFT: u32 = 84;
+const PLOT_RIGHT: u32 = 24;
+const PLOT_TOP: u32 = 26;
 
+/// A chart over mission time on `area` with its title and legend on the first line; the time
+/// axis is labelled when `time_axis` (the lowest chart).
+#[allow(clippy::too_many_arguments)]
 fn time_chart<'a, 'b>(
     area: &'a Area<'b>,
     t_max: f64,
-    (lo, hi): (f64, f64),
+    y: figure::Ticked,
     y_desc: &str,
     title: &str,
+    entries: &[Entry],
+    time_axis: bool,
 ) -> DrawResult<TimeChart<'a, 'b>> {
-    let (w, h) = area.dim_in_pixel();
-    let xt = figure::time_ticks(t_max, ((w - PLOT_LEFT - PLOT_RIGHT) / 80) as usize);
-    let ya = figure::Ticked::new(lo, hi, ((h.saturating_sub(60)) / 28).max(2) as usize);
-    let sy = ya.spacing();
-    area.draw_text(title, &text(15.0), (PLOT_LEFT as i32, 2))?;
+    let (w, _) = area.dim_in_pixel();
+    let xa =
+        figure::Ticked::with_ticks(0.0, t_max, figure::time_ticks(t_max, ((w - PLOT_LEFT - PLOT_RIGHT) / 70) as usize));
+    figure::write(area, title, figure::Label::new(15.0).at(0.0, 0.5), (PLOT_LEFT as i32, 11))?;
+    let tw = figure::text_size(title, 15.0)?.0;
+    figure::legend(area, ((PLOT_LEFT + tw + 28) as i32, 0), w - PLOT_LEFT - tw - 28 - PLOT_RIGHT, None, entries)?;
     let mut chart = ChartBuilder::on(area)
-        .margin_top(22)
+        .margin_top(PLOT_TOP)
         .margin_right(PLOT_RIGHT)
-        .x_label_area_size(36)
+        .x_label_area_size(if time_axis { 46 } else { 26 })
         .y_label_area_size(PLOT_LEFT)
-        .build_cartesian_2d(figure::Ticked::with_ticks(0.0, t_max, xt), ya)?;
-    chart
-        .configure_mesh()
-        .light_line_style(TRANSPARENT)
-        .bold_line_style(RGBColor(225, 225, 225))
-        .x_desc("mission time, h:mm")
-        .y_desc(y_desc)
-        .label_style(text(13.0))
-        .axis_desc_style(text(13.0))
-        .x_label_formatter(&|v| figure::clock_label(*v))
-        .y_label_formatter(&|v| figure::tick_label(*v, sy))
-        .draw()?;
+        .build_cartesian_2d(xa.clone(), y.clone())?;
+    figure::axes(area, &mut chart, Some([225, 225, 225]))?;
+    let x_title = if time_axis { "mission time, h:mm" } else { "" };
+    label_time_axes(area, &chart, &xa, x_title)?;
+    figure::label_axes(area, &chart, None, Some((&y, y_desc)))?;
     Ok(chart)
 }
 
-/// Draws the series labels of a time chart in its upper right corner.
-fn series_legend<'a, 'b: 'a>(chart: &mut TimeChart<'a, 'b>) -> DrawResult {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(text(13.0))
-        .draw()?;
+/// Time tick labels (h:mm) under a chart, and the axis title when given.
+fn label_time_axes(area: &Area<'_>, chart: &TimeChart<'_, '_>, xa: &figure::Ticked, title: &str) -> DrawResult {
+    let (bx, by) = area.get_base_pixel();
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let bottom = chart.backend_coord(&(xr.start, yr.start)).1;
+    for &t in xa.ticks() {
+        let (px, _) = chart.backend_coord(&(t, yr.start));
+        figure::write(
+            area,
+            &figure::clock_label(t),
+            figure::Label::new(13.0).at(0.5, 0.0),
+            (px - bx, bottom - by + 7),
+        )?;
+    }
+    if !title.is_empty() {
+        let (l, r) = (chart.backend_coord(&(xr.start, yr.start)).0, chart.backend_coord(&(xr.end, yr.start)).0);
+        figure::write(area, title, figure::Label::new(14.0).at(0.5, 0.0), ((l + r) / 2 - bx, bottom - by + 24))?;
+    }
     Ok(())
 }
 
-fn line_key(c: RGBColor, width: u32) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
-    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(width))
+fn line(pts: Vec<(f64, f64)>, c: Rgb, width: u32) -> LineSeries<BitMapBackend<'static>, (f64, f64)> {
+    LineSeries::new(pts, rgb(c).stroke_width(width))
 }
 
-fn dashed_key(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
-    move |(x, y)| PathElement::new(vec![(x, y), (x + 7, y)], c.stroke_width(2))
+fn level(t_max: f64, v: f64, c: Rgb) -> DashedLineSeries<std::vec::IntoIter<(f64, f64)>, i32> {
+    DashedLineSeries::new(vec![(0.0, v), (t_max, v)], 6, 5, rgb(c).stroke_width(2).into())
 }
 
 /// The plan timeline: executed activities and the first plan as bars over time, then the battery
@@ -355,20 +387,24 @@ fn dashed_key(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
 pub fn timeline_figure(site: &Site, log: &MissionLog, path: &Path) -> Result<(), RasterError> {
     let m = &site.mission;
     let t_max = m.duration_s;
-    let (w, h) = (1000u32, 1060u32);
+    let (w, h) = (1000u32, 1000u32);
     figure::save(path, w, h, |root| {
-        root.draw_text("Plan timeline", &text(19.0), (PAD as i32, 8))?;
-        let body = root.clone().margin(36, 4, 4, 4);
-        let rows = body.split_by_breakpoints([] as [i32; 0], [170, 400, 590, 780]);
+        figure::write(root, "Plan timeline", figure::Label::new(19.0), (PAD as i32, 8))?;
+        let body = root.clone().margin(38, 4, 4, 4);
+        let rows = body.split_by_breakpoints([] as [i32; 0], [130, 330, 510, 690]);
         // lanes: what was executed and what the first plan intended
         {
-            let a = &rows[0];
-            let lanes = a.clone().split_vertically(128).0;
-            let mut chart = time_chart(&lanes, t_max, (0.0, 2.0), "", "Activities")?;
-            let right = text(13.0).pos(Pos::new(HPos::Right, VPos::Center));
+            let entries = [
+                Entry::new(Key::Swatch(colors::BLUE), "traverse"),
+                Entry::new(Key::Swatch(colors::GREEN), "observe"),
+                Entry::new(Key::Swatch(colors::YELLOW), "charge or idle"),
+                Entry::new(Key::Swatch(colors::RED), "aborted"),
+            ];
+            let y = figure::Ticked::with_ticks(0.0, 2.0, Vec::new());
+            let mut chart = time_chart(&rows[0], t_max, y, "", "Activities", &entries, false)?;
             for (k, name) in ["first plan", "executed"].iter().enumerate() {
                 let (x, y) = chart.backend_coord(&(0.0, k as f64 + 0.5));
-                root.draw_text(name, &right, (x - 8, y))?;
+                figure::write(root, name, figure::Label::new(13.0).at(1.0, 0.5), (x - 8, y))?;
             }
             let bar = |k: f64, t0: f64, t1: f64, c: Rgb| {
                 Rectangle::new([(t0, k + 0.15), (t1.max(t0 + t_max * 1e-3), k + 0.85)], rgb(c).filled())
@@ -382,58 +418,49 @@ pub fn timeline_figure(site: &Site, log: &MissionLog, path: &Path) -> Result<(),
                 };
                 bar(1.0, a.start_s, a.end_s, c)
             }))?;
-            chart.draw_series(log.initial_projection.activities.iter().map(|a| bar(0.0, a.start_s, a.end_s, step_color(&a.kind))))?;
-            let entries = [
-                Entry::new(Key::Swatch(colors::BLUE), "traverse"),
-                Entry::new(Key::Swatch(colors::GREEN), "observe"),
-                Entry::new(Key::Swatch(colors::YELLOW), "charge or idle"),
-                Entry::new(Key::Swatch(colors::RED), "observation aborted"),
-            ];
-            let (bx, by) = a.get_base_pixel();
-            figure::legend(root, (bx + PLOT_LEFT as i32, by + 132), w - PLOT_LEFT - 40, None, &entries)?;
+            chart.draw_series(
+                log.initial_projection.activities.iter().map(|a| bar(0.0, a.start_s, a.end_s, step_color(&a.kind))),
+            )?;
         }
         // battery
         {
-            let mut chart = time_chart(&rows[1], t_max, (0.0, m.battery_wh), "energy, Wh", "Battery")?;
-            let dashed = |v: f64, c: RGBColor| DashedLineSeries::new([(0.0, v), (t_max, v)], 6, 5, c.stroke_width(2).into());
-            chart.draw_series(dashed(m.reserve_wh(), rgb(colors::RED)))?.label("reserve").legend(dashed_key(rgb(colors::RED)));
-            chart
-                .draw_series(dashed(0.05 * m.battery_wh, rgb(colors::GREY)))?
-                .label("hard floor (5 %)")
-                .legend(dashed_key(rgb(colors::GREY)));
-            chart
-                .draw_series(LineSeries::new(log.initial_projection.energy.iter().copied(), rgb(colors::BLUE).stroke_width(1)))?
-                .label("first plan")
-                .legend(line_key(rgb(colors::BLUE), 1));
-            chart
-                .draw_series(LineSeries::new(log.energy.iter().copied(), BLACK.stroke_width(2)))?
-                .label("measured")
-                .legend(line_key(BLACK, 2));
-            series_legend(&mut chart)?;
+            let entries = [
+                Entry::new(Key::Line(colors::BLACK), "measured"),
+                Entry::new(Key::Line(colors::BLUE), "first plan"),
+                Entry::new(Key::Dashed(colors::RED), "reserve"),
+                Entry::new(Key::Dashed(colors::GREY), "hard floor (5 %)"),
+            ];
+            let y = figure::Ticked::new(0.0, m.battery_wh * 1.05, 6);
+            let mut chart = time_chart(&rows[1], t_max, y, "energy, Wh", "Battery", &entries, false)?;
+            chart.draw_series(level(t_max, m.reserve_wh(), colors::RED))?;
+            chart.draw_series(level(t_max, 0.05 * m.battery_wh, colors::GREY))?;
+            chart.draw_series(line(log.initial_projection.energy.clone(), colors::BLUE, 1))?;
+            chart.draw_series(line(log.energy.clone(), colors::BLACK, 2))?;
         }
         // solar
         {
-            let mut chart = time_chart(&rows[2], t_max, (0.0, m.solar_peak_w * 1.05), "power, W", "Solar input")?;
-            let ts = (0..=200).map(|k| k as f64 / 200.0 * t_max);
-            chart
-                .draw_series(LineSeries::new(ts.map(|t| (t, m.solar_w(t))), rgb(colors::ORANGE).stroke_width(2)))?
-                .label("predicted")
-                .legend(line_key(rgb(colors::ORANGE), 2));
+            let entries = [
+                Entry::new(Key::Line(colors::ORANGE), "predicted"),
+                Entry::new(Key::Line(colors::BLACK), "on the rover (dust)"),
+            ];
+            let y = figure::Ticked::new(0.0, m.solar_peak_w * 1.05, 5);
+            let mut chart = time_chart(&rows[2], t_max, y, "power, W", "Solar input", &entries, false)?;
+            let predicted = (0..=200).map(|k| k as f64 / 200.0 * t_max).map(|t| (t, m.solar_w(t))).collect();
+            chart.draw_series(line(predicted, colors::ORANGE, 2))?;
             let actual: Vec<(f64, f64)> = log
                 .energy
                 .windows(2)
                 .filter(|w| w[1].0 > w[0].0)
                 .map(|w| (w[1].0, log_solar(log, site, w[1].0)))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(actual, BLACK.stroke_width(1)))?
-                .label("on the rover (dust)")
-                .legend(line_key(BLACK, 1));
-            series_legend(&mut chart)?;
+            chart.draw_series(line(actual, colors::BLACK, 1))?;
         }
         // data
         {
-            let mut chart = time_chart(&rows[3], t_max, (0.0, m.data_capacity_mbit * 1.05), "data, Mbit", "Stored data")?;
+            let entries =
+                [Entry::new(Key::Line(colors::BLACK), "stored"), Entry::new(Key::Dashed(colors::RED), "capacity")];
+            let y = figure::Ticked::new(0.0, m.data_capacity_mbit * 1.05, 5);
+            let mut chart = time_chart(&rows[3], t_max, y, "data, Mbit", "Stored data", &entries, false)?;
             let mut steps = Vec::new();
             for w in log.data.windows(2) {
                 steps.push(w[0]);
@@ -443,34 +470,24 @@ pub fn timeline_figure(site: &Site, log: &MissionLog, path: &Path) -> Result<(),
                 steps.push(*l);
                 steps.push((log.end_time_s, l.1));
             }
-            let cap = m.data_capacity_mbit;
-            chart
-                .draw_series(DashedLineSeries::new([(0.0, cap), (t_max, cap)], 6, 5, rgb(colors::RED).stroke_width(2).into()))?
-                .label("capacity")
-                .legend(dashed_key(rgb(colors::RED)));
-            chart.draw_series(LineSeries::new(steps, BLACK.stroke_width(2)))?.label("stored").legend(line_key(BLACK, 2));
-            series_legend(&mut chart)?;
+            chart.draw_series(level(t_max, m.data_capacity_mbit, colors::RED))?;
+            chart.draw_series(line(steps, colors::BLACK, 2))?;
         }
         // scores
         {
+            let entries = [
+                Entry::new(Key::Line(colors::GREEN), "executed E"),
+                Entry::new(Key::Line(colors::BLUE), "pending P (executed and planned)"),
+            ];
             let hi = log.samples.iter().map(|s| s.pending_score.max(s.executed_score)).fold(1.0, f64::max);
-            let mut chart = time_chart(
-                &rows[4],
-                t_max,
-                (0.0, hi * 1.1),
-                "score (\u{03a3} quality \u{00d7} priority)",
-                "Coverage score: sum over the cells of quality \u{00d7} priority",
-            )?;
-            let pts = |f: fn(&crate::run::ScoreSample) -> f64| log.samples.iter().map(|s| (s.time_s, f(s))).collect::<Vec<_>>();
-            chart
-                .draw_series(LineSeries::new(pts(|s| s.pending_score), rgb(colors::BLUE).stroke_width(2)))?
-                .label("pending P (executed and planned)")
-                .legend(line_key(rgb(colors::BLUE), 2));
-            chart
-                .draw_series(LineSeries::new(pts(|s| s.executed_score), rgb(colors::GREEN).stroke_width(2)))?
-                .label("executed E")
-                .legend(line_key(rgb(colors::GREEN), 2));
-            series_legend(&mut chart)?;
+            let y = figure::Ticked::new(0.0, hi * 1.1, 6);
+            let title = "Coverage score (\u{03a3} quality \u{00d7} priority over the cells)";
+            let mut chart = time_chart(&rows[4], t_max, y, "score", title, &entries, true)?;
+            let pts = |f: fn(&crate::run::ScoreSample) -> f64| {
+                log.samples.iter().map(|s| (s.time_s, f(s))).collect::<Vec<_>>()
+            };
+            chart.draw_series(line(pts(|s| s.pending_score), colors::BLUE, 2))?;
+            chart.draw_series(line(pts(|s| s.executed_score), colors::GREEN, 2))?;
         }
         Ok(())
     })

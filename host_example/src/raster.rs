@@ -298,7 +298,8 @@ mod tests {
         // a slope facing the sun (north-west, heights rising to the south-east) is brighter
         // than one facing away
         let facing_nw = Grid::from_vec(g, (0..25).map(|i| ((i / 5) + (i % 5)) as f32 * 0.3).collect()).expect("grid");
-        let facing_se = Grid::from_vec(g, (0..25).map(|i| -(((i / 5) + (i % 5)) as f32) * 0.3).collect()).expect("grid");
+        let facing_se =
+            Grid::from_vec(g, (0..25).map(|i| -(((i / 5) + (i % 5)) as f32) * 0.3).collect()).expect("grid");
         assert!(hillshade(&facing_nw, 1.0)[12] > hillshade(&facing_se, 1.0)[12] + 0.3);
         assert!(hillshade(&Grid::filled(g, f32::NAN), 1.0).iter().all(|v| v.is_nan()));
         assert_eq!(grey(f64::NAN), grey(0.5));

@@ -10,8 +10,9 @@
 use std::path::Path;
 
 use crate::contract::{Grid, GridGeometry, Point2};
-use crate::figure::{self, Entry, Key, MAP_LEFT, MAP_TOP, map_chart, map_furniture, map_panel_size, pixels_per_cell, text};
+use crate::figure::{self, Entry, Key, MAP_LEFT, MAP_TOP, map_chart, map_furniture, map_panel_size, pixels_per_cell};
 use crate::raster::{RasterError, Rgb, RgbImage, grey, hillshade, over};
+use figure::Label;
 
 /// Visible cells: amber over the relief.
 pub const VISIBLE_RGB: Rgb = [255, 196, 0];
@@ -65,8 +66,10 @@ pub struct ViewshedLayout {
 }
 
 const PAD: u32 = 12;
-const TITLE_H: u32 = 50;
+const TITLE_H: u32 = 24;
 const SIDE_W: u32 = 300;
+/// Heights are doubled in the hillshade so that gentle relief shows through the colours.
+const Z_FACTOR: f64 = 2.0;
 /// The longer side of the map, about.
 const MAP_PIXELS: u32 = 600;
 
@@ -125,10 +128,14 @@ pub fn render(scene: &ViewshedScene<'_>, path: &Path) -> Result<RgbImage, Raster
     let t = scene.terrain;
     let g = *t.geometry();
     if scene.codes.len() != g.len() {
-        return Err(RasterError::Size { path: path.display().to_string(), expected: g.len(), found: scene.codes.len() });
+        return Err(RasterError::Size {
+            path: path.display().to_string(),
+            expected: g.len(),
+            found: scene.codes.len(),
+        });
     }
     let lay = layout(&g);
-    let shade = hillshade(t, 1.0);
+    let shade = hillshade(t, Z_FACTOR);
     let count = |f: &dyn Fn(usize) -> bool| (0..g.len()).filter(|&i| f(i)).count();
     let known = |i: usize| t.data()[i].is_finite();
     let visible = count(&|i| known(i) && scene.codes[i] == VISIBLE);
@@ -148,7 +155,8 @@ pub fn render(scene: &ViewshedScene<'_>, path: &Path) -> Result<RgbImage, Raster
         Entry::new(Key::Swatch(cell_colour(0, probe, 0.0)), format!("hidden: {}", share(hidden))),
     ];
     if scene.max_distance.is_some() || beyond > 0 {
-        entries.push(Entry::new(Key::Swatch(cell_colour(BEYOND, probe, 0.0)), format!("beyond range: {}", share(beyond))));
+        entries
+            .push(Entry::new(Key::Swatch(cell_colour(BEYOND, probe, 0.0)), format!("beyond range: {}", share(beyond))));
     }
     if nodata > 0 {
         entries.push(Entry::new(Key::Swatch(NODATA_RGB), format!("no elevation: {}", share(nodata))));
@@ -158,14 +166,15 @@ pub fn render(scene: &ViewshedScene<'_>, path: &Path) -> Result<RgbImage, Raster
         entries.push(Entry::new(Key::Circle(OBSERVER_RGB), format!("maximum distance, {} m", metres(d))));
     }
     let notes = [
-        format!("{} x {} cells of {} m", g.cols, g.rows, metres(g.cell_size)),
-        "grey: hillshade, sun from the north-west".to_string(),
+        format!("{} \u{00d7} {} cells of {} m", g.cols, g.rows, metres(g.cell_size)),
+        "relief: hillshade, heights \u{00d7} 2,".to_string(),
+        "sun from the north-west".to_string(),
     ];
     let (line1, line2) = titles(scene);
     let (w, h) = lay.size;
     figure::render(w, h, path, |root| {
-        root.draw_text(&line1, &text(18.0), (PAD as i32, PAD as i32))?;
-        root.draw_text(&line2, &text(14.0), (PAD as i32, PAD as i32 + 25))?;
+        figure::write(root, &line1, Label::new(18.0), (PAD as i32, PAD as i32))?;
+        figure::write(root, &line2, Label::new(14.0), (PAD as i32, PAD as i32 + 26))?;
         let panel = root.clone().shrink((PAD as i32, (PAD + TITLE_H) as i32), map_panel_size(&g, lay.pixels_per_cell));
         let mut chart = map_chart(&panel, &g, "")?;
         figure::draw_raster(&mut chart, |pw, ph| {
@@ -177,11 +186,11 @@ pub fn render(scene: &ViewshedScene<'_>, path: &Path) -> Result<RgbImage, Raster
             figure::dashed_circle(root, o, r, OBSERVER_RGB)?;
         }
         figure::observer(root, o, OBSERVER_RGB)?;
-        map_furniture(root, &chart, &g)?;
+        map_furniture(root, &chart, &g, &[o])?;
         let (lx, ly) = (lay.legend_origin.0 as i32, lay.legend_origin.1 as i32);
         let used = figure::legend(root, (lx, ly), 0, None, &entries)?;
         for (k, note) in notes.iter().enumerate() {
-            root.draw_text(note, &text(13.0), (lx, ly + used as i32 + 12 + 18 * k as i32))?;
+            figure::write(root, note, Label::new(13.0), (lx, ly + used as i32 + 12 + 18 * k as i32))?;
         }
         Ok(())
     })
