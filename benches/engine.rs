@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use covrank_component::engine::coverage::contribution;
 use covrank_component::engine::instrument::Instrument;
 use covrank_component::engine::overlay::OverlayBuilder;
-use covrank_component::engine::visibility::SweepViewshed;
+use covrank_component::engine::visibility::ProductionViewshed;
 use covrank_component::engine::{CellWindow, Event, Grid, GridPatch, Point2};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
@@ -31,7 +31,7 @@ fn kernels(c: &mut Criterion) {
         {
             let s = site(100, cell);
             let e = &s.engine;
-            let mut b = OverlayBuilder::new(SweepViewshed::new());
+            let mut b = OverlayBuilder::new(ProductionViewshed::new());
             let ins = &e.instruments()[0];
             let pos = e.observation(s.requested[0]).expect("exists").position;
             c.benchmark_group(format!("engine/overlay_init/cell_{cell}")).bench_function("one_overlay", |bch| {
@@ -171,7 +171,7 @@ fn overlays(c: &mut Criterion) {
         let t = terrain(60.0, cell, 7);
         let p = Grid::filled(*t.geometry(), 1.0f32);
         let pos = Point2::new(30.0 + 0.3 * cell, 30.0 - 0.2 * cell);
-        let mut b = OverlayBuilder::new(SweepViewshed::new());
+        let mut b = OverlayBuilder::new(ProductionViewshed::new());
         let mut group = c.benchmark_group(format!("engine/overlay/cell_{cell}"));
         for (name, ins, az) in [
             ("navcam", Instrument::navcam(), 0.0),

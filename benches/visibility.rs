@@ -1,5 +1,5 @@
 //! Viewshed kernels: one observer, the cells within radius 25, 50, 100 and 200 cells, the exact
-//! reference (R3) against the production viewshed (`SweepViewshed`, the horizon propagation) and the
+//! reference (R3) against the production viewshed (`ProductionViewshed`, the horizon propagation) and the
 //! ray sweep (`RayViewshed`), side by side in one run.
 //!
 //! Terrains: the shared jacksboro DEM (330 x 330, 90 m, rough ridges) with the observer at its
@@ -19,7 +19,7 @@ use std::time::Duration;
 use covrank_component::engine::grid::{Grid, GridGeometry};
 use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32, shrink_lengths};
 use covrank_component::engine::visibility::{
-    RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
+    ProductionViewshed, RayViewshed, ReferenceR3, SightOrigin, Viewshed, ViewshedRequest,
 };
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
@@ -62,7 +62,7 @@ fn report_agreement(label: &str, t: &Grid<f32>, req: &ViewshedRequest) {
     let n = a.iter().filter(|&&v| v != 2).count();
     let agree = |b: &[u8]| 100.0 * a.iter().zip(b).filter(|(x, y)| x == y && **x != 2).count() as f64 / n as f64;
     let mut b = vec![0u8; req.window.len()];
-    let mut sweep = SweepViewshed::new();
+    let mut sweep = ProductionViewshed::new();
     sweep.compute(t, req, &mut b).expect("valid");
     let st = sweep.stats();
     let mut c = vec![0u8; req.window.len()];
@@ -95,7 +95,7 @@ fn bench_terrain(c: &mut Criterion, name: &str, small: &Grid<f32>, large: &Grid<
         group.bench_with_input(BenchmarkId::new("rays", radius), &req, |b, req| {
             b.iter(|| rays.compute(black_box(t), black_box(req), &mut out).expect("valid"))
         });
-        let mut sweep = SweepViewshed::new();
+        let mut sweep = ProductionViewshed::new();
         group.bench_with_input(BenchmarkId::new("sweep", radius), &req, |b, req| {
             b.iter(|| sweep.compute(black_box(t), black_box(req), &mut out).expect("valid"))
         });

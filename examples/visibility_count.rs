@@ -6,7 +6,7 @@ use std::path::Path;
 
 use covrank_component::engine::terrain::{SyntheticSite, read_raw_f32, shrink_lengths};
 use covrank_component::engine::visibility::{
-    RayViewshed, ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest,
+    ProductionViewshed, RayViewshed, ReferenceR3, SightOrigin, Viewshed, ViewshedRequest,
 };
 
 fn main() {
@@ -39,7 +39,7 @@ fn main() {
     let mut v: Box<dyn Viewshed> = match args[2].as_str() {
         "r3" => Box::new(ReferenceR3::new()),
         "rays" => Box::new(RayViewshed::new()),
-        _ => Box::new(SweepViewshed::new()),
+        _ => Box::new(ProductionViewshed::new()),
     };
     let mut out = vec![0u8; window.len()];
     for _ in 0..reps {

@@ -1,4 +1,4 @@
-//! One test body, both viewsheds: [`ReferenceR3`] and [`SweepViewshed`] through [`Viewshed`]
+//! One test body, both viewsheds: [`ReferenceR3`] and [`ProductionViewshed`] through [`Viewshed`]
 //! (expected answers on constructed terrain, bad input), then the production algorithm against
 //! the oracle (real DEMs, random terrain, other tools' viewsheds).
 
@@ -21,7 +21,7 @@ fn dem(name: &str) -> Grid<f32> {
 
 /// All implementations, fresh: the reference, the production viewshed, the ray sweep it uses for small boxes.
 fn both() -> Vec<Box<dyn Viewshed>> {
-    vec![Box::new(ReferenceR3::new()), Box::new(SweepViewshed::new()), Box::new(RayViewshed::new())]
+    vec![Box::new(ReferenceR3::new()), Box::new(ProductionViewshed::new()), Box::new(RayViewshed::new())]
 }
 
 /// A `rows` x `cols` grid of 1 m cells with its top-left corner at (0, rows), heights from `f(r, c)`.
@@ -301,7 +301,7 @@ fn dem_agreement(name: &str, z_scale: f32, shrink: f64, n: usize, radius: Option
     t.data_mut().iter_mut().for_each(|v| *v *= z_scale);
     let t = shrink_lengths(&t, shrink).expect("a valid factor");
     let g = *t.geometry();
-    let (mut r3, mut sweep) = (ReferenceR3::new(), SweepViewshed::new());
+    let (mut r3, mut sweep) = (ReferenceR3::new(), ProductionViewshed::new());
     let (mut cells, mut same, mut worst, mut exact) = (0, 0, 1.0f64, 0);
     for p in observers(&g, n, name.len() as u64) {
         let o = SightOrigin::standing_at(&t, &p, 1.5).expect("observer");
@@ -359,7 +359,7 @@ fn the_horizon_propagation_never_hides_a_visible_cell_on_the_real_dems() {
     for name in ["bci_bei_elev_5m", "volcano_maungawhau_10m", "jacksboro_tm_90m_330x330"] {
         let t = dem(name);
         let g = *t.geometry();
-        let (mut r3, mut h) = (ReferenceR3::new(), HorizonViewshed::new());
+        let (mut r3, mut h) = (ReferenceR3::new(), ProductionViewshed::new());
         let (mut n, mut same, mut visible_wrongly) = (0, 0, 0);
         for p in observers(&g, 10, 3) {
             let req = full(SightOrigin::standing_at(&t, &p, 1.5).expect("observer"), &t);
@@ -464,7 +464,7 @@ proptest! {
         };
         let req = ViewshedRequest { origin, target_height: target, max_distance_cells: range, window };
         let a = run(&mut ReferenceR3::new(), &t, &req);
-        let b = run(&mut SweepViewshed::new(), &t, &req);
+        let b = run(&mut ProductionViewshed::new(), &t, &req);
         // Beyond and unknown cells are exact by construction
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
             let (r, c) = (window.row0 + i / window.cols, window.col0 + i % window.cols);
@@ -485,7 +485,7 @@ proptest! {
         let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
         let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
         let a = run(&mut ReferenceR3::new(), &t, &req);
-        let b = run(&mut SweepViewshed::new(), &t, &req);
+        let b = run(&mut ProductionViewshed::new(), &t, &req);
         prop_assert_eq!(a, b);
     }
 }
@@ -501,7 +501,7 @@ fn thin_grids_and_extreme_observers_work_in_both() {
                 for range in [0.0, 1.0, f64::INFINITY] {
                     let req = ViewshedRequest { max_distance_cells: range, ..full(origin, &t) };
                     let a = run(&mut ReferenceR3::new(), &t, &req);
-                    let b = run(&mut SweepViewshed::new(), &t, &req);
+                    let b = run(&mut ProductionViewshed::new(), &t, &req);
                     assert_eq!(a, b, "{rows} x {cols} from ({row}, {col}) range {range}");
                 }
             }
@@ -523,7 +523,7 @@ proptest! {
         let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
         let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
         let a = run(&mut ReferenceR3::new(), &t, &req);
-        let mut h = HorizonViewshed::new();
+        let mut h = ProductionViewshed::new();
         let b = run(&mut h, &t, &req);
         prop_assert!(h.stats().propagated > 0, "the propagation ran");
         prop_assert_eq!(a, b);
@@ -541,7 +541,7 @@ proptest! {
         };
         let req = ViewshedRequest { target_height: target, ..full(origin, &t) };
         let a = run(&mut ReferenceR3::new(), &t, &req);
-        let mut h = HorizonViewshed::new();
+        let mut h = ProductionViewshed::new();
         let b = run(&mut h, &t, &req);
         prop_assert!(h.stats().propagated > 0, "the propagation ran");
         let (n, same) = agreement(&a, &b);
@@ -579,7 +579,7 @@ proptest! {
         let window = CellWindow { row0, col0, rows: row1 - row0 + 1, cols: col1 - col0 + 1 };
         let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window };
         let a = run(&mut ReferenceR3::new(), &t, &req);
-        let mut h = HorizonViewshed::new();
+        let mut h = ProductionViewshed::new();
         let b = run(&mut h, &t, &req);
         for (x, y) in a.iter().zip(&b) {
             prop_assert!(*y <= Visibility::Beyond.code(), "a cell left unanswered ({})", y);
@@ -594,7 +594,7 @@ proptest! {
 #[test]
 fn a_large_bowl_is_seen_entirely_by_the_horizon_propagation() {
     let bowl = terrain(81, 85, |r, c| 0.05 * ((r as f32 - 40.0).powi(2) + (c as f32 - 42.0).powi(2)));
-    let mut h = HorizonViewshed::new();
+    let mut h = ProductionViewshed::new();
     for (r, c) in [(40, 42), (5, 9), (70, 80), (0, 84)] {
         let out = run(&mut h, &bowl, &full(eye(&bowl, r, c, 1.5), &bowl));
         assert!(h.stats().propagated > 0);

@@ -35,7 +35,8 @@
 //! sweep [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does
 //! not allocate.
 
-use super::sweep::{RayViewshed, exact_r3};
+use super::numeric::{ON_POST, ceil_fast, clamp0, floor_fast, sight_line_margin, split, strictly_between};
+use super::rays::{RayViewshed, exact_r3};
 use super::{SightOrigin, Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
@@ -50,7 +51,7 @@ const SMALL_BOX: usize = 48 * 48;
 /// "No crossing" as a slope: far below any real one.
 const NONE: Real = -1e30;
 
-/// Counters of the last [`HorizonViewshed::compute`] call, for tests and benchmarks.
+/// Counters of the last [`ProductionViewshed::compute`] call, for tests and benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct HorizonStats {
     /// cells whose horizon was propagated (in range, in the scratch box; 0 when a small box went
@@ -65,7 +66,7 @@ pub struct HorizonStats {
 
 /// The production viewshed (propagation of horizon ridges); see the module docs.
 #[derive(Debug, Clone)]
-pub struct HorizonViewshed {
+pub struct ProductionViewshed {
     /// the viewshed for small boxes
     small: RayViewshed,
     /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
@@ -84,13 +85,13 @@ pub struct HorizonViewshed {
     stats: HorizonStats,
 }
 
-impl Default for HorizonViewshed {
+impl Default for ProductionViewshed {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl HorizonViewshed {
+impl ProductionViewshed {
     /// A viewshed with empty scratch.
     pub fn new() -> Self {
         Self {
@@ -149,58 +150,12 @@ struct Ctx<'a> {
     stats: &'a mut HorizonStats,
 }
 
-/// Integers strictly between `a` and `b`, as a half-open range.
-#[inline(always)]
-fn strictly_between(a: Real, b: Real) -> std::ops::Range<i64> {
-    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-    (lo.floor() as i64 + 1)..(hi.ceil() as i64)
-}
-
-/// `1.5 * 2^52`: adding it to a double of magnitude below `2^51` rounds it to an integer held in
-/// the low bits of the sum's mantissa.
-const ROUND: Real = 6_755_399_441_055_744.0;
-
-/// For `x` in `[0, 2^31)`: `floor(x)` and `x - floor(x)`, by rounding `x - 0.5` to nearest (no
-/// float-to-int conversion, whose saturation checks cost more than the rest of this); an
-/// integer `x` can round to `x - 1` with fraction 1, which is moved back.
-#[inline(always)]
-fn split(x: Real) -> (usize, Real) {
-    let s = (x - 0.5) + ROUND;
-    let (a, f) = (s.to_bits() as u32 as usize, x - (s - ROUND));
-    if f >= 1.0 { (a + 1, 0.0) } else { (a, f) }
-}
-
-/// `x.floor()` without the library call (the baseline x86-64 has no rounding instruction):
-/// `x` rounded to nearest, less one if that rounded up.
-#[inline(always)]
-fn floor_fast(x: Real) -> Real {
-    if x.abs() >= 2_251_799_813_685_248.0 || x.is_nan() {
-        // (|x| >= 2^51, infinite or NaN)
-        return x.floor();
-    }
-    let r = (x + ROUND) - ROUND;
-    if r > x { r - 1.0 } else { r }
-}
-
-/// `x.ceil()` without the library call.
-#[inline(always)]
-fn ceil_fast(x: Real) -> Real {
-    -floor_fast(-x)
-}
-
 /// [`ViewshedRequest::is_beyond`], the same arithmetic, with cheaper integer conversions.
 #[inline(always)]
 fn beyond(req: &ViewshedRequest, row: usize, col: usize) -> bool {
     let dr = Real::from(row as u32) - req.origin.row;
     let dc = Real::from(col as u32) - req.origin.col;
     dr * dr + dc * dc > req.max_distance_cells * req.max_distance_cells
-}
-
-/// `x` clamped to `[0, hi]` (`x` not NaN), as two plain comparisons.
-#[inline(always)]
-fn clamp0(x: Real, hi: Real) -> Real {
-    let x = if x > 0.0 { x } else { 0.0 };
-    if x < hi { x } else { hi }
 }
 
 /// The horizon height `Y` of the target (row, col): the maximum over R3's grid-line crossings
@@ -287,7 +242,7 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
     ctx.stats.propagated += j_hi - j_lo + 1;
     let cur_h = &h_maj[k * nlen..(k + 1) * nlen];
     // the rounding margin of a comparison with the sight line
-    let eps = 1e-9 * (1.0 + z.abs());
+    let eps = sight_line_margin(z);
     if u <= NEAR {
         // near the eye: the exact horizon (a few crossings) and its ridge
         for j in j_lo..=j_hi {
@@ -385,7 +340,7 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 }
                 jf += 1.0;
                 let ha = prev_h[a];
-                let hp = if f < 1e-12 { ha } else { ha + f * (prev_h[a + 1] - ha) };
+                let hp = if f < ON_POST { ha } else { ha + f * (prev_h[a + 1] - ha) };
                 // (an unknown post never blocks: a NaN compares false)
                 let yp = p_scale * hp;
                 let mut best = if yp > NONE { yp } else { NONE };
@@ -416,13 +371,13 @@ fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, 
                 if last_ridge.between {
                     let i = last_ridge.line * nlen + rr;
                     let h0 = h_maj[i];
-                    let h = if rg < 1e-12 { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
+                    let h = if rg < ON_POST { h0 } else { h0 + rg * (h_maj[i + 1] - h0) };
                     let v = h * last_ridge.scale;
                     if v > best {
                         (best, best_t) = (v, last_ridge.t);
                     }
                 }
-                if f >= 1e-12 {
+                if f >= ON_POST {
                     let t_b = prev_t[a + 1];
                     if t_b != t_a {
                         if t_b != b_t {
@@ -549,7 +504,7 @@ fn fast_cells<const ON_GROUND: bool>(
             unreachable!("P lies before the previous line's last post")
         };
         let (t_a, t_b) = (t_a.to_bits(), t_b.to_bits());
-        let hp = if f < 1e-12 { ha } else { ha + f * (hb - ha) };
+        let hp = if f < ON_POST { ha } else { ha + f * (hb - ha) };
         let yp = p_scale * hp;
         let mut best = if yp > NONE { yp } else { NONE };
         let mut best_t = t_p32;
@@ -572,13 +527,13 @@ fn fast_cells<const ON_GROUND: bool>(
             }
         }
         if let &[h0, h1, ..] = rw {
-            let h = if rg < 1e-12 { h0 } else { h0 + rg * (h1 - h0) };
+            let h = if rg < ON_POST { h0 } else { h0 + rg * (h1 - h0) };
             let v = h * last_ridge.scale;
             if v > best {
                 (best, best_t) = (v, last_ridge.t32.to_bits());
             }
         }
-        if f >= 1e-12 && t_b != t_a {
+        if f >= ON_POST && t_b != t_a {
             if t_b != b_t {
                 b_t = t_b;
                 let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b) as Real, p.m_last));
@@ -772,7 +727,7 @@ fn code_of(visible: bool) -> u8 {
     if visible { Visibility::Visible.code() } else { Visibility::Hidden.code() }
 }
 
-impl Viewshed for HorizonViewshed {
+impl Viewshed for ProductionViewshed {
     fn name(&self) -> &'static str {
         "horizon"
     }
@@ -954,7 +909,7 @@ mod tests {
     }
 
     /// Fills the scratch with `h` heights and `t` ridges, as a previous call could leave it.
-    fn poison(v: &mut HorizonViewshed, h: Real, t: f32) {
+    fn poison(v: &mut ProductionViewshed, h: Real, t: f32) {
         const LEN: usize = 400 * 400 + 1;
         (v.h_rows, v.h_cols) = (vec![h; LEN], vec![h; LEN]);
         (v.t_rows, v.t_cols) = (vec![t; LEN], vec![t; LEN]);
@@ -978,7 +933,7 @@ mod tests {
                     if range.is_finite() { g.window_within(&p, range * 0.5).expect("window") } else { g.full_window() };
                 let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: range, window };
                 let mut fresh = vec![9u8; window.len()];
-                let mut h = HorizonViewshed::new();
+                let mut h = ProductionViewshed::new();
                 h.compute(&t, &req, &mut fresh).expect("valid");
                 if h.stats().propagated == 0 {
                     // (a small box, answered by the ray sweep)

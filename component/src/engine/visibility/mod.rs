@@ -1,6 +1,7 @@
-//! Line of sight over a terrain grid: the definition (R3, [`reference`](mod@reference)), the production
-//! algorithm ([`horizon`], as [`SweepViewshed`]) and the ray sweep it uses for small boxes
-//! ([`sweep`]), all behind the [`Viewshed`] trait so one test body checks them all.
+//! Line of sight over a terrain grid: the definition (R3, [`r3`]), the production algorithm
+//! ([`horizon`], [`ProductionViewshed`]) and the ray sweep it uses for small boxes ([`rays`]),
+//! all behind the [`Viewshed`] trait so one test body checks them all; [`numeric`] holds their
+//! tolerances and fast-math helpers.
 //!
 //! # Terrain model (the definition)
 //!
@@ -21,16 +22,16 @@ use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real};
 
 pub mod horizon;
-pub mod reference;
-pub mod sweep;
+pub mod numeric;
+pub mod r3;
+pub mod rays;
 
-pub use horizon::HorizonViewshed;
-pub use reference::ReferenceR3;
-pub use sweep::RayViewshed;
+pub use horizon::ProductionViewshed;
+pub use r3::ReferenceR3;
+pub use rays::RayViewshed;
 
-/// The production viewshed: the horizon propagation ([`HorizonViewshed`]), which hands small
-/// boxes to the ray sweep ([`RayViewshed`]).
-pub type SweepViewshed = HorizonViewshed;
+/// [`ProductionViewshed`] under the name the CLI and the integration tests use.
+pub type SweepViewshed = ProductionViewshed;
 
 /// Errors of visibility queries; each names the value at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -36,8 +36,9 @@
 //! cell tested (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is
 //! reused: after the first call for a given box size [`Viewshed::compute`] does not allocate.
 
+use super::numeric::sight_line_margin;
 #[cfg(doc)]
-use super::reference::visible_r3;
+use super::r3::visible_r3;
 use super::{SightOrigin, Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
@@ -511,7 +512,7 @@ impl Viewshed for RayViewshed {
                 target_height: req.target_height,
                 max_d: req.max_distance_cells + 1.0,
                 unc_factor: self.unc_factor,
-                eps: 1e-9 * (1.0 + o.z.abs()),
+                eps: sight_line_margin(o.z),
                 inv_m: inv_col,
                 inv_n: inv_row,
                 state: &mut self.state,
@@ -697,7 +698,7 @@ mod tests {
                     let tz = ground as Real + th;
                     proptest::prop_assert_eq!(
                         exact_r3(&t, &o, r, c, tz),
-                        super::super::reference::visible_r3(&t, &o, r, c, tz),
+                        super::super::r3::visible_r3(&t, &o, r, c, tz),
                         "cell ({}, {}) from {:?}", r, c, o
                     );
                 }
