@@ -4,7 +4,7 @@
 mod engine_support;
 
 use covrank_component::engine::{
-    CellWindow, CoverageEngine, EngineError, EngineErrorKind, Event, Grid, GridPatch, ObservationSpec,
+    CellWindow, CoverageEngine, EngineErrorKind, Event, EventError, Grid, GridPatch, ObservationSpec,
 };
 use engine_support::{config, instruments, random_terrain, spec};
 
@@ -31,7 +31,7 @@ fn engine() -> CoverageEngine {
 }
 
 /// Applies `ev`, expects an error of `kind` naming `field`, and checks nothing changed.
-fn refused(ev: Event, kind: EngineErrorKind, field: &str) -> EngineError {
+fn refused(ev: Event, kind: EngineErrorKind, field: &str) -> EventError {
     let mut e = engine();
     let before = e.snapshot();
     let err = e.apply(&ev).expect_err("must be refused");
@@ -145,7 +145,7 @@ fn nan_priority_patch() {
         EngineErrorKind::PriorityOutOfRange,
         "values",
     );
-    assert!(matches!(err, EngineError::PriorityOutOfRange { index: 1, .. }));
+    assert!(matches!(err, EventError::PriorityOutOfRange { index: 1, .. }));
 }
 
 #[test]

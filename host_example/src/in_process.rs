@@ -1,7 +1,7 @@
 //! [`InProcessRanker`]: the [`CoverageRanker`] over a [`CoverageEngine`] in this process (the
 //! comparison runs, the tests, and `covrank demo --in-process`).
 
-use covrank_component::engine::{CoverageEngine, EngineError};
+use covrank_component::engine::{BuildError, CoverageEngine, EventError};
 
 use crate::contract::{Event, Grid, GridGeometry, ObsId, ObsState};
 use crate::ranker::{CoverageRanker, RankerError, RankingView};
@@ -43,8 +43,13 @@ impl InProcessRanker {
     }
 }
 
-/// The wire form of an engine error (its stable code and field).
-pub fn rejected(e: &EngineError) -> RankerError {
+/// The wire form of an event the engine refused (its stable code and field).
+pub fn rejected(e: &EventError) -> RankerError {
+    RankerError::Rejected { code: e.kind().code(), field: e.field().to_string(), message: e.to_string() }
+}
+
+/// The wire form of inputs the engine refused to be built on (its stable code and field).
+pub fn refused_build(e: &BuildError) -> RankerError {
     RankerError::Rejected { code: e.kind().code(), field: e.field().to_string(), message: e.to_string() }
 }
 

@@ -4,7 +4,7 @@
 use covrank_component::engine::CoverageEngine;
 
 use crate::contract::{EngineConfig, Event, Grid, ObsId, ObsState, Point2};
-use crate::in_process::{InProcessRanker, rejected};
+use crate::in_process::{InProcessRanker, refused_build};
 use crate::plan::{Projection, Step};
 use crate::planner::{Planner, PlannerConfig, PlannerError, PlannerStats};
 use crate::ranker::CoverageRanker;
@@ -140,8 +140,8 @@ pub fn in_process_ranker(
             message: e.to_string(),
         })?);
     }
-    let engine =
-        CoverageEngine::new(terrain.clone(), site.priority.clone(), instruments, config).map_err(|e| rejected(&e))?;
+    let engine = CoverageEngine::new(terrain.clone(), site.priority.clone(), instruments, config)
+        .map_err(|e| refused_build(&e))?;
     Ok(InProcessRanker::new(engine, top_k, 8))
 }
 
@@ -309,7 +309,7 @@ mod tests {
         let mut now = std::collections::BTreeMap::new();
         for (id, to) in &log.history {
             let from = now.get(id).copied().flatten();
-            assert!(crate::planner::legal_transition(from, *to), "{id}: {from:?} -> {to:?}");
+            assert!(covrank_component::engine::lifecycle::allows(from, *to), "{id}: {from:?} -> {to:?}");
             now.insert(*id, *to);
         }
         for (id, s) in &log.final_states {

@@ -1,6 +1,6 @@
-//! The engine's error: one enum for [`super::CoverageEngine::new`] and
-//! [`super::CoverageEngine::apply`], each variant naming the input field at fault, with a
-//! fieldless [`EngineErrorKind`] whose discriminants are the stable wire error codes.
+//! The engine's errors: [`BuildError`] for [`super::CoverageEngine::new`] and [`EventError`]
+//! for [`super::CoverageEngine::apply`], each variant naming the input field at fault, both
+//! with a fieldless [`EngineErrorKind`] whose discriminants are the stable wire error codes.
 
 use super::grid::CellWindow;
 use super::lifecycle::ObsState;
@@ -33,7 +33,7 @@ pub enum EngineErrorKind {
     BadCost = 10,
     /// the observer stands on an unknown (NaN) cell
     UnknownGround = 11,
-    /// anything else (construction problems)
+    /// anything else (construction problems, capacity)
     Other = 99,
 }
 
@@ -44,10 +44,10 @@ impl EngineErrorKind {
     }
 }
 
-/// Why an engine operation was refused. On error nothing changed.
+/// Why an event was refused ([`super::CoverageEngine::apply`]). On error nothing changed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
-pub enum EngineError {
+pub enum EventError {
     /// `Add` with an id that exists.
     #[error("observation {id} exists already")]
     DuplicateId {
@@ -142,32 +142,36 @@ pub enum EngineError {
         /// y, metres
         y: Real,
     },
-    /// Construction problems (geometry mismatch, duplicate instrument names, ...).
-    #[error("{field}: {reason}")]
-    Other {
-        /// the input at fault
-        field: &'static str,
+    /// The engine holds as many observations as its slot numbers allow.
+    #[error("id: more than {limit} observations")]
+    TooManyObservations {
+        /// the most observations an engine holds
+        limit: u32,
+    },
+    /// A patch window the grid refused for another reason.
+    #[error("window: {reason}")]
+    BadWindow {
         /// what is wrong
         reason: String,
     },
 }
 
-impl EngineError {
+impl EventError {
     /// The stable kind (wire code).
     pub fn kind(&self) -> EngineErrorKind {
         match self {
-            EngineError::DuplicateId { .. } => EngineErrorKind::DuplicateId,
-            EngineError::UnknownId { .. } => EngineErrorKind::UnknownId,
-            EngineError::InvalidTransition { .. } => EngineErrorKind::InvalidTransition,
-            EngineError::UnknownInstrument { .. } => EngineErrorKind::UnknownInstrument,
-            EngineError::NonFinite { .. } => EngineErrorKind::NonFinite,
-            EngineError::OutsideGrid { .. } => EngineErrorKind::OutsideGrid,
-            EngineError::PatchOutside { .. } => EngineErrorKind::PatchOutside,
-            EngineError::PatchLength { .. } => EngineErrorKind::PatchLength,
-            EngineError::PriorityOutOfRange { .. } => EngineErrorKind::PriorityOutOfRange,
-            EngineError::BadCost { .. } => EngineErrorKind::BadCost,
-            EngineError::UnknownGround { .. } => EngineErrorKind::UnknownGround,
-            EngineError::Other { .. } => EngineErrorKind::Other,
+            EventError::DuplicateId { .. } => EngineErrorKind::DuplicateId,
+            EventError::UnknownId { .. } => EngineErrorKind::UnknownId,
+            EventError::InvalidTransition { .. } => EngineErrorKind::InvalidTransition,
+            EventError::UnknownInstrument { .. } => EngineErrorKind::UnknownInstrument,
+            EventError::NonFinite { .. } => EngineErrorKind::NonFinite,
+            EventError::OutsideGrid { .. } => EngineErrorKind::OutsideGrid,
+            EventError::PatchOutside { .. } => EngineErrorKind::PatchOutside,
+            EventError::PatchLength { .. } => EngineErrorKind::PatchLength,
+            EventError::PriorityOutOfRange { .. } => EngineErrorKind::PriorityOutOfRange,
+            EventError::BadCost { .. } => EngineErrorKind::BadCost,
+            EventError::UnknownGround { .. } => EngineErrorKind::UnknownGround,
+            EventError::TooManyObservations { .. } | EventError::BadWindow { .. } => EngineErrorKind::Other,
         }
     }
 
@@ -175,17 +179,103 @@ impl EngineError {
     /// "col0", "rows", "cols", "values", ...).
     pub fn field(&self) -> &'static str {
         match self {
-            EngineError::DuplicateId { .. } | EngineError::UnknownId { .. } | EngineError::InvalidTransition { .. } => {
+            EventError::DuplicateId { .. } | EventError::UnknownId { .. } | EventError::InvalidTransition { .. } => {
                 "id"
             }
-            EngineError::UnknownInstrument { .. } => "instrument",
-            EngineError::NonFinite { field, .. } => field,
-            EngineError::OutsideGrid { field, .. } => field,
-            EngineError::PatchOutside { field, .. } => field,
-            EngineError::PatchLength { .. } | EngineError::PriorityOutOfRange { .. } => "values",
-            EngineError::BadCost { .. } => "cost",
-            EngineError::UnknownGround { .. } => "x",
-            EngineError::Other { field, .. } => field,
+            EventError::UnknownInstrument { .. } => "instrument",
+            EventError::NonFinite { field, .. } => field,
+            EventError::OutsideGrid { field, .. } => field,
+            EventError::PatchOutside { field, .. } => field,
+            EventError::PatchLength { .. } | EventError::PriorityOutOfRange { .. } => "values",
+            EventError::BadCost { .. } => "cost",
+            EventError::UnknownGround { .. } => "x",
+            EventError::TooManyObservations { .. } => "id",
+            EventError::BadWindow { .. } => "window",
+        }
+    }
+}
+
+/// Why [`super::CoverageEngine::new`] refused its inputs.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BuildError {
+    /// The priority grid's size or cell differs from the terrain's.
+    #[error(
+        "priority: priority grid is {rows} x {cols} (cell {cell}) but the terrain is {terrain_rows} x {terrain_cols} (cell {terrain_cell})"
+    )]
+    PriorityGeometry {
+        /// priority rows
+        rows: usize,
+        /// priority cols
+        cols: usize,
+        /// priority cell size, metres
+        cell: Real,
+        /// terrain rows
+        terrain_rows: usize,
+        /// terrain cols
+        terrain_cols: usize,
+        /// terrain cell size, metres
+        terrain_cell: Real,
+    },
+    /// A priority weight is outside [0, 1] or NaN.
+    #[error("priority weight {value} at index {index} is outside [0, 1]")]
+    PriorityOutOfRange {
+        /// row-major index in the grid
+        index: usize,
+        /// the value
+        value: f32,
+    },
+    /// A terrain post is infinite (NaN is allowed: unknown).
+    #[error("terrain = {value} is not a finite number")]
+    InfiniteTerrain {
+        /// the value
+        value: Real,
+    },
+    /// The grid has more rows or columns than a block bound holds (`u32`).
+    #[error("terrain: the grid is {rows} x {cols}; at most {} rows and columns", u32::MAX)]
+    GridTooLarge {
+        /// rows
+        rows: usize,
+        /// cols
+        cols: usize,
+    },
+    /// More instruments than an instrument id holds.
+    #[error("instrument: more than 65536 instruments")]
+    TooManyInstruments,
+    /// Two instruments have the same name.
+    #[error("instrument: instrument name {name:?} appears twice")]
+    DuplicateInstrument {
+        /// the name
+        name: String,
+    },
+    /// An instrument with a negative or non-finite mast or target height, or a field of view
+    /// outside (0, 360] degrees.
+    #[error("instrument: instrument {name:?} has a bad mast height, target height or fov")]
+    BadInstrument {
+        /// the name
+        name: String,
+    },
+}
+
+impl BuildError {
+    /// The stable kind (wire code).
+    pub fn kind(&self) -> EngineErrorKind {
+        match self {
+            BuildError::PriorityOutOfRange { .. } => EngineErrorKind::PriorityOutOfRange,
+            BuildError::InfiniteTerrain { .. } => EngineErrorKind::NonFinite,
+            _ => EngineErrorKind::Other,
+        }
+    }
+
+    /// The input at fault ("priority", "values" for a weight, "terrain" or "instrument").
+    pub fn field(&self) -> &'static str {
+        match self {
+            BuildError::PriorityGeometry { .. } => "priority",
+            BuildError::PriorityOutOfRange { .. } => "values",
+            BuildError::InfiniteTerrain { .. } | BuildError::GridTooLarge { .. } => "terrain",
+            BuildError::TooManyInstruments
+            | BuildError::DuplicateInstrument { .. }
+            | BuildError::BadInstrument { .. } => "instrument",
         }
     }
 }
@@ -213,7 +303,7 @@ mod tests {
         for (k, c) in codes {
             assert_eq!(k.code(), c);
         }
-        assert_eq!(EngineError::BadCost { cost: -1.0 }.field(), "cost");
-        assert_eq!(EngineError::NonFinite { field: "azimuth_deg", value: f64::NAN }.field(), "azimuth_deg");
+        assert_eq!(EventError::BadCost { cost: -1.0 }.field(), "cost");
+        assert_eq!(EventError::NonFinite { field: "azimuth_deg", value: f64::NAN }.field(), "azimuth_deg");
     }
 }

@@ -293,12 +293,19 @@ impl<T: Copy> Grid<T> {
         let c = self.geometry.cols;
         &self.data[row * c..(row + 1) * c]
     }
+    /// The rows of window `w`, north to south, each as the slice of the window's columns;
+    /// panics when `w` does not lie in the grid (engine-internal windows only).
+    #[inline]
+    pub fn window_rows<'a>(&'a self, w: &CellWindow) -> impl ExactSizeIterator<Item = &'a [T]> + 'a {
+        let (c0, c1, cols) = (w.col0, w.col_end(), self.geometry.cols);
+        (w.row0..w.row_end()).map(move |r| &self.data[r * cols + c0..r * cols + c1])
+    }
     /// Copies a window out as a new row-major vector.
     pub fn window_values(&self, w: &CellWindow) -> Result<Vec<T>, GridError> {
         self.geometry.check_window(w)?;
         let mut out = Vec::with_capacity(w.len());
-        for r in w.row0..w.row_end() {
-            out.extend_from_slice(&self.row(r)[w.col0..w.col_end()]);
+        for row in self.window_rows(w) {
+            out.extend_from_slice(row);
         }
         Ok(out)
     }

@@ -203,7 +203,7 @@ pub struct Instrument {
     pub profile: QualityProfile,
 }
 
-/// The scenario's `[[instrument]]` table (DESIGN.md section 4). Either the paper's five numbers
+/// The scenario's `[[instrument]]` table (the scenario file, `scenario.rs`). Either the paper's five numbers
 /// (`r0, r1, q1, r2, q_spread`) or a generic `knots` list.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,4 +1,4 @@
-//! The observation lifecycle (DESIGN.md section 2):
+//! The observation lifecycle (the paper's Fig. 3):
 //!
 //! ```text
 //! requested --schedule--> pending --commit--> committed --execute--> executed
@@ -79,6 +79,16 @@ pub enum Transition {
 }
 
 impl Transition {
+    /// Every transition, in the order of the lifecycle.
+    pub const ALL: [Transition; 6] = [
+        Transition::Schedule,
+        Transition::Unschedule,
+        Transition::Commit,
+        Transition::Execute,
+        Transition::Rescind,
+        Transition::Withdraw,
+    ];
+
     /// The event's name ("schedule", ...).
     pub const fn name(self) -> &'static str {
         match self {
@@ -105,6 +115,15 @@ impl Transition {
             (Transition::Withdraw, Requested | Pending | Committed) => Ok(None),
             _ => Err(()),
         }
+    }
+}
+
+/// Is `from -> to` one step of the lifecycle, `None` meaning not added yet (before) or gone
+/// (after)? An add (`None -> requested`) or one of the [`Transition`]s.
+pub fn allows(from: Option<ObsState>, to: Option<ObsState>) -> bool {
+    match from {
+        None => to == Some(ObsState::Requested),
+        Some(from) => Transition::ALL.iter().any(|t| t.apply(from) == Ok(to)),
     }
 }
 
@@ -142,5 +161,27 @@ mod tests {
             assert_eq!(ObsState::from_u8(s as u8), Some(s));
         }
         assert_eq!(ObsState::from_u8(4), None);
+    }
+
+    #[test]
+    fn a_step_is_an_add_or_a_transition() {
+        use ObsState::*;
+        let all = [None, Some(Requested), Some(Pending), Some(Committed), Some(Executed)];
+        let steps: Vec<_> =
+            all.iter().flat_map(|&a| all.iter().map(move |&b| (a, b))).filter(|&(a, b)| allows(a, b)).collect();
+        assert_eq!(
+            steps,
+            vec![
+                (None, Some(Requested)),
+                (Some(Requested), None),
+                (Some(Requested), Some(Pending)),
+                (Some(Pending), None),
+                (Some(Pending), Some(Requested)),
+                (Some(Pending), Some(Committed)),
+                (Some(Committed), None),
+                (Some(Committed), Some(Requested)),
+                (Some(Committed), Some(Executed)),
+            ]
+        );
     }
 }

@@ -7,8 +7,10 @@
 //! * [`visibility`]: line of sight, the R3 definition and the production algorithm.
 //! * [`instrument`], [`priority`], [`overlay`], [`coverage`]: the observation model and the
 //!   coverage matrices; [`coverage_engine`]: the façade ([`CoverageEngine`]) with incremental
-//!   updates over a [`spatial_index`]; [`oracle`]: the from-scratch recomputation;
-//!   [`optimum`]: greedy and exact selection; [`scenario`]: the scenario file.
+//!   updates over a [`spatial_index`]; [`event`]: what a host tells it and what it reports;
+//!   [`error`]: why it refuses; [`lifecycle`], [`ranking`] and [`rank_index`]: states, keys
+//!   and the ordered rankings; [`oracle`]: the from-scratch recomputation; [`optimum`]: greedy
+//!   and exact selection; [`scenario`]: the scenario file.
 #![forbid(unsafe_code)]
 
 pub mod grid;
@@ -19,6 +21,7 @@ pub mod visibility;
 pub mod coverage;
 pub mod coverage_engine;
 pub mod error;
+pub mod event;
 pub mod instrument;
 pub mod lifecycle;
 pub mod optimum;
@@ -26,14 +29,14 @@ pub mod oracle;
 pub mod overlay;
 pub mod prefetch;
 pub mod priority;
+pub mod rank_index;
 pub mod ranking;
 pub mod scenario;
 pub mod spatial_index;
 
-pub use coverage_engine::{
-    CoverageEngine, EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts, WorkCounters,
-};
-pub use error::{EngineError, EngineErrorKind};
+pub use coverage_engine::{CoverageEngine, EngineViewshed};
+pub use error::{BuildError, EngineErrorKind, EventError};
+pub use event::{EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts, WorkCounters};
 pub use grid::{CellWindow, Grid, GridGeometry, GridPatch};
 pub use instrument::{FieldOfView, Instrument, InstrumentSpec, Knot, QualityProfile};
 pub use lifecycle::ObsState;

@@ -68,8 +68,8 @@ fn working_area(engine: &CoverageEngine, cands: &[(ObsId, &Overlay)]) -> (CellWi
     let w = w.unwrap_or_default();
     let p = engine.pending_matrix();
     let mut buf = Vec::with_capacity(w.len());
-    for r in w.row0..w.row_end() {
-        buf.extend_from_slice(&p.row(r)[w.col0..w.col_end()]);
+    for row in p.window_rows(&w) {
+        buf.extend_from_slice(row);
     }
     (w, buf)
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::coverage_engine::{CoverageEngine, Event, ObsId, ObservationSpec};
-use super::error::EngineError;
+use super::error::{BuildError, EventError};
 use super::grid::{Grid, GridGeometry};
 use super::instrument::{Instrument, InstrumentError, InstrumentSpec};
 use super::lifecycle::ObsState;
@@ -64,11 +64,11 @@ pub enum ScenarioError {
         /// observation id
         id: ObsId,
         /// the engine's reason
-        source: EngineError,
+        source: EventError,
     },
     /// The engine refused the terrain, priority or instruments.
     #[error("scenario: {0}")]
-    Engine(EngineError),
+    Engine(BuildError),
 }
 
 /// `[terrain]`

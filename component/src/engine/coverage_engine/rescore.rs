@@ -1,0 +1,341 @@
+//! Keeping contributions and the matrices right after a change: full re-scores, delta
+//! re-scores by the exact per-cell change of E or P, and the rebuilds of E and P over a window.
+
+use super::super::coverage::{contribution_of, delta_run, max_into_window_of, write_window_changed};
+use super::super::grid::{CellWindow, Grid};
+use super::super::lifecycle::ObsState;
+use super::super::ranking::ShedMode;
+use super::CoverageEngine;
+use super::slots::{Hot, Kept};
+
+/// A contribution is recomputed in full after this many delta updates, which bounds the
+/// rounding drift of the running sums (each delta is exact per cell; only the order of f64
+/// additions differs from a full sum).
+pub(super) const REFRESH_AFTER_DELTAS: u8 = 32;
+
+/// Which matrix changed (for delta re-scoring).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Matrix {
+    /// P changed: requested contributions c(o, P) move
+    Pending,
+    /// E changed: pending contributions c(o, E) move
+    Executed,
+}
+
+impl Matrix {
+    /// The state whose contributions a change of this matrix moves.
+    pub(super) fn moves_state(self) -> ObsState {
+        match self {
+            Matrix::Pending => ObsState::Requested,
+            Matrix::Executed => ObsState::Pending,
+        }
+    }
+}
+
+/// Which observations an update visits.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Near {
+    /// those whose blocks overlap this window (an index query)
+    OverlappingWindow(CellWindow),
+    /// those whose blocks overlap this slot's block, itself excluded (its neighbour list)
+    BlockNeighbours(usize),
+    /// those of [`Near::BlockNeighbours`] whose ranges are not apart from this slot's
+    /// ([`super::slots::Neighbour::apart`]): the only ones with a value where this slot's
+    /// overlay has one
+    RangeNeighbours(usize),
+}
+
+/// Does a delta re-score for a change of E or P move anything of the observation of record
+/// `h`: its contribution (state `want`: requested for P, pending for E) or, when
+/// `keeps_executed` (E rose, contribution mode), its kept c(o, E) (`kept`, read only then)?
+#[inline]
+pub(super) fn delta_moves_any(h: &Hot, kept: &Kept, want: ObsState, keeps_executed: bool) -> bool {
+    h.state == want || (keeps_executed && kept.knows_executed() && h.state != ObsState::Executed)
+}
+
+impl CoverageEngine {
+    /// Appends the slots `near` names to `out`.
+    pub(super) fn near(&self, near: Near, out: &mut Vec<u32>) {
+        match near {
+            Near::OverlappingWindow(w) => self.index.query(&w, out),
+            Near::BlockNeighbours(s) => out.extend(self.store.neighbours(s).iter().map(|n| n.slot())),
+            Near::RangeNeighbours(s) => {
+                out.extend(self.store.neighbours(s).iter().filter(|n| !n.apart()).map(|n| n.slot()))
+            }
+        }
+    }
+
+    /// E or P.
+    pub(super) fn matrix(&self, which: Matrix) -> &Grid<f32> {
+        match which {
+            Matrix::Pending => &self.pending,
+            Matrix::Executed => &self.executed,
+        }
+    }
+
+    /// Rebuilds E and P over window `w` from the overlays of the executed and planned
+    /// observations among `near` (which holds every one of them that overlaps `w`).
+    pub(super) fn rebuild(&mut self, w: &CellWindow, near: Near) {
+        if w.is_empty() {
+            return;
+        }
+        let mut slots = std::mem::take(&mut self.scratch.slots);
+        let start = slots.len();
+        self.near(near, &mut slots);
+        let mut e = std::mem::take(&mut self.scratch.executed);
+        let mut p = std::mem::take(&mut self.scratch.pending);
+        e.clear();
+        e.resize(w.len(), 0.0);
+        p.clear();
+        p.resize(w.len(), 0.0);
+        for &s in &slots[start..] {
+            let s = s as usize;
+            let h = &self.store.hot[s];
+            match h.state {
+                ObsState::Executed => max_into_window_of(&mut e, w, &h.window(), self.store.values(s)),
+                ObsState::Pending | ObsState::Committed => {
+                    max_into_window_of(&mut p, w, &h.window(), self.store.values(s))
+                }
+                ObsState::Requested => {}
+            }
+        }
+        for (pv, &ev) in p.iter_mut().zip(&e) {
+            if ev > *pv {
+                *pv = ev;
+            }
+        }
+        let (de, changed) = write_window_changed(&mut self.executed, w, &e);
+        self.executed_score += de;
+        self.executed_version += u64::from(changed);
+        let (dp, p_changed) = write_window_changed(&mut self.pending, w, &p);
+        self.pending_score += dp;
+        self.pending_version += u64::from(p_changed);
+        if changed {
+            for &s in &slots[start..] {
+                self.store.kept[s as usize].forget_executed();
+            }
+        }
+        slots.truncate(start);
+        self.scratch.slots = slots;
+        self.scratch.executed = e;
+        self.scratch.pending = p;
+    }
+
+    /// Copies E or P over `w` into the scratch's old values (before the matrix changes there).
+    pub(super) fn save_old(&mut self, w: &CellWindow, which: Matrix) {
+        let m = match which {
+            Matrix::Pending => &self.pending,
+            Matrix::Executed => &self.executed,
+        };
+        self.scratch.old.clear();
+        for row in m.window_rows(w) {
+            self.scratch.old.extend_from_slice(row);
+        }
+    }
+
+    /// After E or P changed inside `w` only (its old values in the scratch), moves the
+    /// contributions that depend on it by the exact per-cell change over each block's
+    /// intersection with `w`: requested ones for P, pending ones for E (contribution mode).
+    /// `skip` (the slot whose event this is) is re-scored in full by the caller.
+    ///
+    /// Only the cells that changed can move a contribution, so each row of `w` first gets its
+    /// span of changed columns, and a block reads its values over the spans only. The sum
+    /// visits the changed cells in the same order as a sweep over the whole intersection that
+    /// skips unchanged cells, so the result is the same to the bit.
+    pub(super) fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix, ahead: bool) {
+        let mut slots = std::mem::take(&mut self.scratch.slots);
+        let start = slots.len();
+        // `w` is the block of `skip`, and E or P changed only where its overlay is non-zero:
+        // the neighbours whose ranges reach its range are the ones that can move.
+        self.near(Near::RangeNeighbours(skip), &mut slots);
+        let old = std::mem::take(&mut self.scratch.old);
+        let mut spans = std::mem::take(&mut self.scratch.spans);
+        let want = which.moves_state();
+        // E rising also moves the kept c(o, E) of the observations that keep one.
+        let keeps_executed = which == Matrix::Executed && self.config.shed_mode == ShedMode::Contribution;
+        // Changed columns per row of w, and the rows [first, last) holding any.
+        spans.clear();
+        let (mut first, mut last) = (w.row_end(), w.row0);
+        let (mut col_lo, mut col_hi) = (w.col_end(), w.col0);
+        for (i, (r, news)) in (w.row0..).zip(self.matrix(which).window_rows(w)).enumerate() {
+            let olds = &old[i * w.cols..(i + 1) * w.cols];
+            let lo = news.iter().zip(olds).position(|(n, o)| n != o);
+            let span = match lo {
+                Some(lo) => {
+                    let hi = news.iter().zip(olds).rposition(|(n, o)| n != o).map_or(lo, |h| h + 1);
+                    first = first.min(r);
+                    last = r + 1;
+                    col_lo = col_lo.min(w.col0 + lo);
+                    col_hi = col_hi.max(w.col0 + hi);
+                    (w.col0 + lo, w.col0 + hi)
+                }
+                None => (w.col0, w.col0),
+            };
+            spans.push(span);
+        }
+        if ahead && first < last {
+            // What the loop below reads: each neighbour's values over the changed rows and
+            // columns (prefetched here, once the changes are known, so no line outside them).
+            let changed = CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo };
+            self.prefetch_delta(&slots[start..], skip, which, &changed, keeps_executed);
+        }
+        for &s in &slots[start..] {
+            let s = s as usize;
+            let h = self.store.hot[s];
+            if s == skip || !delta_moves_any(&h, &self.store.kept[s], want, keeps_executed) {
+                continue;
+            }
+            let moves_executed = keeps_executed && self.store.kept[s].knows_executed();
+            let moves_contribution = h.state == want;
+            if moves_contribution && h.deltas >= REFRESH_AFTER_DELTAS {
+                if keeps_executed {
+                    // the kept c(o, E) has not moved yet: sum it over the new E
+                    self.store.kept[s].forget_executed();
+                }
+                self.rescore(s);
+                continue;
+            }
+            let ow = h.window();
+            let Some(i) = ow.intersection(w) else { continue };
+            self.work.delta_rescores += 1;
+            let m = self.matrix(which);
+            let value = self.store.values(s);
+            let mut d = 0.0f64;
+            let mut cells = 0usize;
+            for r in i.row0.max(first)..i.row_end().min(last) {
+                let (lo, hi) = spans[r - w.row0];
+                let (c0, c1) = (lo.max(i.col0), hi.min(i.col_end()));
+                if c0 >= c1 {
+                    continue;
+                }
+                cells += c1 - c0;
+                let ob = (r - ow.row0) * ow.cols + (c0 - ow.col0);
+                let wb = (r - w.row0) * w.cols + (c0 - w.col0);
+                let vals = &value[ob..ob + (c1 - c0)];
+                let olds = &old[wb..wb + (c1 - c0)];
+                let news = &m.row(r)[c0..c1];
+                d = delta_run(d, vals, olds, news);
+            }
+            self.work.cells += cells as u64;
+            if d == 0.0 {
+                continue;
+            }
+            if moves_executed {
+                let k = &mut self.store.kept[s];
+                k.executed_moves += 1;
+                // moved, or dropped once it took its last move: the next use sums it in full
+                k.executed_contribution = if k.executed_moves < REFRESH_AFTER_DELTAS {
+                    (k.executed_contribution + d).max(0.0)
+                } else {
+                    f64::NAN
+                };
+            }
+            if moves_contribution {
+                let c = (h.contribution + d).max(0.0);
+                self.rankings.replace(&mut self.store.hot[s], &self.store.kept[s], c);
+                self.store.hot[s].deltas += 1;
+            }
+        }
+        slots.truncate(start);
+        self.scratch.slots = slots;
+        self.scratch.old = old;
+        self.scratch.spans = spans;
+    }
+
+    /// Re-scores the pending observations whose blocks overlap `w`.
+    pub(super) fn rescore_pending_over(&mut self, w: &CellWindow) {
+        let mut slots = std::mem::take(&mut self.scratch.slots);
+        let start = slots.len();
+        self.index.query(w, &mut slots);
+        for &s in &slots[start..] {
+            if self.store.hot[s as usize].state == ObsState::Pending {
+                self.rescore(s as usize);
+            }
+        }
+        slots.truncate(start);
+        self.scratch.slots = slots;
+    }
+
+    /// Removes slot `s` from the ranking of its state.
+    pub(super) fn unrank(&mut self, s: usize) {
+        self.rankings.remove(&self.store.hot[s], &self.store.kept[s]);
+    }
+
+    /// Computes the contribution of slot `s` in its current state and ranks it (it must not be
+    /// ranked yet).
+    pub(super) fn rank(&mut self, s: usize) {
+        let (c, cells, deltas) = self.compute_contribution(s);
+        let h = &mut self.store.hot[s];
+        h.contribution = c;
+        h.deltas = deltas;
+        self.work.full_rescores += 1;
+        self.work.cells += cells as u64;
+        self.rankings.insert(&mut self.store.hot[s], &self.store.kept[s]);
+    }
+
+    /// Re-scores a ranked observation.
+    pub(super) fn rescore(&mut self, s: usize) {
+        self.unrank(s);
+        self.rank(s);
+    }
+
+    /// The contribution of slot `s` in its state, the cells read for it, and the delta moves
+    /// it carries (those of a kept c(o, E); 0 for a full sum).
+    fn compute_contribution(&mut self, s: usize) -> (f64, usize, u8) {
+        let h = &self.store.hot[s];
+        let (w, n) = (h.window(), h.window().len());
+        match h.state {
+            ObsState::Requested => (contribution_of(&w, self.store.values(s), &self.pending), n, 0),
+            ObsState::Pending => match self.config.shed_mode {
+                // The kept c(o, E): the full sum, moved by the exact change of each execute
+                // since (fewer than REFRESH_AFTER_DELTAS of them).
+                ShedMode::Contribution if self.store.kept[s].knows_executed() => {
+                    let k = &self.store.kept[s];
+                    (k.executed_contribution, 0, k.executed_moves)
+                }
+                ShedMode::Contribution => {
+                    let c = contribution_of(&w, self.store.values(s), &self.executed);
+                    self.store.kept[s].set_executed(c);
+                    (c, n, 0)
+                }
+                ShedMode::RemovalLoss => (self.removal_loss(s), n, 0),
+            },
+            ObsState::Committed | ObsState::Executed => (0.0, n, 0),
+        }
+    }
+
+    /// score(P) - score(P without slot `s`), over its block.
+    fn removal_loss(&mut self, s: usize) -> f64 {
+        let w = self.store.hot[s].window();
+        if w.is_empty() {
+            return 0.0;
+        }
+        let mut slots = std::mem::take(&mut self.scratch.slots);
+        let start = slots.len();
+        self.near(Near::BlockNeighbours(s), &mut slots);
+        let mut buf = std::mem::take(&mut self.scratch.executed);
+        buf.clear();
+        for row in self.executed.window_rows(&w) {
+            buf.extend_from_slice(row);
+        }
+        for &other in &slots[start..] {
+            let other = other as usize;
+            let x = &self.store.hot[other];
+            if other != s && x.state.in_plan() {
+                max_into_window_of(&mut buf, &w, &x.window(), self.store.values(other));
+            }
+        }
+        let mut loss = 0.0f64;
+        for (prow, brow) in self.pending.window_rows(&w).zip(buf.chunks_exact(w.cols)) {
+            for (&pv, &bv) in prow.iter().zip(brow) {
+                if pv > bv {
+                    loss += pv as f64 - bv as f64;
+                }
+            }
+        }
+        slots.truncate(start);
+        self.scratch.slots = slots;
+        self.scratch.executed = buf;
+        loss
+    }
+}
