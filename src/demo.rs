@@ -10,7 +10,7 @@ use clap::Args;
 
 use covrank_host_example::contract::{EngineConfig, ShedMode};
 use covrank_host_example::ipc::IpcRanker;
-use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy, state_name};
+use covrank_host_example::planner::{PickRule, PlannerConfig, Strategy};
 use covrank_host_example::rover::Surprises;
 use covrank_host_example::run::{MissionLog, in_process_ranker, run_mission, true_coverage};
 use covrank_host_example::site::{Site, SiteSize, builtin};
@@ -218,8 +218,8 @@ fn summary_json(site: &Site, o: &Outcome, transport: &str) -> serde_json::Value 
             "p99": percentile(&lat, 0.99),
             "max": lat.last().copied().unwrap_or(0.0),
         },
-        "final_states": o.log.final_states.iter().map(|(i, s)| serde_json::json!({"id": i, "state": state_name(*s)})).collect::<Vec<_>>(),
-        "history": o.log.history.iter().map(|(i, s)| serde_json::json!({"id": i, "state": s.map(state_name)})).collect::<Vec<_>>(),
+        "final_states": o.log.final_states.iter().map(|(i, s)| serde_json::json!({"id": i, "state": s.name()})).collect::<Vec<_>>(),
+        "history": o.log.history.iter().map(|(i, s)| serde_json::json!({"id": i, "state": s.map(|s| s.name())})).collect::<Vec<_>>(),
         "samples": o.log.samples,
         "activities": o.log.activities,
         "wall_s": o.wall_s,
