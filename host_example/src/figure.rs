@@ -215,6 +215,8 @@ pub struct Ticked {
     hi: f64,
     step: f64,
     ticks: Vec<f64>,
+    /// labels show values divided by this (1000: metres labelled in km)
+    unit: f64,
 }
 
 impl Ticked {
@@ -222,12 +224,12 @@ impl Ticked {
     /// is widened to [lo, lo + 1].
     pub fn new(lo: f64, hi: f64, max_ticks: usize) -> Self {
         let hi = if hi - lo > 1e-12 * lo.abs().max(1.0) { hi } else { lo + 1.0 };
-        Self { lo, hi, step: tick_step(lo, hi, max_ticks), ticks: ticks(lo, hi, max_ticks) }
+        Self { lo, hi, step: tick_step(lo, hi, max_ticks), ticks: ticks(lo, hi, max_ticks), unit: 1.0 }
     }
     /// An axis with the ticks given.
     pub fn with_ticks(lo: f64, hi: f64, ticks: Vec<f64>) -> Self {
         let step = if ticks.len() >= 2 { ticks[1] - ticks[0] } else { 1.0 };
-        Self { lo, hi, step, ticks }
+        Self { lo, hi, step, ticks, unit: 1.0 }
     }
     /// The distance between ticks.
     pub fn spacing(&self) -> f64 {
@@ -236,6 +238,14 @@ impl Ticked {
     /// The tick values.
     pub fn ticks(&self) -> &[f64] {
         &self.ticks
+    }
+    /// The same axis labelled in units of `unit` (1000 for km on a metre axis).
+    pub fn labelled_in(self, unit: f64) -> Self {
+        Self { unit, ..self }
+    }
+    /// The label of the tick at `v`.
+    pub fn label(&self, v: f64) -> String {
+        tick_label(v / self.unit, self.step / self.unit)
     }
 }
 
@@ -274,6 +284,15 @@ pub fn scale_bar_length(width_m: f64) -> f64 {
     [5.0, 2.0, 1.0].into_iter().map(|m| m * mag).find(|&l| l <= target * (1.0 + 1e-9)).unwrap_or(mag)
 }
 
+/// The label of a scale bar `len` metres long: metres, or kilometres from 1 km.
+pub fn scale_label(len: f64) -> String {
+    if len >= 1000.0 {
+        format!("{} km", tick_label(len / 1000.0, len / 1000.0))
+    } else {
+        format!("{} m", tick_label(len, len))
+    }
+}
+
 /// Mission-time ticks: the smallest of 5, 10, 15, 30, 60, 120 ... minutes that puts at most
 /// `max_ticks` ticks in [0, t_max_s]; seconds.
 pub fn time_ticks(t_max_s: f64, max_ticks: usize) -> Vec<f64> {
@@ -282,9 +301,9 @@ pub fn time_ticks(t_max_s: f64, max_ticks: usize) -> Vec<f64> {
     }
     let mut step = [300.0, 600.0, 900.0, 1800.0, 3600.0]
         .into_iter()
-        .find(|&s| (t_max_s / s).floor() as usize + 1 <= max_ticks.max(2))
+        .find(|&s| ((t_max_s / s).floor() as usize) < max_ticks.max(2))
         .unwrap_or(7200.0);
-    while (t_max_s / step).floor() as usize + 1 > max_ticks.max(2) {
+    while (t_max_s / step).floor() as usize >= max_ticks.max(2) {
         step *= 2.0;
     }
     (0..=(t_max_s / step + 1e-9).floor() as usize).map(|k| k as f64 * step).collect()
@@ -303,7 +322,7 @@ pub fn clock_label(t_s: f64) -> String {
 /// left, the x axis below.
 pub const MAP_TOP: u32 = 30;
 /// See [`MAP_TOP`].
-pub const MAP_LEFT: u32 = 64;
+pub const MAP_LEFT: u32 = 72;
 /// See [`MAP_TOP`].
 pub const MAP_BOTTOM: u32 = 46;
 /// See [`MAP_TOP`].
@@ -344,6 +363,10 @@ pub fn map_chart<'a, 'b>(area: &'a Area<'b>, g: &GridGeometry, title: &str) -> D
     // room for a label every 70 px across, 40 px up
     let (nx, ny) = ((pw / 70).max(2) as usize, (ph / 40).max(2) as usize);
     let (xa, ya) = (Ticked::new(x0, x1, nx), Ticked::new(y0, y1, ny));
+    // kilometres once the ticks are a kilometre apart or more
+    let (unit, name) = if xa.spacing().max(ya.spacing()) >= 1000.0 { (1000.0, "km") } else { (1.0, "m") };
+    let (xa, ya) = (xa.labelled_in(unit), ya.labelled_in(unit));
+    let (x_title, y_title) = (format!("x (east), {name}"), format!("y (north), {name}"));
     let mut chart = ChartBuilder::on(area)
         .margin_top(MAP_TOP)
         .margin_right(MAP_RIGHT)
@@ -351,7 +374,7 @@ pub fn map_chart<'a, 'b>(area: &'a Area<'b>, g: &GridGeometry, title: &str) -> D
         .y_label_area_size(MAP_LEFT)
         .build_cartesian_2d(xa.clone(), ya.clone())?;
     axes(area, &mut chart, None)?;
-    label_axes(area, &chart, Some((&xa, "x (east), m")), Some((&ya, "y (north), m")))?;
+    label_axes(area, &chart, Some((&xa, &x_title)), Some((&ya, &y_title)))?;
     Ok(chart)
 }
 
@@ -381,7 +404,7 @@ pub fn label_axes(
     if let Some((axis, title)) = x {
         for &v in axis.ticks() {
             let (px, _) = chart.backend_coord(&(v, yr.start));
-            write(area, &tick_label(v, axis.spacing()), Label::new(13.0).at(0.5, 0.0), (px - bx, b - by + 7))?;
+            write(area, &axis.label(v), Label::new(13.0).at(0.5, 0.0), (px - bx, b - by + 7))?;
         }
         if !title.is_empty() {
             write(area, title, Label::new(14.0).at(0.5, 0.0), ((l + r) / 2 - bx, b - by + 24))?;
@@ -391,7 +414,7 @@ pub fn label_axes(
         let mut widest = 0;
         for &v in axis.ticks() {
             let (_, py) = chart.backend_coord(&(xr.start, v));
-            let s = tick_label(v, axis.spacing());
+            let s = axis.label(v);
             widest = widest.max(text_size(&s, 13.0)?.0 as i32);
             write(area, &s, Label::new(13.0).at(1.0, 0.5), (l - bx - 8, py - by))?;
         }
@@ -473,7 +496,7 @@ pub fn map_furniture(root: &Area<'_>, chart: &MapChart<'_, '_>, g: &GridGeometry
     let width_m = x1 - x0;
     let len = scale_bar_length(width_m);
     let len_px = (len / width_m * f64::from(r - l)).round() as i32;
-    let label = format!("{} m", tick_label(len, len));
+    let label = scale_label(len);
     let (tw, _) = text_size(&label, 13.0)?;
     let box_w = len_px.max(tw as i32) + 16;
     let bar = free_place(&corner_boxes(plot, (box_w, 36), 8), avoid, 6, &[]);
@@ -814,6 +837,15 @@ mod tests {
         assert_eq!(scale_bar_length(610.0), 100.0);
         assert_eq!(scale_bar_length(870.0), 200.0);
         assert_eq!(scale_bar_length(8.0), 2.0);
+        assert_eq!(scale_bar_length(29_700.0), 5000.0);
+        assert_eq!(scale_label(5000.0), "5 km");
+        assert_eq!(scale_label(200.0), "200 m");
+        assert_eq!(scale_label(0.5), "0.5 m");
+        // a kilometre-scale axis labelled in km
+        let a = Ticked::new(-14_877.0, 14_822.0, 7).labelled_in(1000.0);
+        assert_eq!(a.ticks(), &[-10_000.0, -5000.0, 0.0, 5000.0, 10_000.0]);
+        assert_eq!(a.label(-5000.0), "\u{2212}5");
+        assert_eq!(Ticked::new(0.0, 2.5, 6).label(1.5), "1.5");
         assert_eq!(time_ticks(4.0 * 3600.0, 10), (0..=8).map(|k| k as f64 * 1800.0).collect::<Vec<_>>());
         assert_eq!(time_ticks(1.5 * 3600.0, 10), (0..=9).map(|k| k as f64 * 600.0).collect::<Vec<_>>());
         assert_eq!(time_ticks(1.5 * 3600.0, 7), (0..=6).map(|k| k as f64 * 900.0).collect::<Vec<_>>());

@@ -335,11 +335,20 @@ fn time_chart<'a, 'b>(
     time_axis: bool,
 ) -> DrawResult<TimeChart<'a, 'b>> {
     let (w, _) = area.dim_in_pixel();
-    let xa =
-        figure::Ticked::with_ticks(0.0, t_max, figure::time_ticks(t_max, ((w - PLOT_LEFT - PLOT_RIGHT) / 70) as usize));
+    let xa = figure::Ticked::with_ticks(
+        0.0,
+        t_max,
+        figure::time_ticks(t_max, (w.saturating_sub(PLOT_LEFT + PLOT_RIGHT) / 70) as usize),
+    );
     figure::write(area, title, figure::Label::new(15.0).at(0.0, 0.5), (PLOT_LEFT as i32, 11))?;
     let tw = figure::text_size(title, 15.0)?.0;
-    figure::legend(area, ((PLOT_LEFT + tw + 28) as i32, 0), w - PLOT_LEFT - tw - 28 - PLOT_RIGHT, None, entries)?;
+    figure::legend(
+        area,
+        ((PLOT_LEFT + tw + 28) as i32, 0),
+        w.saturating_sub(PLOT_LEFT + tw + 28 + PLOT_RIGHT),
+        None,
+        entries,
+    )?;
     let mut chart = ChartBuilder::on(area)
         .margin_top(PLOT_TOP)
         .margin_right(PLOT_RIGHT)
@@ -379,7 +388,7 @@ fn line(pts: Vec<(f64, f64)>, c: Rgb, width: u32) -> LineSeries<BitMapBackend<'s
 }
 
 fn level(t_max: f64, v: f64, c: Rgb) -> DashedLineSeries<std::vec::IntoIter<(f64, f64)>, i32> {
-    DashedLineSeries::new(vec![(0.0, v), (t_max, v)], 6, 5, rgb(c).stroke_width(2).into())
+    DashedLineSeries::new(vec![(0.0, v), (t_max, v)], 6, 5, rgb(c).stroke_width(2))
 }
 
 /// The plan timeline: executed activities and the first plan as bars over time, then the battery

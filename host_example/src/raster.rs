@@ -141,13 +141,13 @@ impl RgbImage {
     /// colour `color(index, value)` of the cell under its centre.
     pub fn of_grid<T: Copy>(g: &Grid<T>, width: u32, height: u32, color: impl Fn(usize, T) -> Rgb) -> Self {
         let (rows, cols) = (g.rows(), g.cols());
-        let cell: Vec<Rgb> = g.data().iter().enumerate().map(|(i, &v)| color(i, v)).collect();
-        let col_of: Vec<usize> =
-            (0..width as usize).map(|x| ((2 * x + 1) * cols / (2 * width as usize).max(1)).min(cols - 1)).collect();
         let mut img = Self::new(width, height, colors::WHITE);
         if rows == 0 || cols == 0 {
             return img;
         }
+        let cell: Vec<Rgb> = g.data().iter().enumerate().map(|(i, &v)| color(i, v)).collect();
+        let col_of: Vec<usize> =
+            (0..width as usize).map(|x| ((2 * x + 1) * cols / (2 * width as usize).max(1)).min(cols - 1)).collect();
         let row_bytes = 3 * width as usize;
         for y in 0..height as usize {
             let r = ((2 * y + 1) * rows / (2 * height as usize)).min(rows - 1);

@@ -146,7 +146,13 @@ pub fn render(scene: &ViewshedScene<'_>, path: &Path) -> Result<RgbImage, Raster
     let share = |n: usize| {
         let pct = 100.0 * n as f64 / g.len().max(1) as f64;
         let area = n as f64 * cell_area;
-        let area = if area >= 1e4 { format!("{:.2} ha", area / 1e4) } else { format!("{area:.0} m\u{00b2}") };
+        let area = if area >= 1e6 {
+            format!("{:.2} km\u{00b2}", area / 1e6)
+        } else if area >= 1e4 {
+            format!("{:.2} ha", area / 1e4)
+        } else {
+            format!("{area:.0} m\u{00b2}")
+        };
         format!("{pct:.1} %, {area}")
     };
     let probe = 0.7;
