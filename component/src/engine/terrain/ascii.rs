@@ -7,17 +7,66 @@
 //! non-finite values, become NaN.
 //!
 //! Refused, with the line number: unknown or repeated keys, a missing key, bad numbers, too few or
-//! too many values, and `dx` / `dy` headers (non-square cells, as GDAL writes them).
+//! too many values, and `dx` / `dy` headers (non-square cells, as GDAL writes them). A header
+//! claiming more cells than the [`DemLimits`] allow, or more than the rest of the file could
+//! hold (every value takes at least one character and a separator), is refused before the grid
+//! is allocated.
 
 use std::path::Path;
 
-use super::TerrainError;
+use super::{DemLimits, TerrainError, try_with_capacity};
 use crate::engine::grid::{Grid, GridGeometry};
 
-/// Reads an ESRI ASCII grid.
+/// Reads an ESRI ASCII grid within the default [`DemLimits`].
 pub fn read_ascii_grid(path: &Path) -> Result<Grid<f32>, TerrainError> {
+    read_ascii_grid_with(path, &DemLimits::default())
+}
+
+/// [`read_ascii_grid`] within the given limits.
+pub fn read_ascii_grid_with(path: &Path, limits: &DemLimits) -> Result<Grid<f32>, TerrainError> {
     let text = std::fs::read_to_string(path).map_err(|e| TerrainError::io(path, e))?;
-    parse_ascii_grid(&text).map_err(|reason| TerrainError::format(path, reason))
+    parse_ascii_grid_with(path, &text, limits)
+}
+
+/// An ESRI ASCII grid held in memory (what [`read_ascii_grid_with`] reads from a file); it must
+/// be UTF-8 text; errors name the file `<memory>`.
+pub fn read_ascii_grid_bytes(bytes: &[u8], limits: &DemLimits) -> Result<Grid<f32>, TerrainError> {
+    let origin = Path::new("<memory>");
+    let text =
+        std::str::from_utf8(bytes).map_err(|e| TerrainError::format(origin, format!("is not UTF-8 text: {e}")))?;
+    parse_ascii_grid_with(origin, text, limits)
+}
+
+/// The parser with its size checks; errors name `origin`.
+fn parse_ascii_grid_with(origin: &Path, text: &str, limits: &DemLimits) -> Result<Grid<f32>, TerrainError> {
+    match parse(text, origin, limits) {
+        Ok(grid) => Ok(grid),
+        Err(Refusal::Text(reason)) => Err(TerrainError::format(origin, reason)),
+        Err(Refusal::Terrain(e)) => Err(e),
+    }
+}
+
+/// Why a text is refused: a problem with the text (named with its line), or a size or
+/// allocation refusal already naming the file.
+#[derive(Debug)]
+enum Refusal {
+    Text(String),
+    Terrain(TerrainError),
+}
+
+impl From<String> for Refusal {
+    fn from(reason: String) -> Self {
+        Refusal::Text(reason)
+    }
+}
+
+/// Parses the text of an ESRI ASCII grid within the default limits; errors name the line.
+#[cfg(test)]
+fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
+    parse(text, Path::new("<string>"), &DemLimits::default()).map_err(|r| match r {
+        Refusal::Text(reason) => reason,
+        Refusal::Terrain(e) => e.to_string(),
+    })
 }
 
 #[derive(Debug, Default)]
@@ -45,10 +94,12 @@ fn parse_real(line_no: usize, key: &str, value: &str) -> Result<f64, String> {
     }
 }
 
-/// Parses the text of an ESRI ASCII grid; errors name the line.
-fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
+/// Parses the text of an ESRI ASCII grid; text errors name the line, size errors `origin`.
+fn parse(text: &str, origin: &Path, limits: &DemLimits) -> Result<Grid<f32>, Refusal> {
     let mut h = Header::default();
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
+    // bytes of the text from the current line on
+    let mut rest = text.len();
     // header: lines whose first token is not a number
     while let Some(&(line_no, line)) = lines.peek() {
         let mut tokens = line.split_whitespace();
@@ -60,36 +111,39 @@ fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
             break;
         }
         lines.next();
+        rest = rest.saturating_sub(line.len() + 1);
         let Some(value) = tokens.next() else {
-            return Err(format!("line {line_no}: header key {key:?} has no value"));
+            return Err(format!("line {line_no}: header key {key:?} has no value").into());
         };
         if let Some(extra) = tokens.next() {
-            return Err(format!("line {line_no}: header line has more than a key and a value ({extra:?})"));
+            return Err(format!("line {line_no}: header line has more than a key and a value ({extra:?})").into());
         }
         let lower = key.to_ascii_lowercase();
         let dup = |set: bool| if set { Err(format!("line {line_no}: {key} is given twice")) } else { Ok(()) };
+        let parse_count = |key, value| parse_count(line_no, key, value);
+        let parse_real = |key, value| parse_real(line_no, key, value);
         match lower.as_str() {
             "ncols" => {
                 dup(h.ncols.is_some())?;
-                h.ncols = Some(parse_count(line_no, key, value)?);
+                h.ncols = Some(parse_count(key, value)?);
             }
             "nrows" => {
                 dup(h.nrows.is_some())?;
-                h.nrows = Some(parse_count(line_no, key, value)?);
+                h.nrows = Some(parse_count(key, value)?);
             }
             "xllcorner" | "xllcenter" | "xllcentre" => {
                 dup(h.xll.is_some())?;
-                h.xll = Some((parse_real(line_no, key, value)?, lower != "xllcorner"));
+                h.xll = Some((parse_real(key, value)?, lower != "xllcorner"));
             }
             "yllcorner" | "yllcenter" | "yllcentre" => {
                 dup(h.yll.is_some())?;
-                h.yll = Some((parse_real(line_no, key, value)?, lower != "yllcorner"));
+                h.yll = Some((parse_real(key, value)?, lower != "yllcorner"));
             }
             "cellsize" => {
                 dup(h.cellsize.is_some())?;
-                let s = parse_real(line_no, key, value)?;
+                let s = parse_real(key, value)?;
                 if s <= 0.0 {
-                    return Err(format!("line {line_no}: cellsize {value} is not positive"));
+                    return Err(format!("line {line_no}: cellsize {value} is not positive").into());
                 }
                 h.cellsize = Some(s);
             }
@@ -104,9 +158,10 @@ fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
             "dx" | "dy" => {
                 return Err(format!(
                     "line {line_no}: {key} gives a separate x / y cell size; cells must be square (one cellsize)"
-                ));
+                )
+                .into());
             }
-            _ => return Err(format!("line {line_no}: unknown header key {key:?}")),
+            _ => return Err(format!("line {line_no}: unknown header key {key:?}").into()),
         }
     }
     let missing = |what: &str| format!("the header has no {what}");
@@ -118,18 +173,28 @@ fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
     let origin_x = if x_centre { xll - 0.5 * s } else { xll };
     let south = if y_centre { yll - 0.5 * s } else { yll };
     let origin_y = south + nrows as f64 * s;
+    let expected = limits.check(origin, nrows, ncols).map_err(Refusal::Terrain)?;
+    // each value is at least one character and a separator (the last one may lack it)
+    let room = rest / 2 + 1;
+    if expected > room {
+        return Err(format!(
+            "the header claims nrows x ncols = {nrows} x {ncols} = {expected} values but the {rest} bytes after it \
+             hold at most {room}"
+        )
+        .into());
+    }
     let geometry = GridGeometry::new(nrows, ncols, s, origin_x, origin_y).map_err(|e| e.to_string())?;
 
-    let expected = geometry.len();
     let nodata = h.nodata;
-    let mut data = Vec::with_capacity(expected);
+    let mut data = try_with_capacity(origin, expected).map_err(Refusal::Terrain)?;
     let mut last_line = 0;
     for (line_no, line) in lines {
         for token in line.split_whitespace() {
             if data.len() == expected {
                 return Err(format!(
                     "line {line_no}: more values than nrows x ncols = {nrows} x {ncols} = {expected} (extra {token:?})"
-                ));
+                )
+                .into());
             }
             let v: f64 = token.parse().map_err(|_| {
                 format!("line {line_no}: {token:?} is not a number (value {} of {expected})", data.len() + 1)
@@ -145,9 +210,10 @@ fn parse_ascii_grid(text: &str) -> Result<Grid<f32>, String> {
              ({} full rows)",
             data.len(),
             data.len() / ncols
-        ));
+        )
+        .into());
     }
-    Grid::from_vec(geometry, data).map_err(|e| e.to_string())
+    Ok(Grid::from_vec(geometry, data).map_err(|e| e.to_string())?)
 }
 
 #[cfg(test)]

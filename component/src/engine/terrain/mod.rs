@@ -18,30 +18,93 @@ use std::path::{Path, PathBuf};
 use super::grid::{Grid, GridError};
 
 pub mod ascii;
+pub mod curvature;
 mod downsample;
 pub mod geotiff;
 pub mod raw;
 pub mod synthetic;
 
-pub use ascii::read_ascii_grid;
+pub use ascii::{read_ascii_grid, read_ascii_grid_bytes};
+pub use curvature::{Body, Curvature};
 pub use downsample::downsample;
-pub use geotiff::{read_geotiff, write_geotiff_f32, write_geotiff_u8};
-pub use raw::read_raw_f32;
+pub use geotiff::{GeoTiffCrs, read_geotiff, write_geotiff_f32, write_geotiff_u8};
+pub use raw::{read_raw_f32, read_raw_f32_bytes};
 pub use synthetic::SyntheticSite;
 
 /// Prefix of a synthetic terrain spec in [`open`].
 pub const SYNTHETIC_PREFIX: &str = "synthetic:";
 
 /// Reads a DEM file, choosing the reader by extension (case-insensitive): `.tif` / `.tiff`
-/// GeoTIFF float32, `.asc` ESRI ASCII grid, `.f32` raw with a `.json` sidecar.
+/// GeoTIFF float32, `.asc` ESRI ASCII grid, `.f32` raw with a `.json` sidecar. The size is
+/// bounded by the default [`DemLimits`].
 pub fn load_dem(path: &Path) -> Result<Grid<f32>, TerrainError> {
+    load_dem_with_crs(path).map(|(grid, _)| grid)
+}
+
+/// [`load_dem`], also returning the DEM's coordinate reference system: a GeoTIFF's GeoKeys, and
+/// none ([`GeoTiffCrs::default`]) for the formats that carry no CRS.
+pub fn load_dem_with_crs(path: &Path) -> Result<(Grid<f32>, GeoTiffCrs), TerrainError> {
+    let limits = DemLimits::default();
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     match ext.as_deref() {
-        Some("tif" | "tiff") => geotiff::read_geotiff(path),
-        Some("asc") => ascii::read_ascii_grid(path),
-        Some("f32") => raw::read_raw_f32(path),
+        Some("tif" | "tiff") => geotiff::read_geotiff_with_crs(path, &limits),
+        Some("asc") => ascii::read_ascii_grid_with(path, &limits).map(|g| (g, GeoTiffCrs::default())),
+        Some("f32") => raw::read_raw_f32_with(path, &limits).map(|g| (g, GeoTiffCrs::default())),
         _ => Err(TerrainError::UnsupportedFormat(path.to_path_buf())),
     }
+}
+
+/// How large a DEM the readers accept. Every reader checks the size a header claims against
+/// [`DemLimits::max_cells`] and against what the file can hold (its length, or for compressed
+/// data the most that many bytes can decode to) before it allocates, and allocates fallibly, so
+/// a hostile header is a [`TerrainError`], never an aborted process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DemLimits {
+    /// The largest rows x cols accepted (at most [`MAX_CELLS`](super::grid::MAX_CELLS)).
+    pub max_cells: usize,
+}
+
+impl DemLimits {
+    /// The default cell limit: 2^28 cells (16 384 x 16 384, 1 GiB of float32 samples).
+    pub const DEFAULT_MAX_CELLS: usize = 1 << 28;
+
+    /// Refuses a `rows` x `cols` claim above the limit; returns the cell count.
+    pub(crate) fn check(&self, origin: &Path, rows: usize, cols: usize) -> Result<usize, TerrainError> {
+        let max = self.max_cells.min(super::grid::MAX_CELLS);
+        match rows.checked_mul(cols) {
+            Some(n) if n <= max => Ok(n),
+            _ => Err(TerrainError::format(
+                origin,
+                format!("claims {rows} x {cols} cells, more than the limit of {max} cells a DEM may have"),
+            )),
+        }
+    }
+}
+
+impl Default for DemLimits {
+    fn default() -> Self {
+        Self { max_cells: Self::DEFAULT_MAX_CELLS }
+    }
+}
+
+/// A vector of `n` copies of `fill`, reserved fallibly: an allocation the system refuses is a
+/// [`TerrainError`] naming the size, not an abort.
+pub(crate) fn try_filled<T: Clone>(origin: &Path, n: usize, fill: T) -> Result<Vec<T>, TerrainError> {
+    let mut v = try_with_capacity(origin, n)?;
+    v.resize(n, fill);
+    Ok(v)
+}
+
+/// An empty vector with room for `n` elements, reserved fallibly (see [`try_filled`]).
+pub(crate) fn try_with_capacity<T>(origin: &Path, n: usize) -> Result<Vec<T>, TerrainError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        TerrainError::format(
+            origin,
+            format!("cannot allocate {n} samples ({} bytes) for the grid", n.saturating_mul(size_of::<T>())),
+        )
+    })?;
+    Ok(v)
 }
 
 /// Opens the terrain a scenario names: a synthetic spec (starting with `synthetic:`, see

@@ -5,9 +5,10 @@
 //! `y_origin_top_left_corner`, or `origin_x` / `origin_y`); optional `nodata`. This is the layout
 //! of the DEMs in `tests/data/`. Unknown keys are allowed (those files carry provenance).
 
+use std::io::Read;
 use std::path::Path;
 
-use super::TerrainError;
+use super::{DemLimits, TerrainError, try_with_capacity};
 use crate::engine::grid::{Grid, GridGeometry};
 
 #[derive(Debug, serde::Deserialize)]
@@ -26,65 +27,101 @@ struct Sidecar {
     byte_order: Option<String>,
 }
 
-/// Reads `path` (`.f32`) and its sidecar `path.with_extension("json")`.
+/// Reads `path` (`.f32`) and its sidecar `path.with_extension("json")`, within the default
+/// [`DemLimits`].
 pub fn read_raw_f32(path: &Path) -> Result<Grid<f32>, TerrainError> {
+    read_raw_f32_with(path, &DemLimits::default())
+}
+
+/// [`read_raw_f32`] within the given limits: the sidecar's size claim is checked against them
+/// and against the data file's length before the data is read.
+pub fn read_raw_f32_with(path: &Path, limits: &DemLimits) -> Result<Grid<f32>, TerrainError> {
     let sidecar_path = path.with_extension("json");
-    let text = std::fs::read_to_string(&sidecar_path).map_err(|e| TerrainError::io(&sidecar_path, e))?;
-    let sc: Sidecar = serde_json::from_str(&text)
-        .map_err(|e| TerrainError::format(&sidecar_path, format!("sidecar is not valid: {e}")))?;
+    let text = std::fs::read(&sidecar_path).map_err(|e| TerrainError::io(&sidecar_path, e))?;
+    let (geometry, nodata) = parse_sidecar(&sidecar_path, &text, limits)?;
+    let file = std::fs::File::open(path).map_err(|e| TerrainError::io(path, e))?;
+    let len = file.metadata().map_err(|e| TerrainError::io(path, e))?.len();
+    check_length(path, &geometry, len)?;
+    let mut bytes = try_with_capacity(path, len as usize)?;
+    file.take(len).read_to_end(&mut bytes).map_err(|e| TerrainError::io(path, e))?;
+    samples(path, geometry, nodata, &bytes)
+}
+
+/// A raw DEM held in memory: the sidecar's JSON and the data bytes (what [`read_raw_f32_with`]
+/// reads from the two files); errors name the files `<memory>.json` and `<memory>`.
+pub fn read_raw_f32_bytes(sidecar: &[u8], data: &[u8], limits: &DemLimits) -> Result<Grid<f32>, TerrainError> {
+    let (geometry, nodata) = parse_sidecar(Path::new("<memory>.json"), sidecar, limits)?;
+    let origin = Path::new("<memory>");
+    check_length(origin, &geometry, data.len() as u64)?;
+    samples(origin, geometry, nodata, data)
+}
+
+/// The grid and nodata value the sidecar describes, within `limits`.
+fn parse_sidecar(
+    sidecar_path: &Path,
+    text: &[u8],
+    limits: &DemLimits,
+) -> Result<(GridGeometry, Option<f32>), TerrainError> {
+    let sc: Sidecar = serde_json::from_slice(text)
+        .map_err(|e| TerrainError::format(sidecar_path, format!("sidecar is not valid: {e}")))?;
     if let Some(d) = &sc.dtype
         && d != "float32"
     {
-        return Err(TerrainError::format(&sidecar_path, format!("dtype is {d:?}, only \"float32\" is supported")));
+        return Err(TerrainError::format(sidecar_path, format!("dtype is {d:?}, only \"float32\" is supported")));
     }
     if let Some(b) = &sc.byte_order
         && b != "little"
     {
-        return Err(TerrainError::format(&sidecar_path, format!("byte_order is {b:?}, only \"little\" is supported")));
+        return Err(TerrainError::format(sidecar_path, format!("byte_order is {b:?}, only \"little\" is supported")));
     }
     let cell = match (sc.cell_size, sc.cell_size_x, sc.cell_size_y) {
         (Some(s), _, _) => s,
         (None, Some(x), Some(y)) if x == y => x,
         (None, Some(x), Some(y)) => {
             return Err(TerrainError::format(
-                &sidecar_path,
+                sidecar_path,
                 format!("cells are not square ({x} x {y}); resample the DEM first"),
             ));
         }
         (None, Some(x), None) | (None, None, Some(x)) => x,
         (None, None, None) => {
-            return Err(TerrainError::format(&sidecar_path, "no cell_size (or cell_size_x / cell_size_y)"));
+            return Err(TerrainError::format(sidecar_path, "no cell_size (or cell_size_x / cell_size_y)"));
         }
     };
     let (Some(x0), Some(y0)) = (sc.x_origin_top_left_corner, sc.y_origin_top_left_corner) else {
         return Err(TerrainError::format(
-            &sidecar_path,
+            sidecar_path,
             "no top-left origin (x_origin_top_left_corner / y_origin_top_left_corner)",
         ));
     };
+    limits.check(sidecar_path, sc.rows, sc.cols)?;
     let geometry = GridGeometry::new(sc.rows, sc.cols, cell, x0, y0)
-        .map_err(|e| TerrainError::Grid { path: sidecar_path.clone(), source: e })?;
-    let bytes = std::fs::read(path).map_err(|e| TerrainError::io(path, e))?;
-    let expected = geometry.len() * 4;
-    if bytes.len() != expected {
+        .map_err(|e| TerrainError::Grid { path: sidecar_path.to_path_buf(), source: e })?;
+    Ok((geometry, sc.nodata.map(|v| v as f32)))
+}
+
+/// The data holds exactly the sidecar's float32 samples.
+fn check_length(path: &Path, geometry: &GridGeometry, len: u64) -> Result<(), TerrainError> {
+    let expected = geometry.len() as u64 * 4;
+    if len != expected {
         return Err(TerrainError::format(
             path,
             format!(
-                "holds {} bytes but the sidecar's {} x {} float32 grid needs {expected}",
-                bytes.len(),
-                geometry.rows,
-                geometry.cols
+                "holds {len} bytes but the sidecar's {} x {} float32 grid needs {expected}",
+                geometry.rows, geometry.cols
             ),
         ));
     }
-    let nodata = sc.nodata.map(|v| v as f32);
-    let data = bytes
-        .chunks_exact(4)
-        .map(|b| {
-            let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            if Some(v) == nodata || !v.is_finite() { f32::NAN } else { v }
-        })
-        .collect();
+    Ok(())
+}
+
+/// The samples of `bytes` (already of the right length), nodata and non-finite values as NaN.
+fn samples(path: &Path, geometry: GridGeometry, nodata: Option<f32>, bytes: &[u8]) -> Result<Grid<f32>, TerrainError> {
+    let mut data = try_with_capacity(path, geometry.len())?;
+    data.extend(bytes.chunks_exact(4).map(|b| {
+        let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        if Some(v) == nodata || !v.is_finite() { f32::NAN } else { v }
+    }));
     Grid::from_vec(geometry, data).map_err(|e| TerrainError::Grid { path: path.to_path_buf(), source: e })
 }
 
