@@ -1,5 +1,8 @@
-//! The scenario file (DESIGN.md section 4): terrain, priority, instruments and observations,
-//! TOML or JSON by extension, unknown keys an error, paths relative to the scenario file.
+//! The scenario file (documented in the repository's `docs/scenario.md`): terrain, priority,
+//! instruments and observations, TOML or JSON by extension, unknown keys an error, paths
+//! relative to the scenario file. A priority grid must lie exactly on the DEM's grid: the same
+//! rows, columns, cell size and origin (a grid shifted by any offset is refused, not used
+//! shifted).
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +19,9 @@ use super::ranking::EngineConfig;
 use super::terrain::{self, HeightFrame, TerrainError};
 
 /// Errors of scenario loading and building; each names the file, table or observation.
+///
+/// Each message includes its cause's, so the causes are not also exposed as
+/// [`source`](std::error::Error::source) (an error chain would print them twice).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ScenarioError {
@@ -40,13 +46,28 @@ pub enum ScenarioError {
     UnsupportedExtension(PathBuf),
     /// The terrain could not be loaded.
     #[error("scenario terrain: {0}")]
-    Terrain(#[from] TerrainError),
+    Terrain(TerrainError),
     /// The priority is not usable.
     #[error("scenario priority: {0}")]
-    Priority(#[from] PriorityError),
+    Priority(PriorityError),
+    /// The priority grid's file does not lie on the DEM's grid (rows, columns, cell size, origin).
+    #[error(
+        "scenario priority grid {file}: {} is not the DEM's grid, {}; a priority grid must have the DEM's rows, \
+         columns, cell size and top-left corner",
+        describe(.found),
+        describe(.expected)
+    )]
+    PriorityGeometry {
+        /// the grid file, as the scenario names it
+        file: String,
+        /// the DEM's geometry (after downsampling)
+        expected: GridGeometry,
+        /// the priority grid's geometry (after the same downsampling)
+        found: GridGeometry,
+    },
     /// An instrument table is not valid.
     #[error("scenario instrument: {0}")]
-    Instrument(#[from] InstrumentError),
+    Instrument(InstrumentError),
     /// Two instruments share a name.
     #[error("scenario: instrument name {0:?} appears twice")]
     DuplicateInstrument(String),
@@ -59,16 +80,34 @@ pub enum ScenarioError {
         name: String,
     },
     /// An observation was refused by the engine.
-    #[error("scenario observation {id}: {source}")]
+    #[error("scenario observation {id}: {reason}")]
     Observation {
         /// observation id
         id: ObsId,
         /// the engine's reason
-        source: EngineError,
+        reason: EngineError,
     },
     /// The engine refused the terrain, priority or instruments.
     #[error("scenario: {0}")]
     Engine(EngineError),
+}
+
+impl From<TerrainError> for ScenarioError {
+    fn from(e: TerrainError) -> Self {
+        ScenarioError::Terrain(e)
+    }
+}
+
+impl From<PriorityError> for ScenarioError {
+    fn from(e: PriorityError) -> Self {
+        ScenarioError::Priority(e)
+    }
+}
+
+impl From<InstrumentError> for ScenarioError {
+    fn from(e: InstrumentError) -> Self {
+        ScenarioError::Instrument(e)
+    }
 }
 
 /// `[terrain]`
@@ -281,6 +320,13 @@ impl Scenario {
             }
             let grid = load_dem(file, &self.base_dir)?;
             let grid = downsample(&grid, self.terrain.downsample)?;
+            if !same_grid(grid.geometry(), g) {
+                return Err(ScenarioError::PriorityGeometry {
+                    file: file.clone(),
+                    expected: *g,
+                    found: *grid.geometry(),
+                });
+            }
             return Ok(priority::from_grid(grid, g)?);
         }
         Ok(priority::from_regions(*g, p.default, &p.regions)?)
@@ -315,11 +361,31 @@ impl Scenario {
             };
             events.extend(steps.iter().map(|f| f(id)));
             for e in &events {
-                engine.apply(e).map_err(|source| ScenarioError::Observation { id, source })?;
+                engine.apply(e).map_err(|reason| ScenarioError::Observation { id, reason })?;
             }
         }
         Ok(engine)
     }
+}
+
+/// Relative tolerance on the cell size and the origin (in cells) when comparing two grids: files
+/// of one grid written by different tools round their corners through decimal text.
+const SAME_GRID_TOLERANCE: Real = 1e-9;
+
+/// Whether `a` and `b` are the same grid: rows, columns, cell size and top-left corner.
+fn same_grid(a: &GridGeometry, b: &GridGeometry) -> bool {
+    let cell = b.cell_size;
+    let close = |x: Real, y: Real| (x - y).abs() <= SAME_GRID_TOLERANCE * cell.max(x.abs().max(y.abs()));
+    a.rows == b.rows
+        && a.cols == b.cols
+        && (a.cell_size - cell).abs() <= SAME_GRID_TOLERANCE * cell
+        && close(a.origin_x, b.origin_x)
+        && close(a.origin_y, b.origin_y)
+}
+
+/// A geometry for messages: "87 x 61 cells of 10 m, top-left corner (0, 870)".
+fn describe(g: &GridGeometry) -> String {
+    format!("{} x {} cells of {} m, top-left corner ({}, {})", g.rows, g.cols, g.cell_size, g.origin_x, g.origin_y)
 }
 
 fn load_dem(dem: &str, base: &Path) -> Result<Grid<f32>, TerrainError> {
@@ -398,5 +464,47 @@ state = "executed"
         let bad = SMALL.replace("x = 12.0", "x = 120.0");
         let s = Scenario::from_toml_str(&bad).expect("parses");
         assert!(matches!(s.build(&EngineConfig::default()), Err(ScenarioError::Observation { id: 2, .. })));
+    }
+
+    #[test]
+    fn a_priority_grid_off_the_dem_grid_is_refused() {
+        let dir = std::env::temp_dir().join(format!("covrank-scenario-priority-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let dem = crate::test_data::dir().join("volcano_maungawhau_10m.f32");
+        let write = |name: &str, origin_x: f64, origin_y: f64, cell: f64| {
+            let geometry = GridGeometry::new(87, 61, cell, origin_x, origin_y).expect("geometry");
+            let grid = Grid::filled(geometry, 0.5f32);
+            terrain::write_geotiff_f32(&dir.join(name), &grid).expect("write");
+        };
+        write("same.tif", 0.0, 870.0, 10.0);
+        write("east.tif", 5.0, 870.0, 10.0);
+        write("north.tif", 0.0, 1870.0, 10.0);
+        write("rounded.tif", 1e-12, 870.0 + 1e-10, 10.0);
+        let scenario = |grid: &str| {
+            let text =
+                format!("[terrain]\ndem = {:?}\n[priority]\ngrid = {grid:?}\n", dem.to_str().expect("utf-8 path"));
+            let mut s = Scenario::from_toml_str(&text).expect("parses");
+            s.base_dir = dir.clone();
+            s
+        };
+        for ok in ["same.tif", "rounded.tif"] {
+            let s = scenario(ok);
+            let g = *s.load_terrain().expect("volcano").geometry();
+            assert!(s.load_priority(&g).expect(ok).data().iter().all(|&w| w == 0.5), "{ok}");
+        }
+        for (shifted, found) in [("east.tif", "top-left corner (5, 870)"), ("north.tif", "top-left corner (0, 1870)")] {
+            let s = scenario(shifted);
+            let g = *s.load_terrain().expect("volcano").geometry();
+            let err = s.load_priority(&g).expect_err(shifted);
+            assert!(matches!(err, ScenarioError::PriorityGeometry { .. }), "{err}");
+            let msg = err.to_string();
+            assert!(
+                msg.contains(&format!("scenario priority grid {shifted}: 87 x 61 cells of 10 m, {found}")),
+                "{msg}"
+            );
+            assert!(msg.contains("is not the DEM's grid, 87 x 61 cells of 10 m, top-left corner (0, 870)"), "{msg}");
+            assert!(s.build(&EngineConfig::default()).is_err(), "{shifted}: the engine is not built");
+        }
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

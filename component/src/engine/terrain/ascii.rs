@@ -306,4 +306,22 @@ mod tests {
         assert_eq!(g.geometry(), raw.geometry());
         assert!(same(g.data(), raw.data()));
     }
+
+    #[test]
+    fn size_claims_beyond_the_limit_or_the_text_are_refused_before_allocating() {
+        let limits = DemLimits::default();
+        let huge = b"ncols 46000\nnrows 46000\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n";
+        let err = read_ascii_grid_bytes(huge, &limits).expect_err("46 000^2");
+        assert!(err.to_string().contains("claims 46000 x 46000 cells, more than the limit"), "{err}");
+        let big = b"ncols 10000\nnrows 10000\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n";
+        let err = read_ascii_grid_bytes(big, &limits).expect_err("1e8 values in 6 bytes");
+        assert!(err.to_string().contains("= 100000000 values but the 6 bytes after it hold at most 4"), "{err}");
+        // exactly as many one-character values as the text can hold
+        let tight = b"ncols 3\nnrows 1\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3";
+        assert_eq!(read_ascii_grid_bytes(tight, &limits).expect("fits").data(), &[1.0, 2.0, 3.0]);
+        let err = read_ascii_grid_bytes(tight, &DemLimits { max_cells: 2 }).expect_err("limit 2");
+        assert!(err.to_string().contains("<memory>: claims 1 x 3 cells, more than the limit of 2"), "{err}");
+        let err = read_ascii_grid_bytes(b"ncols \xff\n", &limits).expect_err("not UTF-8");
+        assert!(err.to_string().contains("is not UTF-8"), "{err}");
+    }
 }

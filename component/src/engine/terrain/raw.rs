@@ -164,4 +164,31 @@ mod tests {
         assert!(err.to_string().contains("holds 12 bytes"), "{err}");
         std::fs::remove_dir_all(&dir).ok();
     }
+
+    #[test]
+    fn size_claims_beyond_the_limit_or_the_data_are_refused_before_reading() {
+        let limits = DemLimits::default();
+        let sidecar = |rows: usize, cols: usize| {
+            format!(
+                r#"{{"rows": {rows}, "cols": {cols}, "cell_size": 1.0, "x_origin_top_left_corner": 0.0, "y_origin_top_left_corner": 2.0}}"#
+            )
+        };
+        let err = read_raw_f32_bytes(sidecar(46_000, 46_000).as_bytes(), &[0; 12], &limits).expect_err("46 000^2");
+        assert!(err.to_string().contains("<memory>.json: claims 46000 x 46000 cells, more than the limit"), "{err}");
+        let err = read_raw_f32_bytes(sidecar(10_000, 10_000).as_bytes(), &[0; 12], &limits).expect_err("short");
+        assert!(err.to_string().contains("<memory>: holds 12 bytes but the sidecar's 10000 x 10000"), "{err}");
+        let g = read_raw_f32_bytes(sidecar(1, 2).as_bytes(), &[0, 0, 128, 63, 0, 0, 0, 64], &limits).expect("1 x 2");
+        assert_eq!(g.data(), &[1.0, 2.0]);
+        let err = read_raw_f32_bytes(b"{", &[], &limits).expect_err("bad json");
+        assert!(err.to_string().contains("sidecar is not valid"), "{err}");
+        // the file path checks the length from the metadata, before reading the data
+        let dir = std::env::temp_dir().join(format!("covrank-raw-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let p = dir.join("huge.f32");
+        std::fs::write(&p, [0u8; 12]).expect("write");
+        std::fs::write(p.with_extension("json"), sidecar(46_000, 46_000)).expect("write");
+        let err = read_raw_f32(&p).expect_err("46 000^2");
+        assert!(err.to_string().contains("claims 46000 x 46000 cells"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

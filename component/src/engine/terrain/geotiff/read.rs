@@ -113,12 +113,30 @@ fn decode<R: Read + Seek>(
             ),
         ));
     }
-    let mut data = if chunks.tiled && compression == COMPRESSION_LZW {
+    let tile = if chunks.tiled {
+        let (w, h) = (
+            tag_u16_or_u32(path, &mut dec, Tag::TileWidth, "TileWidth")?,
+            tag_u16_or_u32(path, &mut dec, Tag::TileLength, "TileLength")?,
+        );
+        // one tile is decoded at a time; each must fit in the limit too
+        if w.checked_mul(h).is_none_or(|n| n > limits.max_cells) {
+            return Err(TerrainError::format(
+                path,
+                format!("has tiles of {w} x {h} samples, more than the limit of {} cells", limits.max_cells),
+            ));
+        }
+        Some((w, h))
+    } else {
+        None
+    };
+    let mut data = if let Some((tile_w, tile_h)) = tile
+        && compression == COMPRESSION_LZW
+    {
         let layout = TileLayout {
             width: width as usize,
             height: height as usize,
-            tile_w: tag_u16_or_u32(path, &mut dec, Tag::TileWidth, "TileWidth")?,
-            tile_h: tag_u16_or_u32(path, &mut dec, Tag::TileLength, "TileLength")?,
+            tile_w,
+            tile_h,
             predictor: tag_u16(path, &mut dec, Tag::Predictor, "Predictor", 1)?,
             big_endian: dec.byte_order() == tiff::tags::ByteOrder::BigEndian,
             max_tile_bytes: limits.max_cells.saturating_mul(4),

@@ -10,8 +10,10 @@ use super::fixtures::*;
 use super::georef::{Georef, read_georeferencing};
 use super::*;
 use crate::engine::grid::{Grid, GridGeometry};
+use crate::engine::terrain::DemLimits;
 use crate::engine::terrain::TerrainError;
 use crate::engine::terrain::raw::read_raw_f32;
+use tiff::encoder::compression::{CompressionAlgorithm, Deflate};
 
 #[test]
 fn the_shared_geotiffs_decode_bit_identical_to_their_f32() {
@@ -298,5 +300,66 @@ fn big_endian_files_decode_exactly() {
         let mut expected = v.data().to_vec();
         expected[10 * v.cols() + 10] = f32::NAN;
         assert!(bits_equal(r.data(), &expected), "tiled_lzw = {tiled_lzw}");
+    }
+}
+
+/// A hand-made float32 GeoTIFF claiming `width` x `height` samples in the given chunks
+/// (`tile`: tile size, else one strip), compression `method`.
+fn claiming(width: u64, height: u64, method: u64, tile: Option<u64>, chunks: Vec<Vec<u8>>) -> Vec<u8> {
+    let mut t = HandTiff { big_endian: false, entries: Vec::new(), chunks };
+    let tags =
+        [(256, 4, width), (257, 4, height), (258, 3, 32), (259, 3, method), (262, 3, 1), (277, 3, 1), (339, 3, 3)];
+    t.entries.extend(tags.map(|(tag, ty, v)| (tag, ty, vec![v])));
+    match tile {
+        Some(s) => t.entries.extend([(322, 4, vec![s]), (323, 4, vec![s])]),
+        None => t.entries.push((278, 4, vec![height])),
+    }
+    t.entries.push((TAG_PIXEL_SCALE, 12, [1.0f64, 1.0, 0.0].map(f64::to_bits).to_vec()));
+    t.entries.push((TAG_TIEPOINT, 12, [0.0f64, 0.0, 0.0, 0.0, 2.0, 0.0].map(f64::to_bits).to_vec()));
+    t.bytes()
+}
+
+/// DEFLATE of `n` zero bytes.
+fn deflated_zeros(n: usize) -> Vec<u8> {
+    let mut packed = Vec::new();
+    Deflate::default().write_to(&mut packed, &vec![0u8; n]).expect("deflate");
+    packed
+}
+
+#[test]
+fn size_claims_beyond_the_limit_or_the_data_are_refused_before_allocating() {
+    let limits = DemLimits::default();
+    // a few hundred bytes claiming 46 000 x 46 000 cells (8.5 GB of samples)
+    let bytes = claiming(46_000, 46_000, 1, None, vec![vec![0; 4]]);
+    assert!(bytes.len() < 400, "{} bytes", bytes.len());
+    let err = read_geotiff_bytes(&bytes, &limits).expect_err("46 000^2");
+    assert!(err.to_string().contains("claims 46000 x 46000 cells, more than the limit of 268435456"), "{err}");
+    // within the cell limit, but more than its compressed bytes can decode to
+    let bytes = claiming(16_000, 16_000, 8, None, vec![deflated_zeros(64)]);
+    let err = read_geotiff_bytes(&bytes, &limits).expect_err("16 000^2 from a few bytes");
+    assert!(err.to_string().contains("decode to at most"), "{err}");
+    let bytes = claiming(16_000, 16_000, 5, Some(16_000), vec![vec![0; 64]]);
+    let err = read_geotiff_bytes(&bytes, &limits).expect_err("LZW");
+    assert!(err.to_string().contains("of LZW (code 5) data decode to at most"), "{err}");
+    // a small limit refuses what the default accepts
+    let v = super::fixtures::volcano();
+    let dir = TempDir::new("limits");
+    let p = dir.join("v.tif");
+    write_geotiff_f32(&p, &v).expect("write");
+    let small = DemLimits { max_cells: 1000 };
+    let err = read_geotiff_with(&p, &small).expect_err("87 x 61 > 1000");
+    assert!(err.to_string().contains("claims 87 x 61 cells, more than the limit of 1000"), "{err}");
+    assert!(read_geotiff_with(&p, &DemLimits { max_cells: 87 * 61 }).is_ok());
+}
+
+#[test]
+fn chunks_that_decode_beyond_the_limit_are_refused() {
+    // a 4 x 4 image in one 32 768^2 tile (4 GiB decoded): DEFLATE through the tiff crate, LZW ours
+    let limits = DemLimits::default();
+    for method in [8, 5] {
+        let bytes = claiming(4, 4, method, Some(32_768), vec![deflated_zeros(4096)]);
+        let err = read_geotiff_bytes(&bytes, &limits).expect_err("giant tile");
+        let msg = err.to_string();
+        assert!(msg.contains("has tiles of 32768 x 32768 samples, more than the limit"), "compression {method}: {msg}");
     }
 }
