@@ -1,11 +1,20 @@
 //! `covrank viewshed`: the visibility of every DEM cell from one observer, written as a GeoTIFF,
 //! raw bytes or a picture.
 //!
-//! Codes: 1 visible, 0 not visible (or unknown elevation), 2 beyond the maximum distance. The
-//! observer stands at map point (x, y) on the elevation of the DEM cell containing it, its eye
-//! `--height` metres above that; targets are cell centres at their elevation plus
-//! `--target-height`. The DEM's own resolution; `--reference` uses the exact R3 definition instead
-//! of the production sweep.
+//! Values (GeoTIFF and `.u8`), as `gdal_viewshed` writes them and with its option names:
+//! `--visible-value` (default 1), `--hidden-value` (0), `--out-of-range-value` (2, beyond
+//! `--max-distance`), and `--nodata` (255) for cells of unknown elevation, which the GeoTIFF tags
+//! as its nodata (`GDAL_NODATA`). The GeoTIFF keeps the DEM's geotransform and, for a GeoTIFF
+//! DEM, its CRS (the GeoKeys, copied). The observer stands at map point (x, y) on the elevation
+//! of the DEM cell containing it, its eye `--height` metres above that; targets are cell centres
+//! at their elevation plus `--target-height`. The DEM's own resolution; `--reference` uses the
+//! exact R3 definition instead of the production sweep.
+//!
+//! Terrain is flat (no curvature) unless `--body` or `--body-radius` is given; then every height
+//! is lowered by d^2 (1 - k) / 2R at horizontal distance d from the observer, with refraction
+//! coefficient k (`--refraction`, default the body's: Earth 0.14286, Mars and Moon 0), as GRASS
+//! `r.viewshed` does; `--curvature-coefficient` gives GDAL's `-cc`, which is 1 - k (Earth
+//! 0.85714), instead. See [`Curvature`] for the radii and the definitions.
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -14,7 +23,8 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use covrank_component::engine::grid::{CellWindow, Grid};
 use covrank_component::engine::math::Point2;
-use covrank_component::engine::terrain::{load_dem, write_geotiff_u8};
+use covrank_component::engine::terrain::geotiff::{WriteOptions, write_geotiff_u8_opts};
+use covrank_component::engine::terrain::{Body, Curvature, GeoTiffCrs, load_dem_with_crs};
 use covrank_component::engine::visibility::{
     ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest, Visibility,
 };
@@ -47,6 +57,117 @@ pub struct ViewshedArgs {
     /// output: .tif/.tiff (GeoTIFF u8), .u8 (raw row-major bytes) or .png (a picture)
     #[arg(long)]
     pub out: PathBuf,
+    /// value written for visible cells (.tif and .u8)
+    #[arg(long, default_value_t = 1)]
+    pub visible_value: u8,
+    /// value written for cells hidden from the observer (.tif and .u8)
+    #[arg(long, default_value_t = 0)]
+    pub hidden_value: u8,
+    /// value written for cells beyond --max-distance (.tif and .u8)
+    #[arg(long, default_value_t = 2)]
+    pub out_of_range_value: u8,
+    /// value written for cells of unknown elevation, tagged as the GeoTIFF's nodata; must differ
+    /// from the other three
+    #[arg(long, default_value_t = 255)]
+    pub nodata: u8,
+    /// the body whose curvature the terrain follows (default: flat terrain); its radius and
+    /// refraction: earth 6 378 137 m, k 0.14286; mars 3 389 500 m, k 0; moon 1 737 400 m, k 0
+    #[arg(long, value_enum)]
+    pub body: Option<BodyArg>,
+    /// radius of the body, metres (a body of its own, or overriding --body's)
+    #[arg(long)]
+    pub body_radius: Option<f64>,
+    /// refraction coefficient k: heights are lowered by d^2 (1 - k) / 2R (default: the body's;
+    /// needs --body or --body-radius)
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "curvature_coefficient")]
+    pub refraction: Option<f64>,
+    /// GDAL's curvature coefficient (-cc), 1 - k: heights are lowered by cc d^2 / 2R (Earth's
+    /// default 0.85714; needs --body or --body-radius)
+    #[arg(long, allow_hyphen_values = true)]
+    pub curvature_coefficient: Option<f64>,
+}
+
+/// `--body`
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BodyArg {
+    /// R 6 378 137 m (WGS 84 semi-major axis, as GDAL), refraction 0.14286
+    Earth,
+    /// R 3 389 500 m, refraction 0
+    Mars,
+    /// R 1 737 400 m, refraction 0
+    Moon,
+}
+
+impl ViewshedArgs {
+    /// The curvature to apply, None for flat terrain.
+    fn curvature(&self) -> anyhow::Result<Option<Curvature>> {
+        let body = self.body.map(|b| match b {
+            BodyArg::Earth => Body::Earth,
+            BodyArg::Mars => Body::Mars,
+            BodyArg::Moon => Body::Moon,
+        });
+        let radius = match (self.body_radius, body) {
+            (Some(r), _) => r,
+            (None, Some(b)) => b.radius(),
+            (None, None) => {
+                if self.refraction.is_some() || self.curvature_coefficient.is_some() {
+                    bail!(
+                        "--refraction and --curvature-coefficient need --body or --body-radius (terrain is flat otherwise)"
+                    );
+                }
+                return Ok(None);
+            }
+        };
+        let refraction = match (self.refraction, self.curvature_coefficient) {
+            (Some(k), _) => k,
+            (None, Some(cc)) => 1.0 - cc,
+            (None, None) => body.map_or(0.0, Body::refraction),
+        };
+        Ok(Some(Curvature::new(radius, refraction)?))
+    }
+
+    /// The output values, checked: nodata must differ from the three visibility values.
+    fn values(&self) -> anyhow::Result<Values> {
+        let v = Values {
+            visible: self.visible_value,
+            hidden: self.hidden_value,
+            out_of_range: self.out_of_range_value,
+            nodata: self.nodata,
+        };
+        for (name, value) in
+            [("--visible-value", v.visible), ("--hidden-value", v.hidden), ("--out-of-range-value", v.out_of_range)]
+        {
+            if value == v.nodata {
+                bail!("--nodata {} equals {name} {value}: nodata must differ from the visibility values", v.nodata);
+            }
+        }
+        Ok(v)
+    }
+}
+
+/// What the GeoTIFF and raw outputs hold for each class of cell.
+#[derive(Debug, Clone, Copy)]
+struct Values {
+    visible: u8,
+    hidden: u8,
+    out_of_range: u8,
+    nodata: u8,
+}
+
+impl Values {
+    /// The output value of each cell: nodata where the DEM is unknown, else by visibility code.
+    fn apply(&self, terrain: &Grid<f32>, codes: &[u8]) -> Vec<u8> {
+        codes
+            .iter()
+            .zip(terrain.data())
+            .map(|(&code, z)| match code {
+                _ if z.is_nan() => self.nodata,
+                c if c == Visibility::Visible.code() => self.visible,
+                c if c == Visibility::Beyond.code() => self.out_of_range,
+                _ => self.hidden,
+            })
+            .collect()
+    }
 }
 
 /// Output formats, chosen by the extension of `--out`.
@@ -79,7 +200,10 @@ const PROGRESS_THRESHOLD: f64 = 1e7;
 /// Runs `covrank viewshed`.
 pub fn run(args: &ViewshedArgs) -> anyhow::Result<()> {
     let format = OutFormat::of(&args.out)?;
-    let terrain = load_dem(&args.dem).with_context(|| format!("cannot load the DEM {}", args.dem.display()))?;
+    let values = args.values()?;
+    let curvature = args.curvature()?;
+    let (terrain, crs) =
+        load_dem_with_crs(&args.dem).with_context(|| format!("cannot load the DEM {}", args.dem.display()))?;
     let geometry = *terrain.geometry();
     let max_distance_cells = match args.max_distance {
         None => f64::INFINITY,
@@ -105,8 +229,13 @@ pub fn run(args: &ViewshedArgs) -> anyhow::Result<()> {
         max_distance_cells,
         window: geometry.full_window(),
     };
-    let codes = compute(&terrain, &req, args.reference)?;
-    write(&args.out, format, &terrain, &origin, &codes)?;
+    // the observer stands on the DEM as it is; every other height drops with its distance
+    let codes = match curvature {
+        Some(c) => compute(&c.lowered(&terrain, &p), &req, args.reference)?,
+        None => compute(&terrain, &req, args.reference)?,
+    };
+    let output = Output { format, values, crs: &crs };
+    write(&args.out, &output, &terrain, &origin, &codes)?;
 
     let count = |v: Visibility| codes.iter().filter(|&&c| c == v.code()).count();
     eprintln!(
@@ -175,18 +304,31 @@ fn progress(work: f64, len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// Writes the codes in the chosen format.
+/// How the output is written: its format, values and CRS.
+#[derive(Debug)]
+struct Output<'a> {
+    format: OutFormat,
+    values: Values,
+    crs: &'a GeoTiffCrs,
+}
+
+/// Writes the codes in the chosen format (the GeoTIFF and raw bytes in the chosen values).
 fn write(
     path: &Path,
-    format: OutFormat,
+    output: &Output<'_>,
     terrain: &Grid<f32>,
     origin: &SightOrigin,
     codes: &[u8],
 ) -> anyhow::Result<()> {
-    match format {
-        OutFormat::Raw => std::fs::write(path, codes).with_context(|| format!("cannot write {}", path.display())),
-        OutFormat::GeoTiff => write_geotiff_u8(path, terrain.geometry(), codes)
+    match output.format {
+        OutFormat::Raw => std::fs::write(path, output.values.apply(terrain, codes))
             .with_context(|| format!("cannot write {}", path.display())),
+        OutFormat::GeoTiff => {
+            let options = WriteOptions { crs: output.crs.clone(), ..WriteOptions::default() };
+            let values = output.values.apply(terrain, codes);
+            write_geotiff_u8_opts(path, terrain.geometry(), &values, Some(output.values.nodata), &options)
+                .with_context(|| format!("cannot write {}", path.display()))
+        }
         OutFormat::Png => write_png(path, terrain, origin, codes),
     }
 }
