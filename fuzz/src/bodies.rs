@@ -50,9 +50,7 @@ pub fn raw_sidecar(data: &[u8]) {
 /// A scenario file, as TOML and as JSON; an accepted one also has its instruments checked.
 pub fn scenario(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else { return };
-    for parsed in [Scenario::from_toml_str(text), Scenario::from_json_str(text)] {
-        if let Ok(s) = parsed {
-            let _ = s.instruments();
-        }
+    for s in [Scenario::from_toml_str(text), Scenario::from_json_str(text)].into_iter().flatten() {
+        let _ = s.instruments();
     }
 }
