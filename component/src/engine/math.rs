@@ -24,15 +24,34 @@ pub fn bearing_deg(from: &Point2, to: &Point2) -> Real {
     if b < 0.0 { b + 360.0 } else { b }
 }
 
-/// Smallest absolute difference of two bearings, degrees in [0, 180].
+/// The angle `deg` (finite, of any size) modulo 360, in [0, 360] (exact: the remainder of a
+/// division rounds nothing; only a tiny negative angle can round up to 360, the same bearing as
+/// 0). An angle already in [0, 360) is returned unchanged, bit for bit.
+pub fn modulo_360(deg: Real) -> Real {
+    deg.rem_euclid(360.0)
+}
+
+/// Smallest absolute difference of two bearings (finite, of any size: each is taken modulo 360
+/// first), degrees in [0, 180].
 pub fn bearing_difference_deg(a: Real, b: Real) -> Real {
-    let d = (a - b).rem_euclid(360.0);
+    let d = (modulo_360(a) - modulo_360(b)).rem_euclid(360.0);
     if d > 180.0 { 360.0 - d } else { d }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn angles_of_any_size_are_taken_modulo_360() {
+        // 1e17 = 277 777 777 777 777 turns and 280 degrees
+        assert_eq!(modulo_360(1e17), 280.0);
+        assert_eq!(bearing_difference_deg(275.0, 1e17), 5.0);
+        assert_eq!(bearing_difference_deg(-1e17, 80.0), 0.0);
+        for x in [0.0, 0.25, 90.0, 179.5, 359.75] {
+            assert_eq!(modulo_360(x).to_bits(), Real::to_bits(x), "{x} unchanged");
+        }
+    }
 
     #[test]
     fn bearings_are_clockwise_from_north() {

@@ -15,7 +15,7 @@ use super::grid::{CellWindow, Grid, GridGeometry};
 use super::instrument::Instrument;
 #[cfg(test)]
 use super::instrument::QualityProfile;
-use super::math::{Point2, Real, bearing_difference_deg};
+use super::math::{Point2, Real, bearing_difference_deg, modulo_360};
 use super::visibility::{SightOrigin, Viewshed, ViewshedRequest, Visibility};
 
 /// The overlay of one observation.
@@ -53,6 +53,8 @@ impl Overlay {
         if half >= 180.0 {
             return disc;
         }
+        // the edge bearings below are computed from the azimuth: from one in [0, 360]
+        let azimuth_deg = modulo_360(azimuth_deg);
         let r0 = instrument.profile.min_range().min(r2);
         let mut pts: Vec<(Real, Real)> = Vec::with_capacity(8);
         for b in [azimuth_deg - half, azimuth_deg + half] {
