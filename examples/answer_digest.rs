@@ -190,7 +190,7 @@ fn main() {
         (ShedMode::RemovalLoss, RankBy::Contribution),
     ] {
         for seed in [11, 12] {
-            let config = EngineConfig { shed_mode, rank_by, seed, ..EngineConfig::default() };
+            let config = EngineConfig { shed_mode, rank_by, seed };
             engine_run(config, seed, 400);
         }
     }

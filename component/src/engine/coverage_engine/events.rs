@@ -10,7 +10,7 @@ use super::super::overlay::Overlay;
 use super::super::priority::first_bad_weight;
 use super::super::ranking::ShedMode;
 use super::rescore::{Matrix, Near};
-use super::slots::{Hot, Kept, Neighbour, ranges_apart};
+use super::slots::{Neighbour, ranges_apart};
 use super::{CoverageEngine, EventError};
 
 /// The error of a patch the grid refused, naming the field at fault.
@@ -89,7 +89,7 @@ impl CoverageEngine {
         self.index.query(&block, &mut found);
         let r2 = self.instruments[spec.instrument as usize].max_range();
         let instruments = &self.instruments;
-        let s = self.store.insert(Hot::requested(spec.id), Kept::new(spec.cost), spec, overlay, dep, &found, |c| {
+        let s = self.store.insert(spec, overlay, dep, &found, |c| {
             ranges_apart(&spec.position, r2, &c.spec.position, instruments[c.spec.instrument as usize].max_range())
         });
         found.clear();
@@ -112,7 +112,7 @@ impl CoverageEngine {
         let to = t.apply(from).map_err(|()| EventError::InvalidTransition { id, state: from, event: t.name() })?;
         let block = self.store.hot[s].window();
         let removal = self.config.shed_mode == ShedMode::RemovalLoss;
-        let ahead = self.store.arena().len() * std::mem::size_of::<f32>() >= self.prefetch_above;
+        let ahead = std::mem::size_of_val(self.store.arena()) >= self.prefetch_above;
         if ahead && (from, to) == (ObsState::Requested, Some(ObsState::Pending)) {
             self.prefetch_schedule(s);
         }

@@ -59,6 +59,7 @@ impl CoverageEngine {
     /// reads of the neighbours in `slots` that move: their values over `changed` (the rows and
     /// columns where the matrix changed), or for one due for a full re-score all its values
     /// and the matrix over its block; and the ranking entry a non-zero delta moves.
+    #[inline]
     pub(super) fn prefetch_delta(
         &self,
         slots: &[u32],

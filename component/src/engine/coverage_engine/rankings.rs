@@ -42,6 +42,7 @@ impl Rankings {
 
     /// Inserts the observation of `h` into the ranking of its state with the contribution in
     /// `h` (it must not be ranked), keeping where it went in `h`.
+    #[inline]
     pub(super) fn insert(&mut self, h: &mut Hot, kept: &Kept) {
         let k = self.key(kept, h.contribution);
         let placed = match h.state {
@@ -59,6 +60,7 @@ impl Rankings {
     }
 
     /// Removes the observation of `h` from the ranking of its state.
+    #[inline]
     pub(super) fn remove(&mut self, h: &Hot, kept: &Kept) {
         let hint = Some(h.rank_place());
         let k = self.key(kept, h.contribution);
@@ -77,6 +79,7 @@ impl Rankings {
     }
 
     /// Sets the contribution of the ranked observation of `h` to `c`, moving its entry.
+    #[inline]
     pub(super) fn replace(&mut self, h: &mut Hot, kept: &Kept, c: f64) {
         let hint = Some(h.rank_place());
         let (old, id) = (h.contribution, h.id);

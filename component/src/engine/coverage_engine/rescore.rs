@@ -55,6 +55,7 @@ pub(super) fn delta_moves_any(h: &Hot, kept: &Kept, want: ObsState, keeps_execut
 
 impl CoverageEngine {
     /// Appends the slots `near` names to `out`.
+    #[inline]
     pub(super) fn near(&self, near: Near, out: &mut Vec<u32>) {
         match near {
             Near::OverlappingWindow(w) => self.index.query(&w, out),
@@ -66,6 +67,7 @@ impl CoverageEngine {
     }
 
     /// E or P.
+    #[inline]
     pub(super) fn matrix(&self, which: Matrix) -> &Grid<f32> {
         match which {
             Matrix::Pending => &self.pending,

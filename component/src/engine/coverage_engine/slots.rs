@@ -296,20 +296,21 @@ impl SlotStore {
         self.hot.iter().zip(&self.cold).filter_map(|(h, c)| c.as_ref().map(|c| (h, c)))
     }
 
-    /// Stores a new observation in a free slot (or a new one): its records, its overlay's
-    /// values in the arena, and a neighbour list naming each slot of `overlapping` (the live
-    /// slots whose blocks overlap its block), marked apart where `apart` says so; each of them
-    /// lists the new slot in turn. The id is mapped last. Returns the slot.
+    /// Stores a new (requested) observation of `spec` in a free slot (or a new one): its
+    /// records, its overlay's values in the arena, and a neighbour list naming each slot of
+    /// `overlapping` (the live slots whose blocks overlap its block), marked apart where
+    /// `apart` says so; each of them lists the new slot in turn. The id is mapped last.
+    /// Returns the slot.
     pub(super) fn insert(
         &mut self,
-        mut hot: Hot,
-        kept: Kept,
         spec: &ObservationSpec,
         overlay: Overlay,
         terrain_dependency: CellWindow,
         overlapping: &[u32],
         apart: impl Fn(&Cold) -> bool,
     ) -> usize {
+        let kept = Kept::new(spec.cost);
+        let mut hot = Hot::requested(spec.id);
         hot.window = overlay.window;
         hot.arena_offset = self.values.len();
         self.values.extend_from_slice(&overlay.value);
