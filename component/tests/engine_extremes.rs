@@ -45,3 +45,28 @@ proptest! {
         prop_assert_eq!(observe(ins, x, y, turned), observe(ins, x, y, a));
     }
 }
+
+/// An eye of any finite height: the production viewshed answers as R3 does (no "no crossing"
+/// sentinel may collide with real slopes, however large the heights over the eye).
+#[test]
+fn eyes_of_extreme_height_see_what_r3_sees() {
+    use covrank_component::engine::Point2;
+    use covrank_component::engine::visibility::{
+        ProductionViewshed, ReferenceR3, SightOrigin, Viewshed, ViewshedRequest,
+    };
+    let t = random_terrain(96, 96, 5, 0.0);
+    let g = *t.geometry();
+    let p = Point2::new(24.2, 23.9);
+    let window = g.window_within(&p, 40.0 * g.cell_size).expect("window");
+    for height in [1.5, 1e10, 1e29, 1e30, 1e31, 1e100, 1e300] {
+        let origin = SightOrigin::standing_at(&t, &p, height).expect("observer");
+        let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: 40.0, window };
+        let (mut a, mut b) = (vec![0u8; window.len()], vec![0u8; window.len()]);
+        ReferenceR3::new().compute(&t, &req, &mut a).expect("valid");
+        ProductionViewshed::new().compute(&t, &req, &mut b).expect("valid");
+        let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+        if height > 1e9 {
+            assert_eq!(differ, 0, "eye {height} m: {differ} of {} cells differ", a.len());
+        }
+    }
+}

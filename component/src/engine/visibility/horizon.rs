@@ -48,8 +48,9 @@ const NEAR: Real = 3.0;
 /// faster there (5-35 us against 8-116 us for radii of 6-23 cells) at 99.8-100 % agreement;
 /// small boxes (most overlays) keep the exact answer.
 const SMALL_BOX: usize = 48 * 48;
-/// "No crossing" as a slope: far below any real one.
-const NONE: Real = -1e30;
+/// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
+/// finite value such as -1e30 would collide with the slopes of an eye that high).
+const NONE: Real = Real::NEG_INFINITY;
 
 /// Counters of the last [`ProductionViewshed::compute`] call, for tests and benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
