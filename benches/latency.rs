@@ -1,15 +1,24 @@
-//! Latency harness (percentiles, not means): the raw iceoryx2 ping-pong floor and the
-//! event -> ranking round trip through `covrank serve`, measured in the same run.
+//! Latency harness (percentiles, not means) at the user's scale: the raw iceoryx2 ping-pong
+//! floor, the in-process engine and the event -> ranking round trip through `covrank serve`,
+//! measured in the same run, on 96^2, 512^2 and 2048^2 grids with 8, 1 000 and 10 000
+//! observations.
 //!
-//! * floor: two threads pinned to cores 0 and 1, busy-spinning, a 48-byte event out and a
-//!   48-byte answer back over plain iceoryx2 publish-subscribe (no covrank code).
-//! * service: `covrank serve` as a child pinned to core 0, the host pinned to core 1; the host
-//!   sends schedule/unschedule events alternately (each applied by the engine) and waits for the
-//!   ranking that reflects it (answer + top-K ranking received and copied). Modes: spin (both sides
-//!   busy-poll, no notifications), spin-sleep (service spins 1 ms after a message then sleeps;
-//!   host spins), sleep (both sleep on iceoryx2 events).
+//! * floor: two threads pinned to cores 0 and 1, busy-spinning, a 56-byte event out and a
+//!   64-byte answer back over plain iceoryx2 publish-subscribe (no covrank code).
+//! * engine: the same scenario built in process; per event what the service does besides the
+//!   transport: apply, suggestions, top-K rankings, upper bound.
+//! * service: `covrank serve` on that scenario as a child pinned to core 0, the host pinned to
+//!   core 1; the host schedules and unschedules requested observations in turn (cycling through
+//!   them, each event applied by the engine) and waits for its answer, the ranking that reflects
+//!   it and its view of E and P at the ranking's versions (changed windows applied). Modes: spin
+//!   (both sides busy-poll, no notifications; every size), spin-sleep and sleep (the smallest
+//!   site only).
 //!
-//! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales it.
+//! The table's last column is the service overhead in units of the floor: (service p50 -
+//! engine p50) / floor p50.
+//!
+//! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
+//! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
 #![allow(clippy::print_stdout)]
 
 use std::process::{Child, Command, Stdio};
@@ -17,6 +26,7 @@ use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
 use covrank_component::client::{Client, ClientConfig, WaitMode};
+use covrank_component::engine::{EngineConfig, Event, ObsState, Scenario};
 use covrank_ipc_types::{self as wire, ServiceNames};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -31,16 +41,7 @@ fn histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("histogram bounds")
 }
 
-fn remove_shm_files(instance: &str) {
-    let start = format!("covrank_{instance}_");
-    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-        for e in dir.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&start) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-}
+use covrank_component::transport::remove_shm_files;
 
 fn node(instance: &str) -> Node<ipc::Service> {
     let names = ServiceNames::new(instance).expect("instance name");
@@ -147,13 +148,12 @@ impl Drop for Service {
     }
 }
 
-fn start_service(instance: &str, mode: &str, notify: bool) -> Service {
-    let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/small.toml");
+fn start_service(scenario: &std::path::Path, instance: &str, mode: &str, notify: bool) -> Service {
     let exe = env!("CARGO_BIN_EXE_covrank");
     let mut cmd = Command::new("taskset");
     cmd.args(["-c", "0", exe, "serve", "--prefix", instance, "--mode", mode, "--top-k", "32"])
         .arg("--scenario")
-        .arg(&scenario)
+        .arg(scenario)
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null());
     if !notify {
@@ -163,25 +163,80 @@ fn start_service(instance: &str, mode: &str, notify: bool) -> Service {
     Service { child, instance: instance.to_owned() }
 }
 
-/// event -> ranking round trips through the service.
-fn service(instance: &str, mode: &str, iters: usize, warmup: usize) -> Histogram<u64> {
+/// A site: synthetic craters of `size`^2 cells of 0.5 m, `n` navcam observations uniformly
+/// inside it (a 30 % share pending), written as a scenario file. Returns the file.
+fn write_scenario(dir: &std::path::Path, size: usize, n: usize) -> std::path::PathBuf {
+    use rand::{Rng, SeedableRng};
+    let cell = 0.5;
+    let side = size as f64 * cell;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64 ^ size as u64);
+    let mut s = format!(
+        "[terrain]\ndem = \"synthetic:craters?seed=7&size={size}&cell={cell}\"\n\n\
+         [[instrument]]\nname = \"navcam\"\nmast_height = 1.5\nfov_deg = 360.0\n\
+         r0 = 0.6\nr1 = 6.0\nq1 = 0.5\nr2 = 9.0\nq_spread = 0.2\n"
+    );
+    for id in 1..=n {
+        let (x, y) = (rng.random::<f64>() * side, -rng.random::<f64>() * side);
+        let state = if rng.random::<f64>() < 0.3 { "pending" } else { "requested" };
+        s.push_str(&format!(
+            "\n[[observation]]\nid = {id}\ninstrument = \"navcam\"\nx = {x}\ny = {y}\nstate = \"{state}\"\n"
+        ));
+    }
+    let path = dir.join(format!("site-{size}-{n}.toml"));
+    std::fs::write(&path, s).expect("write the scenario");
+    path
+}
+
+/// The requested ids of a scenario (the events cycle through them).
+fn requested_ids(scenario: &std::path::Path) -> Vec<u32> {
+    let engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
+    engine.observations().into_iter().filter(|(_, s)| *s == ObsState::Requested).map(|(o, _)| o.id).collect()
+}
+
+/// The k-th event of a run: schedule then unschedule each requested id in turn.
+fn nth_event(ids: &[u32], k: usize) -> Event {
+    let id = ids[(k / 2) % ids.len()];
+    if k % 2 == 0 { Event::Schedule(id) } else { Event::Unschedule(id) }
+}
+
+/// event -> ranking -> coverage round trips through the service.
+fn service(
+    scenario: &std::path::Path,
+    ids: &[u32],
+    instance: &str,
+    mode: &str,
+    iters: usize,
+    warmup: usize,
+) -> Histogram<u64> {
     let spin_host = mode != "sleep";
-    let _svc = start_service(instance, mode, !spin_host);
+    let _svc = start_service(scenario, instance, mode, !spin_host);
     pin(1);
     let mut cfg = ClientConfig::new(instance);
-    cfg.connect_timeout = Duration::from_secs(30);
+    cfg.connect_timeout = Duration::from_secs(600);
     cfg.wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
     cfg.notify_service = mode != "spin";
     let mut client = Client::connect(cfg).expect("connect");
+    let t = Duration::from_secs(30);
+    let first = client.full_ranking(t).expect("first ranking");
+    client.wait_coverage(&first.header, t).expect("first coverage");
     let mut h = histogram();
-    let t = Duration::from_secs(10);
     for i in 0..iters + warmup {
+        let event = nth_event(ids, i);
         let t0 = Instant::now();
-        let (answer, ranking) =
-            client.call(|c| if i % 2 == 0 { c.schedule(5) } else { c.unschedule(5) }, t).expect("round trip");
+        let (answer, ranking) = client
+            .call(
+                |c| match &event {
+                    Event::Unschedule(id) => c.unschedule(*id),
+                    Event::Schedule(id) => c.schedule(*id),
+                    _ => unreachable!("the runs schedule and unschedule only"),
+                },
+                t,
+            )
+            .expect("round trip");
+        let ranking = ranking.expect("a ranking");
+        client.wait_coverage(&ranking.header, t).expect("coverage");
         let dt = t0.elapsed();
         assert_eq!(answer.code, wire::OK, "{answer:?}");
-        assert!(ranking.is_some());
         if i >= warmup {
             let _ = h.record(dt.as_nanos() as u64);
         }
@@ -192,16 +247,14 @@ fn service(instance: &str, mode: &str, iters: usize, warmup: usize) -> Histogram
 
 /// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the
 /// service does per event, minus transport and coverage publication).
-fn engine_only(iters: usize, warmup: usize) -> Histogram<u64> {
-    use covrank_component::engine::{EngineConfig, Event, Scenario};
-    let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/small.toml");
-    let mut engine = Scenario::load(&scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
+fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: usize) -> Histogram<u64> {
+    let mut engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
     pin(1);
     let mut h = histogram();
     let mut sink = 0.0;
     for i in 0..iters + warmup {
+        let e = nth_event(ids, i);
         let t0 = Instant::now();
-        let e = if i % 2 == 0 { Event::Schedule(5) } else { Event::Unschedule(5) };
         engine.apply(&e).expect("applies");
         let _ = (engine.suggest_add(), engine.suggest_shed());
         sink += engine.requested_ranking().take(32).map(|e| e.contribution).sum::<f64>();
@@ -216,37 +269,63 @@ fn engine_only(iters: usize, warmup: usize) -> Histogram<u64> {
     h
 }
 
-fn row(name: &str, h: &Histogram<u64>) {
-    let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+fn us(h: &Histogram<u64>, q: f64) -> f64 {
+    h.value_at_quantile(q) as f64 / 1000.0
+}
+
+fn row(name: &str, h: &Histogram<u64>, overhead: Option<f64>) {
     println!(
-        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
         h.len(),
-        us(0.5),
-        us(0.99),
-        us(0.999),
-        h.max() as f64 / 1000.0
+        us(h, 0.5),
+        us(h, 0.99),
+        us(h, 0.999),
+        h.max() as f64 / 1000.0,
+        overhead.map_or(String::new(), |x| format!("{x:.2}"))
     );
+}
+
+fn list(var: &str, default: &[usize]) -> Vec<usize> {
+    std::env::var(var)
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| default.to_vec())
 }
 
 fn main() {
     let scale: usize = std::env::var("COVRANK_LATENCY_ITERS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
     let pid = std::process::id();
+    let dir = std::env::temp_dir().join(format!("covrank-latency-{pid}"));
+    std::fs::create_dir_all(&dir).expect("temp dir");
     let floor_instance = format!("bench-floor-{pid}");
     let f = floor(&floor_instance, 100_000 * scale, 10_000);
     remove_shm_files(&floor_instance);
-    let mut rows = vec![
-        ("raw iceoryx2 ping-pong, busy-spin (floor)".to_owned(), f),
-        ("engine work per event, in process (no IPC)".to_owned(), engine_only(20_000 * scale, 2_000)),
-    ];
-    for (mode, iters) in [("spin", 20_000 * scale), ("spin-sleep", 20_000 * scale), ("sleep", 3_000 * scale)] {
-        let instance = format!("bench-{mode}-{pid}");
-        let h = service(&instance, mode, iters, iters / 10);
-        remove_shm_files(&instance);
-        rows.push((format!("covrank event -> ranking, {mode}"), h));
+    let floor_p50 = us(&f, 0.5);
+    println!("| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | (service - engine) / floor at p50 |");
+    println!("|---|---|---|---|---|---|---|");
+    row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, None);
+    for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
+        for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
+            let scenario = write_scenario(&dir, size, n);
+            let ids = requested_ids(&scenario);
+            if ids.is_empty() {
+                continue;
+            }
+            let e = engine_only(&scenario, &ids, 5_000 * scale, 500);
+            row(&format!("{size}^2, {n} obs: engine in process"), &e, None);
+            let modes: &[(&str, usize)] = if size == 96 && n == 8 {
+                &[("spin", 20_000), ("spin-sleep", 20_000), ("sleep", 3_000)]
+            } else {
+                &[("spin", 5_000)]
+            };
+            for (mode, iters) in modes {
+                let instance = format!("bench-{mode}-{size}-{n}-{pid}");
+                let h = service(&scenario, &ids, &instance, mode, iters * scale, iters / 10);
+                remove_shm_files(&instance);
+                let overhead = (us(&h, 0.5) - us(&e, 0.5)) / floor_p50;
+                row(&format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"), &h, Some(overhead));
+            }
+        }
     }
-    println!("| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs |");
-    println!("|---|---|---|---|---|---|");
-    for (name, h) in &rows {
-        row(name, h);
-    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

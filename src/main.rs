@@ -7,6 +7,7 @@ mod experiment;
 mod rank;
 mod serve;
 mod viewshed;
+mod watch;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -30,6 +31,8 @@ enum Command {
     Viewshed(viewshed::ViewshedArgs),
     /// Reproduce a figure of the paper on covrank's engine (`experiment fig11`).
     Experiment(experiment::ExperimentArgs),
+    /// Monitor a running service: the descriptor, then each ranking and coverage version.
+    Watch(watch::WatchArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -47,6 +50,7 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Viewshed(args) => viewshed::run(&args),
         Command::Experiment(args) => experiment::run(&args),
+        Command::Watch(args) => watch::run(&args),
     }
 }
 

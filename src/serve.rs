@@ -1,5 +1,6 @@
-//! `covrank serve --scenario S --prefix P [--mode spin|spin-sleep|sleep] [--top-k 32]`: builds the
-//! engine from a scenario and serves it over iceoryx2 until SIGINT/SIGTERM.
+//! `covrank serve --scenario S --prefix P [--mode spin|spin-sleep|sleep] [--top-k 32]
+//! [--max-monitors 2] [--window-cells 65536] [--keyframe-ms 1000]`: builds the engine from a
+//! scenario and serves it over iceoryx2 until SIGINT/SIGTERM.
 
 use std::path::PathBuf;
 
@@ -28,6 +29,15 @@ pub struct ServeArgs {
     /// do not notify the host after publishing (for hosts that spin)
     #[arg(long)]
     pub no_notify: bool,
+    /// read-only monitors the instance takes besides the controlling host
+    #[arg(long, default_value_t = covrank_ipc_types::DEFAULT_MAX_MONITORS)]
+    pub max_monitors: usize,
+    /// largest changed coverage window sent as a window (cells); larger changes go as full grids
+    #[arg(long, default_value_t = covrank_ipc_types::DEFAULT_WINDOW_CELLS)]
+    pub window_cells: usize,
+    /// publish a changed coverage matrix in full at least this often, milliseconds (0: never)
+    #[arg(long, default_value_t = 1000)]
+    pub keyframe_ms: u64,
 }
 
 /// `--mode`
@@ -56,6 +66,9 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     };
     config.top_k = args.top_k;
     config.notify_host = !args.no_notify;
+    config.max_monitors = args.max_monitors;
+    config.window_cells = args.window_cells;
+    config.keyframe_interval = std::time::Duration::from_millis(args.keyframe_ms);
     let service = CoverageService::new(engine, config).context("starting the service")?;
     tracing::info!(prefix = %args.prefix, epoch = service.epoch(), "serving");
     let stop = service.run(|| false).context("service loop")?;

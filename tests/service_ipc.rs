@@ -7,11 +7,11 @@
 mod common;
 
 use common::{ServiceProcess, T};
-use covrank_component::client::{Client, Ranking};
+use covrank_component::client::{Client, ClientError, Observation, Ranking};
 use covrank_component::engine::{
     CellWindow, CoverageEngine, EngineConfig, Event, GridPatch, ObsState, ObservationSpec, Point2, Scenario,
 };
-use covrank_ipc_types as wire;
+use covrank_ipc_types::{self as wire, GridKind, GridScope, Window};
 
 /// K of the tests: larger than the requested count of the session, so every entry is compared.
 const K: usize = 8;
@@ -128,22 +128,30 @@ fn ranking_view(r: &Ranking) -> RankingView {
     }
 }
 
-fn send(client: &mut Client, event: &Event) -> Result<u64, covrank_component::client::ClientError> {
-    let patch = |c: &mut Client, kind: u16, p: &GridPatch<f32>| {
-        let (rows, cols, _) = c.grid_shape();
-        let full = p.window == (CellWindow { row0: 0, col0: 0, rows, cols });
-        c.send_grid(kind, if full { wire::GRID_FULL } else { wire::GRID_PATCH }, p.window, &p.values)
+fn window(w: &CellWindow) -> Window {
+    let n = |v: usize| u32::try_from(v).expect("window fits u32");
+    Window { row0: n(w.row0), col0: n(w.col0), rows: n(w.rows), cols: n(w.cols) }
+}
+
+fn obs(id: u32, instrument: u16, x: f64, y: f64, azimuth_deg: f64, cost: f64) -> Observation {
+    Observation { id, instrument, x, y, azimuth_deg, cost }
+}
+
+fn send(client: &mut Client, event: &Event) -> Result<u64, ClientError> {
+    let patch = |c: &mut Client, kind: GridKind, p: &GridPatch<f32>| {
+        let full = window(&p.window) == c.full_window();
+        c.send_grid(kind, if full { GridScope::Full } else { GridScope::Patch }, window(&p.window), &p.values)
     };
     match event {
-        Event::Add(s) => client.add(s.id, s.instrument, s.position.x, s.position.y, s.azimuth_deg, s.cost),
+        Event::Add(s) => client.add(&obs(s.id, s.instrument, s.position.x, s.position.y, s.azimuth_deg, s.cost)),
         Event::Schedule(id) => client.schedule(*id),
         Event::Unschedule(id) => client.unschedule(*id),
         Event::Commit(id) => client.commit(*id),
         Event::Execute(id) => client.execute(*id),
         Event::Rescind(id) => client.rescind(*id),
         Event::Withdraw(id) => client.withdraw(*id),
-        Event::TerrainPatch(p) => patch(client, wire::GRID_TERRAIN, p),
-        Event::PriorityPatch(p) => patch(client, wire::GRID_PRIORITY, p),
+        Event::TerrainPatch(p) => patch(client, GridKind::Terrain, p),
+        Event::PriorityPatch(p) => patch(client, GridKind::Priority, p),
     }
 }
 
@@ -278,9 +286,10 @@ fn service_answers_every_bad_message_with_the_field_and_keeps_state() {
         scope: wire::GRID_PATCH,
         ..Default::default()
     };
-    type Send = Box<dyn Fn(&mut Client) -> Result<u64, covrank_component::client::ClientError>>;
+    type Send = Box<dyn Fn(&mut Client) -> Result<u64, ClientError>>;
     let ev = |kind: u16, id: u32, x: f64, y: f64, az: f64, cost: f64, instrument: u16| wire::ObservationEvent {
         sequence: 0,
+        host: 0,
         x,
         y,
         azimuth_deg: az,
@@ -297,25 +306,35 @@ fn service_answers_every_bad_message_with_the_field_and_keeps_state() {
             "kind",
         ),
         ("unknown id", Box::new(|c| c.schedule(4242)), wire::ERR_UNKNOWN_ID, "id"),
-        ("duplicate id", Box::new(move |c| c.add(5, 0, inside.x, inside.y, 0.0, 1.0)), wire::ERR_DUPLICATE_ID, "id"),
+        (
+            "duplicate id",
+            Box::new(move |c| c.add(&obs(5, 0, inside.x, inside.y, 0.0, 1.0))),
+            wire::ERR_DUPLICATE_ID,
+            "id",
+        ),
         ("invalid transition", Box::new(|c| c.execute(3)), wire::ERR_INVALID_TRANSITION, "id"),
-        ("NaN x", Box::new(move |c| c.add(300, 0, f64::NAN, inside.y, 0.0, 1.0)), wire::ERR_NON_FINITE, "x"),
+        ("NaN x", Box::new(move |c| c.add(&obs(300, 0, f64::NAN, inside.y, 0.0, 1.0))), wire::ERR_NON_FINITE, "x"),
         (
             "NaN azimuth",
-            Box::new(move |c| c.add(301, 0, inside.x, inside.y, f64::NAN, 1.0)),
+            Box::new(move |c| c.add(&obs(301, 0, inside.x, inside.y, f64::NAN, 1.0))),
             wire::ERR_NON_FINITE,
             "azimuth_deg",
         ),
         (
             "unknown instrument",
-            Box::new(move |c| c.add(302, 9, inside.x, inside.y, 0.0, 1.0)),
+            Box::new(move |c| c.add(&obs(302, 9, inside.x, inside.y, 0.0, 1.0))),
             wire::ERR_UNKNOWN_INSTRUMENT,
             "instrument",
         ),
-        ("negative cost", Box::new(move |c| c.add(303, 0, inside.x, inside.y, 0.0, -2.0)), wire::ERR_BAD_COST, "cost"),
+        (
+            "negative cost",
+            Box::new(move |c| c.add(&obs(303, 0, inside.x, inside.y, 0.0, -2.0))),
+            wire::ERR_BAD_COST,
+            "cost",
+        ),
         (
             "outside the grid",
-            Box::new(move |c| c.add(304, 0, -1000.0, inside.y, 0.0, 1.0)),
+            Box::new(move |c| c.add(&obs(304, 0, -1000.0, inside.y, 0.0, 1.0))),
             wire::ERR_OUTSIDE_GRID,
             "x",
         ),
@@ -363,7 +382,7 @@ fn service_answers_every_bad_message_with_the_field_and_keeps_state() {
         assert_eq!(now.header.executed_score.to_bits(), before.header.executed_score.to_bits(), "{name}");
     }
     // and it still applies good events
-    let (a, r) = c.call(|c| c.add(400, 0, inside.x, inside.y, 0.0, 1.0), T).expect("answered");
+    let (a, r) = c.call(|c| c.add(&obs(400, 0, inside.x, inside.y, 0.0, 1.0)), T).expect("answered");
     assert_eq!(a.code, wire::OK);
     assert_eq!(r.expect("ranking").header.requested, before.header.requested + 1);
     let prefix = svc.prefix.clone();
@@ -459,4 +478,315 @@ fn service_survives_a_host_that_dies() {
     drop(c);
     drop(svc);
     assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
+}
+
+/// A controlling host and two monitors at once, over a long random event sequence (adds,
+/// every lifecycle event, priority and terrain patches): each monitor's view of E and P equals
+/// the engine's bit for bit at the end (windows and full grids both travel: the service sends
+/// windows of at most 400 cells here), a second controlling host is refused naming the prefix
+/// and the holder, and the monitors read the descriptor's catalogue.
+#[test]
+fn a_controller_and_two_monitors_see_the_engine_bit_for_bit() {
+    use rand::{Rng, SeedableRng};
+    common::pin_host();
+    let svc = ServiceProcess::start_with(common::unique_prefix("monitors"), K, &["--window-cells", "400"]);
+    let mut c = svc.client();
+    let mut monitors = [svc.monitor(), svc.monitor()];
+    let mut local = InProcess::new();
+    for m in &monitors {
+        let d = m.descriptor();
+        assert_eq!(d.wire_version, wire::WIRE_VERSION);
+        assert_eq!((m.instrument("navcam").ok(), m.instrument("pancam").ok()), (Some(0), Some(1)));
+        let g = local.engine.geometry();
+        assert_eq!((d.rows as usize, d.cols as usize, d.cell_size), (g.rows, g.cols, g.cell_size));
+        assert_eq!(d.top_k as usize, K);
+        assert_eq!(d.window_cells, 400);
+        let navcam = &d.instruments()[0];
+        let engine_navcam = &local.engine.instruments()[0];
+        assert_eq!(navcam.mast_height, engine_navcam.mast_height);
+        assert_eq!(navcam.knots().len(), engine_navcam.profile.knots().len());
+        for (a, b) in navcam.knots().iter().zip(engine_navcam.profile.knots()) {
+            assert_eq!((a.distance, a.quality), (b.distance, b.quality));
+        }
+    }
+    // a second controlling host is refused, naming the prefix and the holder
+    let mut cfg = covrank_component::client::ClientConfig::new(&svc.prefix);
+    cfg.connect_timeout = std::time::Duration::from_secs(30);
+    match Client::connect(cfg) {
+        Err(e @ ClientError::Claimed { .. }) => {
+            let text = e.to_string();
+            assert!(text.contains(&svc.prefix), "{text}");
+            assert!(text.contains(&format!("{:#018x}", c.host_id())), "{text}");
+        }
+        other => panic!("a second controller was not refused: {other:?}"),
+    }
+    let g = *local.engine.geometry();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    let mut ids: Vec<u32> = (1..=8).collect();
+    for step in 0..300 {
+        let id = ids[rng.random_range(0..ids.len())];
+        let event = match rng.random_range(0..12) {
+            0 | 1 => {
+                let id = 1000 + step;
+                ids.push(id);
+                let (r, col) = (rng.random_range(0..g.rows), rng.random_range(0..g.cols));
+                add(id, rng.random_range(0..2), g.cell_center(r, col), rng.random_range(0.0..360.0), 1.0)
+            }
+            2 | 3 => Event::Schedule(id),
+            4 => Event::Unschedule(id),
+            5 => Event::Commit(id),
+            6 => Event::Execute(id),
+            7 => Event::Rescind(id),
+            8 => Event::Withdraw(id),
+            9 => {
+                let (r, col) = (rng.random_range(0..g.rows - 4), rng.random_range(0..g.cols - 4));
+                let w = CellWindow { row0: r, col0: col, rows: 4, cols: 4 };
+                Event::PriorityPatch(GridPatch { window: w, values: vec![rng.random_range(0.0..1.0); 16] })
+            }
+            10 => {
+                let (r, col) = (rng.random_range(0..g.rows - 3), rng.random_range(0..g.cols - 3));
+                let mut values = Vec::new();
+                for dr in 0..3 {
+                    for dc in 0..3 {
+                        values.push(local.engine.terrain().at(r + dr, col + dc) + 2.0);
+                    }
+                }
+                Event::TerrainPatch(GridPatch { window: CellWindow { row0: r, col0: col, rows: 3, cols: 3 }, values })
+            }
+            _ => Event::Schedule(id),
+        };
+        let want = local.apply(&event);
+        let (answer, _) = c.call(|c| send(c, &event), T).expect("answered");
+        assert_eq!((answer.code, answer.host), (want.code, c.host_id()), "step {step}: {event:?}");
+    }
+    let last = c.latest_ranking().expect("ranking").expect("some").header;
+    for (k, m) in monitors.iter_mut().enumerate() {
+        let seen = m.wait_ranking(last.last_sequence, false, T).expect("the monitor sees the last ranking");
+        assert_eq!(ranking_view(&seen), local.view(K), "monitor {k}: ranking");
+        m.wait_coverage(&seen.header, T).expect("the monitor's coverage catches up");
+        let e = m.executed_coverage().expect("read").expect("a view");
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(e.values()), bits(local.engine.executed_matrix().data()), "monitor {k}: E");
+        assert_eq!(e.header().score.to_bits(), local.engine.executed_score().to_bits());
+        let p = m.pending_coverage().expect("read").expect("a view");
+        assert_eq!(bits(p.values()), bits(local.engine.pending_matrix().data()), "monitor {k}: P");
+        assert_eq!(p.header().score.to_bits(), local.engine.pending_score().to_bits());
+    }
+    // the controlling host's own view too
+    c.wait_coverage(&last, T).expect("coverage");
+    let p = c.pending_coverage().expect("read").expect("a view");
+    assert_eq!(p.values(), local.engine.pending_matrix().data());
+    let prefix = svc.prefix.clone();
+    drop((c, monitors));
+    drop(svc);
+    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
+}
+
+/// Another host sends on the controller's streams with the very sequence numbers the controller
+/// uses next: the service refuses every one of them as not the controller's (answered to that
+/// host), and the controller takes only its own answers, each applied.
+#[test]
+fn no_host_takes_another_hosts_answer() {
+    use covrank_component::transport::{self, Services, Side};
+    common::pin_host();
+    let svc = ServiceProcess::start("answers", K);
+    let mut c = svc.client();
+    let mut local = InProcess::new();
+    let names = wire::ServiceNames::new(&svc.prefix).expect("names");
+    let node = transport::node(&names, "other-host", false).expect("node");
+    let services = Services::new(&node, &names, Side::Host).expect("services");
+    let events = transport::publisher(&services.events, "other events").expect("publisher");
+    let answers = services.answers.subscriber_builder().create().expect("subscriber");
+    let other = c.host_id() ^ 0x5555;
+    let first = c.next_sequence();
+    for (k, id) in [5u32, 6, 7, 8].into_iter().enumerate() {
+        let sequence = first + k as u64;
+        let ev = wire::ObservationEvent { sequence, host: other, kind: wire::EVENT_WITHDRAW, id, ..Default::default() };
+        assert_eq!(events.send_copy(ev).expect("sent"), 1);
+        let want = local.apply(&Event::Schedule(id));
+        let (a, r) = c.call(|c| c.schedule(id), T).expect("answered");
+        assert_eq!((a.sequence, a.host, a.code, a.flags), (sequence, c.host_id(), want.code, 0), "{id}");
+        assert_eq!(r.map(|r| ranking_view(&r)), want.ranking, "{id}");
+    }
+    // the other host got its refusals, each naming the controller
+    let mut refused = Vec::new();
+    let deadline = std::time::Instant::now() + T;
+    while refused.len() < 4 && std::time::Instant::now() < deadline {
+        match answers.receive() {
+            Ok(Some(a)) if a.host == other => refused.push(*a.payload()),
+            Ok(Some(_)) => {}
+            _ => std::thread::sleep(std::time::Duration::from_millis(5)),
+        }
+    }
+    assert_eq!(refused.len(), 4, "{refused:?}");
+    for a in &refused {
+        assert_eq!((a.code, a.holder, a.field_name_str()), (wire::ERR_NOT_CONTROLLER, c.host_id(), "host"));
+    }
+    // nothing of the other host's was applied: 5..8 are pending, none withdrawn
+    let full = c.full_ranking(T).expect("full");
+    assert_eq!(ranking_view(&full), local.full());
+}
+
+#[path = "../examples/host.rs"]
+mod host_example_file;
+
+/// The Rust host example of `examples/host.rs` runs against a live service.
+#[test]
+fn the_rust_host_example_runs() {
+    common::pin_host();
+    let svc = ServiceProcess::start("example", K);
+    let scheduled = host_example_file::run(&svc.prefix).expect("the example host runs");
+    assert_eq!(scheduled.len(), 1);
+    // its effect is visible to the next host (the example released control when it finished)
+    let mut c = svc.client();
+    let full = c.full_ranking(T).expect("full ranking");
+    assert!(full.pending.iter().any(|e| e.id == scheduled[0]), "{:?}", full.pending);
+    assert!(full.requested.iter().chain(&full.pending).any(|e| e.id == 900), "900 was added");
+}
+
+/// `covrank watch` as a process: it prints the descriptor, then rankings as the controlling host
+/// applies events.
+#[test]
+fn covrank_watch_prints_the_descriptor_and_the_rankings() {
+    use std::io::Read;
+    common::pin_host();
+    let svc = ServiceProcess::start("watch", K);
+    let mut c = svc.client();
+    let mut watch = std::process::Command::new(env!("CARGO_BIN_EXE_covrank"))
+        .args(["watch", "--prefix", &svc.prefix, "--count", "3", "--connect-timeout", "30"])
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("covrank watch starts");
+    let mut ids = [5u32, 6, 7, 8].into_iter().cycle();
+    let deadline = std::time::Instant::now() + T;
+    let status = loop {
+        if let Some(s) = watch.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(std::time::Instant::now() < deadline, "covrank watch did not finish");
+        let id = ids.next().unwrap_or(5);
+        let _ = c.call(|c| c.schedule(id), T);
+        let _ = c.call(|c| c.unschedule(id), T);
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut out = String::new();
+    watch.stdout.take().expect("stdout").read_to_string(&mut out).expect("read");
+    assert!(status.success(), "{out}");
+    assert!(out.starts_with("descriptor: covrank "), "{out}");
+    assert!(out.contains(&format!("wire v{}", wire::WIRE_VERSION)), "{out}");
+    assert!(out.contains("instrument 0 \"navcam\""), "{out}");
+    assert_eq!(out.lines().filter(|l| l.starts_with("ranking ")).count(), 3, "{out}");
+    assert!(out.contains("bound"), "{out}");
+}
+
+/// The C header alone says how to attach: this host builds every service name, the iceoryx2
+/// global prefix and the QoS it requires from `covrank_ipc.h`'s `#define`s (no covrank code but
+/// the message structs), opens every service of a live instance with those requirements (iceoryx2
+/// refuses an open whose requirements the service does not meet), reads the descriptor and claims
+/// control.
+#[test]
+fn a_host_attaches_from_the_c_header_alone() {
+    use iceoryx2::prelude::*;
+    common::pin_host();
+    let svc = ServiceProcess::start("cheader", K);
+    let header = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/ipc_types/include/covrank_ipc.h"))
+        .expect("the C header");
+    let defines: std::collections::HashMap<&str, &str> = header
+        .lines()
+        .filter_map(|l| l.strip_prefix("#define COVRANK_"))
+        .filter_map(|l| l.split_once(' '))
+        .map(|(k, v)| (k, v.trim()))
+        .collect();
+    let text = |k: &str| defines.get(k).map(|v| v.trim_matches('"').to_owned()).unwrap_or_else(|| panic!("no {k}"));
+    let num = |k: &str| text(k).parse::<usize>().unwrap_or_else(|_| panic!("{k} is not a number"));
+    let p = &svc.prefix;
+    let name = |stream: &str| {
+        ServiceName::new(&format!("{}/{p}/{}", text("SERVICE_ROOT"), text(stream))).expect("service name")
+    };
+    let mut config = Config::default();
+    config.global.prefix =
+        FileName::new(format!("{}{p}{}", text("GLOBAL_PREFIX_HEAD"), text("GLOBAL_PREFIX_TAIL")).as_bytes())
+            .expect("prefix");
+    let node = NodeBuilder::new()
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .expect("node");
+    let (slots, monitors, borrowed) = (num("HOST_SLOTS"), num("DEFAULT_MAX_MONITORS"), num("MAX_BORROWED_SAMPLES"));
+    let to_service_overflow = num("HOST_STREAMS_SAFE_OVERFLOW") == 1;
+    let to_host_overflow = num("SERVICE_STREAMS_SAFE_OVERFLOW") == 1;
+    let nodes = num("SERVICE_NODES") + slots + monitors;
+    macro_rules! open {
+        ($stream:literal, $p:ty, $h:ty, $buffer:literal, $history:expr, $to_service:expr) => {{
+            let (publishers, subscribers, overflow) =
+                if $to_service { (slots, 1, to_service_overflow) } else { (1, slots + monitors, to_host_overflow) };
+            node.service_builder(&name($stream))
+                .publish_subscribe::<$p>()
+                .user_header::<$h>()
+                .max_publishers(publishers)
+                .max_subscribers(subscribers)
+                .max_nodes(nodes)
+                .history_size($history)
+                .subscriber_max_buffer_size(num($buffer))
+                .subscriber_max_borrowed_samples(borrowed)
+                .enable_safe_overflow(overflow)
+                .open()
+                .unwrap_or_else(|e| panic!("{}: {e:?}", $stream))
+        }};
+    }
+    let history = num("STREAM_HISTORY");
+    // the service creates its services: wait for them
+    let deadline = std::time::Instant::now() + T;
+    while node.service_builder(&name("SERVICE_WAKE_HOST")).event().open().is_err() {
+        assert!(std::time::Instant::now() < deadline, "the service did not come up");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let descriptor = open!("SERVICE_DESCRIPTOR", wire::Descriptor, (), "DESCRIPTOR_BUFFER", history, false);
+    let _events = open!("SERVICE_EVENTS", wire::ObservationEvent, (), "EVENT_BUFFER", 0, true);
+    let _grids = open!("SERVICE_GRIDS", [f32], wire::GridHeader, "GRID_BUFFER", 0, true);
+    let requests = open!("SERVICE_REQUESTS", wire::Request, (), "REQUEST_BUFFER", 0, true);
+    let answers = open!("SERVICE_ANSWERS", wire::Answer, (), "ANSWER_BUFFER", 0, false);
+    let _rankings = open!("SERVICE_RANKINGS", [wire::RankEntry], wire::RankingHeader, "RANKING_BUFFER", history, false);
+    let _e = open!("SERVICE_EXECUTED", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
+    let _p = open!("SERVICE_PENDING", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
+    let _w = open!("SERVICE_WINDOWS", [f32], wire::CoverageHeader, "WINDOW_BUFFER", 0, false);
+    for stream in ["SERVICE_WAKE_SERVICE", "SERVICE_WAKE_HOST"] {
+        node.service_builder(&name(stream))
+            .event()
+            .event_id_max_value(num("WAKE_MAX_EVENT_ID"))
+            .open()
+            .unwrap_or_else(|e| panic!("{stream}: {e:?}"));
+    }
+    // the type names iceoryx2 compared are the header's
+    // SAFETY: `type_name` is only unsafe to implement; calling it reads a static string.
+    let names =
+        unsafe { [<wire::Descriptor as ZeroCopySend>::type_name(), <wire::Request as ZeroCopySend>::type_name()] };
+    assert_eq!(names, [text("TYPE_NAME_DESCRIPTOR").as_str(), text("TYPE_NAME_REQUEST").as_str()]);
+    // the descriptor arrives from history (on the service's next tick)
+    let sub = descriptor.subscriber_builder().create().expect("subscriber");
+    let deadline = std::time::Instant::now() + T;
+    let d = loop {
+        if let Ok(Some(d)) = sub.receive() {
+            break *d.payload();
+        }
+        assert!(std::time::Instant::now() < deadline, "no descriptor");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    assert_eq!(d.wire_version as usize, num("WIRE_VERSION"));
+    // claim control with a raw request
+    let answers = answers.subscriber_builder().create().expect("answers");
+    let publisher = requests.publisher_builder().create().expect("publisher");
+    let claim = wire::Request { sequence: 1, host: 77, kind: num("REQUEST_CLAIM") as u16, _pad: [0; 6] };
+    assert_eq!(publisher.send_copy(claim).expect("sent"), 1);
+    let answer = loop {
+        if let Ok(Some(a)) = answers.receive()
+            && a.host == 77
+        {
+            break *a.payload();
+        }
+        assert!(std::time::Instant::now() < deadline, "no answer to the claim");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    assert_eq!((answer.code, answer.holder), (wire::OK, 77));
 }

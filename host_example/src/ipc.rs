@@ -5,8 +5,8 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use covrank_component::client::{Client, ClientConfig, Ranking};
-use covrank_ipc_types as wire;
+use covrank_component::client::{Client, ClientConfig, Observation, Ranking};
+use covrank_ipc_types::{self as wire, GridKind, GridScope, Window};
 
 use crate::contract::{Event, Grid, GridGeometry, ObsId, ObsState, RankEntry};
 use crate::ranker::{CoverageRanker, RankerError, RankingView};
@@ -33,12 +33,17 @@ fn transport(e: impl std::fmt::Display) -> RankerError {
 }
 
 fn state_of(code: u8) -> ObsState {
-    match code {
-        wire::STATE_PENDING => ObsState::Pending,
-        wire::STATE_COMMITTED => ObsState::Committed,
-        wire::STATE_EXECUTED => ObsState::Executed,
-        _ => ObsState::Requested,
+    match wire::WireState::try_from(code) {
+        Ok(wire::WireState::Pending) => ObsState::Pending,
+        Ok(wire::WireState::Committed) => ObsState::Committed,
+        Ok(wire::WireState::Executed) => ObsState::Executed,
+        Ok(wire::WireState::Requested) | Err(_) => ObsState::Requested,
     }
+}
+
+fn window(w: &crate::contract::CellWindow) -> Window {
+    let n = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
+    Window { row0: n(w.row0), col0: n(w.col0), rows: n(w.rows), cols: n(w.cols) }
 }
 
 fn entry(e: &wire::RankEntry) -> RankEntry {
@@ -106,25 +111,36 @@ impl CoverageRanker for IpcRanker {
             .client
             .call(
                 |c| match event {
-                    Event::Add(s) => c.add(s.id, s.instrument, s.position.x, s.position.y, s.azimuth_deg, s.cost),
+                    Event::Add(s) => c.add(&Observation {
+                        id: s.id,
+                        instrument: s.instrument,
+                        x: s.position.x,
+                        y: s.position.y,
+                        azimuth_deg: s.azimuth_deg,
+                        cost: s.cost,
+                    }),
                     Event::Schedule(id) => c.schedule(*id),
                     Event::Unschedule(id) => c.unschedule(*id),
                     Event::Commit(id) => c.commit(*id),
                     Event::Execute(id) => c.execute(*id),
                     Event::Rescind(id) => c.rescind(*id),
                     Event::Withdraw(id) => c.withdraw(*id),
-                    Event::TerrainPatch(p) => c.send_grid(wire::GRID_TERRAIN, wire::GRID_PATCH, p.window, &p.values),
-                    Event::PriorityPatch(p) => c.send_grid(wire::GRID_PRIORITY, wire::GRID_PATCH, p.window, &p.values),
+                    Event::TerrainPatch(p) => {
+                        c.send_grid(GridKind::Terrain, GridScope::Patch, window(&p.window), &p.values)
+                    }
+                    Event::PriorityPatch(p) => {
+                        c.send_grid(GridKind::Priority, GridScope::Patch, window(&p.window), &p.values)
+                    }
                 },
                 self.timeout,
             )
             .map_err(transport)?;
         if answer.code != wire::OK {
-            let field = String::from_utf8_lossy(&answer.field_name).trim_end_matches('\0').to_string();
+            let name = wire::ErrorCode::try_from(answer.code).map_or("unknown", |c| c.name());
             return Err(RankerError::Rejected {
                 code: answer.code,
-                message: format!("the service refused the event (code {})", answer.code),
-                field,
+                message: format!("the service refused the event ({name}, code {})", answer.code),
+                field: answer.field_name_str().to_owned(),
             });
         }
         if let Some(r) = ranking {

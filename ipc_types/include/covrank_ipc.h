@@ -7,23 +7,43 @@
 #include <stdint.h>
 // iceoryx2 type names of the messages (pass them, with sizeof and _Alignof, when opening the
 // services through iceoryx2's C API); they carry the wire version, so mismatched builds cannot
-// attach to each other's services.
-#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v2::ObservationEvent"
-#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v2::GridHeader"
-#define COVRANK_TYPE_NAME_REQUEST "covrank::v2::Request"
-#define COVRANK_TYPE_NAME_ANSWER "covrank::v2::Answer"
-#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v2::RankEntry"
-#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v2::RankingHeader"
-#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v2::CoverageHeader"
+// attach to each other's services. Grid and coverage slices have the element type name "f32".
+#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v3::ObservationEvent"
+#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v3::GridHeader"
+#define COVRANK_TYPE_NAME_REQUEST "covrank::v3::Request"
+#define COVRANK_TYPE_NAME_ANSWER "covrank::v3::Answer"
+#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v3::RankEntry"
+#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v3::RankingHeader"
+#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v3::CoverageHeader"
+#define COVRANK_TYPE_NAME_DESCRIPTOR "covrank::v3::Descriptor"
+#define COVRANK_TYPE_NAME_F32 "f32"
+
+// The prefix rule: for instance P, iceoryx2's config.global.prefix is
+// COVRANK_GLOBAL_PREFIX_HEAD P COVRANK_GLOBAL_PREFIX_TAIL ("covrank_P_") and every service is
+// named COVRANK_SERVICE_ROOT "/" P "/" COVRANK_SERVICE_<stream> ("covrank/P/events").
+#define COVRANK_SERVICE_ROOT "covrank"
+#define COVRANK_GLOBAL_PREFIX_HEAD "covrank_"
+#define COVRANK_GLOBAL_PREFIX_TAIL "_"
+#define COVRANK_SERVICE_DESCRIPTOR "descriptor"
+#define COVRANK_SERVICE_EVENTS "events"
+#define COVRANK_SERVICE_GRIDS "grids"
+#define COVRANK_SERVICE_REQUESTS "requests"
+#define COVRANK_SERVICE_ANSWERS "answers"
+#define COVRANK_SERVICE_RANKINGS "rankings"
+#define COVRANK_SERVICE_EXECUTED "coverage/executed"
+#define COVRANK_SERVICE_PENDING "coverage/pending"
+#define COVRANK_SERVICE_WINDOWS "coverage/windows"
+#define COVRANK_SERVICE_WAKE_SERVICE "wake/service"
+#define COVRANK_SERVICE_WAKE_HOST "wake/host"
 
 
 // Version of this wire contract; bumped on any layout or meaning change.
 //
-// It is part of every message's iceoryx2 type name (`covrank::v2::…`, the `TYPE_NAME_*`
+// It is part of every message's iceoryx2 type name (`covrank::v3::…`, the `TYPE_NAME_*`
 // constants), so a host and a service built against different versions cannot attach to each
 // other's services: iceoryx2 refuses to open a service whose payload or header type name
 // differs, and the covrank client and service report that as a wire-version mismatch.
-#define COVRANK_WIRE_VERSION 2
+#define COVRANK_WIRE_VERSION 3
 
 // [`ObservationEvent::kind`]: a new observation (state requested). Uses every field.
 #define COVRANK_EVENT_ADD 1
@@ -63,8 +83,18 @@
 
 // [`Request::kind`]: resynchronise: this request's sequence number becomes the new baseline (no
 // gap is reported for it), then the service republishes the full ranking and both coverage grids.
-// A host sends it when it (re)connects or sees a new service epoch.
+// The controlling host sends it when it sees a new service epoch.
 #define COVRANK_REQUEST_RESYNC 2
+
+// [`Request::kind`]: take control of the instance (see the crate docs); the sequence number
+// becomes the baseline, as for a resync.
+#define COVRANK_REQUEST_CLAIM 3
+
+// [`Request::kind`]: publish the descriptor again.
+#define COVRANK_REQUEST_DESCRIPTOR 4
+
+// [`Request::kind`]: give up control (the instance is free for the next claim).
+#define COVRANK_REQUEST_RELEASE 5
 
 // [`Answer::code`]: applied.
 #define COVRANK_OK 0
@@ -78,7 +108,7 @@
 // The event is not allowed in the observation's current state (engine `InvalidTransition`).
 #define COVRANK_ERR_INVALID_TRANSITION 3
 
-// The instrument index is not in the service's list (engine `UnknownInstrument`).
+// The instrument index is not in the service's catalogue (engine `UnknownInstrument`).
 #define COVRANK_ERR_UNKNOWN_INSTRUMENT 4
 
 // A NaN or infinite number (engine `NonFinite`).
@@ -122,6 +152,19 @@
 
 // Wire only: the service could not receive or decode the sample (an iceoryx2 error).
 #define COVRANK_ERR_TRANSPORT 105
+
+// Wire only: a claim while another host controls the instance ([`Answer::holder`] names it).
+#define COVRANK_ERR_CLAIMED 106
+
+// Wire only: a message from a host that does not control the instance (claim first);
+// [`Answer::holder`] names the controller (0: none).
+#define COVRANK_ERR_NOT_CONTROLLER 107
+
+// Wire only: the sequence number `u64::MAX` (a counter must never wrap).
+#define COVRANK_ERR_SEQUENCE_EXHAUSTED 108
+
+// Wire only: the host id 0 (reserved for "no host").
+#define COVRANK_ERR_BAD_HOST 109
 
 // [`Answer::flags`]: sequence numbers were skipped before this message: the host's messages
 // `expected_sequence .. sequence` never reached the service (the message itself was handled).
@@ -175,6 +218,9 @@
 // `cell_size` of a grid header
 #define COVRANK_FIELD_CELL_SIZE 15
 
+// `host`
+#define COVRANK_FIELD_HOST 16
+
 // a field without its own code (see [`Answer::field_name`])
 #define COVRANK_FIELD_OTHER 99
 
@@ -205,22 +251,122 @@
 // The id written when there is no suggestion (check the flags, ids may take any value).
 #define COVRANK_NO_ID 4294967295
 
+// The host id that names no host (no controller).
+#define COVRANK_NO_HOST 0
+
 // [`CoverageHeader::matrix`]: executed coverage E.
 #define COVRANK_MATRIX_EXECUTED 1
 
 // [`CoverageHeader::matrix`]: pending coverage P.
 #define COVRANK_MATRIX_PENDING 2
 
+// [`CoverageHeader::flags`]: the slice is the whole grid (a keyframe; `base_version` is 0 and
+// the window is the grid).
+#define COVRANK_COVERAGE_FLAG_FULL 1
+
+// Instruments the descriptor can list; a service with more refuses to start.
+#define COVRANK_MAX_INSTRUMENTS 32
+
+// Knots of a quality profile the descriptor can carry (the paper's profile takes 4); a service
+// with an instrument of more refuses to start.
+#define COVRANK_MAX_KNOTS 8
+
+// Bytes of an instrument name (UTF-8, NUL-padded; a longer name refuses the start).
+#define COVRANK_INSTRUMENT_NAME_LEN 32
+
+// Bytes of [`Descriptor::crate_version`].
+#define COVRANK_CRATE_VERSION_LEN 16
+
+// [`Descriptor::height_frame`]: terrain heights on the wire are z up (every grid the service
+// takes and publishes is in the working grid's z-up frame; a z-down DEM was converted at load).
+#define COVRANK_HEIGHT_FRAME_Z_UP 0
+
+// [`Descriptor::height_frame`]: z down (reserved; never sent by this version).
+#define COVRANK_HEIGHT_FRAME_Z_DOWN 1
+
+// [`InstrumentInfo::flags`]: `min_elevation_deg` is a limit.
+#define COVRANK_INSTRUMENT_FLAG_MIN_ELEVATION 1
+
+// [`InstrumentInfo::flags`]: `max_elevation_deg` is a limit.
+#define COVRANK_INSTRUMENT_FLAG_MAX_ELEVATION 2
+
+// Event id a side notifies after publishing data.
+#define COVRANK_WAKE_DATA 1
+
+// Event id iceoryx2 emits when the other side's notifier died (`notifier_dead_event`).
+#define COVRANK_WAKE_DEAD 2
+
+// Event id a host notifies on `wake/service` to have the descriptor and both full coverage
+// grids published again (a monitor whose view fell behind; needs no control).
+#define COVRANK_WAKE_RESEND 3
+
+// `event_id_max_value` of both event services.
+#define COVRANK_WAKE_MAX_EVENT_ID 4
+
+// Subscriber buffer of `events` (the service's).
+#define COVRANK_EVENT_BUFFER 256
+
+// Subscriber buffer of `grids`; each sample holds up to the working-grid size.
+#define COVRANK_GRID_BUFFER 2
+
+// Subscriber buffer of `requests`.
+#define COVRANK_REQUEST_BUFFER 16
+
+// Subscriber buffer of `answers` (each host's), safe overflow: the oldest is overwritten.
+#define COVRANK_ANSWER_BUFFER 256
+
+// Subscriber buffer of `rankings` (the latest is what matters), safe overflow.
+#define COVRANK_RANKING_BUFFER 4
+
+// Subscriber buffer of `coverage/executed` and `coverage/pending`, safe overflow.
+#define COVRANK_KEYFRAME_BUFFER 1
+
+// Subscriber buffer of `coverage/windows`, safe overflow (a host that misses one asks for a
+// full grid).
+#define COVRANK_WINDOW_BUFFER 16
+
+// Subscriber buffer of `descriptor`, safe overflow.
+#define COVRANK_DESCRIPTOR_BUFFER 1
+
+// History of `rankings`, `coverage/executed`, `coverage/pending` and `descriptor` (the other
+// streams keep none).
+#define COVRANK_STREAM_HISTORY 1
+
+// Borrowed samples per subscriber (every stream).
+#define COVRANK_MAX_BORROWED_SAMPLES 1
+
+// Publishers of each host -> service stream, and the subscribers of each service -> host stream
+// reserved for hosts that may take control: the controller plus one claiming or replacing it.
+#define COVRANK_HOST_SLOTS 2
+
+// Monitors a service takes unless configured otherwise (the descriptor says how many).
+#define COVRANK_DEFAULT_MAX_MONITORS 2
+
+// Nodes reserved for the service itself (a running one and one restarting).
+#define COVRANK_SERVICE_NODES 2
+
+// Default of the descriptor's `window_cells`.
+#define COVRANK_DEFAULT_WINDOW_CELLS (1 << 16)
+
+// Host -> service streams: `enable_safe_overflow` is off (a full buffer refuses the sample:
+// publish with `BackpressureStrategy::DiscardData` and treat "delivered to 0" as not delivered).
+#define COVRANK_HOST_STREAMS_SAFE_OVERFLOW 0
+
+// Service -> host streams: `enable_safe_overflow` is on (a slow host loses the oldest sample).
+#define COVRANK_SERVICE_STREAMS_SAFE_OVERFLOW 1
+
 // Longest instance name accepted by [`ServiceNames::new`].
 #define COVRANK_MAX_INSTANCE_LEN 64
 
 // One lifecycle event of an observation, host -> service (`events` stream).
 //
-// For every kind but [`EVENT_ADD`] only `sequence`, `kind` and `id` are read; the pose, cost and
-// instrument are ignored (send zeros).
+// For every kind but [`EVENT_ADD`] only `sequence`, `host`, `kind` and `id` are read; the pose,
+// cost and instrument are ignored (send zeros).
 typedef struct {
   // host sequence number (one counter over events, grids and requests)
   uint64_t sequence;
+  // the sending host's id (non-zero)
+  uint64_t host;
   // observer position, map frame x (east), metres
   double x;
   // observer position, map frame y (north), metres
@@ -231,9 +377,9 @@ typedef struct {
   double cost;
   // observation id (unique among live observations)
   uint32_t id;
-  // one of the `EVENT_*` codes
+  // one of the `EVENT_*` codes ([`EventKind`])
   uint16_t kind;
-  // index into the service's instrument list
+  // index into the service's instrument catalogue ([`Descriptor::instruments`])
   uint16_t instrument;
 } covrank_observation_event_t;
 
@@ -243,6 +389,8 @@ typedef struct {
 typedef struct {
   // host sequence number
   uint64_t sequence;
+  // the sending host's id
+  uint64_t host;
   // the host's version of this grid (echoed in logs; the service keeps its own versions)
   uint64_t version;
   // cell size the host assumes, metres; 0 = not checked, otherwise must equal the working grid's
@@ -255,9 +403,9 @@ typedef struct {
   uint32_t rows;
   // number of columns
   uint32_t cols;
-  // [`GRID_TERRAIN`] or [`GRID_PRIORITY`]
+  // [`GRID_TERRAIN`] or [`GRID_PRIORITY`] ([`GridKind`])
   uint16_t kind;
-  // [`GRID_FULL`] or [`GRID_PATCH`]
+  // [`GRID_FULL`] or [`GRID_PATCH`] ([`GridScope`])
   uint16_t scope;
   // explicit padding, send 0
   uint32_t _pad;
@@ -267,21 +415,27 @@ typedef struct {
 typedef struct {
   // host sequence number
   uint64_t sequence;
-  // one of the `REQUEST_*` codes
+  // the sending host's id
+  uint64_t host;
+  // one of the `REQUEST_*` codes ([`RequestKind`])
   uint16_t kind;
   // explicit padding, send 0
   uint8_t _pad[6];
 } covrank_request_t;
 
-// The answer to one host message, service -> host (`answers` stream).
+// The answer to one host message, service -> hosts (`answers` stream).
 typedef struct {
   // the host sequence number of the message answered
   uint64_t sequence;
+  // the host this answer is for (the sender of the message): other hosts ignore it
+  uint64_t host;
   // the service epoch (see [`RankingHeader::epoch`])
   uint64_t epoch;
   // the sequence number the service expected; differs from `sequence` on a gap or a stale number
   uint64_t expected_sequence;
-  // [`OK`] or an `ERR_*` code; on an error nothing changed
+  // the host in control after this message (0: none); names the holder of a refused claim
+  uint64_t holder;
+  // [`OK`] or an `ERR_*` code ([`ErrorCode`]); on an error nothing changed
   uint16_t code;
   // the offending field, a `FIELD_*` code
   uint16_t field;
@@ -301,27 +455,29 @@ typedef struct {
   double cost;
   // observation id
   uint32_t id;
-  // a `STATE_*` code
+  // a `STATE_*` code ([`WireState`])
   uint8_t state;
   // explicit padding
   uint8_t _pad[3];
 } covrank_rank_entry_t;
 
-// User header of a ranking, service -> host (`rankings` stream). The `[RankEntry]` slice holds
+// User header of a ranking, service -> hosts (`rankings` stream). The `[RankEntry]` slice holds
 // first `n_requested` requested entries (highest contribution first), then `n_pending` pending
-// entries (lowest first).
+// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`].
 typedef struct {
   // service epoch: new for every service start (time and process id); a host that sees it change
   // resynchronises
   uint64_t epoch;
-  // the last host sequence number applied (or rejected) before this ranking
+  // the controlling host whose counter `last_sequence` belongs to (0: none)
+  uint64_t host;
+  // the last sequence number of `host` applied (or refused) before this ranking
   uint64_t last_sequence;
   // counts rankings of this epoch, from 1
   uint64_t ranking_number;
-  // version of E this ranking belongs to: the executed grid with this
+  // version of E this ranking belongs to: the host's view of E at this
   // [`CoverageHeader::version`] (or a later one) shows E as it is after
   // [`Self::last_sequence`]. It moves on only when E changes (an execute, a terrain or
-  // priority patch under executed overlays): the grid is published again only then
+  // priority patch under executed overlays)
   uint64_t executed_version;
   // version of P this ranking belongs to, as [`Self::executed_version`] is E's. It moves on
   // only when P changes (a schedule, or a planned observation leaving the plan, that moves a
@@ -356,19 +512,22 @@ typedef struct {
   uint32_t flags;
 } covrank_ranking_header_t;
 
-// User header of a published coverage matrix, service -> host (`coverage/*` streams, history 1:
-// a subscriber that connects late gets the latest). The `[f32]` slice holds `rows * cols`
-// row-major values of the working grid.
+// User header of a coverage sample, service -> hosts: a full matrix (`coverage/executed`,
+// `coverage/pending`, history 1) or a changed window of one (`coverage/windows`). The `[f32]`
+// slice holds `win_rows * win_cols` row-major values of working-grid rows
+// `row0 .. row0 + win_rows` and columns `col0 .. col0 + win_cols`.
 typedef struct {
   // service epoch
   uint64_t epoch;
-  // this matrix's version ([`RankingHeader::executed_version`] or
-  // [`RankingHeader::pending_version`]): increases whenever the matrix changes, and the
-  // matrix is published exactly then (and on a resync)
+  // the matrix's version after this sample ([`RankingHeader::executed_version`] or
+  // [`RankingHeader::pending_version`])
   uint64_t version;
-  // the last host sequence number applied before this grid
+  // a window applies to a view at exactly this version (0 for a full grid); every cell outside
+  // the window is unchanged between `base_version` and `version`
+  uint64_t base_version;
+  // the controlling host's last sequence number applied before this sample
   uint64_t last_sequence;
-  // score of this matrix (sum of its values)
+  // score of the matrix at `version` (sum of all its values)
   double score;
   // working-grid cell size, metres
   double cell_size;
@@ -380,10 +539,110 @@ typedef struct {
   uint32_t rows;
   // working-grid columns
   uint32_t cols;
-  // [`MATRIX_EXECUTED`] or [`MATRIX_PENDING`]
+  // first row of the window
+  uint32_t row0;
+  // first column of the window
+  uint32_t col0;
+  // rows of the window
+  uint32_t win_rows;
+  // columns of the window
+  uint32_t win_cols;
+  // [`MATRIX_EXECUTED`] or [`MATRIX_PENDING`] ([`Matrix`])
   uint16_t matrix;
+  // `COVERAGE_FLAG_*` bits
+  uint16_t flags;
+  // explicit padding
+  uint32_t _pad;
+} covrank_coverage_header_t;
+
+// A point of a piecewise-linear quality profile.
+typedef struct {
+  // horizontal distance from the observer, metres
+  double distance;
+  // coverage quality in [0, 1]
+  double quality;
+} covrank_profile_knot_t;
+
+// One instrument of the catalogue: everything the engine uses of it.
+//
+// The quality profile is 0 for d <= the first knot's distance and beyond the last knot; on each
+// segment (d_i, d_{i+1}] it is linear from q_i to q_{i+1} (the paper's r0, r1, q1, r2, q_spread
+// are the knots (r0, 1), (r1, q1), (r1, q_spread), (r2, 0)).
+typedef struct {
+  // name, UTF-8, NUL-padded
+  uint8_t name[COVRANK_INSTRUMENT_NAME_LEN];
+  // eye height above the terrain under the observation point, metres
+  double mast_height;
+  // height above each target cell that must be seen, metres
+  double target_height;
+  // azimuth width of the field of view, degrees (360: panorama)
+  double fov_deg;
+  // lowest elevation angle seen, degrees (when [`INSTRUMENT_FLAG_MIN_ELEVATION`])
+  double min_elevation_deg;
+  // highest elevation angle seen, degrees (when [`INSTRUMENT_FLAG_MAX_ELEVATION`])
+  double max_elevation_deg;
+  // the index events name it by ([`ObservationEvent::instrument`])
+  uint16_t index;
+  // knots used in `knots`
+  uint16_t knot_count;
+  // `INSTRUMENT_FLAG_*` bits
+  uint16_t flags;
+  // explicit padding
+  uint16_t _pad;
+  // the quality profile, `knot_count` knots by distance
+  covrank_profile_knot_t knots[COVRANK_MAX_KNOTS];
+} covrank_instrument_info_t;
+
+// What a host needs to know about a running service, service -> hosts (`descriptor` stream,
+// history 1, so a host that attaches late gets it). Published when the service starts, when
+// control changes, on [`REQUEST_DESCRIPTOR`] and on [`WAKE_RESEND`].
+typedef struct {
+  // [`WIRE_VERSION`] of the service
+  uint32_t wire_version;
+  // instruments in `instruments`
+  uint32_t instrument_count;
+  // the service's crate version (`0.1.0`), NUL-padded
+  uint8_t crate_version[COVRANK_CRATE_VERSION_LEN];
+  // service epoch
+  uint64_t epoch;
+  // the host in control (0: none)
+  uint64_t controller;
+  // working-grid cell size, metres
+  double cell_size;
+  // x of the working grid's top-left corner, metres
+  double origin_x;
+  // y of the working grid's top-left corner, metres
+  double origin_y;
+  // working-grid rows
+  uint32_t rows;
+  // working-grid columns
+  uint32_t cols;
+  // K of every ranking (requested and pending entries, k of the upper bound)
+  uint32_t top_k;
+  // monitors the service streams take besides the [`HOST_SLOTS`]
+  uint32_t max_monitors;
+  // [`EVENT_BUFFER`]
+  uint32_t event_buffer;
+  // [`GRID_BUFFER`]
+  uint32_t grid_buffer;
+  // [`REQUEST_BUFFER`]
+  uint32_t request_buffer;
+  // [`ANSWER_BUFFER`]
+  uint32_t answer_buffer;
+  // [`RANKING_BUFFER`]
+  uint32_t ranking_buffer;
+  // [`WINDOW_BUFFER`]
+  uint32_t window_buffer;
+  // largest window (cells) sent on `coverage/windows`; larger changes go as full grids
+  uint32_t window_cells;
+  // a changed matrix is published in full at least this often, milliseconds (0: never)
+  uint32_t keyframe_interval_ms;
+  // [`HEIGHT_FRAME_Z_UP`]
+  uint16_t height_frame;
   // explicit padding
   uint8_t _pad[6];
-} covrank_coverage_header_t;
+  // the instrument catalogue, `instrument_count` entries by index
+  covrank_instrument_info_t instruments[COVRANK_MAX_INSTRUMENTS];
+} covrank_descriptor_t;
 
 #endif  /* COVRANK_IPC_H */

@@ -51,16 +51,29 @@ fn layout_facts() -> Vec<(String, usize)> {
             $( v.push((format!("offsetof({}, {})", $c, stringify!($field)), offset_of!($rust, $field))); )*
         };
     }
-    ty!(ObservationEvent, "covrank_observation_event_t", [sequence, x, y, azimuth_deg, cost, id, kind, instrument]);
-    ty!(GridHeader, "covrank_grid_header_t", [sequence, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]);
-    ty!(Request, "covrank_request_t", [sequence, kind, _pad]);
-    ty!(Answer, "covrank_answer_t", [sequence, epoch, expected_sequence, code, field, flags, _pad, field_name]);
+    ty!(
+        ObservationEvent,
+        "covrank_observation_event_t",
+        [sequence, host, x, y, azimuth_deg, cost, id, kind, instrument]
+    );
+    ty!(
+        GridHeader,
+        "covrank_grid_header_t",
+        [sequence, host, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]
+    );
+    ty!(Request, "covrank_request_t", [sequence, host, kind, _pad]);
+    ty!(
+        Answer,
+        "covrank_answer_t",
+        [sequence, host, epoch, expected_sequence, holder, code, field, flags, _pad, field_name]
+    );
     ty!(RankEntry, "covrank_rank_entry_t", [contribution, cost, id, state, _pad]);
     ty!(
         RankingHeader,
         "covrank_ranking_header_t",
         [
             epoch,
+            host,
             last_sequence,
             ranking_number,
             executed_version,
@@ -83,7 +96,72 @@ fn layout_facts() -> Vec<(String, usize)> {
     ty!(
         CoverageHeader,
         "covrank_coverage_header_t",
-        [epoch, version, last_sequence, score, cell_size, origin_x, origin_y, rows, cols, matrix, _pad]
+        [
+            epoch,
+            version,
+            base_version,
+            last_sequence,
+            score,
+            cell_size,
+            origin_x,
+            origin_y,
+            rows,
+            cols,
+            row0,
+            col0,
+            win_rows,
+            win_cols,
+            matrix,
+            flags,
+            _pad
+        ]
+    );
+    ty!(ProfileKnot, "covrank_profile_knot_t", [distance, quality]);
+    ty!(
+        InstrumentInfo,
+        "covrank_instrument_info_t",
+        [
+            name,
+            mast_height,
+            target_height,
+            fov_deg,
+            min_elevation_deg,
+            max_elevation_deg,
+            index,
+            knot_count,
+            flags,
+            _pad,
+            knots
+        ]
+    );
+    ty!(
+        Descriptor,
+        "covrank_descriptor_t",
+        [
+            wire_version,
+            instrument_count,
+            crate_version,
+            epoch,
+            controller,
+            cell_size,
+            origin_x,
+            origin_y,
+            rows,
+            cols,
+            top_k,
+            max_monitors,
+            event_buffer,
+            grid_buffer,
+            request_buffer,
+            answer_buffer,
+            ranking_buffer,
+            window_buffer,
+            window_cells,
+            keyframe_interval_ms,
+            height_frame,
+            _pad,
+            instruments
+        ]
     );
     for (name, value) in [
         ("COVRANK_EVENT_ADD", EVENT_ADD as usize),
@@ -98,14 +176,21 @@ fn layout_facts() -> Vec<(String, usize)> {
         ("COVRANK_RANKING_FLAG_HAS_SHED", RANKING_FLAG_HAS_SHED as usize),
         ("COVRANK_NO_ID", NO_ID as usize),
         ("COVRANK_WIRE_VERSION", WIRE_VERSION as usize),
+        ("COVRANK_REQUEST_CLAIM", REQUEST_CLAIM as usize),
+        ("COVRANK_ERR_CLAIMED", ERR_CLAIMED as usize),
+        ("COVRANK_ERR_NOT_CONTROLLER", ERR_NOT_CONTROLLER as usize),
+        ("COVRANK_COVERAGE_FLAG_FULL", COVERAGE_FLAG_FULL as usize),
+        ("COVRANK_MAX_INSTRUMENTS", MAX_INSTRUMENTS),
+        ("COVRANK_MAX_KNOTS", MAX_KNOTS),
     ] {
         v.push((name.to_owned(), value));
     }
     v
 }
 
-/// (C macro, Rust string) pairs: the iceoryx2 type names, which cbindgen cannot export.
-fn type_names() -> [(&'static str, &'static str); 7] {
+/// (C macro, Rust string) pairs: the iceoryx2 type names and the service-name parts, which
+/// cbindgen cannot export.
+fn type_names() -> [(&'static str, &'static str); 24] {
     [
         ("COVRANK_TYPE_NAME_OBSERVATION_EVENT", TYPE_NAME_OBSERVATION_EVENT),
         ("COVRANK_TYPE_NAME_GRID_HEADER", TYPE_NAME_GRID_HEADER),
@@ -114,6 +199,23 @@ fn type_names() -> [(&'static str, &'static str); 7] {
         ("COVRANK_TYPE_NAME_RANK_ENTRY", TYPE_NAME_RANK_ENTRY),
         ("COVRANK_TYPE_NAME_RANKING_HEADER", TYPE_NAME_RANKING_HEADER),
         ("COVRANK_TYPE_NAME_COVERAGE_HEADER", TYPE_NAME_COVERAGE_HEADER),
+        ("COVRANK_TYPE_NAME_DESCRIPTOR", TYPE_NAME_DESCRIPTOR),
+        ("COVRANK_TYPE_NAME_F32", TYPE_NAME_F32),
+        ("COVRANK_SERVICE_ROOT", SERVICE_ROOT),
+        ("COVRANK_GLOBAL_PREFIX_HEAD", GLOBAL_PREFIX_HEAD),
+        ("COVRANK_GLOBAL_PREFIX_TAIL", GLOBAL_PREFIX_TAIL),
+        ("COVRANK_SERVICE_DESCRIPTOR", SERVICE_DESCRIPTOR),
+        ("COVRANK_SERVICE_EVENTS", SERVICE_EVENTS),
+        ("COVRANK_SERVICE_GRIDS", SERVICE_GRIDS),
+        ("COVRANK_SERVICE_REQUESTS", SERVICE_REQUESTS),
+        ("COVRANK_SERVICE_ANSWERS", SERVICE_ANSWERS),
+        ("COVRANK_SERVICE_RANKINGS", SERVICE_RANKINGS),
+        ("COVRANK_SERVICE_EXECUTED", SERVICE_EXECUTED),
+        ("COVRANK_SERVICE_PENDING", SERVICE_PENDING),
+        ("COVRANK_SERVICE_WINDOWS", SERVICE_WINDOWS),
+        ("COVRANK_SERVICE_WAKE_SERVICE", SERVICE_WAKE_SERVICE),
+        ("COVRANK_SERVICE_WAKE_HOST", SERVICE_WAKE_HOST),
+        ("COVRANK_SERVICE_ROOT", SERVICE_ROOT),
     ]
 }
 

@@ -41,30 +41,7 @@ pub fn pin_host() {
     }
 }
 
-/// Removes every /dev/shm file of an instance.
-pub fn remove_shm_files(prefix: &str) {
-    let start = format!("covrank_{prefix}_");
-    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-        for entry in dir.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(&start) {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
-    }
-}
-
-/// The /dev/shm files of an instance still present.
-pub fn shm_files(prefix: &str) -> Vec<String> {
-    let start = format!("covrank_{prefix}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&start))
-                .collect()
-        })
-        .unwrap_or_default()
-}
+pub use covrank_component::transport::{remove_shm_files, shm_files};
 
 fn signal(pid: u32, sig: &str) {
     let _ = Command::new("kill").arg(sig).arg(pid.to_string()).stderr(Stdio::null()).status();
@@ -85,6 +62,11 @@ impl ServiceProcess {
 
     /// Starts the service on a given prefix (a restart).
     pub fn start_on(prefix: String, top_k: usize) -> Self {
+        Self::start_with(prefix, top_k, &[])
+    }
+
+    /// Starts the service on a given prefix with extra `covrank serve` arguments.
+    pub fn start_with(prefix: String, top_k: usize, extra: &[&str]) -> Self {
         let exe = env!("CARGO_BIN_EXE_covrank");
         let mut cmd = if two_cores() {
             let mut c = Command::new("taskset");
@@ -97,6 +79,7 @@ impl ServiceProcess {
             .arg("--scenario")
             .arg(scenario())
             .args(["--prefix", &prefix, "--mode", "sleep", "--top-k", &top_k.to_string()])
+            .args(extra)
             .env("RUST_LOG", "warn")
             .stdin(Stdio::null())
             .stdout(Stdio::null());
@@ -118,11 +101,18 @@ impl ServiceProcess {
         Self { prefix, child: Some(child), watchdog_cancel: cancel }
     }
 
-    /// A client of this service (sleep mode).
+    /// A controlling client of this service (sleep mode).
     pub fn client(&self) -> Client {
         let mut cfg = ClientConfig::new(&self.prefix);
         cfg.connect_timeout = Duration::from_secs(30);
         Client::connect(cfg).expect("client connects to the service")
+    }
+
+    /// A monitor of this service (sleep mode).
+    pub fn monitor(&self) -> Client {
+        let mut cfg = ClientConfig::monitor(&self.prefix);
+        cfg.connect_timeout = Duration::from_secs(30);
+        Client::connect(cfg).expect("monitor connects to the service")
     }
 
     /// SIGKILLs the child and reaps it (a crash).

@@ -1,20 +1,42 @@
 //! The engine surface the service needs, as one small trait, so the event loop, the edge
 //! validation and the tests do not depend on more of the engine than they use.
 //!
-//! [`RankingEngine`] mirrors the façade of `engine_api.md`; its errors arrive as a [`Rejection`]
-//! (wire code + offending field), which is all the answer needs. The in-crate tests implement it
-//! with a tiny single-cell engine to test the transport alone.
+//! [`RankingEngine`] mirrors the façade of [`CoverageEngine`]; its errors arrive as a
+//! [`Rejection`] (wire code + offending field), which is all the answer needs. The in-crate tests
+//! implement it with a tiny single-cell engine to test the transport alone.
 
+use covrank_ipc_types::ErrorCode;
+
+use crate::engine::{CellWindow, Grid, GridGeometry};
 pub use crate::engine::{
-    CoverageEngine, Event, InstrumentId, ObsId, ObsState, ObservationSpec, RankEntry, StateCounts,
+    CoverageEngine, EngineErrorKind, Event, Instrument, InstrumentId, ObsId, ObsState, ObservationSpec, RankEntry,
+    StateCounts,
 };
-use crate::engine::{Grid, GridGeometry};
+
+/// The wire code of an engine error kind: the one mapping, exhaustive, so a new engine kind does
+/// not compile until it has a code.
+pub const fn wire_code(kind: EngineErrorKind) -> ErrorCode {
+    match kind {
+        EngineErrorKind::DuplicateId => ErrorCode::DuplicateId,
+        EngineErrorKind::UnknownId => ErrorCode::UnknownId,
+        EngineErrorKind::InvalidTransition => ErrorCode::InvalidTransition,
+        EngineErrorKind::UnknownInstrument => ErrorCode::UnknownInstrument,
+        EngineErrorKind::NonFinite => ErrorCode::NonFinite,
+        EngineErrorKind::OutsideGrid => ErrorCode::OutsideGrid,
+        EngineErrorKind::PatchOutside => ErrorCode::PatchOutside,
+        EngineErrorKind::PatchLength => ErrorCode::PatchLength,
+        EngineErrorKind::PriorityOutOfRange => ErrorCode::PriorityOutOfRange,
+        EngineErrorKind::BadCost => ErrorCode::BadCost,
+        EngineErrorKind::UnknownGround => ErrorCode::UnknownGround,
+        EngineErrorKind::Other => ErrorCode::Other,
+    }
+}
 
 /// Why the engine refused an event (nothing changed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rejection {
-    /// wire error code (`covrank_ipc_types::ERR_*`; engine kinds keep their discriminants)
-    pub code: u16,
+    /// wire error code
+    pub code: ErrorCode,
     /// the offending input field ("id", "x", "values", ...)
     pub field: &'static str,
     /// human-readable reason, for the log
@@ -49,8 +71,10 @@ pub trait RankingEngine {
     fn pending_matrix(&self) -> &Grid<f32>;
     /// working-grid geometry
     fn geometry(&self) -> &GridGeometry;
-    /// number of instruments (valid indices are `0..n`)
-    fn instrument_count(&self) -> usize;
+    /// the instrument catalogue (valid indices are `0..len`)
+    fn instruments(&self) -> &[Instrument];
+    /// the block of observation `id` (where its events can change E and P), if it is live
+    fn block(&self, id: ObsId) -> Option<CellWindow>;
     /// observations per state
     fn counts(&self) -> StateCounts;
 }
@@ -58,7 +82,7 @@ pub trait RankingEngine {
 impl RankingEngine for CoverageEngine {
     fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
         CoverageEngine::apply(self, event).map_err(|e| Rejection {
-            code: e.kind() as u16,
+            code: wire_code(e.kind()),
             field: e.field(),
             message: e.to_string(),
         })
@@ -99,8 +123,11 @@ impl RankingEngine for CoverageEngine {
     fn geometry(&self) -> &GridGeometry {
         CoverageEngine::geometry(self)
     }
-    fn instrument_count(&self) -> usize {
-        self.instruments().len()
+    fn instruments(&self) -> &[Instrument] {
+        CoverageEngine::instruments(self)
+    }
+    fn block(&self, id: ObsId) -> Option<CellWindow> {
+        self.overlay(id).map(|o| o.window)
     }
     fn counts(&self) -> StateCounts {
         CoverageEngine::counts(self)

@@ -1,16 +1,22 @@
 //! The coverage-ranking service: the engine behind iceoryx2 publish-subscribe and event services
-//! (no request-response, so the contract can later cross hosts on iceoryx2's link).
+//! (no request-response, so the contract can later cross hosts on iceoryx2's link). The contract
+//! itself (streams, control, changed windows) is documented in `covrank_ipc_types`.
 //!
 //! One event loop per service: it sleeps on a WaitSet attached to the `wake/service` listener
 //! (with a housekeeping tick), or spins, or spins for a while then sleeps ([`Mode`]). Each wake it
-//! drains the `events`, `grids` and `requests` streams in host sequence order, validates every
-//! message at the edge ([`edge`]) into engine types, applies it, answers it ([`Answer`]), and after
-//! each applied message publishes a ranking (top K requested, bottom K pending, scores, upper
-//! bound, suggested add and shed, the epoch). At the end of a batch that could change E or P
-//! (anything but adds and commits) it publishes the executed and pending coverage matrices with a new version;
-//! then it notifies the host.
-//! The housekeeping tick runs `update_connections` (so late subscribers get the history) and
-//! `try_cleanup_dead_nodes` (stale resources of a dead host).
+//! drains the `events`, `grids` and `requests` streams: messages of the controlling host in its
+//! sequence order, everything else (claims, messages of hosts not in control) at once. Every
+//! message is validated at the edge ([`edge`]) into engine types, applied, and answered
+//! ([`Answer`], addressed to its host); after each applied message it publishes a ranking (top K
+//! requested, bottom K pending, scores, upper bound, suggested add and shed, the epoch). At the
+//! end of a batch it publishes, per matrix that changed, the changed window (the union of the
+//! blocks of the observations whose events changed it), or the full grid when the window is
+//! larger than [`ServiceConfig::window_cells`], after a patch (whose effect may reach anywhere),
+//! after a claim or a resync, on [`WAKE_RESEND`](covrank_ipc_types::WAKE_RESEND) and at
+//! [`ServiceConfig::keyframe_interval`]; then it notifies the hosts.
+//! The housekeeping tick runs `update_connections` (so late subscribers get the history),
+//! `try_cleanup_dead_nodes` (stale resources of a dead host) and releases the claim of a
+//! controlling host whose node is gone.
 //!
 //! Host data never panics the service: every refusal is an error answer naming the field, and the
 //! state is unchanged.
@@ -18,28 +24,32 @@
 //! # Shared memory needed (`/dev/shm`)
 //!
 //! A publisher's data segment holds max_subscribers x (subscriber buffer + borrowed) + history +
-//! loaned samples of its largest slice. With `cells` = working-grid rows x cols:
+//! loaned samples of its largest slice. With `cells` = working-grid rows x cols, `s` = 2 + the
+//! monitors (4 by default) and `w` = `window_cells`:
 //!
 //! | stream | samples | bytes |
 //! |---|---|---|
-//! | `grids` (host publisher) | 1 x (2 + 1) + 1 loaned | 16 x cells |
-//! | `coverage/executed`, `coverage/pending` | 2 x (1 + 1) + 1 history + 1 loaned, each | 2 x 24 x cells |
-//! | `rankings` | 2 x (4 + 1) + 1 + 2, of (2 K or all observations) x 24 B | < 1 MB for K = 32 |
-//! | `events`, `answers`, `requests` | fixed 48-byte messages | < 64 KB |
+//! | `grids` (controlling host's publisher) | 1 x (2 + 1) + 1 loaned | 16 x cells |
+//! | `coverage/executed`, `coverage/pending` | s x (1 + 1) + 1 history + 1 loaned, each | 2 x 4 x (2 s + 2) x cells |
+//! | `coverage/windows` | s x (16 + 1) + 1 loaned | 4 x (17 s + 1) x w |
+//! | `rankings` | s x (4 + 1) + 1 + 2, of (2 K or all observations) x 24 B | < 1 MB for K = 32 |
+//! | `descriptor`, `events`, `answers`, `requests` | fixed messages | < 1 MB |
 //!
-//! About 64 x cells bytes in all: 16.8 MB for a 512 x 512 working grid, 64 MB for 1000 x 1000.
-//! A container's default 64 MB /dev/shm is too small for that (iceoryx2 then fails with SIGBUS on
-//! first touch): give it room (`--shm-size`) or downsample the DEM.
+//! About 96 x cells + 4.4 MB by default: 29 MB for a 512 x 512 working grid, 400 MB for
+//! 2048 x 2048 (iceoryx2 maps it all; pages are touched as samples are used). A container's
+//! default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails with SIGBUS on first
+//! touch): give it room (`--shm-size`), fewer monitors, or downsample the DEM.
 //!
 //! [`Answer`]: covrank_ipc_types::Answer
 
 pub mod adapter;
 pub mod edge;
-pub mod ports;
 
+use std::cell::Cell;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use covrank_ipc_types::{self as wire, InstanceNameError, ServiceNames};
+use covrank_ipc_types::{self as wire, ErrorCode, RequestKind, ServiceNames};
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -49,35 +59,21 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use adapter::{ObsId, RankingEngine, Rejection};
-use edge::{EdgeContext, RequestKind};
+use crate::engine::grid::CellWindow;
+use crate::transport::{self, Services, Side, TransportError, ipc_err};
+use adapter::{Event, ObsId, RankingEngine, Rejection};
+use edge::EdgeContext;
 
 /// Errors that stop the service (start-up or transport failures; host data never does).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ServiceError {
-    /// The instance prefix is not a valid name.
-    #[error("bad instance prefix: {0}")]
-    Instance(#[from] InstanceNameError),
-    /// A service of the instance exists with other message types: its other side was built
-    /// against another version of the wire contract (the version is part of every type name).
-    #[error(
-        "{context}: the other side speaks another wire version than this build's {wire_version} (rebuild both against one covrank-ipc-types)"
-    )]
-    WireMismatch {
-        /// which service
-        context: &'static str,
-        /// this build's [`covrank_ipc_types::WIRE_VERSION`]
-        wire_version: u32,
-    },
-    /// An iceoryx2 call failed.
-    #[error("iceoryx2 {context}: {message}")]
-    Ipc {
-        /// what was being done
-        context: &'static str,
-        /// the iceoryx2 error
-        message: String,
-    },
+    /// Setting up iceoryx2 failed (bad prefix, another wire version, an iceoryx2 error).
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// The engine's instrument catalogue does not fit the descriptor's fixed capacity.
+    #[error("the instrument catalogue does not fit the descriptor: {0}")]
+    Catalogue(String),
 }
 
 /// How the event loop waits for the next message.
@@ -87,7 +83,7 @@ pub enum Mode {
     Spin,
     /// Busy-poll for [`ServiceConfig::spin_window`] after the last message, then sleep.
     SpinSleep,
-    /// Sleep on the WaitSet until the host notifies (the default; tests use it).
+    /// Sleep on the WaitSet until a host notifies (the default; tests use it).
     #[default]
     Sleep,
 }
@@ -105,14 +101,21 @@ pub struct ServiceConfig {
     pub tick: Duration,
     /// how long [`Mode::SpinSleep`] spins after the last message
     pub spin_window: Duration,
-    /// notify the host after publishing (a host that spins does not need it)
+    /// notify the hosts after publishing (hosts that spin do not need it)
     pub notify_host: bool,
     /// let iceoryx2 handle SIGINT/SIGTERM (the loop then returns cleanly)
     pub handle_signals: bool,
+    /// read-only monitors the service streams take besides the controlling hosts
+    pub max_monitors: usize,
+    /// largest changed window (cells) sent as a window; a larger change goes as a full grid
+    pub window_cells: usize,
+    /// a changed matrix is also published in full at least this often (`ZERO`: only on demand)
+    pub keyframe_interval: Duration,
 }
 
 impl ServiceConfig {
-    /// Defaults for an instance: sleep mode, K = 32, 100 ms tick, 1 ms spin window.
+    /// Defaults for an instance: sleep mode, K = 32, 100 ms tick, 1 ms spin window, 2 monitors,
+    /// 65 536-cell windows, a full grid every second at most.
     pub fn new(instance: &str) -> Self {
         Self {
             instance: instance.to_owned(),
@@ -122,6 +125,9 @@ impl ServiceConfig {
             spin_window: Duration::from_millis(1),
             notify_host: true,
             handle_signals: true,
+            max_monitors: wire::DEFAULT_MAX_MONITORS,
+            window_cells: wire::DEFAULT_WINDOW_CELLS,
+            keyframe_interval: Duration::from_secs(1),
         }
     }
 }
@@ -135,11 +141,11 @@ pub enum Stop {
     Requested,
 }
 
-/// A message taken from a host stream, waiting for its turn in sequence order.
+/// A message taken from a host stream.
 enum Incoming {
     Event(wire::ObservationEvent),
     Grid(Sample<ipc::Service, [f32], wire::GridHeader>),
-    Request(wire::Request),
+    Request(wire::Request, UniquePublisherId),
 }
 
 impl Incoming {
@@ -147,8 +153,92 @@ impl Incoming {
         match self {
             Incoming::Event(e) => e.sequence,
             Incoming::Grid(s) => s.user_header().sequence,
-            Incoming::Request(r) => r.sequence,
+            Incoming::Request(r, _) => r.sequence,
         }
+    }
+    fn host(&self) -> u64 {
+        match self {
+            Incoming::Event(e) => e.host,
+            Incoming::Grid(s) => s.user_header().host,
+            Incoming::Request(r, _) => r.host,
+        }
+    }
+}
+
+/// The host in control: its id and the publisher its claim came from (to notice its death).
+#[derive(Debug, Clone, Copy)]
+struct Holder {
+    host: u64,
+    publisher: UniquePublisherId,
+}
+
+/// What changed in a matrix since it was last published.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Dirty {
+    Clean,
+    Window(CellWindow),
+    Anywhere,
+}
+
+impl Dirty {
+    fn add(&mut self, window: Option<CellWindow>) {
+        *self = match (*self, window) {
+            (Dirty::Anywhere, _) | (_, None) => Dirty::Anywhere,
+            (Dirty::Clean, Some(w)) => Dirty::Window(w),
+            (Dirty::Window(a), Some(b)) => Dirty::Window(union(&a, &b)),
+        };
+    }
+}
+
+/// The bounding window of two windows (an empty one adds nothing).
+fn union(a: &CellWindow, b: &CellWindow) -> CellWindow {
+    if a.len() == 0 {
+        return *b;
+    }
+    if b.len() == 0 {
+        return *a;
+    }
+    let (r0, c0) = (a.row0.min(b.row0), a.col0.min(b.col0));
+    let (r1, c1) = ((a.row0 + a.rows).max(b.row0 + b.rows), (a.col0 + a.cols).max(b.col0 + b.cols));
+    CellWindow { row0: r0, col0: c0, rows: r1 - r0, cols: c1 - c0 }
+}
+
+/// The ports the service owns.
+struct Ports {
+    events: Subscriber<ipc::Service, wire::ObservationEvent, ()>,
+    grids: Subscriber<ipc::Service, [f32], wire::GridHeader>,
+    requests: Subscriber<ipc::Service, wire::Request, ()>,
+    descriptor: Publisher<ipc::Service, wire::Descriptor, ()>,
+    answers: Publisher<ipc::Service, wire::Answer, ()>,
+    rankings: Publisher<ipc::Service, [wire::RankEntry], wire::RankingHeader>,
+    /// full E, full P
+    keyframes: [Publisher<ipc::Service, [f32], wire::CoverageHeader>; 2],
+    windows: Publisher<ipc::Service, [f32], wire::CoverageHeader>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl Ports {
+    fn new(s: &Services, cells: usize, top_k: usize, window_cells: usize) -> Result<Self, TransportError> {
+        let sub = "subscriber";
+        Ok(Self {
+            events: s.events.subscriber_builder().create().map_err(ipc_err(sub))?,
+            grids: s.grids.subscriber_builder().create().map_err(ipc_err(sub))?,
+            requests: s.requests.subscriber_builder().create().map_err(ipc_err(sub))?,
+            descriptor: transport::publisher(&s.descriptor, "descriptor publisher")?,
+            answers: transport::publisher(&s.answers, "answers publisher")?,
+            rankings: transport::slice_publisher(&s.rankings, (2 * top_k).max(256), true, 2, "rankings publisher")?,
+            keyframes: [
+                transport::slice_publisher(&s.executed, cells, false, 1, "executed publisher")?,
+                transport::slice_publisher(&s.pending, cells, false, 1, "pending publisher")?,
+            ],
+            windows: transport::slice_publisher(&s.windows, window_cells, false, 1, "windows publisher")?,
+            notifier: s
+                .wake_host
+                .notifier_builder()
+                .default_event_id(transport::WAKE_DATA)
+                .create()
+                .map_err(ipc_err("host notifier"))?,
+        })
     }
 }
 
@@ -158,31 +248,32 @@ struct Core<E> {
     config: ServiceConfig,
     epoch: u64,
     edge: EdgeContext,
-    events: Subscriber<ipc::Service, wire::ObservationEvent, ()>,
-    grids: Subscriber<ipc::Service, [f32], wire::GridHeader>,
-    requests: Subscriber<ipc::Service, wire::Request, ()>,
-    answers: Publisher<ipc::Service, wire::Answer, ()>,
-    rankings: Publisher<ipc::Service, [wire::RankEntry], wire::RankingHeader>,
-    executed: Publisher<ipc::Service, [f32], wire::CoverageHeader>,
-    pending: Publisher<ipc::Service, [f32], wire::CoverageHeader>,
-    notifier: Notifier<ipc::Service>,
+    ports: Ports,
+    services: Services,
+    node: Node<ipc::Service>,
+    /// the next message of the controlling host per stream (events, grids, requests)
     heads: [Option<Incoming>; 3],
+    holder: Option<Holder>,
     next_expected: Option<u64>,
     last_sequence: u64,
     ranking_number: u64,
-    /// the versions of E and P last published (`None`: publish again, at start and on resync)
+    /// the version each matrix's published view is at (`None`: publish in full)
     published: [Option<u64>; 2],
+    /// the version of each matrix's last full grid, and when the last full grids went out
+    keyframe_version: [Option<u64>; 2],
+    last_keyframe: Instant,
+    dirty: [Dirty; 2],
+    descriptor: wire::Descriptor,
+    scratch: Vec<wire::RankEntry>,
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
     handled: u64,
-    _services: ports::Services,
 }
 
 /// A running service instance: owns the engine and the iceoryx2 ports.
 pub struct CoverageService<E: RankingEngine> {
     core: Core<E>,
     listener: Listener<ipc::Service>,
-    node: Node<ipc::Service>,
 }
 
 impl<E: RankingEngine> core::fmt::Debug for CoverageService<E> {
@@ -200,87 +291,53 @@ pub fn new_epoch() -> u64 {
     (nanos ^ u64::from(std::process::id()).rotate_left(48)).max(1)
 }
 
+fn c32(n: usize) -> u32 {
+    u32::try_from(n).unwrap_or(u32::MAX)
+}
+
 impl<E: RankingEngine> CoverageService<E> {
-    /// Creates the node, the services and the ports, and publishes the initial coverage grids
-    /// and ranking (so a host that connects learns the geometry and the epoch).
+    /// Creates the node, the services and the ports, and publishes the descriptor, the initial
+    /// coverage grids and ranking (so a host that attaches learns everything from history).
     pub fn new(engine: E, config: ServiceConfig) -> Result<Self, ServiceError> {
-        let names = ServiceNames::new(&config.instance)?;
-        let ipc_config = ports::config_for(&names)?;
-        let signals = if config.handle_signals {
-            SignalHandlingMode::HandleTerminationRequests
-        } else {
-            SignalHandlingMode::Disabled
-        };
-        let node = NodeBuilder::new()
-            .config(&ipc_config)
-            .name(&NodeName::new("covrank-service").map_err(ports::ipc_err("node name"))?)
-            .signal_handling_mode(signals)
-            .create::<ipc::Service>()
-            .map_err(ports::ipc_err("node"))?;
-        let services = ports::open(&node, &names)?;
+        let names = ServiceNames::new(&config.instance).map_err(TransportError::from)?;
+        let node = transport::node(&names, "covrank-service", config.handle_signals)?;
+        let services = Services::new(&node, &names, Side::Service { max_monitors: config.max_monitors })?;
         let cells = engine.geometry().len();
         let top_k = config.top_k.max(1);
+        let config = ServiceConfig { top_k, window_cells: config.window_cells.clamp(1, cells), ..config };
+        let epoch = new_epoch();
+        let descriptor = edge::descriptor(&engine, &config, epoch).map_err(ServiceError::Catalogue)?;
+        let ports = Ports::new(&services, cells, top_k, config.window_cells)?;
+        let listener = services.wake_service.listener_builder().create().map_err(ipc_err("service listener"))?;
         let core = Core {
-            edge: EdgeContext { geometry: *engine.geometry(), instruments: engine.instrument_count() },
-            events: services.events.subscriber_builder().create().map_err(ports::ipc_err("events subscriber"))?,
-            grids: services.grids.subscriber_builder().create().map_err(ports::ipc_err("grids subscriber"))?,
-            requests: services.requests.subscriber_builder().create().map_err(ports::ipc_err("requests subscriber"))?,
-            answers: services
-                .answers
-                .publisher_builder()
-                .max_loaned_samples(1)
-                .create()
-                .map_err(ports::ipc_err("answers publisher"))?,
-            rankings: services
-                .rankings
-                .publisher_builder()
-                .max_loaned_samples(2)
-                .initial_max_slice_len((2 * top_k).max(256))
-                .allocation_strategy(AllocationStrategy::PowerOfTwo)
-                .create()
-                .map_err(ports::ipc_err("rankings publisher"))?,
-            executed: services
-                .executed
-                .publisher_builder()
-                .max_loaned_samples(1)
-                .initial_max_slice_len(cells)
-                .allocation_strategy(AllocationStrategy::Static)
-                .create()
-                .map_err(ports::ipc_err("executed publisher"))?,
-            pending: services
-                .pending
-                .publisher_builder()
-                .max_loaned_samples(1)
-                .initial_max_slice_len(cells)
-                .allocation_strategy(AllocationStrategy::Static)
-                .create()
-                .map_err(ports::ipc_err("pending publisher"))?,
-            notifier: services
-                .wake_host
-                .notifier_builder()
-                .default_event_id(ports::WAKE_DATA)
-                .create()
-                .map_err(ports::ipc_err("host notifier"))?,
+            edge: EdgeContext { geometry: *engine.geometry(), instruments: engine.instruments().len() },
+            ports,
+            services,
+            node,
             heads: [None, None, None],
+            holder: None,
             next_expected: None,
             last_sequence: 0,
             ranking_number: 0,
             published: [None, None],
+            keyframe_version: [None, None],
+            last_keyframe: Instant::now(),
+            dirty: [Dirty::Clean; 2],
+            descriptor,
+            scratch: Vec::with_capacity(2 * top_k),
             suggestion: (None, None),
             handled: 0,
-            epoch: new_epoch(),
+            epoch,
             engine,
-            config: ServiceConfig { top_k, ..config },
-            _services: services,
+            config,
         };
-        let listener =
-            core._services.wake_service.listener_builder().create().map_err(ports::ipc_err("service listener"))?;
-        let mut service = Self { core, listener, node };
+        let mut service = Self { core, listener };
         service.core.refresh_suggestions();
+        service.core.publish_descriptor();
         service.core.publish_ranking(false);
         service.core.publish_coverage();
         service.core.notify();
-        tracing::info!(instance = %service.core.config.instance, epoch = service.core.epoch, cells, "covrank service up");
+        tracing::info!(instance = %service.core.config.instance, epoch, cells, "covrank service up");
         Ok(service)
     }
 
@@ -297,19 +354,20 @@ impl<E: RankingEngine> CoverageService<E> {
     /// Runs the event loop until SIGINT/SIGTERM (when signals are handled) or until `stop`
     /// returns true (checked at least every tick).
     pub fn run(self, stop: impl Fn() -> bool) -> Result<Stop, ServiceError> {
-        let Self { mut core, listener, node } = self;
+        let Self { mut core, listener } = self;
         let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(if core.config.handle_signals {
-                SignalHandlingMode::HandleTerminationRequests
-            } else {
-                SignalHandlingMode::Disabled
-            })
+            .signal_handling_mode(transport::signal_mode(core.config.handle_signals))
             .create::<ipc::Service>()
-            .map_err(ports::ipc_err("waitset"))?;
-        let guard = waitset.attach_notification(&listener).map_err(ports::ipc_err("waitset attach"))?;
+            .map_err(ipc_err("waitset"))?;
+        let guard = waitset.attach_notification(&listener).map_err(ipc_err("waitset attach"))?;
+        let resend = Cell::new(false);
         let drain_listener = || {
             // Drain every pending notification, or the WaitSet wakes again at once.
-            let _ = listener.try_wait(|_| {});
+            let _ = listener.try_wait(|id| {
+                if id.id == transport::WAKE_RESEND {
+                    resend.set(true);
+                }
+            });
         };
         let tick = core.config.tick;
         let mut last_tick = Instant::now();
@@ -334,7 +392,7 @@ impl<E: RankingEngine> CoverageService<E> {
                 match result {
                     Ok(WaitSetRunResult::TerminationRequest) => return Ok(Stop::TerminationRequest),
                     Ok(_) => {}
-                    Err(e) => return Err(ports::ipc_err("waitset wait")(e)),
+                    Err(e) => return Err(ipc_err("waitset wait")(e).into()),
                 }
             }
             let n = core.drain();
@@ -346,13 +404,16 @@ impl<E: RankingEngine> CoverageService<E> {
             } else if !sleep {
                 core::hint::spin_loop();
             }
+            if resend.replace(false) {
+                core.resend();
+            }
             if last_tick.elapsed() >= tick {
                 last_tick = Instant::now();
                 ticks += 1;
-                core.housekeeping(&node, ticks);
+                core.housekeeping(ticks);
                 if !sleep {
                     drain_listener();
-                    if core.config.handle_signals && node.wait(Duration::ZERO).is_err() {
+                    if core.config.handle_signals && core.node.wait(Duration::ZERO).is_err() {
                         return Ok(Stop::TerminationRequest);
                     }
                 }
@@ -365,23 +426,67 @@ impl<E: RankingEngine> CoverageService<E> {
 }
 
 impl<E: RankingEngine> Core<E> {
-    fn receive(&mut self, stream: usize) {
-        if self.heads[stream].is_some() {
-            return;
+    fn holder_host(&self) -> u64 {
+        self.holder.map_or(wire::NO_HOST, |h| h.host)
+    }
+
+    fn answer_for(&self, msg: &Incoming) -> wire::Answer {
+        let sequence = msg.sequence();
+        wire::Answer {
+            sequence,
+            host: msg.host(),
+            epoch: self.epoch,
+            expected_sequence: sequence,
+            holder: self.holder_host(),
+            ..Default::default()
         }
-        let got = match stream {
-            0 => self.events.receive().map(|s| s.map(|s| Incoming::Event(*s.payload()))).map_err(|e| format!("{e:?}")),
-            1 => self.grids.receive().map(|s| s.map(Incoming::Grid)).map_err(|e| format!("{e:?}")),
-            _ => self
-                .requests
-                .receive()
-                .map(|s| s.map(|s| Incoming::Request(*s.payload())))
-                .map_err(|e| format!("{e:?}")),
-        };
-        match got {
-            Ok(next) => self.heads[stream] = next,
-            Err(e) => tracing::warn!(stream, error = %e, "receive failed"),
+    }
+
+    fn refuse(&mut self, msg: &Incoming, code: ErrorCode, field: &str) {
+        let mut answer = self.answer_for(msg);
+        answer.code = code.code();
+        answer.set_field(field);
+        tracing::info!(host = answer.host, sequence = answer.sequence, code = code.name(), "message refused");
+        self.send_answer(&answer);
+    }
+
+    /// Takes the next message of `stream` that belongs to the controller's ordered stream into
+    /// its head; claims and messages of other hosts are handled as they come.
+    fn receive(&mut self, stream: usize) -> usize {
+        let mut handled = 0;
+        while self.heads[stream].is_none() {
+            let got = match stream {
+                0 => self.ports.events.receive().map(|s| s.map(|s| Incoming::Event(*s.payload()))),
+                1 => self.ports.grids.receive().map(|s| s.map(Incoming::Grid)),
+                _ => self
+                    .ports
+                    .requests
+                    .receive()
+                    .map(|s| s.map(|s| Incoming::Request(*s.payload(), s.header().publisher_id()))),
+            };
+            let msg = match got {
+                Ok(Some(msg)) => msg,
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(stream, error = ?e, "receive failed");
+                    break;
+                }
+            };
+            if let Incoming::Request(r, publisher) = &msg
+                && r.kind == wire::REQUEST_CLAIM
+            {
+                self.claim(&msg, *r, *publisher);
+                handled += 1;
+            } else if self.holder.is_none_or(|h| h.host != msg.host()) {
+                self.handled += 1;
+                let code = if msg.host() == wire::NO_HOST { ErrorCode::BadHost } else { ErrorCode::NotController };
+                self.refuse(&msg, code, "host");
+                handled += 1;
+            } else {
+                self.heads[stream] = Some(msg);
+            }
         }
+        handled
     }
 
     /// The stream whose head has the smallest sequence number.
@@ -389,12 +494,12 @@ impl<E: RankingEngine> Core<E> {
         (0..3).filter_map(|i| self.heads[i].as_ref().map(|m| (m.sequence(), i))).min().map(|(_, i)| i)
     }
 
-    /// Handles every message available, in host sequence order. Returns how many.
+    /// Handles every message available, the controller's in its sequence order. Returns how many.
     fn drain(&mut self) -> usize {
         let mut n = 0;
         loop {
             for s in 0..3 {
-                self.receive(s);
+                n += self.receive(s);
             }
             if self.earliest().is_none() {
                 break;
@@ -402,7 +507,7 @@ impl<E: RankingEngine> Core<E> {
             // The host sent every smaller sequence number before the earliest head we hold, so
             // polling the empty streams once more now sees them: the order is exact.
             for s in 0..3 {
-                self.receive(s);
+                n += self.receive(s);
             }
             let Some(i) = self.earliest() else { break };
             let Some(msg) = self.heads[i].take() else { break };
@@ -416,25 +521,72 @@ impl<E: RankingEngine> Core<E> {
         n
     }
 
+    /// A claim: granted when nobody controls the instance, the claimant already does, or the
+    /// controller's node is gone; the claim's number becomes the claimant's baseline.
+    fn claim(&mut self, msg: &Incoming, r: wire::Request, publisher: UniquePublisherId) {
+        self.handled += 1;
+        if r.host == wire::NO_HOST {
+            return self.refuse(msg, ErrorCode::BadHost, "host");
+        }
+        if r.sequence == u64::MAX {
+            return self.refuse(msg, ErrorCode::SequenceExhausted, "sequence");
+        }
+        if let Some(h) = self.holder
+            && h.host != r.host
+        {
+            // the controller may have died since the last tick: look before refusing
+            let _ = self.node.try_cleanup_dead_nodes();
+            if transport::has_publisher(&self.services.requests, &h.publisher) {
+                return self.refuse(msg, ErrorCode::Claimed, "host");
+            }
+            tracing::warn!(holder = h.host, claimant = r.host, "the controlling host's node is gone");
+        }
+        let previous = self.holder.replace(Holder { host: r.host, publisher });
+        // messages a previous controller left queued are not the new one's
+        for i in 0..3 {
+            if let Some(m) = self.heads[i].take_if(|m| m.host() != r.host) {
+                self.refuse(&m, ErrorCode::NotController, "host");
+            }
+        }
+        self.next_expected = Some(r.sequence + 1);
+        self.last_sequence = r.sequence;
+        if previous.is_none_or(|p| p.host != r.host) {
+            tracing::info!(host = r.host, "host in control");
+        }
+        self.publish_descriptor();
+        self.publish_ranking(true);
+        self.published = [None, None];
+        let answer = self.answer_for(msg);
+        self.send_answer(&answer);
+    }
+
+    /// Gives up the claim (a released instance, or a controller whose node died).
+    fn release(&mut self) {
+        if let Some(h) = self.holder.take() {
+            tracing::info!(host = h.host, "control released");
+            self.next_expected = None;
+            self.publish_descriptor();
+        }
+    }
+
+    /// A message of the controlling host, in its sequence order.
     fn handle(&mut self, msg: Incoming) {
         let sequence = msg.sequence();
-        let is_resync = matches!(&msg, Incoming::Request(r) if r.kind == wire::REQUEST_RESYNC);
-        let mut answer = wire::Answer {
-            sequence,
-            epoch: self.epoch,
-            expected_sequence: self.next_expected.unwrap_or(sequence),
-            ..Default::default()
-        };
+        let is_resync = matches!(&msg, Incoming::Request(r, _) if r.kind == wire::REQUEST_RESYNC);
+        let mut answer = self.answer_for(&msg);
+        answer.expected_sequence = self.next_expected.unwrap_or(sequence);
         let span = tracing::debug_span!("message", sequence, epoch = self.epoch);
         let _enter = span.enter();
         self.handled += 1;
+        if sequence == u64::MAX {
+            return self.refuse(&msg, ErrorCode::SequenceExhausted, "sequence");
+        }
         match self.next_expected {
             Some(expected) if !is_resync && sequence < expected => {
+                tracing::warn!(sequence, expected, "stale sequence number refused");
                 answer.code = wire::ERR_STALE_SEQUENCE;
                 answer.set_field("sequence");
-                tracing::warn!(sequence, expected, "stale sequence number refused");
-                self.send_answer(&answer);
-                return;
+                return self.send_answer(&answer);
             }
             Some(expected) if !is_resync && sequence > expected => {
                 answer.flags |= wire::ANSWER_FLAG_SEQUENCE_GAP;
@@ -442,28 +594,30 @@ impl<E: RankingEngine> Core<E> {
             }
             _ => {}
         }
-        self.next_expected = Some(sequence.saturating_add(1));
+        self.next_expected = Some(sequence + 1);
         self.last_sequence = sequence;
         let result = match msg {
             Incoming::Event(ev) => {
                 tracing::debug!(kind = ev.kind, id = ev.id, "event");
-                edge::decode_event(&ev, &self.edge).and_then(|e| self.engine.apply(&e)).map(|()| true)
+                edge::decode_event(&ev, &self.edge).and_then(|e| self.apply(&e)).map(|()| true)
             }
             Incoming::Grid(sample) => {
                 let h = *sample.user_header();
                 tracing::debug!(kind = h.kind, scope = h.scope, rows = h.rows, cols = h.cols, "grid");
                 let decoded = edge::decode_grid(&h, sample.payload(), &self.edge);
                 drop(sample);
-                decoded.and_then(|e| self.engine.apply(&e)).map(|()| true)
+                decoded.and_then(|e| self.apply(&e)).map(|()| true)
             }
-            Incoming::Request(r) => edge::decode_request(&r).map(|kind| {
+            Incoming::Request(r, _) => edge::decode_request(&r).map(|kind| {
                 tracing::debug!(?kind, "request");
                 match kind {
                     RequestKind::FullRanking => self.publish_ranking(true),
-                    RequestKind::Resync => {
+                    RequestKind::Resync | RequestKind::Claim => {
                         self.publish_ranking(true);
                         self.published = [None, None];
                     }
+                    RequestKind::Descriptor => self.publish_descriptor(),
+                    RequestKind::Release => self.release(),
                 }
                 false
             }),
@@ -475,12 +629,40 @@ impl<E: RankingEngine> Core<E> {
             }
             Ok(false) => {}
             Err(Rejection { code, field, message }) => {
-                answer.code = code;
+                answer.code = code.code();
                 answer.set_field(field);
-                tracing::info!(code, field, %message, "message refused");
+                tracing::info!(code = code.name(), field, %message, "message refused");
             }
         }
+        answer.holder = self.holder_host();
         self.send_answer(&answer);
+    }
+
+    /// Applies an engine event and notes where E and P may have changed: an observation event
+    /// changes them only inside that observation's block; a patch may change them anywhere.
+    fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
+        let id = match event {
+            Event::Add(s) => Some(s.id),
+            Event::Schedule(id)
+            | Event::Unschedule(id)
+            | Event::Commit(id)
+            | Event::Execute(id)
+            | Event::Rescind(id)
+            | Event::Withdraw(id) => Some(*id),
+            Event::TerrainPatch(_) | Event::PriorityPatch(_) => None,
+        };
+        let before = id.and_then(|i| self.engine.block(i));
+        let versions = (self.engine.executed_version(), self.engine.pending_version());
+        self.engine.apply(event)?;
+        let window = before.or_else(|| id.and_then(|i| self.engine.block(i)));
+        let window = if id.is_some() { window } else { None };
+        if self.engine.executed_version() != versions.0 {
+            self.dirty[0].add(window);
+        }
+        if self.engine.pending_version() != versions.1 {
+            self.dirty[1].add(window);
+        }
+        Ok(())
     }
 
     fn refresh_suggestions(&mut self) {
@@ -488,17 +670,32 @@ impl<E: RankingEngine> Core<E> {
     }
 
     fn send_answer(&mut self, answer: &wire::Answer) {
-        if let Err(e) = self.answers.send_copy(*answer) {
+        if let Err(e) = self.ports.answers.send_copy(*answer) {
             tracing::warn!(error = ?e, sequence = answer.sequence, "answer not sent");
         }
     }
 
     fn notify(&self) {
         if self.config.notify_host
-            && let Err(e) = self.notifier.notify()
+            && let Err(e) = self.ports.notifier.notify()
         {
             tracing::warn!(error = ?e, "host notification failed");
         }
+    }
+
+    fn publish_descriptor(&mut self) {
+        self.descriptor.controller = self.holder_host();
+        if let Err(e) = self.ports.descriptor.send_copy(self.descriptor) {
+            tracing::warn!(error = ?e, "descriptor not sent");
+        }
+    }
+
+    /// The descriptor and both full grids again (a host whose view fell behind asked).
+    fn resend(&mut self) {
+        self.publish_descriptor();
+        self.published = [None, None];
+        self.publish_coverage();
+        self.notify();
     }
 
     fn ranking_header(&self, full: bool) -> wire::RankingHeader {
@@ -511,9 +708,9 @@ impl<E: RankingEngine> Core<E> {
         if shed.is_some() {
             flags |= wire::RANKING_FLAG_HAS_SHED;
         }
-        let c32 = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
         wire::RankingHeader {
             epoch: self.epoch,
+            host: self.holder_host(),
             last_sequence: self.last_sequence,
             ranking_number: self.ranking_number,
             executed_version: self.engine.executed_version(),
@@ -535,121 +732,184 @@ impl<E: RankingEngine> Core<E> {
     }
 
     /// Publishes a ranking: top K requested and bottom K pending, or everything when `full`.
-    /// Entries are written straight into the loaned sample.
     fn publish_ranking(&mut self, full: bool) {
         self.ranking_number += 1;
-        let counts = self.engine.counts();
         let k = if full { usize::MAX } else { self.config.top_k };
-        let (want_req, want_pend) = (counts.requested.min(k), counts.pending.min(k));
         let mut header = self.ranking_header(full);
-        let mut sample = match self.rankings.loan_slice_uninit(want_req + want_pend) {
+        self.scratch.clear();
+        self.scratch.extend(self.engine.requested_ranking().take(k).map(|e| edge::wire_entry(&e)));
+        let n_req = self.scratch.len();
+        self.scratch.extend(self.engine.pending_ranking().take(k).map(|e| edge::wire_entry(&e)));
+        header.n_requested = c32(n_req);
+        header.n_pending = c32(self.scratch.len() - n_req);
+        let mut sample = match self.ports.rankings.loan_slice_uninit(self.scratch.len()) {
             Ok(s) => s,
             Err(e) => {
                 tracing::warn!(error = ?e, "ranking not published");
                 return;
             }
         };
-        let slots = sample.payload_mut();
-        let (req_slots, pend_slots) = slots.split_at_mut(want_req);
-        let mut n_req = 0;
-        for (slot, e) in req_slots.iter_mut().zip(self.engine.requested_ranking()) {
-            slot.write(edge::wire_entry(&e));
-            n_req += 1;
-        }
-        let mut n_pend = 0;
-        for (slot, e) in pend_slots.iter_mut().zip(self.engine.pending_ranking()) {
-            slot.write(edge::wire_entry(&e));
-            n_pend += 1;
-        }
-        // Counts and iterators agree in a correct engine; if not, keep the slice initialised and
-        // say in the header how many entries are real.
-        for slot in req_slots.iter_mut().skip(n_req) {
-            slot.write(wire::RankEntry { id: wire::NO_ID, ..Default::default() });
-        }
-        for slot in pend_slots.iter_mut().skip(n_pend) {
-            slot.write(wire::RankEntry { id: wire::NO_ID, ..Default::default() });
-        }
-        if n_req != want_req {
-            // entries after n_req are padding; the pending ones start at want_req
-            tracing::warn!(n_req, want_req, "engine counts and requested ranking disagree");
-        }
-        header.n_requested = u32::try_from(want_req).unwrap_or(u32::MAX);
-        header.n_pending = u32::try_from(want_pend).unwrap_or(u32::MAX);
         *sample.user_header_mut() = header;
-        // SAFETY: every element of the loaned slice was written above (the real entries, then
-        // padding entries for any slot the iterators did not fill).
-        let sample = unsafe { sample.assume_init() };
-        if let Err(e) = sample.send() {
+        if let Err(e) = sample.write_from_slice(&self.scratch).send() {
             tracing::warn!(error = ?e, "ranking not sent");
         }
     }
 
-    /// Publishes each of E and P whose version moved since it was last published (or every one
-    /// after a resync request or at start): one memcpy of the grid into the loan. A schedule
-    /// copies P only, an execute E only, an add or a commit neither.
-    fn publish_coverage(&mut self) {
+    fn coverage_header(&self, i: usize, version: u64) -> wire::CoverageHeader {
         let g = *self.engine.geometry();
-        let c32 = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
-        for (i, which) in [wire::MATRIX_EXECUTED, wire::MATRIX_PENDING].into_iter().enumerate() {
-            let (publisher, grid, score, version) = if which == wire::MATRIX_EXECUTED {
-                (
-                    &self.executed,
-                    self.engine.executed_matrix(),
-                    self.engine.executed_score(),
-                    self.engine.executed_version(),
-                )
-            } else {
-                (
-                    &self.pending,
-                    self.engine.pending_matrix(),
-                    self.engine.pending_score(),
-                    self.engine.pending_version(),
-                )
+        let (matrix, score) = if i == 0 {
+            (wire::MATRIX_EXECUTED, self.engine.executed_score())
+        } else {
+            (wire::MATRIX_PENDING, self.engine.pending_score())
+        };
+        wire::CoverageHeader {
+            epoch: self.epoch,
+            version,
+            base_version: 0,
+            last_sequence: self.last_sequence,
+            score,
+            cell_size: g.cell_size,
+            origin_x: g.origin_x,
+            origin_y: g.origin_y,
+            rows: c32(g.rows),
+            cols: c32(g.cols),
+            row0: 0,
+            col0: 0,
+            win_rows: c32(g.rows),
+            win_cols: c32(g.cols),
+            matrix,
+            flags: wire::COVERAGE_FLAG_FULL,
+            _pad: 0,
+        }
+    }
+
+    /// Publishes what changed in E and P since their last publication: the changed window, or
+    /// the full grid when it is due (start, claim, resync, resend, interval), when the change may
+    /// lie anywhere (a patch) or when the window is larger than `window_cells`.
+    fn publish_coverage(&mut self) {
+        for i in 0..2 {
+            let version = if i == 0 { self.engine.executed_version() } else { self.engine.pending_version() };
+            let dirty = core::mem::replace(&mut self.dirty[i], Dirty::Clean);
+            let Some(base) = self.published[i] else {
+                self.publish_full(i, version);
+                continue;
             };
-            if self.published[i] == Some(version) {
+            if base == version {
                 continue;
             }
-            let mut sample = match publisher.loan_slice_uninit(grid.data().len()) {
-                Ok(s) => s,
-                Err(e) => {
-                    tracing::warn!(error = ?e, matrix = which, "coverage not published");
-                    continue;
+            match dirty {
+                Dirty::Window(w) if w.len() > 0 && w.len() <= self.config.window_cells => {
+                    self.publish_window(i, base, version, w)
                 }
-            };
-            *sample.user_header_mut() = wire::CoverageHeader {
-                epoch: self.epoch,
-                version,
-                last_sequence: self.last_sequence,
-                score,
-                cell_size: g.cell_size,
-                origin_x: g.origin_x,
-                origin_y: g.origin_y,
-                rows: c32(g.rows),
-                cols: c32(g.cols),
-                matrix: which,
-                _pad: [0; 6],
-            };
-            match sample.write_from_slice(grid.data()).send() {
-                Ok(_) => self.published[i] = Some(version),
-                Err(e) => tracing::warn!(error = ?e, matrix = which, "coverage not sent"),
+                _ => self.publish_full(i, version),
             }
         }
     }
 
-    fn housekeeping(&mut self, node: &Node<ipc::Service>, ticks: u64) {
+    fn publish_full(&mut self, i: usize, version: u64) {
+        let header = self.coverage_header(i, version);
+        let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
+        let sample = match self.ports.keyframes[i].loan_slice_uninit(grid.data().len()) {
+            Ok(mut s) => {
+                *s.user_header_mut() = header;
+                s
+            }
+            Err(e) => {
+                tracing::warn!(error = ?e, matrix = header.matrix, "coverage not published");
+                self.published[i] = None;
+                return;
+            }
+        };
+        match sample.write_from_slice(grid.data()).send() {
+            Ok(_) => {
+                self.published[i] = Some(version);
+                self.keyframe_version[i] = Some(version);
+            }
+            Err(e) => {
+                tracing::warn!(error = ?e, matrix = header.matrix, "coverage not sent");
+                self.published[i] = None;
+            }
+        }
+    }
+
+    fn publish_window(&mut self, i: usize, base: u64, version: u64, w: CellWindow) {
+        let mut header = self.coverage_header(i, version);
+        header.base_version = base;
+        header.flags = 0;
+        (header.row0, header.col0, header.win_rows, header.win_cols) =
+            (c32(w.row0), c32(w.col0), c32(w.rows), c32(w.cols));
+        let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
+        let (data, grid_cols) = (grid.data(), grid.geometry().cols);
+        let mut sample = match self.ports.windows.loan_slice_uninit(w.len()) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!(error = ?e, "coverage window not published");
+                self.published[i] = None;
+                return;
+            }
+        };
+        *sample.user_header_mut() = header;
+        // row by row, without a division per cell when the loan is filled in order
+        let (mut row, mut col) = (0usize, 0usize);
+        let sample = sample.write_from_fn(|k| {
+            if k != row * w.cols + col {
+                (row, col) = (k / w.cols, k % w.cols);
+            }
+            let v = data[(w.row0 + row) * grid_cols + w.col0 + col];
+            col += 1;
+            if col == w.cols {
+                (row, col) = (row + 1, 0);
+            }
+            v
+        });
+        match sample.send() {
+            Ok(_) => self.published[i] = Some(version),
+            Err(e) => {
+                tracing::warn!(error = ?e, "coverage window not sent");
+                self.published[i] = None;
+            }
+        }
+    }
+
+    fn housekeeping(&mut self, ticks: u64) {
         for (name, r) in [
-            ("answers", self.answers.update_connections()),
-            ("rankings", self.rankings.update_connections()),
-            ("executed", self.executed.update_connections()),
-            ("pending", self.pending.update_connections()),
+            ("descriptor", self.ports.descriptor.update_connections()),
+            ("answers", self.ports.answers.update_connections()),
+            ("rankings", self.ports.rankings.update_connections()),
+            ("executed", self.ports.keyframes[0].update_connections()),
+            ("pending", self.ports.keyframes[1].update_connections()),
+            ("windows", self.ports.windows.update_connections()),
         ] {
             if let Err(e) = r {
                 tracing::warn!(publisher = name, error = ?e, "update_connections failed");
             }
         }
         if ticks.is_multiple_of(10) {
-            let state = node.try_cleanup_dead_nodes();
+            let state = self.node.try_cleanup_dead_nodes();
             tracing::trace!(?state, "dead node cleanup");
+            // a controller whose node died (its ports were cleaned up) frees the instance
+            if let Some(h) = self.holder
+                && !transport::has_publisher(&self.services.requests, &h.publisher)
+            {
+                tracing::warn!(host = h.host, "the controlling host's node is gone");
+                self.release();
+                self.notify();
+            }
+        }
+        let interval = self.config.keyframe_interval;
+        if !interval.is_zero() && self.last_keyframe.elapsed() >= interval {
+            self.last_keyframe = Instant::now();
+            let versions = [self.engine.executed_version(), self.engine.pending_version()];
+            let mut sent = false;
+            for (i, version) in versions.into_iter().enumerate() {
+                if self.keyframe_version[i] != Some(version) && self.published[i] == Some(version) {
+                    self.publish_full(i, version);
+                    sent = true;
+                }
+            }
+            if sent {
+                self.notify();
+            }
         }
     }
 }

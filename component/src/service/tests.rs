@@ -7,12 +7,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
-use covrank_ipc_types as wire;
+use covrank_ipc_types::{self as wire, GridKind, GridScope};
 
 use super::adapter::*;
 use super::*;
-use crate::client::{Client, ClientConfig};
+use crate::client::{Client, ClientConfig, ClientError, Observation};
 use crate::engine::grid::{CellWindow, Grid, GridGeometry};
+use crate::engine::{FieldOfView, QualityProfile};
 
 /// Each observation covers only its own cell with that cell's priority.
 struct CellEngine {
@@ -23,6 +24,7 @@ struct CellEngine {
     obs: BTreeMap<ObsId, (ObservationSpec, ObsState)>,
     /// how many recomputations changed E, and P
     versions: (u64, u64),
+    instruments: Vec<Instrument>,
 }
 
 impl CellEngine {
@@ -35,6 +37,15 @@ impl CellEngine {
             pending: Grid::filled(g, 0.0),
             obs: BTreeMap::new(),
             versions: (0, 0),
+            instruments: ["navcam", "pancam"]
+                .map(|name| Instrument {
+                    name: name.to_owned(),
+                    mast_height: 1.5,
+                    target_height: 0.0,
+                    fov: FieldOfView { width_deg: 360.0, min_elevation_deg: None, max_elevation_deg: Some(10.0) },
+                    profile: QualityProfile::paper(0.5, 4.0, 0.5, 6.0, 0.2).expect("profile"),
+                })
+                .into(),
         }
     }
     fn cell(&self, spec: &ObservationSpec) -> (usize, usize) {
@@ -85,6 +96,7 @@ impl CellEngine {
 }
 
 fn rej(code: u16, field: &'static str) -> Rejection {
+    let code = wire::ErrorCode::try_from(code).unwrap_or(wire::ErrorCode::Other);
     Rejection { code, field, message: String::new() }
 }
 
@@ -164,8 +176,13 @@ impl RankingEngine for CellEngine {
     fn geometry(&self) -> &GridGeometry {
         self.terrain.geometry()
     }
-    fn instrument_count(&self) -> usize {
-        2
+    fn instruments(&self) -> &[Instrument] {
+        &self.instruments
+    }
+    fn block(&self, id: ObsId) -> Option<CellWindow> {
+        let (spec, _) = self.obs.get(&id)?;
+        let (row0, col0) = self.cell(spec);
+        Some(CellWindow { row0, col0, rows: 1, cols: 1 })
     }
     fn counts(&self) -> StateCounts {
         let mut c = StateCounts::default();
@@ -223,16 +240,11 @@ impl Drop for Running {
     }
 }
 
-/// Removes what iceoryx2 leaves in /dev/shm for an instance (the small `*.global_mgmt` file).
-fn remove_shm_files(instance: &str) {
-    let prefix = format!("covrank_{instance}_");
-    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-        for entry in dir.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
-    }
+use crate::transport::remove_shm_files;
+
+/// An observation on cell (0, x) of the 8 x 8 test grid (row 0 is y 7..8).
+fn obs(id: u32, x: f64) -> Observation {
+    Observation { id, instrument: 0, x, y: 7.5, azimuth_deg: 0.0, cost: 0.0 }
 }
 
 const T: Duration = Duration::from_secs(10);
@@ -241,7 +253,7 @@ const T: Duration = Duration::from_secs(10);
 fn events_are_answered_and_ranked_in_order() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("order");
     let mut c = svc.client();
-    let (a, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T)?;
+    let (a, r) = c.call(|c| c.add(&obs(1, 0.5)), T)?;
     assert_eq!(a.code, wire::OK);
     let r = r.ok_or("no ranking")?;
     assert_eq!(r.requested.len(), 1);
@@ -250,7 +262,7 @@ fn events_are_answered_and_ranked_in_order() -> Result<(), Box<dyn std::error::E
     // a burst without waiting: every one answered, in order, the last ranking reflects all
     let mut seqs = Vec::new();
     for id in 2..=6u32 {
-        seqs.push(c.add(id, 0, f64::from(id) + 0.5, 7.5, 0.0, 0.0)?);
+        seqs.push(c.add(&obs(id, f64::from(id) + 0.5))?);
     }
     seqs.push(c.schedule(2)?);
     seqs.push(c.schedule(99)?);
@@ -278,7 +290,7 @@ fn events_are_answered_and_ranked_in_order() -> Result<(), Box<dyn std::error::E
 fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("addcov");
     let mut c = svc.client();
-    let (_, r) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T)?;
+    let (_, r) = c.call(|c| c.add(&obs(1, 0.5)), T)?;
     let r = r.ok_or("no ranking")?;
     c.wait_coverage(&r.header, T)?;
     let versions = |h: &wire::RankingHeader| (h.executed_version, h.pending_version);
@@ -291,7 +303,7 @@ fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std
     };
     let published = grids(&mut c)?;
     // an add: a requested observation is in neither E nor P
-    let (_, r) = c.call(|c| c.add(2, 0, 1.5, 7.5, 0.0, 0.0), T)?;
+    let (_, r) = c.call(|c| c.add(&obs(2, 1.5)), T)?;
     let r = r.ok_or("no ranking")?;
     assert_eq!(versions(&r.header), v0, "an add changes neither grid");
     assert_eq!(r.header.requested, 2);
@@ -340,14 +352,14 @@ fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std
 fn bad_messages_get_named_errors_and_change_nothing() {
     let svc = Running::start("bad");
     let mut c = svc.client();
-    c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    c.call(|c| c.add(&obs(1, 0.5)), T).expect("add");
     let before = c.full_ranking(T).expect("full");
     let unknown_kind = wire::ObservationEvent { kind: 77, id: 1, ..Default::default() };
     let (a, _) = c.call(|c| c.send_event(unknown_kind), T).expect("answer");
     assert_eq!((a.code, a.field, a.field_name_str()), (wire::ERR_UNKNOWN_KIND, wire::FIELD_KIND, "kind"));
-    let (a, _) = c.call(|c| c.add(2, 0, f64::NAN, 7.5, 0.0, 0.0), T).expect("answer");
+    let (a, _) = c.call(|c| c.add(&obs(2, f64::NAN)), T).expect("answer");
     assert_eq!((a.code, a.field_name_str()), (wire::ERR_NON_FINITE, "x"));
-    let (a, _) = c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("answer");
+    let (a, _) = c.call(|c| c.add(&obs(1, 0.5)), T).expect("answer");
     assert_eq!((a.code, a.field_name_str()), (wire::ERR_DUPLICATE_ID, "id"));
     let hdr =
         wire::GridHeader { rows: 2, cols: 2, kind: wire::GRID_PRIORITY, scope: wire::GRID_PATCH, ..Default::default() };
@@ -362,19 +374,14 @@ fn bad_messages_get_named_errors_and_change_nothing() {
 fn priority_patch_changes_the_ranking() {
     let svc = Running::start("prio");
     let mut c = svc.client();
-    c.call(|c| c.add(1, 0, 0.5, 7.5, 0.0, 0.0), T).expect("add");
+    c.call(|c| c.add(&obs(1, 0.5)), T).expect("add");
     let (a, r) = c
         .call(
             |c| {
                 c.send_grid_with(
-                    wire::GridHeader {
-                        rows: 1,
-                        cols: 1,
-                        kind: wire::GRID_PRIORITY,
-                        scope: wire::GRID_PATCH,
-                        ..Default::default()
-                    },
-                    1,
+                    GridKind::Priority,
+                    GridScope::Patch,
+                    wire::Window { row0: 0, col0: 0, rows: 1, cols: 1 },
                     |_| 0.25,
                 )
             },
@@ -384,18 +391,9 @@ fn priority_patch_changes_the_ranking() {
     assert_eq!(a.code, wire::OK);
     assert_eq!(r.expect("ranking").requested[0].contribution, 0.25);
     let (rows, cols, _) = c.grid_shape();
+    let full = c.full_window();
     let (a, r) = c
-        .call(
-            |c| {
-                c.send_grid(
-                    wire::GRID_PRIORITY,
-                    wire::GRID_FULL,
-                    CellWindow { row0: 0, col0: 0, rows, cols },
-                    &vec![0.5; rows * cols],
-                )
-            },
-            T,
-        )
+        .call(|c| c.send_grid(GridKind::Priority, GridScope::Full, full, &vec![0.5; rows * cols]), T)
         .expect("full grid");
     assert_eq!(a.code, wire::OK);
     assert_eq!(r.expect("ranking").requested[0].contribution, 0.5);
@@ -405,25 +403,104 @@ fn priority_patch_changes_the_ranking() {
 fn stale_and_gapped_sequence_numbers_are_reported() {
     let svc = Running::start("seq");
     let mut c = svc.client();
-    let s1 = c.add(1, 0, 0.5, 7.5, 0.0, 0.0).expect("send");
+    let s1 = c.add(&obs(1, 0.5)).expect("send");
     assert_eq!(c.wait_answer(s1, T).expect("answer").flags, 0);
     // skip two numbers: the service flags the gap but applies the message
     c.set_next_sequence(s1 + 3);
-    let s = c.add(2, 0, 1.5, 7.5, 0.0, 0.0).expect("send");
+    let s = c.add(&obs(2, 1.5)).expect("send");
     let a = c.wait_answer(s, T).expect("answer");
     assert_eq!((a.code, a.flags, a.expected_sequence), (wire::OK, wire::ANSWER_FLAG_SEQUENCE_GAP, s1 + 1));
     // a number already used is stale: refused, nothing changes
     c.set_next_sequence(s1);
-    let s = c.add(3, 0, 2.5, 7.5, 0.0, 0.0).expect("send");
+    let s = c.add(&obs(3, 2.5)).expect("send");
     let a = c.wait_answer(s, T).expect("answer");
     assert_eq!((a.code, a.field_name_str()), (wire::ERR_STALE_SEQUENCE, "sequence"));
     c.set_next_sequence(s1 + 4);
     let full = c.full_ranking(T).expect("full");
     assert_eq!(full.requested.iter().map(|e| e.id).collect::<Vec<_>>(), vec![1, 2]);
-    // a second host resynchronises: its own numbering becomes the baseline, no gap reported
+    // the counter cannot saturate: u64::MAX is refused by the client, and by the service
+    c.set_next_sequence(u64::MAX);
+    assert!(matches!(c.add(&obs(5, 4.5)), Err(ClientError::SequenceExhausted)));
+    c.set_next_sequence(s1 + 5);
+    // a second controlling host is refused, naming the prefix and the holder
+    let holder = c.host_id();
+    match Client::connect(ClientConfig::new(&svc.instance)) {
+        Err(ClientError::Claimed { instance, holder: h }) => {
+            assert_eq!((instance.as_str(), h), (svc.instance.as_str(), holder));
+            let text = ClientError::Claimed { instance, holder: h }.to_string();
+            assert!(text.contains(&svc.instance) && text.contains(&format!("{holder:#018x}")), "{text}");
+        }
+        other => panic!("a second controller was not refused: {other:?}"),
+    }
+    // once the first host is gone, another claims: its own numbering becomes the baseline
+    drop(c);
     let mut other = Client::connect(ClientConfig::new(&svc.instance)).expect("second client");
-    let s = other.add(4, 0, 3.5, 7.5, 0.0, 0.0).expect("send");
+    let s = other.add(&obs(4, 3.5)).expect("send");
     assert_eq!(other.wait_answer(s, T).expect("answer").flags, 0);
+}
+
+#[test]
+fn the_service_refuses_the_last_sequence_number() {
+    let svc = Running::start("seqmax");
+    let c = svc.client();
+    // a raw host publisher with the controller's id and the number u64::MAX
+    let names = wire::ServiceNames::new(&svc.instance).expect("names");
+    let node = crate::transport::node(&names, "raw-host", false).expect("node");
+    let services = Services::new(&node, &names, Side::Host).expect("services");
+    let events = crate::transport::publisher(&services.events, "raw events").expect("publisher");
+    let answers = services.answers.subscriber_builder().create().expect("subscriber");
+    let ev = wire::ObservationEvent {
+        sequence: u64::MAX,
+        host: c.host_id(),
+        kind: wire::EVENT_SCHEDULE,
+        id: 1,
+        ..Default::default()
+    };
+    assert_eq!(events.send_copy(ev).expect("sent"), 1);
+    let deadline = std::time::Instant::now() + T;
+    let answer = loop {
+        if let Ok(Some(a)) = answers.receive()
+            && a.sequence == u64::MAX
+        {
+            break *a.payload();
+        }
+        assert!(std::time::Instant::now() < deadline, "no answer");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert_eq!(
+        (answer.code, answer.host, answer.field_name_str()),
+        (wire::ERR_SEQUENCE_EXHAUSTED, c.host_id(), "sequence")
+    );
+}
+
+#[test]
+fn a_monitor_reads_the_descriptor_rankings_and_coverage() -> Result<(), Box<dyn std::error::Error>> {
+    let svc = Running::start("monitor");
+    let mut c = svc.client();
+    let mut m = Client::connect(ClientConfig::monitor(&svc.instance))?;
+    assert_eq!(m.descriptor().wire_version, wire::WIRE_VERSION);
+    assert_eq!(m.instrument("pancam")?, 1);
+    assert!(matches!(m.instrument("hazcam"), Err(ClientError::UnknownInstrument(_))));
+    let pancam = &m.descriptor().instruments()[1];
+    assert_eq!(
+        (pancam.name_str(), pancam.knots().len(), pancam.flags),
+        ("pancam", 4, wire::INSTRUMENT_FLAG_MAX_ELEVATION)
+    );
+    assert!(matches!(m.schedule(1), Err(ClientError::ReadOnly)));
+    c.apply(|c| c.add(&obs(1, 0.5)), T)?;
+    let r = c.apply(|c| c.schedule(1), T)?;
+    let seen = m.wait_ranking(r.header.last_sequence, false, T)?;
+    assert_eq!(seen.header.pending, 1);
+    m.wait_coverage(&seen.header, T)?;
+    assert_eq!(m.pending_coverage()?.ok_or("no view")?.values()[0], 1.0);
+    // the descriptor names the controller
+    let deadline = std::time::Instant::now() + T;
+    while m.descriptor().controller != c.host_id() {
+        assert!(std::time::Instant::now() < deadline, "controller not in the descriptor");
+        let _ = m.latest_ranking()?;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
 }
 
 /// The events message of another wire version: the same layout, another type name.
@@ -432,6 +509,7 @@ fn stale_and_gapped_sequence_numbers_are_reported() {
 #[type_name("covrank::v0::ObservationEvent")]
 struct OtherVersionEvent {
     sequence: u64,
+    host: u64,
     x: f64,
     y: f64,
     azimuth_deg: f64,
@@ -448,16 +526,18 @@ fn a_peer_of_another_wire_version_is_refused_by_name() -> Result<(), Box<dyn std
     let instance = format!("t{}-{}-wire", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
     let names = wire::ServiceNames::new(&instance)?;
     {
-        let config = super::ports::config_for(&names)?;
+        let config = crate::transport::config_for(&names)?;
         let node = NodeBuilder::new().config(&config).create::<ipc::Service>()?;
         // a host of another version got there first
         let _other = node
             .service_builder(&ServiceName::new(&names.events)?)
             .publish_subscribe::<OtherVersionEvent>()
             .open_or_create()?;
-        let Err(err) = super::ports::open(&node, &names) else { panic!("opened services of another type") };
+        let Err(err) = Services::new(&node, &names, Side::Service { max_monitors: 2 }) else {
+            panic!("opened services of another type")
+        };
         assert!(
-            matches!(err, ServiceError::WireMismatch { context: "events service", wire_version: wire::WIRE_VERSION }),
+            matches!(err, TransportError::WireMismatch { context: "events service", wire_version: wire::WIRE_VERSION }),
             "{err:?}"
         );
         // the service itself refuses to start on that instance, naming the problem
@@ -466,7 +546,9 @@ fn a_peer_of_another_wire_version_is_refused_by_name() -> Result<(), Box<dyn std
         let Err(err) = CoverageService::new(CellEngine::new(), cfg) else { panic!("the service started") };
         assert!(err.to_string().contains("another wire version"), "{err}");
         // and so does a client
-        let Err(err) = Client::connect(ClientConfig::new(&instance)) else { panic!("the client connected") };
+        let mut cfg = ClientConfig::new(&instance);
+        cfg.connect_timeout = Duration::from_secs(1);
+        let Err(err) = Client::connect(cfg) else { panic!("the client connected") };
         assert!(err.to_string().contains("another wire version"), "{err}");
     }
     remove_shm_files(&instance);
