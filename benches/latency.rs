@@ -196,7 +196,7 @@ fn requested_ids(scenario: &std::path::Path) -> Vec<u32> {
 /// The k-th event of a run: schedule then unschedule each requested id in turn.
 fn nth_event(ids: &[u32], k: usize) -> Event {
     let id = ids[(k / 2) % ids.len()];
-    if k % 2 == 0 { Event::Schedule(id) } else { Event::Unschedule(id) }
+    if k.is_multiple_of(2) { Event::Schedule(id) } else { Event::Unschedule(id) }
 }
 
 /// event -> ranking -> coverage round trips through the service.

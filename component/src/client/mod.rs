@@ -1,5 +1,5 @@
 //! The Rust host handle of a covrank service: it links `covrank-ipc-types` and the shared
-//! [`transport`](crate::transport) only (the `client` feature builds neither the engine nor the
+//! [`crate::transport`] only (the `client` feature builds neither the engine nor the
 //! service).
 //!
 //! A [`Client`] connects in one of two [`Role`]s. A controlling host ([`Role::Control`]) claims

@@ -192,10 +192,10 @@ impl Dirty {
 
 /// The bounding window of two windows (an empty one adds nothing).
 fn union(a: &CellWindow, b: &CellWindow) -> CellWindow {
-    if a.len() == 0 {
+    if a.is_empty() {
         return *b;
     }
-    if b.len() == 0 {
+    if b.is_empty() {
         return *a;
     }
     let (r0, c0) = (a.row0.min(b.row0), a.col0.min(b.col0));
@@ -798,7 +798,7 @@ impl<E: RankingEngine> Core<E> {
                 continue;
             }
             match dirty {
-                Dirty::Window(w) if w.len() > 0 && w.len() <= self.config.window_cells => {
+                Dirty::Window(w) if !w.is_empty() && w.len() <= self.config.window_cells => {
                     self.publish_window(i, base, version, w)
                 }
                 _ => self.publish_full(i, version),
