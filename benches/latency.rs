@@ -176,7 +176,7 @@ fn write_scenario(dir: &std::path::Path, size: usize, n: usize) -> std::path::Pa
          r0 = 0.6\nr1 = 6.0\nq1 = 0.5\nr2 = 9.0\nq_spread = 0.2\n"
     );
     for id in 1..=n {
-        let (x, y) = (rng.random::<f64>() * side, -rng.random::<f64>() * side);
+        let (x, y) = (rng.random::<f64>() * side, rng.random::<f64>() * side);
         let state = if rng.random::<f64>() < 0.3 { "pending" } else { "requested" };
         s.push_str(&format!(
             "\n[[observation]]\nid = {id}\ninstrument = \"navcam\"\nx = {x}\ny = {y}\nstate = \"{state}\"\n"
