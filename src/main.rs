@@ -20,6 +20,7 @@ mod experiment;
 mod rank;
 mod serve;
 mod viewshed;
+mod watch;
 
 #[derive(Debug, Parser)]
 #[command(name = "covrank", version, about = "Spatial-coverage ranking for planetary rovers")]
@@ -49,6 +50,8 @@ enum Command {
     Viewshed(viewshed::ViewshedArgs),
     /// Reproduce a figure of the paper on covrank's engine (`experiment fig11`).
     Experiment(experiment::ExperimentArgs),
+    /// Monitor a running service: the descriptor, then each ranking and coverage version.
+    Watch(watch::WatchArgs),
 }
 
 /// Log levels by number: what `-v` and `-q` step through.
@@ -129,6 +132,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(&args),
         Command::Viewshed(args) => viewshed::run(&args),
         Command::Experiment(args) => experiment::run(&args),
+        Command::Watch(args) => watch::run(&args),
     }
 }
 
