@@ -53,8 +53,7 @@ pub enum ModeArg {
 
 /// Runs the service until a termination signal.
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
-    let scenario =
-        Scenario::load(&args.scenario).with_context(|| format!("loading scenario {}", args.scenario.display()))?;
+    let scenario = Scenario::load(&args.scenario)?; // its errors name the file
     let engine = scenario
         .build(&EngineConfig { seed: args.seed, ..EngineConfig::default() })
         .with_context(|| format!("building the engine from {}", args.scenario.display()))?;

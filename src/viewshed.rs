@@ -202,8 +202,7 @@ pub fn run(args: &ViewshedArgs) -> anyhow::Result<()> {
     let format = OutFormat::of(&args.out)?;
     let values = args.values()?;
     let curvature = args.curvature()?;
-    let (terrain, crs) =
-        load_dem_with_crs(&args.dem).with_context(|| format!("cannot load the DEM {}", args.dem.display()))?;
+    let (terrain, crs) = load_dem_with_crs(&args.dem).context("cannot load the DEM")?; // the error names the file
     let geometry = *terrain.geometry();
     let max_distance_cells = match args.max_distance {
         None => f64::INFINITY,

@@ -55,6 +55,26 @@ fn a_missing_scenario_names_the_file_and_the_cause_once() {
     let msg = refused(&o, "/nonexistent/x.toml", "rank, missing scenario");
     assert_eq!(msg.matches("No such file").count(), 1, "{msg}");
     assert_eq!(msg.matches("/nonexistent/x.toml").count(), 1, "{msg}");
+    // the same for serve's scenario and viewshed's DEM
+    let o = run(&["serve", "--scenario", "/nonexistent/x.toml", "--prefix", "never-started-missing"]);
+    let msg = refused(&o, "/nonexistent/x.toml", "serve, missing scenario");
+    assert_eq!(msg.matches("/nonexistent/x.toml").count(), 1, "{msg}");
+    let dir = TempDir::new("cli-missing-dem");
+    let out = dir.join("v.u8");
+    let o = run(&[
+        "viewshed",
+        "--dem",
+        "/nonexistent/d.tif",
+        "--x",
+        "1",
+        "--y",
+        "1",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    let msg = refused(&o, "/nonexistent/d.tif", "viewshed, missing DEM");
+    assert_eq!(msg.matches("/nonexistent/d.tif").count(), 1, "{msg}");
+    assert!(!out.exists(), "viewshed wrote an output for a missing DEM");
 }
 
 #[test]
