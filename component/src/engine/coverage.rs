@@ -3,6 +3,10 @@
 //! E (executed) and P (pending) are per-cell maxima of overlays; score(M) = sum of M (in f64);
 //! the contribution of an overlay o to a matrix M is
 //! c(o, M) = sum over o's block of max(0, o - M) = score(max(M, o)) - score(M).
+//!
+//! A change of M moves c(o, M) by the sum of the per-cell changes where M changed, so an event
+//! can re-score its neighbours over the changed cells alone ([`delta_run`], checked bit for bit
+//! against the definition by a property test); the engine's `rescore` module uses it.
 
 use super::grid::{CellWindow, Grid};
 use super::overlay::Overlay;

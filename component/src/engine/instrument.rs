@@ -6,6 +6,14 @@
 //! at r2 (the "spreading out" band). [`QualityProfile`] stores it as a generic knot list so other
 //! shapes can be given too.
 //!
+//! Boundaries, so that every cell has one answer:
+//! * **Quality.** Segments are closed on the far side: quality is 0 at d = r0 exactly (the rover
+//!   body), q1 at d = r1 exactly (the primary range's end value wins at the jump), and 0 beyond
+//!   r2. Distance is horizontal, observer point to cell centre.
+//! * **Field of view.** Inclusive: a bearing exactly width/2 from the azimuth is inside; a
+//!   360-degree field of view skips the bearing test. Elevation limits compare the angle from the
+//!   eye to the target point (cell elevation + target height) with the horizontal.
+//!
 //! Shipped defaults are MER/MSL-like; each names its source in a comment. Their ranges are
 //! coverage-planning choices (how far a product is still useful for mapping), not optical limits.
 

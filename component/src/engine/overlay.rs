@@ -7,9 +7,30 @@
 //! to the grid ([`Overlay::sector_block`]). Only that block goes to the viewshed, so a narrow
 //! instrument does visibility work in proportion to its sector's box, not its disc's.
 //!
+//! # Blocks
+//!
+//! The sector's bounding window is spanned by its four corners and the points at r2 on the
+//! compass axes inside the field of view, grown by 1e-6 cells against rounding; a 360-degree
+//! instrument keeps the disc's window. Cells of the block outside the sector are still given to
+//! the viewshed (it works on boxes) and come out 0. The cropped block *is* the overlay's block
+//! everywhere in the engine (spatial index, rebuilds of E and P, delta re-scores, contributions,
+//! terrain dependency) rather than the disc's block with a sub-window filled: every cell outside
+//! it has quality 0, so nothing changes but the work, and a narrow overlay overlaps, and
+//! re-scores, fewer others. Exactness: a property test here checks that every coverable cell
+//! lies in the block, and the engine's property tests compare each overlay cell by cell with
+//! the oracle's, which runs the viewshed over the whole disc. Both sides of that comparison use
+//! R3 (`EngineViewshed::Reference`), since the production viewshed's answer for a rare cell can
+//! depend on the box it is asked for.
+//!
+//! Edges: blocks are clipped to the grid; an observer whose field of view holds no cell centre
+//! in range has an empty block, contributes 0 and is not indexed.
+//!
+//! # Values
+//!
 //! Keeping the unweighted quality lets a priority patch re-weight an overlay without any
 //! visibility work. Values are f32 like the matrices; `value = quality * priority` is one f32
-//! product, so re-weighting gives bit-identical results to a fresh computation.
+//! product, so re-weighting gives bit-identical results to a fresh computation. E and P are
+//! per-cell f32 maxima (exact); scores and contributions accumulate in f64.
 
 use super::grid::{CellWindow, Grid, GridGeometry};
 use super::instrument::Instrument;

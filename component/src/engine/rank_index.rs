@@ -1,5 +1,12 @@
 //! The ordered index behind each ranking ([`RankIndex`]): sorted chunks with a dense array of
 //! chunk ends, searched by galloping from the place an entry was last seen.
+//!
+//! Chunks hold at most 64 keys, so an update is two levels at any size (the chunk ends, then
+//! one chunk), and a moved key that stays in its chunk shifts within it. The engine keeps each
+//! entry's [`Place`] (chunk and index) in the observation's hot record as a hint for the
+//! `*_near` calls: a fresh hint finds the entry with one comparison and its new place a few
+//! entries away; a stale hint costs steps, never a wrong answer (a property test gives random
+//! hints and compares with a `BTreeSet`); a move to another chunk gallops from the old one.
 
 use super::prefetch::{prefetch, prefetch_run};
 

@@ -4,7 +4,13 @@
 //! * Requested observations are ordered by key highest first, ties by lower id first.
 //! * Pending observations are ordered by key lowest first, ties by lower id first.
 //! * The key is the contribution (c(o, P) for requested; c(o, E) or the removal loss for pending)
-//!   or, under [`RankBy::PerUnitCost`], that contribution divided by the observation's cost.
+//!   or, under [`RankBy::PerUnitCost`], that contribution divided by the observation's cost
+//!   (applied to both rankings; [`RankEntry::contribution`] stays the raw contribution).
+//! * Keys are ordered by `f64::total_cmp` with -0.0 normalised to 0.0 ([`Key`]), so equal
+//!   contributions tie and the id decides.
+//! * Only pending observations are ranked for shedding (committed ones are in P but never
+//!   offered). Under [`ShedMode::RemovalLoss`] the key is score(P) - score(P without o), the
+//!   true loss; the paper's rule, the default, is c(o, E).
 //!
 //! # Probabilistic selection (seeded ChaCha8, one uniform draw u in [0, 1) per pick)
 //!
@@ -17,8 +23,8 @@
 //!   one that contributes anything; near-equal contributions are shed about uniformly; the rule
 //!   does not depend on the unit of the key, and no weight vanishes (every candidate keeps a
 //!   chance, as the paper wants to avoid getting stuck). When every key is 0 the pick is uniform.
-//!   (An earlier weight, 1 / (1 + key / mean), was so flat that the example host's repairs shed
-//!   good observations about as often as poor ones: it scored below random shedding.)
+//!   A flatter weight such as 1 / (1 + key / mean) would shed good observations about as often
+//!   as poor ones, which a planner that repairs often cannot afford.
 
 use std::cmp::Ordering;
 

@@ -7,6 +7,10 @@
 //! of an event does not grow with the number of observations at constant overlap density. Each
 //! result is reported exactly once without a de-duplication pass: an entry is reported only from
 //! the bucket holding the top-left cell of its intersection with the query window.
+//!
+//! The engine indexes slots (not observation ids) and picks buckets about one mean block wide,
+//! clamped to 8..=256 cells. An entry holds its block's bounds as u32, so the engine refuses
+//! grids over `u32::MAX` rows or columns.
 
 use super::grid::{CellWindow, GridGeometry};
 

@@ -1,5 +1,23 @@
 //! The path of each event: validation first (a refused event changes nothing), then the
 //! matrices, the re-scores and the rankings, as the table in the module docs says.
+//!
+//! # Validation
+//!
+//! Every event is validated completely before anything is mutated, so a refused event changes
+//! nothing (tests compare full snapshots). An `Add` is checked in this order, the first failure
+//! named: duplicate id, unknown instrument, non-finite x / y / azimuth / cost (`NonFinite`, the
+//! field named), cost <= 0 (`BadCost`), outside the grid (`OutsideGrid`, field "x" or "y"),
+//! unknown ground (`UnknownGround`: an observation cannot stand on a NaN cell). Terrain patches
+//! refuse infinities (NaN is allowed and means unknown); priority patches refuse anything
+//! outside [0, 1], NaN included.
+//!
+//! # Terrain patches
+//!
+//! A patch queries the index over itself grown by the largest distance any terrain dependency
+//! window has reached beyond its block (r0 can put an observer well away from a narrow block),
+//! and recomputes exactly the overlays whose dependency window meets the patch. When a patch
+//! makes an observation's own ground unknown the patch is still accepted; that overlay is all
+//! zeros until the ground is known again (no eye height, nothing predictable).
 
 use super::super::coverage::{contribution_of, max_into_of};
 use super::super::event::{ObsId, ObservationSpec};

@@ -1,6 +1,17 @@
 //! The coverage engine façade: observations, their lifecycle, overlays, the coverage matrices
-//! E and P, scores, contributions and both rankings, all kept up to date incrementally (the
-//! semantics are in ARCHITECTURE.md, "Engine decisions").
+//! E and P, scores, contributions and both rankings, all kept up to date incrementally. What
+//! each piece means is in the module that owns it: the instrument model in
+//! [`instrument`](super::instrument), overlays in [`overlay`](super::overlay), keys, ties and
+//! picks in [`ranking`](super::ranking), validation and terrain patches in `events`.
+//!
+//! * **Unknown terrain.** Unknown target cells are hidden (as in
+//!   [`visibility`](super::visibility)), so they never earn coverage; an observation cannot be
+//!   added on unknown ground, and one whose ground a patch makes unknown covers nothing until it
+//!   is known again.
+//! * **Upper bound.** [`CoverageEngine::upper_bound`]`(k)` = score(P) + the k largest raw
+//!   requested contributions c(o, P): valid by submodularity whatever the ranking key.
+//! * **Matrices.** E and P are row-major `Grid<f32>`s over the working grid, served as they are
+//!   by [`CoverageEngine::executed_matrix`] and [`CoverageEngine::pending_matrix`].
 //!
 //! # Incremental updates
 //!

@@ -6,6 +6,16 @@
 //! waiting for their lines, so the lines arrive while the event works. They read and change
 //! nothing, so results do not depend on them (a test compares the states an engine reaches
 //! with and without them). The alternatives measured are in BENCHMARKS.md (engine section).
+//!
+//! A schedule runs its pass only when the value arena holds at least `PREFETCH_ABOVE_BYTES`
+//! (below it the data come from L2 or L3 and the pass only costs its instructions). It
+//! prefetches its own ranking entries (the requested one it leaves, the pending place it will
+//! take), P over its block, its own values and the hot records of the neighbours whose ranges
+//! reach it; then every delta re-score, once the changed rows and columns are known, prefetches
+//! the moving neighbours' values over them and their ranking entries at their places. The hint
+//! itself is
+//! [`prefetch`](crate::engine::prefetch): it retires without waiting for its line, where a plain
+//! load would hold up the work behind it.
 
 use super::super::grid::{CellWindow, Grid};
 use super::super::lifecycle::ObsState;

@@ -1,5 +1,20 @@
 //! Keeping contributions and the matrices right after a change: full re-scores, delta
 //! re-scores by the exact per-cell change of E or P, and the rebuilds of E and P over a window.
+//!
+//! # Delta re-scoring
+//!
+//! When an event changes E or P only inside one block (schedule, unschedule, rescind, withdraw,
+//! execute), each overlapping contribution moves by the exact per-cell change over its
+//! intersection with that block (the old values saved before the change) instead of a full sum
+//! over its own block. Only the cells that changed are read: each row of the block gets its span
+//! of changed columns first, and a neighbour's values are read over those spans only, with
+//! [`delta_run`](crate::engine::coverage::delta_run), whose sum has the bits of the sum over
+//! the changed cells. Only the order of the f64 additions differs from a full sum; a
+//! contribution is recomputed in full after `REFRESH_AFTER_DELTAS` deltas, which bounds the
+//! rounding drift, and is clamped at 0. Terrain and priority patches, the removal-loss mode and
+//! the event's own observation always use full sums. Neighbours whose ranges are apart from the
+//! event's observation are skipped (their delta is zero); rebuilds visit every block neighbour.
+//! The property tests compare the result with the oracle to 1e-4 relative.
 
 use super::super::coverage::{contribution_of, delta_run, max_into_window_of, write_window_changed};
 use super::super::grid::{CellWindow, Grid};

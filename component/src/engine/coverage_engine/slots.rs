@@ -8,7 +8,37 @@
 //!   blocks overlap its block, each marked apart when their ranges share no point;
 //! * `garbage` counts the arena values no live slot owns, and stays under half the arena
 //!   after [`SlotStore::compact_if_due`];
-//! * a freed slot is on the free list, has no id, no neighbours and an empty block.
+//! * a freed slot is on the free list, no id maps to it, and it has no neighbours and an empty
+//!   block;
+//! * only the store moves a block or an arena offset (`Hot`'s fields for them are private here).
+//!
+//! # Layout
+//!
+//! The layout is chosen so that an event reads few cache lines per overlapping observation, in
+//! a state far larger than a core's L2. An id maps to a slot once per event (a `HashMap` with a
+//! multiplicative hash); per slot a [`Hot`] record (block, arena offset, contribution, id, delta
+//! count, state, ranking place: one 64-byte line) in a dense `Vec`, a [`Kept`] record (the kept
+//! c(o, E), its move count, the cost: read for the event's own observation, by executes for
+//! their neighbours, and for per-unit-cost keys) in another, and a [`Cold`] record (spec, the
+//! overlay served by `CoverageEngine::overlay`, terrain dependency) read only by queries and
+//! patches. Every overlay's weighted values are also copied into one arena, row-major per block
+//! at the hot record's offset, which events read instead of the overlay; withdrawn values stay
+//! as garbage until they are half the arena, then it is compacted (amortised O(1)); freed slots
+//! are reused.
+//!
+//! Each slot keeps the list of the slots whose blocks overlap its block (kept on add and
+//! withdraw, 4 bytes per overlapping pair), which schedule, execute and leaving the plan use
+//! instead of an index query around their own block. Each entry also says whether the two
+//! ranges are apart ([`Neighbour`]): delta re-scores and the prefetch skip such neighbours,
+//! while rebuilds, which recompute whole blocks, still visit every block neighbour. The apart
+//! flag takes the top bit, so slots stay below 2^31.
+//!
+//! In the contribution shed mode each observation keeps c(o, E) in its [`Kept`] record, so a
+//! schedule ranks the new pending entry without reading E: computed in full at add, moved by an
+//! execute by the exact per-cell change over the changed cells (as a delta re-score does,
+//! whatever the neighbour's state), and dropped after `REFRESH_AFTER_DELTAS` moves, when a
+//! rebuild changes E and when the overlay changes. The tests check that it has the bits of a
+//! fresh sum until it moves and stays within 1e-12 relative after.
 
 use std::collections::HashMap;
 
@@ -156,8 +186,8 @@ impl Cold {
 /// (the quality is 0 there), so by the triangle inequality no cell has a non-zero value in
 /// both. Everything an event of one of them changes in E or P lies where its own value is
 /// non-zero, so a neighbour apart from it keeps its contribution exactly: its delta re-score
-/// would read its values and add zeros. About a fifth of the block neighbours are apart
-/// (two discs in overlapping square blocks); skipping them saves their records and values.
+/// would read its values and add zeros. Two discs in overlapping square blocks are often
+/// apart; skipping them saves reading their records and values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct Neighbour(u32);
 

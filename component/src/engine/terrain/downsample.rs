@@ -1,4 +1,8 @@
 //! Downsampling by an integer factor: the paper's resolution knob.
+//!
+//! Partial edge blocks are kept (the result is ceil(rows / k) x ceil(cols / k) cells), each the
+//! mean of the fine cells it covers, so no data is dropped; unknown fine cells are left out of
+//! the means (see [`downsample`]).
 
 use super::TerrainError;
 use crate::engine::grid::{Grid, GridGeometry};

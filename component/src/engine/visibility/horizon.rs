@@ -21,8 +21,10 @@
 //! Every term is one of R3's crossings of `T`'s own segment, so the estimate never exceeds
 //! `Y(T)`: a cell answered hidden **is** hidden (exactly, up to a rounding margin whose ties go
 //! to R3 itself); a visible answer can only be wrong where `T`'s ridge is none of its
-//! neighbours', rare on terrain (on the test DEMs and the synthetic site 99.7-99.99 % of
-//! the cells agree with R3, see the tests and `BENCHMARKS.md`; planes and bowls agree exactly).
+//! neighbours', rare on terrain (the tests bound the share of such cells on the DEMs of
+//! `tests/data` and the synthetic site, `BENCHMARKS.md` reports it; planes and bowls agree
+//! exactly). Because a cell's neighbours are those its box holds, the answer for such a rare
+//! cell can depend on the box the viewshed runs over; R3's never does.
 //! Cells within 3 lines of the eye get their exact horizon (and ridge) from R3's crossings.
 //! O(1) per cell: at most three crossings, no divisions, no float-to-int conversions.
 //!
@@ -31,7 +33,9 @@
 //! major axis) come first; the box's heights and ridges are held in both layouts so a row line
 //! and a column line each read contiguous memory, each line copying into its layout, when it is
 //! reached, only the heights its crossings can read (the disc's cells about once in all; no
-//! copy or transpose of the whole box). Boxes under 48 x 48 cells go to the ray
+//! copy or transpose of the whole box). The box holds heights over the eye as f64, so a
+//! crossing neither converts nor subtracts. Lines that need no clamp at the box's edge (the
+//! common case) run their own, non-inlined cell loop. Boxes under 48 x 48 cells go to the ray
 //! sweep [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does
 //! not allocate.
 
@@ -44,9 +48,9 @@ use crate::engine::math::Real;
 /// Cells this close to the eye along their major axis are answered exactly (few crossings).
 const NEAR: Real = 3.0;
 /// Boxes of fewer cells than this (radius below about 24 cells, thin grids) go to the ray sweep
-/// ([`RayViewshed`]), which agreed with R3 on every cell tested. The propagation would be 2-4x
-/// faster there (5-35 us against 8-116 us for radii of 6-23 cells) at 99.8-100 % agreement;
-/// small boxes (most overlays) keep the exact answer.
+/// ([`RayViewshed`]), which agreed with R3 on every cell tested. The propagation would be faster
+/// there but not exact (`BENCHMARKS.md` has both); small boxes (most overlays) keep the exact
+/// answer.
 const SMALL_BOX: usize = 48 * 48;
 /// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
 /// finite value such as -1e30 would collide with the slopes of an eye that high).

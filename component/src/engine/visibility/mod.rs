@@ -17,6 +17,15 @@
 //!   no point to see, and coverage credit for it could not be predicted.
 //! * Between the observer and the first line of posts (the outer half cell of the grid) the
 //!   terrain is the nearest post's height.
+//! * A crossing blocks only when the terrain is *strictly* above the sight line, so flat terrain
+//!   is fully visible even with a zero eye height.
+//! * The observer must stand over the grid (continuous coordinates in [-0.5, n - 0.5)); a request
+//!   whose eye is elsewhere is refused ([`VisibilityError::ObserverOutsideGrid`]) rather than
+//!   answered from off the map.
+//!
+//! Every fast algorithm is compared with [`r3`] by the tests of `conformance.rs`; where an
+//! answer must not depend on the window it was asked for (the engine's oracle comparison, whose
+//! overlays run over the whole range disc), callers choose R3 itself.
 
 use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real};
