@@ -1,6 +1,14 @@
 //! `covrank demo`: the example host planning a rover mission against the coverage-ranking
 //! service, with pictures, a timeline and a summary; `--compare` runs the same missions with
 //! baseline choice rules.
+//!
+//! Transport: the demo writes the site's a priori map and priorities as raw `.f32` + `.json`
+//! next to a `service.toml` (terrain, priority, instruments, no observations) in `<out>/site`,
+//! starts `covrank serve --scenario <that> --prefix demo<pid> --top-k 64 --seed <seed>` as a
+//! child, connects an `IpcRanker`, and at the end stops the child with SIGTERM (killing it after
+//! 5 s) and removes the /dev/shm files of its own prefix. `--in-process` skips the child;
+//! `--compare` and the true-terrain scoring always run in process. The service and in-process
+//! runs are identical for the same seed (`tests/demo_service.rs` checks it).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -129,7 +137,7 @@ impl ServiceChild {
             self.child.kill()?;
             self.child.wait()?;
         }
-        // both sides are gone: remove what iceoryx2 leaves per prefix (IPC_NOTES.md), ours only
+        // both sides are gone: remove the files iceoryx2 leaves under our prefix, ours only
         let start = format!("covrank_{}_", self.prefix);
         if let Ok(dir) = std::fs::read_dir("/dev/shm") {
             for e in dir.flatten() {

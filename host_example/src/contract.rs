@@ -1,7 +1,7 @@
-//! The engine contract the host codes against (the engine's vocabulary, whose semantics
-//! ARCHITECTURE.md states under "Engine decisions"): observation ids and specs, lifecycle
-//! states, events, ranking entries and grids, re-exported from `covrank_component::engine` so
-//! the host names them in one place.
+//! The engine contract the host codes against (the engine's vocabulary, whose semantics the
+//! engine's module docs state): observation ids and specs, lifecycle states, events, ranking
+//! entries and grids, re-exported from `covrank_component::engine` so the host names them in
+//! one place.
 
 pub use covrank_component::engine::{
     CellWindow, EngineConfig, Event, Grid, GridGeometry, GridPatch, InstrumentId, ObsId, ObsState, ObservationSpec,

@@ -1,5 +1,8 @@
 //! Mission resources: battery, solar input over the day, data volume, drive and idle power, and
 //! the resource needs of each candidate observation.
+//!
+//! The nominal solar input is a sinusoidal day, P = peak sin(pi (t - sunrise) / daylight) during
+//! daylight and 0 at night; the planner scales it by what it learns from the measured battery.
 
 use crate::contract::{ObsId, ObservationSpec, Point2};
 

@@ -6,6 +6,11 @@
 //! timeline breaks a constraint the projection reports a [`Conflict`]. A plan with no conflict is
 //! "accepted": its battery never falls below the reserve, its data never exceeds the capacity,
 //! it ends before the mission does, and the rover is where each observation needs it.
+//!
+//! Timelines are projected from the rover's measured state. The battery is integrated in steps
+//! of [`ENERGY_STEP_S`] under the solar day curve of [`crate::mission`] and the loads, clamped
+//! at capacity. A conflict is a missing traverse, the battery drained below the reserve by a
+//! step, the data store overflowing, or a step ending after the mission.
 
 use std::collections::BTreeMap;
 

@@ -5,6 +5,11 @@
 //! and pending coverage matrices, the requested observations best first, the pending ones worst
 //! first, the service's probabilistic suggestions and an upper bound. The same planner runs over
 //! the in-process engine (comparison runs, tests) and over the iceoryx2 service (the demo).
+//!
+//! This is the one seam: the planner sends an [`Event`], reads the latest [`RankingView`] and
+//! reads E and P, nothing else. [`crate::in_process::InProcessRanker`] wraps a
+//! `CoverageEngine`; [`crate::ipc::IpcRanker`] implements the same trait over the client, so the
+//! comparisons (in process) and the demo (over the service) run the very same planner code.
 
 use crate::contract::{Event, Grid, GridGeometry, ObsId, ObsState, RankEntry};
 

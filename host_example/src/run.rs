@@ -1,5 +1,9 @@
 //! One mission end to end: planner + simulated rover + a [`CoverageRanker`], with a log for
 //! pictures and summaries, and the true-terrain evaluation used by the comparisons.
+//!
+//! After each observation the rover's true elevations within the instrument's r1 go to the
+//! ranker as a terrain patch. Comparisons score the executed set on the true terrain with a
+//! fresh engine, so every strategy is judged by the same yardstick.
 
 use covrank_component::engine::CoverageEngine;
 

@@ -3,6 +3,11 @@
 //!
 //! The a priori map is the true terrain smoothed (a coarse orbital/descent-image view) and without
 //! its rocks, so what the rover sees at each observation corrects it.
+//!
+//! The simulated rover lives on the true terrain (the synthetic site plus the rocks the map
+//! missed); the planner starts from the a priori map (the mapped site smoothed over 3 x 3 cells)
+//! and sends the true elevations within r1 after each observation as a terrain patch
+//! ([`crate::run`]).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

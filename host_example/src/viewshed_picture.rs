@@ -3,6 +3,9 @@
 //! and the maximum distance, on a north-up map with axes in metres, a scale bar, a north arrow, a
 //! legend with the share of each class, and a title with the observer's position and heights.
 //!
+//! It shows the whole DEM, each cell a square of whole pixels (1 to 16 a side, chosen so that a
+//! small DEM's longer side comes to about 600 pixels), so no cell is resampled.
+//!
 //! The colours are chosen to be told apart with the common colour-vision deficiencies: amber for
 //! visible, indigo for hidden, a white veil beyond the range, and opaque pink where the DEM has
 //! no elevation.

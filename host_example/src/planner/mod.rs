@@ -15,9 +15,22 @@
 //!   (`Unschedule`), or, when only a committed one can fix it, `Rescind` it (Fig. 3).
 //!
 //! Observations shed in a cycle are not re-added in the same cycle (the probabilistic pick of the
-//! paper serves the same end: not getting stuck on an observation that cannot fit). The baseline
-//! [`Strategy`]s use the same loop with other choice rules, so comparisons differ only in which
-//! observation is added or shed.
+//! paper serves the same end: not getting stuck on an observation that cannot fit); after
+//! [`MAX_FAILED_ADDS`] improve attempts in a row that a repair undid, the cycle stops improving.
+//! The baseline [`Strategy`]s use the same loop with other choice rules, so comparisons differ
+//! only in which observation is added or shed.
+//!
+//! * **Energy repair.** A charge goes before the draining step when the predicted sun can refill
+//!   the deficit within [`MAX_CHARGE_S`]; otherwise an observation at or before the step (or the
+//!   one the draining traverse leads to) is shed. Shedding is an `Unschedule` of the pending
+//!   observation the ranker ranks lowest; only when nothing uncommitted can fix the conflict is a
+//!   committed one rescinded.
+//! * **Commit point.** The next observation is committed when the executive is handed the first
+//!   step leading to it (its traverse); the executive owns the steps up to it (the "frozen"
+//!   prefix), which repairs do not re-order.
+//! * **Process updates.** The planner learns a solar scale from the measured battery against its
+//!   own prediction and assumes the shortfall relaxes back to the nominal curve with the time
+//!   constant [`SOLAR_MEMORY_S`].
 
 //!
 //! * `mod.rs`: the planner's state, its book of observation states and the Fig. 2 loop;

@@ -1,5 +1,16 @@
 //! What to add and what to shed: the strategies (the coverage preference and the baselines)
 //! and how the coverage strategy turns a ranking into one pick.
+//!
+//! The coverage planner's default, [`PickRule::PerTime`], picks by contribution per second of
+//! mission time: the service's c(o, P) over the observation's duration plus the drive time its
+//! insertion adds, and to shed c(o, E) over its duration plus the drive its removal saves. That
+//! is the coverage preference combined with CASPER's traverse-distance preference. The other
+//! rules are kept for comparison: [`PickRule::Top`] (highest contribution),
+//! [`PickRule::Probabilistic`] (the engine's suggested add, the bottom entry to shed) and
+//! [`PickRule::Paper`] (the engine's suggestions for both, the paper's rule). The deterministic
+//! picks cover more than the paper's rule (compare `covrank demo --compare --pick <rule>` runs
+//! over the same seeds): even a targeted random shed undoes good additions when CASPER repairs
+//! as often as it does here.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -46,7 +57,7 @@ pub enum PickRule {
     /// add: the service's probabilistic suggestion (the paper's rule); shed: the bottom entry
     Probabilistic,
     /// the paper's rule for both: the service's probabilistic suggestions to add and to shed
-    /// (measured: shedding at random undoes the additions; see ARCHITECTURE.md)
+    /// (a random shed undoes good additions under frequent repairs; see the module docs)
     Paper,
     /// the service's contribution per second of mission time the observation costs (its
     /// duration plus the extra drive to insert it, or the drive saved by removing it): the
