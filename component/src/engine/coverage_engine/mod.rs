@@ -36,7 +36,7 @@
 //!
 //! # Modules
 //!
-//! * `slots`: the per-observation records and the [`SlotStore`] that owns them, the value
+//! * `slots`: the per-observation records and the `SlotStore` that owns them, the value
 //!   arena and the neighbour lists;
 //! * `rankings`: the requested and pending rankings over the hot records;
 //! * `events`: validation and the path of each event;

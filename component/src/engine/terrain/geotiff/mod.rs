@@ -17,10 +17,11 @@
 //! * more than one sample per pixel (multi-band);
 //! * other compressions (JPEG, ZSTD, LERC, WebP, LZMA, fax: named with their code);
 //! * files whose strips or tiles run past the end of the file (truncated);
-//! * images larger than the [`DemLimits`] cell limit, or larger than their compressed data could
-//!   possibly decode to (the densest DEFLATE, LZW or PackBits stream sets a bound per byte), and
-//!   strips or tiles whose decoded size exceeds the limit: all checked before any allocation,
-//!   and the sample buffer is reserved fallibly, so a hostile header is an error, never an abort;
+//! * images larger than the [`DemLimits`](super::DemLimits) cell limit, or larger than their
+//!   compressed data could possibly decode to (the densest DEFLATE, LZW or PackBits stream sets a
+//!   bound per byte), and strips or tiles whose decoded size exceeds the limit: all checked
+//!   before any allocation, and the sample buffer is reserved fallibly, so a hostile header is an
+//!   error, never an abort;
 //! * non-square pixels, rotated or sheared transforms, rows that run south to north;
 //! * geographic (latitude / longitude) models, and projected or vertical units other than metres
 //!   (`ProjLinearUnitsGeoKey`, `VerticalUnitsGeoKey`), since the engine measures in metres. Units
@@ -42,7 +43,7 @@
 //! frame is local). The float32 writer adds `GDAL_NODATA = "nan"` so NaN cells read back as
 //! nodata; the u8 writer tags the nodata value it is given. Files are encoded in memory and
 //! written in one call, so an encoding error never leaves a half-written file behind
-//! ([`write`]).
+//! ([`write`](mod@write)).
 
 pub mod georef;
 pub mod nodata;
