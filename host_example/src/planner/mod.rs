@@ -23,8 +23,8 @@
 //! * **Energy repair.** A charge goes before the draining step when the predicted sun can refill
 //!   the deficit within [`MAX_CHARGE_S`]; otherwise an observation at or before the step (or the
 //!   one the draining traverse leads to) is shed. Shedding is an `Unschedule` of the pending
-//!   observation the ranker ranks lowest; only when nothing uncommitted can fix the conflict is a
-//!   committed one rescinded.
+//!   candidate the pick rule chooses from the ranking (`pick`); only when nothing uncommitted can
+//!   fix the conflict is a committed one rescinded.
 //! * **Commit point.** The next observation is committed when the executive is handed the first
 //!   step leading to it (its traverse); the executive owns the steps up to it (the "frozen"
 //!   prefix), which repairs do not re-order.
