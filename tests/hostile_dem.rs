@@ -2,28 +2,11 @@
 //! a few hundred bytes claiming 46 000 x 46 000 cells (8.5 GB of samples) in each format is one
 //! clear error and exit code 1 from `covrank viewshed` and `covrank rank`, never an abort.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-/// A fresh directory for one test's files, removed on drop.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(test: &str) -> Self {
-        let d = std::env::temp_dir().join(format!("covrank-hostile-dem-{}-{test}", std::process::id()));
-        std::fs::create_dir_all(&d).expect("temp dir");
-        Scratch(d)
-    }
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        std::fs::remove_dir_all(&self.0).ok();
-    }
-}
+mod common;
+use common::TempDir;
 
 /// `covrank args...` under `ulimit -v 4194304` (KiB: 4 GiB of address space).
 fn covrank_limited(args: &[&str]) -> Output {
@@ -82,7 +65,7 @@ fn forged_geotiff(width: u32, height: u32) -> Vec<u8> {
 }
 
 /// Writes the three hostile DEMs into `dir`: (file name, what the message must say).
-fn hostile_dems(dir: &Scratch) -> Vec<(&'static str, &'static str)> {
+fn hostile_dems(dir: &TempDir) -> Vec<(&'static str, &'static str)> {
     let tif = forged_geotiff(46_000, 46_000);
     assert!(tif.len() < 300, "the forged GeoTIFF is {} bytes", tif.len());
     std::fs::write(dir.join("huge.tif"), tif).expect("write");
@@ -110,7 +93,7 @@ fn assert_refused(out: &Output, needle: &str, what: &str) {
 
 #[test]
 fn viewshed_refuses_dems_claiming_more_cells_than_allowed_under_a_4_gib_limit() {
-    let dir = Scratch::new("viewshed");
+    let dir = TempDir::new("hostile-dem-viewshed");
     for (name, needle) in hostile_dems(&dir) {
         let dem = dir.join(name);
         let out_tif = dir.join("vs.tif");
@@ -123,7 +106,7 @@ fn viewshed_refuses_dems_claiming_more_cells_than_allowed_under_a_4_gib_limit() 
 
 #[test]
 fn rank_refuses_scenarios_on_dems_claiming_more_cells_than_allowed_under_a_4_gib_limit() {
-    let dir = Scratch::new("rank");
+    let dir = TempDir::new("hostile-dem-rank");
     for (name, needle) in hostile_dems(&dir) {
         let scenario = dir.join("s.toml");
         std::fs::write(&scenario, format!("[terrain]\ndem = {name:?}\n")).expect("write");

@@ -4,45 +4,16 @@
 //! lowered by d^2 (1 - k) / 2R.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
+
+mod common;
+use common::{TempDir, covrank, data};
 
 use covrank_component::engine::grid::{Grid, GridGeometry};
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::geotiff::{WriteOptions, write_geotiff_f32_opts};
 use covrank_component::engine::terrain::{GeoTiffCrs, read_raw_f32};
 use covrank_component::engine::visibility::{ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
-
-/// A file of the real test DEMs: `$COVRANK_TEST_DATA`, or `tests/data`.
-fn data(name: &str) -> PathBuf {
-    match std::env::var_os("COVRANK_TEST_DATA") {
-        Some(d) => PathBuf::from(d).join(name),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name),
-    }
-}
-
-/// A fresh directory for one test's files, removed on drop.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(test: &str) -> Self {
-        let d = std::env::temp_dir().join(format!("covrank-viewshed-gis-{}-{test}", std::process::id()));
-        std::fs::create_dir_all(&d).expect("temp dir");
-        Scratch(d)
-    }
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        std::fs::remove_dir_all(&self.0).ok();
-    }
-}
-
-fn covrank(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_covrank")).args(args).output().expect("covrank runs")
-}
 
 /// Runs `covrank viewshed --dem dem --out out extra...`, which must succeed; returns `out`'s bytes.
 fn viewshed(dem: &Path, out: &Path, extra: &[&str]) -> Vec<u8> {
@@ -71,7 +42,7 @@ fn volcano_with_holes() -> Grid<f32> {
 }
 
 /// Writes `grid` as a raw `.f32` + `.json` DEM named `stem` in `dir`; returns the `.f32` path.
-fn write_raw(dir: &Scratch, stem: &str, grid: &Grid<f32>) -> PathBuf {
+fn write_raw(dir: &TempDir, stem: &str, grid: &Grid<f32>) -> PathBuf {
     let g = grid.geometry();
     let p = dir.join(&format!("{stem}.f32"));
     let bytes: Vec<u8> = grid.data().iter().flat_map(|v| v.to_le_bytes()).collect();
@@ -125,7 +96,7 @@ fn lowered(terrain: &Grid<f32>, at: (f64, f64), radius: f64, k: f64) -> Grid<f32
 
 #[test]
 fn output_values_and_nodata_follow_the_options() {
-    let dir = Scratch::new("values");
+    let dir = TempDir::new("viewshed-gis-values");
     let holes = volcano_with_holes();
     let dem = write_raw(&dir, "holes", &holes);
     let want = codes(&mut SweepViewshed::new(), &holes, &holes, (305.0, 195.0), 1.5, 300.0);
@@ -168,7 +139,7 @@ fn georef_tags(p: &Path) -> (Option<Vec<u16>>, Vec<f64>, Vec<f64>) {
 
 #[test]
 fn the_geotiff_keeps_the_dem_crs_and_geotransform() {
-    let dir = Scratch::new("crs");
+    let dir = TempDir::new("viewshed-gis-crs");
     // the volcano (Maungawhau, Auckland) in NZGD2000 / New Zealand Transverse Mercator, EPSG 2193
     let mut v = volcano_with_holes();
     let geo = GridGeometry::new(v.rows(), v.cols(), 10.0, 1_757_000.0, 5_917_870.0).expect("geometry");
@@ -209,7 +180,7 @@ fn gdal_python(program: &str) -> Option<String> {
 
 #[test]
 fn gdal_reads_the_viewshed_with_the_dem_crs_geotransform_and_nodata() {
-    let dir = Scratch::new("gdal");
+    let dir = TempDir::new("viewshed-gis-gdal");
     let holes = volcano_with_holes();
     let local = dir.join("local.tif");
     covrank_component::engine::terrain::write_geotiff_f32(&local, &holes).expect("write");
@@ -264,7 +235,7 @@ fn gdal_reads_the_viewshed_with_the_dem_crs_geotransform_and_nodata() {
 
 #[test]
 fn curvature_equals_r3_on_heights_lowered_by_the_formula() {
-    let dir = Scratch::new("curvature");
+    let dir = TempDir::new("viewshed-gis-curvature");
     let v = volcano();
     let dem = data("volcano_maungawhau_10m.f32");
     let at = (305.0, 195.0);
@@ -303,7 +274,7 @@ fn curvature_equals_r3_on_heights_lowered_by_the_formula() {
 fn a_flat_plain_on_a_small_body_ends_at_its_horizon() {
     // 2 m above a level plain on a sphere of 100 km without refraction: the horizon of a point on
     // the ground is sqrt(2 R h) = 632 m away
-    let dir = Scratch::new("horizon");
+    let dir = TempDir::new("viewshed-gis-horizon");
     let g = GridGeometry::new(201, 201, 10.0, 0.0, 2010.0).expect("geometry");
     let dem = write_raw(&dir, "plain", &Grid::filled(g, 0.0f32));
     let flat = viewshed(&dem, &dir.join("flat.u8"), &["--x", "1005", "--y", "1005", "--height", "2"]);
@@ -331,7 +302,7 @@ fn a_flat_plain_on_a_small_body_ends_at_its_horizon() {
 
 #[test]
 fn bad_gis_options_are_refused_with_a_message() {
-    let dir = Scratch::new("bad");
+    let dir = TempDir::new("viewshed-gis-bad");
     let dem = data("volcano_maungawhau_10m.f32");
     let out = dir.join("v.u8");
     let cases: [(&[&str], &str); 7] = [
