@@ -1,6 +1,6 @@
 //! `covrank serve --scenario S --prefix P [--mode spin|spin-sleep|sleep] [--top-k 32]
-//! [--max-monitors 2] [--window-cells 65536] [--keyframe-ms 1000]`: builds the engine from a
-//! scenario and serves it over iceoryx2 until SIGINT/SIGTERM.
+//! [--max-monitors 2] [--window-cells 65536] [--keyframe-ms 1000] [--spin-window-us 1000]`:
+//! builds the engine from a scenario and serves it over iceoryx2 until SIGINT/SIGTERM.
 
 use std::path::PathBuf;
 
@@ -38,6 +38,10 @@ pub struct ServeArgs {
     /// publish a changed coverage matrix in full at least this often, milliseconds (0: never)
     #[arg(long, default_value_t = 1000)]
     pub keyframe_ms: u64,
+    /// spin-sleep mode: how long the loop busy-polls after the last message before it sleeps,
+    /// microseconds
+    #[arg(long, default_value_t = 1000)]
+    pub spin_window_us: u64,
 }
 
 /// `--mode`
@@ -45,7 +49,7 @@ pub struct ServeArgs {
 pub enum ModeArg {
     /// busy-poll (benchmarks)
     Spin,
-    /// busy-poll for 1 ms after the last message, then sleep
+    /// busy-poll for the spin window (`--spin-window-us`) after the last message, then sleep
     SpinSleep,
     /// sleep on the WaitSet
     Sleep,
@@ -68,6 +72,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     config.max_monitors = args.max_monitors;
     config.window_cells = args.window_cells;
     config.keyframe_interval = std::time::Duration::from_millis(args.keyframe_ms);
+    config.spin_window = std::time::Duration::from_micros(args.spin_window_us);
     let service = CoverageService::new(engine, config).context("starting the service")?;
     tracing::info!(prefix = %args.prefix, epoch = service.epoch(), "serving");
     let stop = service.run(|| false).context("service loop")?;
