@@ -68,6 +68,7 @@ pub fn ipc_err<E: core::fmt::Debug>(context: &'static str) -> impl FnOnce(E) -> 
 pub fn config_for(names: &ServiceNames) -> Result<Config, TransportError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(names.global_prefix.as_bytes()).map_err(ipc_err("global prefix"))?;
+    config.defaults.publish_subscribe.subscriber_expired_connection_buffer = wire::EXPIRED_CONNECTION_BUFFER;
     Ok(config)
 }
 

@@ -339,6 +339,13 @@
 // reserved for hosts that may take control: the controller plus one claiming or replacing it.
 #define COVRANK_HOST_SLOTS 2
 
+// `config.defaults.publish_subscribe.subscriber_expired_connection_buffer` of every covrank
+// node: how many disconnected publishers a subscriber keeps while their samples are unread. A
+// subscriber scans these slots and its live connections on every `receive`, so with iceoryx2's
+// default of 128 each poll of an empty stream walks 129 slots; at most [`HOST_SLOTS`]
+// publishers feed a stream, so this many suffice.
+#define COVRANK_EXPIRED_CONNECTION_BUFFER (COVRANK_HOST_SLOTS + COVRANK_MAX_BORROWED_SAMPLES)
+
 // Monitors a service takes unless configured otherwise (the descriptor says how many).
 #define COVRANK_DEFAULT_MAX_MONITORS 2
 

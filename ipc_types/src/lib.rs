@@ -1039,6 +1039,12 @@ pub const MAX_BORROWED_SAMPLES: usize = 1;
 /// Publishers of each host -> service stream, and the subscribers of each service -> host stream
 /// reserved for hosts that may take control: the controller plus one claiming or replacing it.
 pub const HOST_SLOTS: usize = 2;
+/// `config.defaults.publish_subscribe.subscriber_expired_connection_buffer` of every covrank
+/// node: how many disconnected publishers a subscriber keeps while their samples are unread. A
+/// subscriber scans these slots and its live connections on every `receive`, so with iceoryx2's
+/// default of 128 each poll of an empty stream walks 129 slots; at most [`HOST_SLOTS`]
+/// publishers feed a stream, so this many suffice.
+pub const EXPIRED_CONNECTION_BUFFER: usize = HOST_SLOTS + MAX_BORROWED_SAMPLES;
 /// Monitors a service takes unless configured otherwise (the descriptor says how many).
 pub const DEFAULT_MAX_MONITORS: usize = 2;
 /// Nodes reserved for the service itself (a running one and one restarting).

@@ -265,6 +265,8 @@ struct Core<E> {
     dirty: [Dirty; 2],
     descriptor: wire::Descriptor,
     scratch: Vec<wire::RankEntry>,
+    /// the changed window's values, row by row, before they go into the loan
+    window_values: Vec<f32>,
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
     handled: u64,
@@ -325,6 +327,7 @@ impl<E: RankingEngine> CoverageService<E> {
             dirty: [Dirty::Clean; 2],
             descriptor,
             scratch: Vec::with_capacity(2 * top_k),
+            window_values: Vec::with_capacity(config.window_cells),
             suggestion: (None, None),
             handled: 0,
             epoch,
@@ -838,8 +841,13 @@ impl<E: RankingEngine> Core<E> {
         header.flags = 0;
         (header.row0, header.col0, header.win_rows, header.win_cols) =
             (c32(w.row0), c32(w.col0), c32(w.rows), c32(w.cols));
+        // the window's rows gathered by memcpy, then one copy into the loan (a per-cell
+        // `write_from_fn` costs about 18 instructions a cell)
         let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
-        let (data, grid_cols) = (grid.data(), grid.geometry().cols);
+        self.window_values.clear();
+        for row in grid.window_rows(&w) {
+            self.window_values.extend_from_slice(row);
+        }
         let mut sample = match self.ports.windows.loan_slice_uninit(w.len()) {
             Ok(s) => s,
             Err(e) => {
@@ -849,19 +857,7 @@ impl<E: RankingEngine> Core<E> {
             }
         };
         *sample.user_header_mut() = header;
-        // row by row, without a division per cell when the loan is filled in order
-        let (mut row, mut col) = (0usize, 0usize);
-        let sample = sample.write_from_fn(|k| {
-            if k != row * w.cols + col {
-                (row, col) = (k / w.cols, k % w.cols);
-            }
-            let v = data[(w.row0 + row) * grid_cols + w.col0 + col];
-            col += 1;
-            if col == w.cols {
-                (row, col) = (row + 1, 0);
-            }
-            v
-        });
+        let sample = sample.write_from_slice(&self.window_values);
         match sample.send() {
             Ok(_) => self.published[i] = Some(version),
             Err(e) => {
