@@ -34,6 +34,9 @@ use iceoryx2::prelude::*;
 
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
 
+mod loan;
+pub use loan::GridLoan;
+
 /// Errors of the client.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
