@@ -7,7 +7,7 @@
 use core::ffi::{CStr, c_char};
 use std::time::Duration;
 
-use covrank_component::client::{Client, ClientConfig, GridLoan, Observation, Ranking, Role, WaitMode};
+use covrank_component::client::{Client, ClientConfig, ClientError, GridLoan, Observation, Ranking, Role, WaitMode};
 use covrank_ipc_types::{self as wire, GridKind, GridScope, Matrix, Window};
 
 use crate::handle::{self, Kind};
@@ -220,6 +220,24 @@ unsafe fn keep(h: &mut covrank_client, r: Ranking, out: *mut wire::RankingHeader
     h.ranking = Some(r);
 }
 
+/// The failure of a wait. A timeout while the service is dead becomes
+/// `COVRANK_ERROR_SERVICE_GONE`: iceoryx2 reports a dead node's notifier only once someone cleans
+/// the dead node up, so a timed-out wait runs the cleanup and takes in the event it raises.
+fn waited(h: &mut covrank_client, e: ClientError) -> Fail {
+    if matches!(e, ClientError::Timeout(..)) && !h.client.service_gone() {
+        h.client.cleanup_dead_nodes();
+        let after = Some((h.client.epoch(), u64::MAX));
+        let _ = h.client.next_ranking(after, Duration::from_millis(20));
+    }
+    if h.client.service_gone() && matches!(e, ClientError::Timeout(..) | ClientError::ServiceGone) {
+        return Fail::new(
+            covrank_result::COVRANK_ERROR_SERVICE_GONE,
+            format!("{e}; the service is gone (its notifier died): restart it, then resync"),
+        );
+    }
+    Fail::from(e)
+}
+
 // ---------------------------------------------------------------------------------------------
 // The library
 
@@ -279,7 +297,7 @@ pub unsafe extern "C" fn covrank_last_error_detail(buf: *mut c_char, cap: usize,
                 core::ptr::copy_nonoverlapping(s.as_ptr(), buf.cast::<u8>(), n - 1);
                 buf.add(n - 1).write(0);
             }
-            covrank_result::COVRANK_OK
+            covrank_result::COVRANK_RESULT_OK
         })
     })
 }
@@ -342,7 +360,9 @@ pub unsafe extern "C" fn covrank_client_connect(
             config.role = match o.role {
                 COVRANK_ROLE_CONTROL => Role::Control,
                 COVRANK_ROLE_MONITOR => Role::Monitor,
-                r => return Err(Fail::arg(format!("role {r} is neither COVRANK_ROLE_CONTROL nor COVRANK_ROLE_MONITOR"))),
+                r => {
+                    return Err(Fail::arg(format!("role {r} is neither COVRANK_ROLE_CONTROL nor COVRANK_ROLE_MONITOR")));
+                }
             };
             config.wait = match o.wait {
                 COVRANK_WAIT_SLEEP => WaitMode::Sleep,
@@ -504,7 +524,7 @@ unsafe fn id_event(
     client: *mut covrank_client,
     id: u32,
     sequence: *mut u64,
-    send: fn(&mut Client, u32) -> Result<u64, covrank_component::client::ClientError>,
+    send: fn(&mut Client, u32) -> Result<u64, ClientError>,
 ) -> covrank_result {
     guard(|| {
         // SAFETY: registry-checked.
@@ -523,7 +543,11 @@ unsafe fn id_event(
 /// # Safety
 /// `client` as in `covrank_client_free`; `sequence` is NULL or valid for a write.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn covrank_client_schedule(client: *mut covrank_client, id: u32, sequence: *mut u64) -> covrank_result {
+pub unsafe extern "C" fn covrank_client_schedule(
+    client: *mut covrank_client,
+    id: u32,
+    sequence: *mut u64,
+) -> covrank_result {
     // SAFETY: the caller's guarantees are this function's.
     unsafe { id_event(client, id, sequence, Client::schedule) }
 }
@@ -535,7 +559,11 @@ pub unsafe extern "C" fn covrank_client_schedule(client: *mut covrank_client, id
 /// # Safety
 /// `client` as in `covrank_client_free`; `sequence` is NULL or valid for a write.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn covrank_client_unschedule(client: *mut covrank_client, id: u32, sequence: *mut u64) -> covrank_result {
+pub unsafe extern "C" fn covrank_client_unschedule(
+    client: *mut covrank_client,
+    id: u32,
+    sequence: *mut u64,
+) -> covrank_result {
     // SAFETY: the caller's guarantees are this function's.
     unsafe { id_event(client, id, sequence, Client::unschedule) }
 }
@@ -547,7 +575,11 @@ pub unsafe extern "C" fn covrank_client_unschedule(client: *mut covrank_client, 
 /// # Safety
 /// `client` as in `covrank_client_free`; `sequence` is NULL or valid for a write.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn covrank_client_commit(client: *mut covrank_client, id: u32, sequence: *mut u64) -> covrank_result {
+pub unsafe extern "C" fn covrank_client_commit(
+    client: *mut covrank_client,
+    id: u32,
+    sequence: *mut u64,
+) -> covrank_result {
     // SAFETY: the caller's guarantees are this function's.
     unsafe { id_event(client, id, sequence, Client::commit) }
 }
@@ -559,7 +591,11 @@ pub unsafe extern "C" fn covrank_client_commit(client: *mut covrank_client, id: 
 /// # Safety
 /// `client` as in `covrank_client_free`; `sequence` is NULL or valid for a write.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn covrank_client_execute(client: *mut covrank_client, id: u32, sequence: *mut u64) -> covrank_result {
+pub unsafe extern "C" fn covrank_client_execute(
+    client: *mut covrank_client,
+    id: u32,
+    sequence: *mut u64,
+) -> covrank_result {
     // SAFETY: the caller's guarantees are this function's.
     unsafe { id_event(client, id, sequence, Client::execute) }
 }
@@ -571,7 +607,11 @@ pub unsafe extern "C" fn covrank_client_execute(client: *mut covrank_client, id:
 /// # Safety
 /// `client` as in `covrank_client_free`; `sequence` is NULL or valid for a write.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn covrank_client_rescind(client: *mut covrank_client, id: u32, sequence: *mut u64) -> covrank_result {
+pub unsafe extern "C" fn covrank_client_rescind(
+    client: *mut covrank_client,
+    id: u32,
+    sequence: *mut u64,
+) -> covrank_result {
     // SAFETY: the caller's guarantees are this function's.
     unsafe { id_event(client, id, sequence, Client::rescind) }
 }
@@ -583,7 +623,11 @@ pub unsafe extern "C" fn covrank_client_rescind(client: *mut covrank_client, id:
 /// # Safety
 /// `client` as in `covrank_client_free`; `sequence` is NULL or valid for a write.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn covrank_client_withdraw(client: *mut covrank_client, id: u32, sequence: *mut u64) -> covrank_result {
+pub unsafe extern "C" fn covrank_client_withdraw(
+    client: *mut covrank_client,
+    id: u32,
+    sequence: *mut u64,
+) -> covrank_result {
     // SAFETY: the caller's guarantees are this function's.
     unsafe { id_event(client, id, sequence, Client::withdraw) }
 }
@@ -633,7 +677,7 @@ pub unsafe extern "C" fn covrank_client_wait_answer(
     guard(|| {
         // SAFETY: registry-checked.
         let h = unsafe { self::client(client, true) }?;
-        let a = h.client.wait_answer(sequence, ms(timeout_ms))?;
+        let a = h.client.wait_answer(sequence, ms(timeout_ms)).map_err(|e| waited(h, e))?;
         // SAFETY: the caller's guarantee.
         unsafe { put(answer, a) };
         Client::accepted(&a)?;
@@ -661,7 +705,7 @@ pub unsafe extern "C" fn covrank_client_wait_ranking(
     guard(|| {
         // SAFETY: registry-checked.
         let h = unsafe { self::client(client, true) }?;
-        let r = h.client.wait_ranking(sequence, full != 0, ms(timeout_ms))?;
+        let r = h.client.wait_ranking(sequence, full != 0, ms(timeout_ms)).map_err(|e| waited(h, e))?;
         // SAFETY: the caller's guarantee.
         unsafe { keep(h, r, header) };
         Ok(())
@@ -689,11 +733,11 @@ pub unsafe extern "C" fn covrank_client_call(
         // SAFETY: registry-checked.
         let h = unsafe { self::client(client, true) }?;
         let t = ms(timeout_ms);
-        let a = h.client.wait_answer(sequence, t)?;
+        let a = h.client.wait_answer(sequence, t).map_err(|e| waited(h, e))?;
         // SAFETY: the caller's guarantee.
         unsafe { put(answer, a) };
         Client::accepted(&a)?;
-        let r = h.client.wait_ranking(sequence, false, t)?;
+        let r = h.client.wait_ranking(sequence, false, t).map_err(|e| waited(h, e))?;
         // SAFETY: the caller's guarantee.
         unsafe { keep(h, r, header) };
         Ok(())
@@ -716,7 +760,7 @@ pub unsafe extern "C" fn covrank_client_full_ranking(
     guard(|| {
         // SAFETY: registry-checked.
         let h = unsafe { self::client(client, true) }?;
-        let r = h.client.full_ranking(ms(timeout_ms))?;
+        let r = h.client.full_ranking(ms(timeout_ms)).map_err(|e| waited(h, e))?;
         // SAFETY: the caller's guarantee.
         unsafe { keep(h, r, header) };
         Ok(())
@@ -740,7 +784,7 @@ pub unsafe extern "C" fn covrank_client_resync(
     guard(|| {
         // SAFETY: registry-checked.
         let h = unsafe { self::client(client, true) }?;
-        let r = h.client.resync(ms(timeout_ms))?;
+        let r = h.client.resync(ms(timeout_ms)).map_err(|e| waited(h, e))?;
         // SAFETY: the caller's guarantee.
         unsafe { keep(h, r, header) };
         Ok(())
@@ -758,7 +802,7 @@ pub unsafe extern "C" fn covrank_client_release(client: *mut covrank_client, tim
     guard(|| {
         // SAFETY: registry-checked.
         let h = unsafe { self::client(client, true) }?;
-        Ok(h.client.release(ms(timeout_ms))?)
+        h.client.release(ms(timeout_ms)).map_err(|e| waited(h, e))
     })
 }
 
@@ -847,7 +891,13 @@ pub unsafe extern "C" fn covrank_client_loan_grid(
             return Err(Fail::null("window"));
         }
         if loan.is_null() || values.is_null() || len.is_null() {
-            return Err(Fail::null(if loan.is_null() { "loan" } else if values.is_null() { "values" } else { "len" }));
+            return Err(Fail::null(if loan.is_null() {
+                "loan"
+            } else if values.is_null() {
+                "values"
+            } else {
+                "len"
+            }));
         }
         let (k, s) = grid_kind(kind, scope)?;
         // SAFETY: non-null and initialised (the caller's guarantee); plain data, copied.
@@ -973,7 +1023,7 @@ pub unsafe extern "C" fn covrank_client_wait_coverage(client: *mut covrank_clien
         let header = h.ranking.as_ref().map(|r| r.header).ok_or_else(|| {
             Fail::new(covrank_result::COVRANK_ERROR_NO_DATA, "no ranking received yet (wait for one first)")
         })?;
-        Ok(h.client.wait_coverage(&header, ms(timeout_ms))?)
+        h.client.wait_coverage(&header, ms(timeout_ms)).map_err(|e| waited(h, e))
     })
 }
 
@@ -1011,7 +1061,8 @@ pub unsafe extern "C" fn covrank_coverage_acquire(
         let view = h.client.coverage_view(m).ok_or_else(|| {
             Fail::new(covrank_result::COVRANK_ERROR_NO_DATA, format!("no full {m} grid received yet"))
         })?;
-        let v = covrank_coverage_view { header: *view.header(), values: view.values().as_ptr(), len: view.values().len() };
+        let v =
+            covrank_coverage_view { header: *view.header(), values: view.values().as_ptr(), len: view.values().len() };
         // SAFETY: checked non-null; valid for a write (the caller's guarantee).
         unsafe { out.write(v) };
         h.held[i] = true;

@@ -45,7 +45,11 @@ fn check(map: &HashMap<usize, Entry>, addr: usize, kind: Kind, what: &str) -> Re
         Some(e) if e.kind == kind && e.thread == std::thread::current().id() => Ok(()),
         Some(e) if e.kind == kind => Err(Fail::new(
             covrank_result::COVRANK_ERROR_WRONG_THREAD,
-            format!("{what} {addr:#x} was created on thread {:?}, called from {:?}", e.thread, std::thread::current().id()),
+            format!(
+                "{what} {addr:#x} was created on thread {:?}, called from {:?}",
+                e.thread,
+                std::thread::current().id()
+            ),
         )),
         _ => Err(Fail::new(
             covrank_result::COVRANK_ERROR_INVALID_HANDLE,
@@ -117,7 +121,10 @@ mod tests {
         // SAFETY: refused before any dereference (freed).
         let freed = unsafe { get(p, Kind::Client, "client") };
         assert_eq!(freed.err().map(|f| f.code), Some(covrank_result::COVRANK_ERROR_INVALID_HANDLE));
-        assert_eq!(take(p, Kind::Client, "client").err().map(|f| f.code), Some(covrank_result::COVRANK_ERROR_INVALID_HANDLE));
+        assert_eq!(
+            take(p, Kind::Client, "client").err().map(|f| f.code),
+            Some(covrank_result::COVRANK_ERROR_INVALID_HANDLE)
+        );
         assert!(take(core::ptr::null_mut::<u32>(), Kind::Client, "client").ok().is_some_and(|v| v.is_none()));
     }
 }

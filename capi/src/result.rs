@@ -8,7 +8,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use covrank_component::client::ClientError;
 use covrank_component::transport::TransportError;
 
-/// What a covrank call did. `COVRANK_OK` is 0; every failure has a value in covrank's own range
+/// What a covrank call did. `COVRANK_RESULT_OK` is 0; every failure has a value in covrank's own range
 /// `0x436F7601 ..= 0x436F76FF` ("Cov" + a byte), so it cannot be mistaken for an errno or
 /// another library's code. `covrank_result_message` names each; `covrank_last_error_detail`
 /// gives the detail of the calling thread's last failure.
@@ -16,8 +16,8 @@ use covrank_component::transport::TransportError;
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum covrank_result {
-    /// success
-    COVRANK_OK = 0,
+    /// success (0, the value of the wire's `COVRANK_OK` answer code too)
+    COVRANK_RESULT_OK = 0,
     /// a required pointer argument was NULL
     COVRANK_ERROR_NULL_PARAMETER = 0x436F_7601,
     /// the handle is not a live handle of this kind (destroyed, or never created)
@@ -69,7 +69,7 @@ use covrank_result::*;
 impl covrank_result {
     /// Every value, in code order.
     const ALL: [covrank_result; 23] = [
-        COVRANK_OK,
+        COVRANK_RESULT_OK,
         COVRANK_ERROR_NULL_PARAMETER,
         COVRANK_ERROR_INVALID_HANDLE,
         COVRANK_ERROR_WRONG_THREAD,
@@ -97,7 +97,7 @@ impl covrank_result {
     /// The static, NUL-terminated message of a code.
     pub const fn message(self) -> &'static core::ffi::CStr {
         match self {
-            COVRANK_OK => c"ok",
+            COVRANK_RESULT_OK => c"ok",
             COVRANK_ERROR_NULL_PARAMETER => c"a required pointer argument was NULL",
             COVRANK_ERROR_INVALID_HANDLE => c"not a live covrank handle of this kind (destroyed or never created)",
             COVRANK_ERROR_WRONG_THREAD => c"the handle belongs to another thread",
@@ -207,7 +207,7 @@ pub(crate) fn guard(f: impl FnOnce() -> Result<(), Fail>) -> covrank_result {
     match catch_unwind(AssertUnwindSafe(f)) {
         Ok(Ok(())) => {
             set_last_error("");
-            COVRANK_OK
+            COVRANK_RESULT_OK
         }
         Ok(Err(fail)) => {
             tracing::debug!(code = ?fail.code, detail = %fail.detail, "covrank C call failed");
@@ -251,7 +251,7 @@ mod tests {
         let mut seen = std::collections::HashSet::new();
         for r in covrank_result::ALL {
             assert!(seen.insert(r as u32));
-            assert!(r == COVRANK_OK || (0x436F_7601..=0x436F_76FF).contains(&(r as u32)), "{r:?}");
+            assert!(r == COVRANK_RESULT_OK || (0x436F_7601..=0x436F_76FF).contains(&(r as u32)), "{r:?}");
             assert_eq!(covrank_result::from_code(r as u32), Some(r));
             assert!(!r.message().is_empty());
         }
@@ -263,7 +263,7 @@ mod tests {
         let r = guard(|| panic!("boom"));
         assert_eq!(r, COVRANK_ERROR_PANIC);
         with_last_error(|s| assert!(s.contains("boom"), "{s}"));
-        assert_eq!(guard(|| Ok(())), COVRANK_OK);
+        assert_eq!(guard(|| Ok(())), COVRANK_RESULT_OK);
         with_last_error(|s| assert_eq!(s, ""));
         assert_eq!(guard_value(3, || panic!("value")), 3);
         with_last_error(|s| assert!(s.contains("value"), "{s}"));

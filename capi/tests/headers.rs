@@ -33,20 +33,28 @@ fn check(relative: &str, fresh: &str) {
 fn covrank_h_is_current() {
     let dir = crate_dir();
     let config = cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("cbindgen.toml parses");
-    let bindings =
-        cbindgen::Builder::new().with_crate(&dir).with_config(config).generate().expect("cbindgen generates the header");
+    let bindings = cbindgen::Builder::new()
+        .with_crate(&dir)
+        .with_config(config)
+        .generate()
+        .expect("cbindgen generates the header");
     let mut out = Vec::new();
     bindings.write(&mut out);
     let fresh = String::from_utf8(out).expect("the header is UTF-8");
     assert!(fresh.contains("#include \"covrank_ipc.h\""));
-    for f in ["covrank_client_connect", "covrank_client_loan_grid", "covrank_coverage_acquire", "covrank_result_message"] {
+    for f in
+        ["covrank_client_connect", "covrank_client_loan_grid", "covrank_coverage_acquire", "covrank_result_message"]
+    {
         assert!(fresh.contains(f), "{f} missing from covrank.h");
     }
     check("component/include/covrank.h", &fresh);
 }
 
-/// (C type, Rust size, Rust alignment, [(field, offset)]) of every wire type.
-fn layouts() -> Vec<(&'static str, usize, usize, Vec<(&'static str, usize)>)> {
+/// (C type, Rust size, Rust alignment, [(field, offset)]) of a wire type.
+type Layout = (&'static str, usize, usize, Vec<(&'static str, usize)>);
+
+/// The layout of every wire type.
+fn layouts() -> Vec<Layout> {
     use core::mem::{align_of, offset_of, size_of};
     macro_rules! ty {
         ($rust:ty, $c:literal, [$($field:ident),* $(,)?]) => {
@@ -54,30 +62,118 @@ fn layouts() -> Vec<(&'static str, usize, usize, Vec<(&'static str, usize)>)> {
         };
     }
     vec![
-        ty!(ObservationEvent, "covrank_observation_event_t", [sequence, host, x, y, azimuth_deg, cost, id, kind, instrument]),
-        ty!(GridHeader, "covrank_grid_header_t", [sequence, host, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]),
+        ty!(
+            ObservationEvent,
+            "covrank_observation_event_t",
+            [sequence, host, x, y, azimuth_deg, cost, id, kind, instrument]
+        ),
+        ty!(
+            GridHeader,
+            "covrank_grid_header_t",
+            [sequence, host, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]
+        ),
         ty!(Request, "covrank_request_t", [sequence, host, kind, _pad]),
-        ty!(Answer, "covrank_answer_t", [sequence, host, epoch, expected_sequence, holder, code, field, flags, _pad, field_name]),
+        ty!(
+            Answer,
+            "covrank_answer_t",
+            [sequence, host, epoch, expected_sequence, holder, code, field, flags, _pad, field_name]
+        ),
         ty!(RankEntry, "covrank_rank_entry_t", [contribution, cost, id, state, _pad]),
-        ty!(RankingHeader, "covrank_ranking_header_t", [
-            epoch, host, last_sequence, ranking_number, executed_version, pending_version, executed_score, pending_score,
-            upper_bound, suggested_add, suggested_shed, requested, pending, committed, executed, n_requested, n_pending,
-            upper_bound_k, flags,
-        ]),
-        ty!(CoverageHeader, "covrank_coverage_header_t", [
-            epoch, version, base_version, last_sequence, score, cell_size, origin_x, origin_y, rows, cols, row0, col0,
-            win_rows, win_cols, matrix, flags, _pad,
-        ]),
+        ty!(
+            RankingHeader,
+            "covrank_ranking_header_t",
+            [
+                epoch,
+                host,
+                last_sequence,
+                ranking_number,
+                executed_version,
+                pending_version,
+                executed_score,
+                pending_score,
+                upper_bound,
+                suggested_add,
+                suggested_shed,
+                requested,
+                pending,
+                committed,
+                executed,
+                n_requested,
+                n_pending,
+                upper_bound_k,
+                flags,
+            ]
+        ),
+        ty!(
+            CoverageHeader,
+            "covrank_coverage_header_t",
+            [
+                epoch,
+                version,
+                base_version,
+                last_sequence,
+                score,
+                cell_size,
+                origin_x,
+                origin_y,
+                rows,
+                cols,
+                row0,
+                col0,
+                win_rows,
+                win_cols,
+                matrix,
+                flags,
+                _pad,
+            ]
+        ),
         ty!(ProfileKnot, "covrank_profile_knot_t", [distance, quality]),
-        ty!(InstrumentInfo, "covrank_instrument_info_t", [
-            name, mast_height, target_height, fov_deg, min_elevation_deg, max_elevation_deg, index, knot_count, flags, _pad,
-            knots,
-        ]),
-        ty!(Descriptor, "covrank_descriptor_t", [
-            wire_version, instrument_count, crate_version, epoch, controller, cell_size, origin_x, origin_y, rows, cols,
-            top_k, max_monitors, event_buffer, grid_buffer, request_buffer, answer_buffer, ranking_buffer, window_buffer,
-            window_cells, keyframe_interval_ms, height_frame, _pad, instruments,
-        ]),
+        ty!(
+            InstrumentInfo,
+            "covrank_instrument_info_t",
+            [
+                name,
+                mast_height,
+                target_height,
+                fov_deg,
+                min_elevation_deg,
+                max_elevation_deg,
+                index,
+                knot_count,
+                flags,
+                _pad,
+                knots,
+            ]
+        ),
+        ty!(
+            Descriptor,
+            "covrank_descriptor_t",
+            [
+                wire_version,
+                instrument_count,
+                crate_version,
+                epoch,
+                controller,
+                cell_size,
+                origin_x,
+                origin_y,
+                rows,
+                cols,
+                top_k,
+                max_monitors,
+                event_buffer,
+                grid_buffer,
+                request_buffer,
+                answer_buffer,
+                ranking_buffer,
+                window_buffer,
+                window_cells,
+                keyframe_interval_ms,
+                height_frame,
+                _pad,
+                instruments,
+            ]
+        ),
     ]
 }
 
@@ -92,7 +188,8 @@ fn header_fields(header: &str) -> Vec<(String, Vec<String>)> {
             if let Some(name) = line.strip_prefix("} ").and_then(|l| l.strip_suffix(';')) {
                 out.push((name.to_owned(), current.take().unwrap_or_default()));
             } else if let Some(decl) = line.strip_suffix(';').filter(|l| !l.starts_with("//")) {
-                let name = decl.rsplit(' ').next().unwrap_or("").split('[').next().unwrap_or("").trim_start_matches('*');
+                let name =
+                    decl.rsplit(' ').next().unwrap_or("").split('[').next().unwrap_or("").trim_start_matches('*');
                 fields.push(name.to_owned());
             }
         }
