@@ -100,6 +100,9 @@ impl Client {
     /// [`Client::pending_coverage`] receive first.
     pub fn coverage_view(&self, matrix: wire::Matrix) -> Option<CoverageView<'_>> {
         let view = &self.views[usize::from(matrix == wire::Matrix::Pending)];
-        view.header.as_ref().filter(|h| h.epoch == self.epoch).map(|header| CoverageView { header, values: &view.values })
+        view.header
+            .as_ref()
+            .filter(|h| h.epoch == self.epoch)
+            .map(|header| CoverageView { header, values: &view.values })
     }
 }
