@@ -44,7 +44,7 @@ fn write_scenario(dir: &Path, size: usize, n: usize) -> PathBuf {
          mast_height = 1.5\nfov_deg = 360.0\nr0 = 0.6\nr1 = 6.0\nq1 = 0.5\nr2 = 9.0\nq_spread = 0.2\n"
     );
     for id in 1..=n {
-        let (x, y) = (next() * side, -next() * side);
+        let (x, y) = (next() * side, next() * side);
         let state = if next() < 0.3 { "pending" } else { "requested" };
         s.push_str(&format!(
             "\n[[observation]]\nid = {id}\ninstrument = \"navcam\"\nx = {x}\ny = {y}\nstate = \"{state}\"\n"
