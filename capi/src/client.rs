@@ -361,7 +361,9 @@ pub unsafe extern "C" fn covrank_client_connect(
                 COVRANK_ROLE_CONTROL => Role::Control,
                 COVRANK_ROLE_MONITOR => Role::Monitor,
                 r => {
-                    return Err(Fail::arg(format!("role {r} is neither COVRANK_ROLE_CONTROL nor COVRANK_ROLE_MONITOR")));
+                    return Err(Fail::arg(format!(
+                        "role {r} is neither COVRANK_ROLE_CONTROL nor COVRANK_ROLE_MONITOR"
+                    )));
                 }
             };
             config.wait = match o.wait {

@@ -200,37 +200,30 @@ fn panic_text(p: &(dyn core::any::Any + Send)) -> &str {
     p.downcast_ref::<&str>().copied().or_else(|| p.downcast_ref::<String>().map(String::as_str)).unwrap_or("?")
 }
 
-/// The panic boundary of every exported function that returns a result: runs `f`, records the
-/// detail of a failure (or clears it on success) and turns a panic into `COVRANK_ERROR_PANIC`.
-/// Nothing unwinds into C.
-pub(crate) fn guard(f: impl FnOnce() -> Result<(), Fail>) -> covrank_result {
-    match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(Ok(())) => {
-            set_last_error("");
-            COVRANK_RESULT_OK
-        }
-        Ok(Err(fail)) => {
-            tracing::debug!(code = ?fail.code, detail = %fail.detail, "covrank C call failed");
-            set_last_error(&fail.detail);
-            fail.code
-        }
-        Err(p) => {
-            let detail = format!("panic caught at the C boundary: {}", panic_text(p.as_ref()));
-            tracing::error!("{detail}");
-            set_last_error(&detail);
-            COVRANK_ERROR_PANIC
-        }
-    }
-}
-
-/// The panic boundary of exported functions that return a value (`fallback` after a panic) and
-/// leave the last error alone.
+/// The panic boundary: the one place that catches a panic. Runs `f`; after a panic, records
+/// its message as this thread's detail and returns `fallback`. Nothing unwinds into C.
 pub(crate) fn guard_value<T>(fallback: T, f: impl FnOnce() -> T) -> T {
     catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|p| {
         let detail = format!("panic caught at the C boundary: {}", panic_text(p.as_ref()));
         tracing::error!("{detail}");
         set_last_error(&detail);
         fallback
+    })
+}
+
+/// [`guard_value`] for the functions that return a result: records the detail of a failure (or
+/// clears it on success); a panic is `COVRANK_ERROR_PANIC`.
+pub(crate) fn guard(f: impl FnOnce() -> Result<(), Fail>) -> covrank_result {
+    guard_value(COVRANK_ERROR_PANIC, || match f() {
+        Ok(()) => {
+            set_last_error("");
+            COVRANK_RESULT_OK
+        }
+        Err(fail) => {
+            tracing::debug!(code = ?fail.code, detail = %fail.detail, "covrank C call failed");
+            set_last_error(&fail.detail);
+            fail.code
+        }
     })
 }
 
