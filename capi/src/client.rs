@@ -919,9 +919,10 @@ pub unsafe extern "C" fn covrank_client_loan_grid(
     })
 }
 
-/// Sends a loaned grid (consumed, whatever the result: its pointer dangles afterwards); writes
-/// the message's sequence number to `sequence` (if not NULL). A loan of another client is
-/// refused with `COVRANK_ERROR_BAD_GRID` (and discarded).
+/// Sends a loaned grid; writes the message's sequence number to `sequence` (if not NULL). Once
+/// both handles are valid the loan is consumed, whatever the result (its pointer dangles
+/// afterwards); a NULL or invalid `client` or `loan` leaves it as it was. A loan of another
+/// client is refused with `COVRANK_ERROR_BAD_GRID` (and discarded).
 ///
 /// Call from the client's thread.
 ///

@@ -470,9 +470,10 @@ covrank_result_t covrank_client_loan_grid(covrank_client *client,
                                           float **values,
                                           size_t *len);
 
-// Sends a loaned grid (consumed, whatever the result: its pointer dangles afterwards); writes
-// the message's sequence number to `sequence` (if not NULL). A loan of another client is
-// refused with `COVRANK_ERROR_BAD_GRID` (and discarded).
+// Sends a loaned grid; writes the message's sequence number to `sequence` (if not NULL). Once
+// both handles are valid the loan is consumed, whatever the result (its pointer dangles
+// afterwards); a NULL or invalid `client` or `loan` leaves it as it was. A loan of another
+// client is refused with `COVRANK_ERROR_BAD_GRID` (and discarded).
 //
 // Call from the client's thread.
 //
