@@ -30,6 +30,7 @@
 use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real};
 
+pub mod grid_lines;
 pub mod horizon;
 pub mod numeric;
 pub mod r3;

@@ -15,13 +15,6 @@ pub fn sight_line_margin(z: Real) -> Real {
     1e-9 * (1.0 + z.abs())
 }
 
-/// Integers strictly between `a` and `b`, as a half-open range.
-#[inline(always)]
-pub(super) fn strictly_between(a: Real, b: Real) -> std::ops::Range<i64> {
-    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-    (lo.floor() as i64 + 1)..(hi.ceil() as i64)
-}
-
 /// `1.5 * 2^52`: adding it to a double of magnitude below `2^51` rounds it to an integer held in
 /// the low bits of the sum's mantissa.
 pub(super) const ROUND: Real = 6_755_399_441_055_744.0;

@@ -28,7 +28,7 @@
 //!    When the post's height margin over those bounds has one sign the ray's answer is *sure*
 //!    (and stands); otherwise the post is *unsure*.
 //! 3. **Exact where unsure.** Unsure posts and posts no ray met are answered by the exact R3 test
-//!    (the arithmetic of [`visible_r3`], checked equal by a property test).
+//!    ([`visible_r3`] itself, over the one grid-line walk).
 //!
 //! The bound is first order (a minor-line crossing of a shallow ray can slide by more than a
 //! segment), so it is a tolerance rather than a proof on rugged terrain; on planes it is exact
@@ -36,10 +36,9 @@
 //! cell tested (see the tests and `BENCHMARKS.md`). All scratch lives in the struct and is
 //! reused: after the first call for a given box size [`Viewshed::compute`] does not allocate.
 
-use super::numeric::sight_line_margin;
-#[cfg(doc)]
+use super::numeric::{clamp0, sight_line_margin};
 use super::r3::visible_r3;
-use super::{SightOrigin, Viewshed, ViewshedRequest, Visibility, VisibilityError};
+use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 
@@ -208,13 +207,6 @@ fn fmax(a: Real, b: Real) -> Real {
     if a > b { a } else { b }
 }
 
-/// `v` limited to [0, hi] for a `v` that is never NaN (unlike `f64::clamp`, no panic path).
-#[inline(always)]
-fn clamp0(v: Real, hi: Real) -> Real {
-    let v = if v > 0.0 { v } else { 0.0 };
-    if v < hi { v } else { hi }
-}
-
 /// Interpolates along a grid line from post `p` (index `i` in the terrain) towards post `p + 1`
 /// (index `i + stride`) at fraction `f` in [0, 1), on a line of `len` posts; `None` if a post that
 /// matters is unknown (as R3's interpolation). Also returns how fast the height can change when
@@ -241,61 +233,6 @@ fn along(t: &[f32], i: usize, stride: usize, f: Real, p: usize, len: usize, slid
     }
     let d = b - a;
     (!d.is_nan()).then_some((a + f * d, g))
-}
-
-/// Integers strictly between `a` and `b` (an inclusive range, possibly empty), as R3.
-#[inline]
-fn integers_strictly_between(a: Real, b: Real) -> (i64, i64) {
-    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-    ((lo.floor() as i64) + 1, (hi.ceil() as i64) - 1)
-}
-
-/// R3 with exactly the arithmetic of [`visible_r3`] (the same crossings, interpolations and
-/// comparisons in the same order, so the same answer; a test checks it), minus its per-crossing
-/// library `floor` calls: each floored value has just been clamped to >= 0, where truncation is
-/// floor. The re-tests are most of the sweep's time on smooth terrain.
-pub(super) fn exact_r3(terrain: &Grid<f32>, o: &SightOrigin, row: usize, col: usize, target_z: Real) -> bool {
-    let data = terrain.data();
-    let cols = terrain.cols();
-    let (tr, tc) = (row as Real, col as Real);
-    let (dr, dc, dz) = (tr - o.row, tc - o.col, target_z - o.z);
-    let last_row = (terrain.rows() - 1) as Real;
-    let last_col = (cols - 1) as Real;
-    // vertical grid lines (constant column)
-    let (k_lo, k_hi) = integers_strictly_between(o.col, tc);
-    for k in k_lo..=k_hi {
-        let t = (k as Real - o.col) / dc;
-        if t <= 0.0 || t >= 1.0 {
-            continue;
-        }
-        let y = (o.row + t * dr).clamp(0.0, last_row);
-        let r0 = y as usize;
-        let f = y - r0 as Real;
-        let a = data[r0 * cols + k as usize] as Real;
-        let h = if f == 0.0 { a } else { a + f * (data[(r0 + 1) * cols + k as usize] as Real - a) };
-        // a NaN post gives a NaN height, which compares false: skipped, as R3
-        if h > o.z + t * dz {
-            return false;
-        }
-    }
-    // horizontal grid lines (constant row)
-    let (j_lo, j_hi) = integers_strictly_between(o.row, tr);
-    for j in j_lo..=j_hi {
-        let t = (j as Real - o.row) / dr;
-        if t <= 0.0 || t >= 1.0 {
-            continue;
-        }
-        let x = (o.col + t * dc).clamp(0.0, last_col);
-        let c0 = x as usize;
-        let f = x - c0 as Real;
-        let row_start = j as usize * cols;
-        let a = data[row_start + c0] as Real;
-        let h = if f == 0.0 { a } else { a + f * (data[row_start + c0 + 1] as Real - a) };
-        if h > o.z + t * dz {
-            return false;
-        }
-    }
-    true
 }
 
 /// Casts one ray from the observer to the post at major `pm`, minor `pn`, recording for each post
@@ -564,7 +501,7 @@ impl Viewshed for RayViewshed {
                             RAY_HIDDEN => Visibility::Hidden,
                             _ => {
                                 self.stats.exact += 1;
-                                if exact_r3(terrain, &o, r, c, ground as Real + req.target_height) {
+                                if visible_r3(terrain, &o, r, c, ground as Real + req.target_height) {
                                     Visibility::Visible
                                 } else {
                                     Visibility::Hidden
@@ -660,50 +597,6 @@ mod tests {
         s.compute(&t, &req, &mut out).expect("valid");
         assert!(out.iter().all(|&v| v == Visibility::Beyond.code()));
         assert_eq!(s.stats().rays, 0);
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, .. Default::default() })]
-
-        #[test]
-        fn the_fast_exact_test_is_r3(
-            rows in 1usize..30, cols in 1usize..30, seed in proptest::prelude::any::<u64>(),
-            fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..4.0, th in 0.0f64..1.0,
-        ) {
-            let mut x = seed | 1;
-            let g = GridGeometry::new(rows, cols, 1.0, 0.0, rows as f64).expect("geometry");
-            let data = (0..rows * cols)
-                .map(|_| {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                    let v = (x % 1000) as f32 / 100.0;
-                    if x % 29 == 0 { f32::NAN } else if x % 7 == 0 { v.round() } else { v }
-                })
-                .collect();
-            let t = Grid::from_vec(g, data).expect("grid");
-            // continuous observers, and exactly on posts and cell edges
-            let quantise = |v: f64, n: usize| if seed % 3 == 0 { (v * n as f64).round() / n as f64 } else { v };
-            let o = SightOrigin {
-                row: quantise(fr, 2 * rows) * rows as f64 - 0.5,
-                col: quantise(fc, 2 * cols) * cols as f64 - 0.5,
-                z: 5.0 + mast,
-            };
-            for r in 0..rows {
-                for c in 0..cols {
-                    let ground = t.at(r, c);
-                    if ground.is_nan() {
-                        continue;
-                    }
-                    let tz = ground as Real + th;
-                    proptest::prop_assert_eq!(
-                        exact_r3(&t, &o, r, c, tz),
-                        super::super::r3::visible_r3(&t, &o, r, c, tz),
-                        "cell ({}, {}) from {:?}", r, c, o
-                    );
-                }
-            }
-        }
     }
 
     #[test]

@@ -1,0 +1,297 @@
+//! The production viewshed: a one-pass propagation over the window in order of distance from
+//! the observer (in the spirit of Franklin's XDraw and Wang et al. 2000) that carries, instead
+//! of an interpolated horizon, *where* each cell's horizon lies, and evaluates R3's own
+//! crossings there for the cells behind it.
+//!
+//! # Algorithm
+//!
+//! For a target `T`, R3 asks whether any grid-line crossing of the segment from the eye to `T`
+//! lies above the segment; in slope form, whether `Y(T)`, the maximum over the crossings of
+//! `(h - z) / t` (`t` the crossing's parameter along the segment), exceeds `T`'s own height over
+//! the eye. Let the major axis of `T` be the one along which it lies farther from the eye
+//! (distance `u`). The segment crosses the previous major line (`u - 1`) at a point `P` between
+//! two posts `a` and `b` of that line. Each answered cell keeps `t*`, the parameter of the
+//! crossing that gave its horizon (its "ridge"). `T` evaluates exactly, on its own segment:
+//!
+//! * the crossing at `P` (R3's interpolation of `a` and `b`), and
+//! * for each of `a` and `b`, the crossing with the major line nearest that post's ridge (at
+//!   major distance `t* (u - 1)`): the ridge that hides the neighbours most likely hides `T`.
+//!
+//! The largest of these is `T`'s horizon estimate and its `t*` goes on to the cells behind.
+//! Every term is one of R3's crossings of `T`'s own segment, so the estimate never exceeds
+//! `Y(T)`: a cell answered hidden **is** hidden (exactly, up to a rounding margin whose ties go
+//! to R3 itself); a visible answer can only be wrong where `T`'s ridge is none of its
+//! neighbours', rare on terrain (the tests bound the share of such cells on the DEMs of
+//! `tests/data` and the synthetic site, `BENCHMARKS.md` reports it; planes and bowls agree
+//! exactly). Because a cell's neighbours are those its box holds, the answer for such a rare
+//! cell can depend on the box the viewshed runs over; R3's never does.
+//! Cells within 3 lines of the eye get their exact horizon (and ridge) from R3's crossings.
+//! O(1) per cell: at most three crossings, no divisions, no float-to-int conversions.
+//!
+//! Cells are visited by growing a rectangle around the observer's cell one row or column at a
+//! time, always the one nearest the eye, so every cell's `a` and `b` (strictly nearer along the
+//! major axis) come first; the box's heights and ridges are held in both layouts so a row line
+//! and a column line each read contiguous memory, each line copying into its layout, when it is
+//! reached, only the heights its crossings can read (the disc's cells about once in all; no
+//! copy or transpose of the whole box). The box holds heights over the eye as f64, so a
+//! crossing neither converts nor subtracts. Lines that need no clamp at the box's edge (the
+//! common case) carry `P` and the ridge crossings from cell to cell; one cell kernel serves them
+//! and the lines at the box's edge ([`kernel`]). Boxes under 48 x 48 cells go to the ray sweep
+//! [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does not
+//! allocate.
+//!
+//! The parts: [`growth`] (the visiting order), [`fill`] (the scratch box's heights), [`line`]
+//! (one line: set-up, the exact cells near the eye, the answers into the window), [`kernel`]
+//! (the cell loop).
+
+mod fill;
+mod growth;
+mod kernel;
+mod line;
+#[cfg(test)]
+mod tests;
+
+use self::fill::{Source, fill_line};
+use self::growth::Growth;
+use self::line::{Ctx, Family, beyond, line};
+use super::numeric::{ceil_fast, floor_fast};
+use super::rays::RayViewshed;
+use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
+use crate::engine::grid::{CellWindow, Grid};
+use crate::engine::math::Real;
+
+/// Cells this close to the eye along their major axis are answered exactly (few crossings).
+pub(super) const NEAR: Real = 3.0;
+/// Boxes of fewer cells than this (radius below about 24 cells, thin grids) go to the ray sweep
+/// ([`RayViewshed`]), which agreed with R3 on every cell tested. The propagation would be faster
+/// there but not exact (`BENCHMARKS.md` has both); small boxes (most overlays) keep the exact
+/// answer.
+const SMALL_BOX: usize = 48 * 48;
+/// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
+/// finite value such as -1e30 would collide with the slopes of an eye that high).
+pub(super) const NONE: Real = Real::NEG_INFINITY;
+
+/// Counters of the last [`ProductionViewshed::compute`] call, for tests and benchmarks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HorizonStats {
+    /// cells whose horizon was propagated (in range, in the scratch box; 0 when a small box went
+    /// to the ray sweep)
+    pub propagated: usize,
+    /// in-range cells of the window answered
+    pub cells: usize,
+    /// cells answered from their exact horizon (near the eye) or by R3 itself (a tie within
+    /// rounding), window or not
+    pub exact: usize,
+}
+
+/// The production viewshed (propagation of horizon ridges); see the module docs.
+#[derive(Debug, Clone)]
+pub struct ProductionViewshed {
+    /// the viewshed for small boxes
+    small: RayViewshed,
+    /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
+    /// nor subtracts), row-major (a row line is contiguous) and transposed (a column line is
+    /// contiguous), so both families of lines read contiguous memory
+    h_rows: Vec<Real>,
+    h_cols: Vec<Real>,
+    /// per cell of the scratch box: the parameter `t*` of its horizon's crossing, in both layouts
+    /// (each line followed by one unused slot)
+    t_rows: Vec<f32>,
+    t_cols: Vec<f32>,
+    /// one line's answer codes, before they go to the window
+    codes: Vec<u8>,
+    /// 1 / |col - eye col| for every box column, 1 / |row - eye row| for every box row
+    inv_col: Vec<Real>,
+    inv_row: Vec<Real>,
+    stats: HorizonStats,
+}
+
+impl Default for ProductionViewshed {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ProductionViewshed {
+    /// A viewshed with empty scratch.
+    pub fn new() -> Self {
+        Self {
+            small: RayViewshed::new(),
+            h_rows: Vec::new(),
+            h_cols: Vec::new(),
+            t_rows: Vec::new(),
+            t_cols: Vec::new(),
+            codes: Vec::new(),
+            inv_col: Vec::new(),
+            inv_row: Vec::new(),
+            stats: HorizonStats::default(),
+        }
+    }
+
+    /// Counters of the last successful [`Viewshed::compute`] call.
+    pub fn stats(&self) -> HorizonStats {
+        self.stats
+    }
+}
+
+/// The columns of the window's row `r` within range, as an inclusive run (`None`: none): the
+/// disc's chord, its ends moved to where [`ViewshedRequest::is_beyond`] changes.
+fn in_range_run(req: &ViewshedRequest, r: usize) -> Option<(usize, usize)> {
+    let w = req.window;
+    let (first, last) = (w.col0, w.col_end() - 1);
+    let (lo, hi) = if req.max_distance_cells.is_finite() {
+        let dr = Real::from(r as u32) - req.origin.row;
+        let half2 = req.max_distance_cells * req.max_distance_cells - dr * dr;
+        if half2 < 0.0 {
+            return None;
+        }
+        let half = half2.sqrt();
+        let lo = ceil_fast(req.origin.col - half).max(first as Real);
+        let hi = floor_fast(req.origin.col + half).min(last as Real);
+        if lo > hi {
+            // the chord misses every column of the window (up to rounding, settled below)
+            let c = (req.origin.col.round().max(first as Real) as usize).min(last);
+            (c, c)
+        } else {
+            (lo as usize, hi as usize)
+        }
+    } else {
+        (first, last)
+    };
+    let (mut lo, mut hi) = (lo, hi);
+    // settle the ends: is_beyond grows with the distance from the eye's column
+    while lo > first && !beyond(req, r, lo - 1) {
+        lo -= 1;
+    }
+    while hi < last && !beyond(req, r, hi + 1) {
+        hi += 1;
+    }
+    while lo <= hi && beyond(req, r, lo) {
+        lo += 1;
+    }
+    while hi >= lo && beyond(req, r, hi) {
+        if hi == 0 {
+            return None;
+        }
+        hi -= 1;
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// The code of a visible / hidden answer.
+#[inline(always)]
+pub(super) fn code_of(visible: bool) -> u8 {
+    if visible { Visibility::Visible.code() } else { Visibility::Hidden.code() }
+}
+
+impl Viewshed for ProductionViewshed {
+    fn name(&self) -> &'static str {
+        "horizon"
+    }
+
+    fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError> {
+        req.check(terrain, out.len())?;
+        let w = req.window;
+        let o = req.origin;
+        let in_range = req.in_range_window();
+        let Some(iw) = in_range else {
+            out.fill(Visibility::Beyond.code());
+            self.stats = HorizonStats::default();
+            return Ok(());
+        };
+        let (rows, cols) = (terrain.rows(), terrain.cols());
+        // the observer's cell (inside: checked); the box: the in-range cells, the eye's cell and
+        // its neighbours (a crossing next to the eye can interpolate from them)
+        let (orc, occ) = req.eye_cell(terrain);
+        let r0 = iw.row0.min(orc.saturating_sub(1));
+        let c0 = iw.col0.min(occ.saturating_sub(1));
+        let r1 = (iw.row_end() - 1).max((orc + 1).min(rows - 1));
+        let c1 = (iw.col_end() - 1).max((occ + 1).min(cols - 1));
+        let b = CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 };
+        if b.len() < SMALL_BOX {
+            self.small.compute(terrain, req, out)?;
+            let st = self.small.stats();
+            self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact };
+            return Ok(());
+        }
+        let (br, bc) = (b.rows, b.cols);
+        // the box's heights (over the eye) and ridges in both layouts; each line fills what is
+        // read of it when it is reached, so nothing here is initialised
+        // (one post of padding: a crossing's post pair can start at the last post)
+        for v in [&mut self.h_rows, &mut self.h_cols] {
+            if v.len() < b.len() + 1 {
+                v.resize(b.len() + 1, 0.0);
+            }
+        }
+        // (one slot after each line: a line of ridges is `len + 1` apart in either layout)
+        let t_len = (br + 1) * (bc + 1);
+        for t in [&mut self.t_rows, &mut self.t_cols] {
+            if t.len() < t_len {
+                t.resize(t_len, 0.5);
+            }
+        }
+        self.codes.resize(br.max(bc), 0);
+        // the eye in box-local coordinates
+        let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
+        self.inv_col.clear();
+        self.inv_col.extend((0..bc).map(|c| 1.0 / (c as Real - ocol).abs()));
+        self.inv_row.clear();
+        self.inv_row.extend((0..br).map(|r| 1.0 / (r as Real - orow).abs()));
+        self.stats = HorizonStats::default();
+        // a little beyond the range, for rounding
+        let md = req.max_distance_cells;
+        let max_d2 = if md.is_finite() { (md + 1e-6) * (md + 1e-6) } else { Real::INFINITY };
+
+        let col_lines = Family { om: ocol, on: orow, mlen: bc, nlen: br, rows: false };
+        let row_lines = Family { om: orow, on: ocol, mlen: br, nlen: bc, rows: true };
+        {
+            let mut ctx = Ctx {
+                terrain,
+                o,
+                r0,
+                c0,
+                target_height: req.target_height,
+                max_d2,
+                src: Source { terrain, r0, c0, z: o.z, max_d2 },
+                h_rows: &mut self.h_rows[..b.len() + 1],
+                h_cols: &mut self.h_cols[..b.len() + 1],
+                t_rows: &mut self.t_rows[..t_len],
+                t_cols: &mut self.t_cols[..t_len],
+                codes: &mut self.codes,
+                window: w,
+                out: &mut *out,
+                stats: &mut self.stats,
+            };
+            let (inv_col, inv_row) = (&self.inv_col, &self.inv_row);
+            // the eye's own cell, then the rectangle grown by the row or column nearest the eye
+            let (orc, occ) = (orc - r0, occ - c0);
+            // the eye's row is no row line (the rectangle starts with it), but row lines' ridges
+            // can lie on it
+            fill_line(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
+            line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
+            let max_d = if md.is_finite() { md + 1e-6 } else { Real::INFINITY };
+            for g in Growth::new((orow, ocol), (orc, occ), (br, bc), max_d) {
+                if g.rows {
+                    line(&mut ctx, &row_lines, inv_row, g.k, g.lo, g.hi);
+                } else {
+                    line(&mut ctx, &col_lines, inv_col, g.k, g.lo, g.hi);
+                }
+            }
+        }
+        // the propagation wrote every in-range cell of the window; Beyond around each row's
+        // in-range run (its ends settled by `is_beyond` itself, so they match every other
+        // viewshed to the cell)
+        let beyond = Visibility::Beyond.code();
+        for (wi, r) in (w.row0..w.row_end()).enumerate() {
+            let row_out = &mut out[wi * w.cols..(wi + 1) * w.cols];
+            let Some((c_lo, c_hi)) = in_range_run(req, r) else {
+                row_out.fill(beyond);
+                continue;
+            };
+            row_out[..c_lo - w.col0].fill(beyond);
+            row_out[c_hi + 1 - w.col0..].fill(beyond);
+            self.stats.cells += c_hi - c_lo + 1;
+        }
+        Ok(())
+    }
+}
