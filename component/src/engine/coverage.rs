@@ -19,8 +19,7 @@ pub fn contribution(ov: &Overlay, m: &Grid<f32>) -> f64 {
 /// [`contribution`] of the overlay values `value` (row-major over block `w`).
 pub fn contribution_of(w: &CellWindow, value: &[f32], m: &Grid<f32>) -> f64 {
     let mut sum = 0.0f64;
-    for i in 0..w.rows {
-        let mrow = &m.row(w.row0 + i)[w.col0..w.col_end()];
+    for (i, mrow) in m.window_rows(w).enumerate() {
         let orow = &value[i * w.cols..(i + 1) * w.cols];
         for (&o, &mv) in orow.iter().zip(mrow) {
             if o > mv {
@@ -38,12 +37,8 @@ pub fn max_into(m: &mut Grid<f32>, ov: &Overlay) -> f64 {
 
 /// [`max_into`] of the overlay values `value` (row-major over block `w`).
 pub fn max_into_of(m: &mut Grid<f32>, w: &CellWindow, value: &[f32]) -> f64 {
-    let cols = m.cols();
-    let data = m.data_mut();
     let mut delta = 0.0f64;
-    for i in 0..w.rows {
-        let base = (w.row0 + i) * cols + w.col0;
-        let mrow = &mut data[base..base + w.cols];
+    for (i, mrow) in m.window_rows_mut(w).enumerate() {
         let orow = &value[i * w.cols..(i + 1) * w.cols];
         for (mv, &o) in mrow.iter_mut().zip(orow) {
             if o > *mv {
@@ -77,13 +72,10 @@ pub fn max_into_window_of(buf: &mut [f32], w: &CellWindow, ow: &CellWindow, valu
 /// Writes `buf` (row-major over `w`) into `m`; returns the change of score(M) and whether any
 /// cell of `m` changed (its bits).
 pub fn write_window_changed(m: &mut Grid<f32>, w: &CellWindow, buf: &[f32]) -> (f64, bool) {
-    let cols = m.cols();
-    let data = m.data_mut();
     let mut delta = 0.0f64;
     let mut changed = false;
-    for i in 0..w.rows {
-        let base = (w.row0 + i) * cols + w.col0;
-        for (mv, &b) in data[base..base + w.cols].iter_mut().zip(&buf[i * w.cols..(i + 1) * w.cols]) {
+    for (i, mrow) in m.window_rows_mut(w).enumerate() {
+        for (mv, &b) in mrow.iter_mut().zip(&buf[i * w.cols..(i + 1) * w.cols]) {
             changed |= b.to_bits() != mv.to_bits();
             delta += b as f64 - *mv as f64;
             *mv = b;

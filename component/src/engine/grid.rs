@@ -300,6 +300,12 @@ impl<T: Copy> Grid<T> {
         let (c0, c1, cols) = (w.col0, w.col_end(), self.geometry.cols);
         (w.row0..w.row_end()).map(move |r| &self.data[r * cols + c0..r * cols + c1])
     }
+    /// [`Grid::window_rows`], mutable.
+    #[inline]
+    pub fn window_rows_mut<'a>(&'a mut self, w: &CellWindow) -> impl ExactSizeIterator<Item = &'a mut [T]> + 'a {
+        let (c0, c1, cols) = (w.col0, w.col_end(), self.geometry.cols);
+        self.data[w.row0 * cols..w.row_end() * cols].chunks_exact_mut(cols).map(move |r| &mut r[c0..c1])
+    }
     /// Copies a window out as a new row-major vector.
     pub fn window_values(&self, w: &CellWindow) -> Result<Vec<T>, GridError> {
         self.geometry.check_window(w)?;
@@ -313,10 +319,8 @@ impl<T: Copy> Grid<T> {
     pub fn write_patch(&mut self, patch: &GridPatch<T>) -> Result<(), GridError> {
         patch.check_against(&self.geometry)?;
         let w = patch.window;
-        let cols = self.geometry.cols;
-        for (i, r) in (w.row0..w.row_end()).enumerate() {
-            let src = &patch.values[i * w.cols..(i + 1) * w.cols];
-            self.data[r * cols + w.col0..r * cols + w.col_end()].copy_from_slice(src);
+        for (i, row) in self.window_rows_mut(&w).enumerate() {
+            row.copy_from_slice(&patch.values[i * w.cols..(i + 1) * w.cols]);
         }
         Ok(())
     }
