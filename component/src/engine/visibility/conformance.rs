@@ -51,6 +51,22 @@ fn run(v: &mut dyn Viewshed, t: &Grid<f32>, req: &ViewshedRequest) -> Vec<u8> {
     out
 }
 
+/// R3's answers and `v`'s over the whole plane `a r + b c` of `rows x cols` cells, the observer
+/// `mast` over the ground at fractions (`fr` down, `fc` across) of the grid from its north-west
+/// corner.
+fn on_a_plane(
+    (rows, cols): (usize, usize),
+    (a, b): (f32, f32),
+    (fr, fc): (f64, f64),
+    mast: f64,
+    v: &mut dyn Viewshed,
+) -> (Vec<u8>, Vec<u8>) {
+    let t = terrain(rows, cols, |r, c| a * r as f32 + b * c as f32);
+    let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
+    let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
+    (run(&mut ReferenceR3::new(), &t, &req), run(v, &t, &req))
+}
+
 /// Cells R3 (`a`) sees that `b` answers hidden, and cells R3 hides that `b` answers visible.
 fn one_sided_misses(a: &[u8], b: &[u8]) -> (usize, usize) {
     let (vis, hid) = (Visibility::Visible.code(), Visibility::Hidden.code());
@@ -481,11 +497,7 @@ proptest! {
         rows in 2usize..40, cols in 2usize..40, a in -2.0f32..2.0, b in -2.0f32..2.0,
         fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0,
     ) {
-        let t = terrain(rows, cols, |r, c| a * r as f32 + b * c as f32);
-        let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
-        let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
-        let a = run(&mut ReferenceR3::new(), &t, &req);
-        let b = run(&mut ProductionViewshed::new(), &t, &req);
+        let (a, b) = on_a_plane((rows, cols), (a, b), (fr, fc), mast, &mut ProductionViewshed::new());
         prop_assert_eq!(a, b);
     }
 }
@@ -519,12 +531,8 @@ proptest! {
         rows in 49usize..90, cols in 49usize..90, a in -2.0f32..2.0, b in -2.0f32..2.0,
         fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0,
     ) {
-        let t = terrain(rows, cols, |r, c| a * r as f32 + b * c as f32);
-        let p = Point2::new(fc * cols as f64 * 0.999, rows as f64 * (1.0 - fr * 0.999));
-        let req = full(SightOrigin::standing_at(&t, &p, mast).expect("inside"), &t);
-        let a = run(&mut ReferenceR3::new(), &t, &req);
         let mut h = ProductionViewshed::new();
-        let b = run(&mut h, &t, &req);
+        let (a, b) = on_a_plane((rows, cols), (a, b), (fr, fc), mast, &mut h);
         prop_assert!(h.stats().propagated > 0, "the propagation ran");
         prop_assert_eq!(a, b);
     }

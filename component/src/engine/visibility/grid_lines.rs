@@ -136,27 +136,25 @@ mod tests {
             (!(a.is_nan() || b.is_nan())).then_some(a + f * (b - a))
         };
         let (tr, tc) = (row as Real, col as Real);
-        let (dr, dc, dz) = (tr - o.row, tc - o.col, target_z - o.z);
-        let (k_lo, k_hi) = between(o.col, tc);
-        for k in k_lo..=k_hi {
-            let t = (k as Real - o.col) / dc;
-            if t > 0.0
-                && t < 1.0
-                && let Some(h) = height(k as usize, o.row + t * dr, terrain.rows() - 1, &|c, r| terrain.at(r, c))
-                && h > o.z + t * dz
-            {
-                return false;
-            }
-        }
-        let (j_lo, j_hi) = between(o.row, tr);
-        for j in j_lo..=j_hi {
-            let t = (j as Real - o.row) / dr;
-            if t > 0.0
-                && t < 1.0
-                && let Some(h) = height(j as usize, o.col + t * dc, terrain.cols() - 1, &|r, c| terrain.at(r, c))
-                && h > o.z + t * dz
-            {
-                return false;
+        let dz = target_z - o.z;
+        // the vertical lines (constant column k, rows along them), then the horizontal ones
+        let col_line = |k: usize, r: usize| terrain.at(r, k);
+        let row_line = |j: usize, c: usize| terrain.at(j, c);
+        let families: [(Real, Real, Real, Real, usize, &dyn Fn(usize, usize) -> f32); 2] = [
+            (o.col, tc, o.row, tr - o.row, terrain.rows() - 1, &col_line),
+            (o.row, tr, o.col, tc - o.col, terrain.cols() - 1, &row_line),
+        ];
+        for (from, to, along, d_along, last, at) in families {
+            let (lo, hi) = between(from, to);
+            for k in lo..=hi {
+                let t = (k as Real - from) / (to - from);
+                if t > 0.0
+                    && t < 1.0
+                    && let Some(h) = height(k as usize, along + t * d_along, last, at)
+                    && h > o.z + t * dz
+                {
+                    return false;
+                }
             }
         }
         true

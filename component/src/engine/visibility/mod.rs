@@ -185,6 +185,17 @@ impl ViewshedRequest {
         Ok(())
     }
 
+    /// [`ViewshedRequest::check`], then [`ViewshedRequest::in_range_window`]; when no cell of the
+    /// window is within range, `out` is answered (all [`Visibility::Beyond`]) and `None` returned.
+    pub fn checked_in_range(&self, terrain: &Grid<f32>, out: &mut [u8]) -> Result<Option<CellWindow>, VisibilityError> {
+        self.check(terrain, out.len())?;
+        let in_range = self.in_range_window();
+        if in_range.is_none() {
+            out.fill(Visibility::Beyond.code());
+        }
+        Ok(in_range)
+    }
+
     /// The bounding box of the window's cells whose centres can be within range (the whole
     /// window for an infinite range); `None` when every cell of the window is beyond range.
     pub fn in_range_window(&self) -> Option<CellWindow> {

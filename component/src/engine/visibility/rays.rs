@@ -387,16 +387,12 @@ impl Viewshed for RayViewshed {
     }
 
     fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError> {
-        req.check(terrain, out.len())?;
-        let w = req.window;
-        let o = req.origin;
         // The window's cells within range (their bounding box), then B = that plus the observer.
-        let in_range = req.in_range_window();
-        let Some(iw) = in_range else {
-            out.fill(Visibility::Beyond.code());
+        let Some(iw) = req.checked_in_range(terrain, out)? else {
             self.stats = RayStats::default();
             return Ok(());
         };
+        let (w, o) = (req.window, req.origin);
         // the observer's cell (the origin is inside the grid: checked)
         let (orc, occ) = req.eye_cell(terrain);
         let r0 = iw.row0.min(orc);

@@ -95,11 +95,10 @@ pub(super) struct LineCells<'a> {
     /// ridges (its posts and the unused slot after them), so the post after any `P` is there
     pub prev_h: &'a [Real],
     pub prev_t: &'a [f32],
-    /// the first cell's `P`: post and fraction; `P`'s minor coordinate is `j * np_step + np0`
-    pub a: usize,
-    pub f: Real,
-    pub np_step: Real,
-    pub np0: Real,
+    /// the first cell's `P`: post and fraction
+    pub p_first: (usize, Real),
+    /// `P`'s minor coordinate `j * step + offset` as (step, offset)
+    pub p_minor: (Real, Real),
     /// `P`'s factor from height to slope and its parameter
     pub p_scale: Real,
     pub t_p: f32,
@@ -127,9 +126,9 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
 ) {
     let g = p.geo;
     let (on, n_last) = (g.on, g.n_last);
-    let (eps, th, p_scale, np_step) = (p.eps, p.target_height, p.p_scale, p.np_step);
-    let mut f = p.f;
-    let (mut pa, mut ta) = (&p.prev_h[p.a..], &p.prev_t[p.a..]);
+    let (eps, th, p_scale, (np_step, np0)) = (p.eps, p.target_height, p.p_scale, p.p_minor);
+    let (a0, mut f) = p.p_first;
+    let (mut pa, mut ta) = (&p.prev_h[a0..], &p.prev_t[a0..]);
     // the ridge lines of the last cells (cells in a row mostly share them), and the last b's
     // that was not a's (the next cell's a, mostly)
     // (ridge parameters are positive, never NaN: they compare as their bits, a NaN's for none)
@@ -146,7 +145,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         let dn = || Real::from(j as u32) - on;
         if !CARRY_P {
             let a;
-            (a, f) = split(clamp0(Real::from(j as u32) * np_step + p.np0, n_last));
+            (a, f) = split(clamp0(Real::from(j as u32) * np_step + np0, n_last));
             (pa, ta) = (&p.prev_h[a..], &p.prev_t[a..]);
         }
         // (a target height of 0 adds nothing: the same comparisons)

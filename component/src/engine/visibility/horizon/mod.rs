@@ -190,15 +190,11 @@ impl Viewshed for ProductionViewshed {
     }
 
     fn compute(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) -> Result<(), VisibilityError> {
-        req.check(terrain, out.len())?;
-        let w = req.window;
-        let o = req.origin;
-        let in_range = req.in_range_window();
-        let Some(iw) = in_range else {
-            out.fill(Visibility::Beyond.code());
+        let Some(iw) = req.checked_in_range(terrain, out)? else {
             self.stats = HorizonStats::default();
             return Ok(());
         };
+        let (w, o) = (req.window, req.origin);
         let (rows, cols) = (terrain.rows(), terrain.cols());
         // the observer's cell (inside: checked); the box: the in-range cells, the eye's cell and
         // its neighbours (a crossing next to the eye can interpolate from them)
