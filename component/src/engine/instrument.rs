@@ -19,7 +19,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real, bearing_deg, bearing_difference_deg};
+use super::visibility::{SightOrigin, ViewshedRequest, VisibilityError};
 
 /// Errors of instrument construction; each names the field at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -423,6 +425,23 @@ impl Instrument {
     /// The range beyond which nothing is covered (r2), metres.
     pub fn max_range(&self) -> Real {
         self.profile.max_range()
+    }
+
+    /// The viewshed this instrument asks for from `position` over `window`: its eye at the mast
+    /// height over the ground there, its target height, its range (r2) in cells of `terrain`.
+    /// Refused when the observer cannot stand there ([`SightOrigin::standing_at`]).
+    pub fn viewshed_request(
+        &self,
+        terrain: &Grid<f32>,
+        position: &Point2,
+        window: CellWindow,
+    ) -> Result<ViewshedRequest, VisibilityError> {
+        Ok(ViewshedRequest {
+            origin: SightOrigin::standing_at(terrain, position, self.mast_height)?,
+            target_height: self.target_height,
+            max_distance_cells: self.max_range() / terrain.geometry().cell_size,
+            window,
+        })
     }
 }
 

@@ -17,7 +17,7 @@ use super::instrument::Instrument;
 use super::lifecycle::ObsState;
 use super::math::Real;
 use super::ranking::{EngineConfig, RankBy, ShedMode};
-use super::visibility::{SightOrigin, Viewshed, ViewshedRequest, Visibility};
+use super::visibility::{Viewshed, Visibility};
 
 /// Everything recomputed.
 #[derive(Debug, Clone)]
@@ -62,15 +62,7 @@ pub fn dense_overlay<V: Viewshed>(
     let mut out = vec![0.0f32; g.len()];
     let r2 = instrument.max_range();
     let Some(window) = g.window_within(&spec.position, r2) else { return out };
-    let Ok(origin) = SightOrigin::standing_at(terrain, &spec.position, instrument.mast_height) else {
-        return out;
-    };
-    let req = ViewshedRequest {
-        origin,
-        target_height: instrument.target_height,
-        max_distance_cells: r2 / g.cell_size,
-        window,
-    };
+    let Ok(req) = instrument.viewshed_request(terrain, &spec.position, window) else { return out };
     let mut vis = vec![0u8; window.len()];
     if viewshed.compute(terrain, &req, &mut vis).is_err() {
         return out;
@@ -90,7 +82,7 @@ pub fn dense_overlay<V: Viewshed>(
                 continue;
             }
             let tz = terrain.at(r, c) as Real + instrument.target_height;
-            let elevation = (tz - origin.z).atan2(d).to_degrees();
+            let elevation = (tz - req.origin.z).atan2(d).to_degrees();
             if instrument.fov.contains(&spec.position, &centre, spec.azimuth_deg, elevation) {
                 out[g.index(r, c)] = (q as f32) * priority.at(r, c);
             }

@@ -37,7 +37,7 @@ use super::instrument::Instrument;
 #[cfg(test)]
 use super::instrument::QualityProfile;
 use super::math::{Point2, Real, bearing_difference_deg, modulo_360};
-use super::visibility::{SightOrigin, Viewshed, ViewshedRequest, Visibility};
+use super::visibility::{Viewshed, Visibility};
 
 /// The overlay of one observation.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -184,25 +184,18 @@ impl<V: Viewshed> OverlayBuilder<V> {
         azimuth_deg: Real,
     ) -> Overlay {
         let g = *terrain.geometry();
-        let r2 = instrument.max_range();
         let window = Overlay::sector_block(&g, instrument, position, azimuth_deg);
         let n = window.len();
         let mut ov = Overlay { window, quality: vec![0.0; n], value: vec![0.0; n] };
         if n == 0 {
             return ov;
         }
-        let origin = match SightOrigin::standing_at(terrain, position, instrument.mast_height) {
-            Ok(o) => o,
+        let req = match instrument.viewshed_request(terrain, position, window) {
+            Ok(req) => req,
             Err(e) => {
                 tracing::debug!(error = %e, "observer has no usable ground; overlay is empty");
                 return ov;
             }
-        };
-        let req = ViewshedRequest {
-            origin,
-            target_height: instrument.target_height,
-            max_distance_cells: r2 / g.cell_size,
-            window,
         };
         self.vis.clear();
         self.vis.resize(n, 0);
@@ -227,7 +220,7 @@ impl<V: Viewshed> OverlayBuilder<V> {
                 }
                 let elevation_deg = if elev {
                     let tz = terrain.at(r, c) as Real + instrument.target_height;
-                    (tz - origin.z).atan2(d).to_degrees()
+                    (tz - req.origin.z).atan2(d).to_degrees()
                 } else {
                     0.0
                 };
