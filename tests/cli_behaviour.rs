@@ -15,6 +15,14 @@ fn run(args: &[&str]) -> Output {
     covrank_command().args(args).env("RUST_BACKTRACE", "1").env_remove("RUST_LOG").output().expect("covrank runs")
 }
 
+/// `covrank viewshed --dem <dem> --x <x> --y <y> <extra>... --out <out>`.
+fn viewshed(dem: &str, (x, y): (&str, &str), extra: &[&str], out: &std::path::Path) -> Output {
+    let mut args = vec!["viewshed", "--dem", dem, "--x", x, "--y", y];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out.to_str().expect("utf-8")]);
+    run(&args)
+}
+
 fn small() -> String {
     example_scenario("small.toml").to_str().expect("utf-8 path").to_string()
 }
@@ -61,17 +69,7 @@ fn a_missing_scenario_names_the_file_and_the_cause_once() {
     assert_eq!(msg.matches("/nonexistent/x.toml").count(), 1, "{msg}");
     let dir = TempDir::new("cli-missing-dem");
     let out = dir.join("v.u8");
-    let o = run(&[
-        "viewshed",
-        "--dem",
-        "/nonexistent/d.tif",
-        "--x",
-        "1",
-        "--y",
-        "1",
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let o = viewshed("/nonexistent/d.tif", ("1", "1"), &[], &out);
     let msg = refused(&o, "/nonexistent/d.tif", "viewshed, missing DEM");
     assert_eq!(msg.matches("/nonexistent/d.tif").count(), 1, "{msg}");
     assert!(!out.exists(), "viewshed wrote an output for a missing DEM");
@@ -109,19 +107,7 @@ fn a_negative_height_is_named_as_such() {
     let dir = TempDir::new("cli-viewshed-height");
     let dem = data("volcano_maungawhau_10m.f32");
     let out = dir.join("v.u8");
-    let o = run(&[
-        "viewshed",
-        "--dem",
-        dem.to_str().expect("utf-8"),
-        "--x",
-        "275",
-        "--y",
-        "295",
-        "--height",
-        "-1",
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let o = viewshed(dem.to_str().expect("utf-8"), ("275", "295"), &["--height", "-1"], &out);
     let msg = refused(&o, "--height", "viewshed --height -1");
     assert!(!msg.contains("cannot place the observer"), "{msg}");
     assert!(!out.exists());
