@@ -138,14 +138,7 @@ impl ServiceChild {
             self.child.wait()?;
         }
         // both sides are gone: remove the files iceoryx2 leaves under our prefix, ours only
-        let start = format!("covrank_{}_", self.prefix);
-        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-            for e in dir.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&start) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
+        covrank_component::transport::remove_shm_files(&self.prefix);
         Ok(())
     }
 }

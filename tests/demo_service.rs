@@ -36,14 +36,7 @@ fn the_demo_over_the_service_matches_the_in_process_run() {
     assert!(x.is_some() && x == y, "{x:?} vs {y:?}");
     assert_eq!(over_ipc["planner"]["events_refused"].as_u64(), Some(0));
     let prefix = over_ipc["service_prefix"].as_str().expect("service prefix").to_string();
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&format!("covrank_{prefix}_")))
-                .collect()
-        })
-        .unwrap_or_default();
+    let left = covrank_component::transport::shm_files(&prefix);
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
     std::fs::remove_dir_all(&a).ok();
     std::fs::remove_dir_all(&b).ok();
