@@ -140,7 +140,9 @@ mod tests {
         // the vertical lines (constant column k, rows along them), then the horizontal ones
         let col_line = |k: usize, r: usize| terrain.at(r, k);
         let row_line = |j: usize, c: usize| terrain.at(j, c);
-        let families: [(Real, Real, Real, Real, usize, &dyn Fn(usize, usize) -> f32); 2] = [
+        // (eye and target across the lines, eye and offset along them, last post, post at)
+        type Family<'a> = (Real, Real, Real, Real, usize, &'a dyn Fn(usize, usize) -> f32);
+        let families: [Family<'_>; 2] = [
             (o.col, tc, o.row, tr - o.row, terrain.rows() - 1, &col_line),
             (o.row, tr, o.col, tc - o.col, terrain.cols() - 1, &row_line),
         ];

@@ -36,12 +36,12 @@
 //! copy or transpose of the whole box). The box holds heights over the eye as f64, so a
 //! crossing neither converts nor subtracts. Lines that need no clamp at the box's edge (the
 //! common case) carry `P` and the ridge crossings from cell to cell; one cell kernel serves them
-//! and the lines at the box's edge ([`kernel`]). Boxes under 48 x 48 cells go to the ray sweep
+//! and the lines at the box's edge (`kernel.rs`). Boxes under 48 x 48 cells go to the ray sweep
 //! [`RayViewshed`]. All scratch lives in the struct: warmed up, [`Viewshed::compute`] does not
 //! allocate.
 //!
-//! The parts: [`growth`] (the visiting order), [`fill`] (the scratch box's heights), [`line`]
-//! (one line: set-up, the exact cells near the eye, the answers into the window), [`kernel`]
+//! The parts: `growth.rs` (the visiting order), `fill.rs` (the scratch box's heights), `line.rs`
+//! (one line: set-up, the exact cells near the eye, the answers into the window), `kernel.rs`
 //! (the cell loop).
 
 mod fill;
