@@ -67,6 +67,9 @@ pub(super) const NEAR: Real = 3.0;
 /// there but not exact (`BENCHMARKS.md` has both); small boxes (most overlays) keep the exact
 /// answer.
 const SMALL_BOX: usize = 48 * 48;
+/// How far beyond the range (cells) the propagation reaches, for rounding: the in-range cells'
+/// answers are settled exactly by [`ViewshedRequest::is_beyond`] afterwards.
+const RANGE_SLACK: Real = 1e-6;
 /// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
 /// finite value such as -1e30 would collide with the slopes of an eye that high).
 pub(super) const NONE: Real = Real::NEG_INFINITY;
@@ -236,7 +239,8 @@ impl Viewshed for ProductionViewshed {
         self.stats = HorizonStats::default();
         // a little beyond the range, for rounding
         let md = req.max_distance_cells;
-        let max_d2 = if md.is_finite() { (md + 1e-6) * (md + 1e-6) } else { Real::INFINITY };
+        let max_d = if md.is_finite() { md + RANGE_SLACK } else { Real::INFINITY };
+        let max_d2 = max_d * max_d;
 
         let col_lines = Family { om: ocol, on: orow, mlen: bc, nlen: br, rows: false };
         let row_lines = Family { om: orow, on: ocol, mlen: br, nlen: bc, rows: true };
@@ -265,7 +269,6 @@ impl Viewshed for ProductionViewshed {
             // can lie on it
             fill_line(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
             line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
-            let max_d = if md.is_finite() { md + 1e-6 } else { Real::INFINITY };
             for g in Growth::new((orow, ocol), (orc, occ), (br, bc), max_d) {
                 if g.rows {
                     line(&mut ctx, &row_lines, inv_row, g.k, g.lo, g.hi);
