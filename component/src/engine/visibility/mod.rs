@@ -30,6 +30,7 @@
 use super::grid::{CellWindow, Grid};
 use super::math::{Point2, Real};
 
+pub mod grid_lines;
 pub mod horizon;
 pub mod numeric;
 pub mod r3;
@@ -182,6 +183,17 @@ impl ViewshedRequest {
             return Err(VisibilityError::OutputLength { expected: self.window.len(), actual: out_len });
         }
         Ok(())
+    }
+
+    /// [`ViewshedRequest::check`], then [`ViewshedRequest::in_range_window`]; when no cell of the
+    /// window is within range, `out` is answered (all [`Visibility::Beyond`]) and `None` returned.
+    pub fn checked_in_range(&self, terrain: &Grid<f32>, out: &mut [u8]) -> Result<Option<CellWindow>, VisibilityError> {
+        self.check(terrain, out.len())?;
+        let in_range = self.in_range_window();
+        if in_range.is_none() {
+            out.fill(Visibility::Beyond.code());
+        }
+        Ok(in_range)
     }
 
     /// The bounding box of the window's cells whose centres can be within range (the whole
