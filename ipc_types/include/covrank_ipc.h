@@ -96,6 +96,14 @@
 // [`Request::kind`]: give up control (the instance is free for the next claim).
 #define COVRANK_REQUEST_RELEASE 5
 
+// [`Request::kind`]: the controlling host acknowledges the epoch of a service that restarted
+// from its state directory ([`DESCRIPTOR_FLAG_AWAITING_ACK`]). Sent with sequence number 0 (it
+// is outside the host's numbering and consumes none); the answer's `expected_sequence` is the
+// first sequence number the service has not applied: the host resends its messages from there,
+// under their original numbers. Until then every other message of that host is refused with
+// [`ERR_EPOCH_UNACKNOWLEDGED`].
+#define COVRANK_REQUEST_ACK_EPOCH 6
+
 // [`Answer::code`]: applied.
 #define COVRANK_OK 0
 
@@ -165,6 +173,15 @@
 
 // Wire only: the host id 0 (reserved for "no host").
 #define COVRANK_ERR_BAD_HOST 109
+
+// Wire only: an `EVENT_ADD` beyond the service's capacity: its cap of live observations or its
+// memory budget (the answer's field is `id`; the log names the cap); nothing changed.
+#define COVRANK_ERR_CAPACITY 110
+
+// Wire only: the service restarted from its state directory and waits for the controlling host
+// to acknowledge its epoch ([`REQUEST_ACK_EPOCH`]); `expected_sequence` is the first sequence
+// number it has not applied. Nothing changed.
+#define COVRANK_ERR_EPOCH_UNACKNOWLEDGED 111
 
 // [`Answer::flags`]: sequence numbers were skipped before this message: the host's messages
 // `expected_sequence .. sequence` never reached the service (the message itself was handled).
@@ -283,6 +300,15 @@
 
 // [`Descriptor::height_frame`]: z down (reserved; never sent by this version).
 #define COVRANK_HEIGHT_FRAME_Z_DOWN 1
+
+// [`Descriptor::flags`]: the service keeps its state in a state directory (journal and
+// snapshots): a restart loses no applied message and announces the last one applied.
+#define COVRANK_DESCRIPTOR_FLAG_DURABLE 1
+
+// [`Descriptor::flags`]: the service restarted from its state directory and refuses the
+// controlling host's messages ([`ERR_EPOCH_UNACKNOWLEDGED`]) until that host (the descriptor's
+// `controller`) acknowledges the epoch with [`REQUEST_ACK_EPOCH`].
+#define COVRANK_DESCRIPTOR_FLAG_AWAITING_ACK 2
 
 // [`InstrumentInfo::flags`]: `min_elevation_deg` is a limit.
 #define COVRANK_INSTRUMENT_FLAG_MIN_ELEVATION 1
@@ -639,8 +665,10 @@ typedef struct {
   uint32_t keyframe_interval_ms;
   // [`HEIGHT_FRAME_Z_UP`]
   uint16_t height_frame;
+  // `DESCRIPTOR_FLAG_*` bits
+  uint16_t flags;
   // explicit padding
-  uint8_t _pad[6];
+  uint8_t _pad[4];
   // the instrument catalogue, `instrument_count` entries by index
   covrank_instrument_info_t instruments[COVRANK_MAX_INSTRUMENTS];
 } covrank_descriptor_t;

@@ -363,6 +363,13 @@ pub const REQUEST_CLAIM: u16 = 3;
 pub const REQUEST_DESCRIPTOR: u16 = 4;
 /// [`Request::kind`]: give up control (the instance is free for the next claim).
 pub const REQUEST_RELEASE: u16 = 5;
+/// [`Request::kind`]: the controlling host acknowledges the epoch of a service that restarted
+/// from its state directory ([`DESCRIPTOR_FLAG_AWAITING_ACK`]). Sent with sequence number 0 (it
+/// is outside the host's numbering and consumes none); the answer's `expected_sequence` is the
+/// first sequence number the service has not applied: the host resends its messages from there,
+/// under their original numbers. Until then every other message of that host is refused with
+/// [`ERR_EPOCH_UNACKNOWLEDGED`].
+pub const REQUEST_ACK_EPOCH: u16 = 6;
 
 wire_code! {
     /// [`Request::kind`], typed.
@@ -377,6 +384,8 @@ wire_code! {
         Descriptor = REQUEST_DESCRIPTOR => "descriptor",
         /// [`REQUEST_RELEASE`]
         Release = REQUEST_RELEASE => "release",
+        /// [`REQUEST_ACK_EPOCH`]
+        AckEpoch = REQUEST_ACK_EPOCH => "ack_epoch",
     }
 }
 
@@ -445,6 +454,13 @@ pub const ERR_NOT_CONTROLLER: u16 = 107;
 pub const ERR_SEQUENCE_EXHAUSTED: u16 = 108;
 /// Wire only: the host id 0 (reserved for "no host").
 pub const ERR_BAD_HOST: u16 = 109;
+/// Wire only: an `EVENT_ADD` beyond the service's capacity: its cap of live observations or its
+/// memory budget (the answer's field is `id`; the log names the cap); nothing changed.
+pub const ERR_CAPACITY: u16 = 110;
+/// Wire only: the service restarted from its state directory and waits for the controlling host
+/// to acknowledge its epoch ([`REQUEST_ACK_EPOCH`]); `expected_sequence` is the first sequence
+/// number it has not applied. Nothing changed.
+pub const ERR_EPOCH_UNACKNOWLEDGED: u16 = 111;
 
 wire_code! {
     /// [`Answer::code`], typed.
@@ -495,6 +511,10 @@ wire_code! {
         SequenceExhausted = ERR_SEQUENCE_EXHAUSTED => "sequence_exhausted",
         /// [`ERR_BAD_HOST`]
         BadHost = ERR_BAD_HOST => "bad_host",
+        /// [`ERR_CAPACITY`]
+        Capacity = ERR_CAPACITY => "capacity",
+        /// [`ERR_EPOCH_UNACKNOWLEDGED`]
+        EpochUnacknowledged = ERR_EPOCH_UNACKNOWLEDGED => "epoch_unacknowledged",
     }
 }
 
@@ -836,6 +856,14 @@ pub const HEIGHT_FRAME_Z_UP: u16 = 0;
 /// [`Descriptor::height_frame`]: z down (reserved; never sent by this version).
 pub const HEIGHT_FRAME_Z_DOWN: u16 = 1;
 
+/// [`Descriptor::flags`]: the service keeps its state in a state directory (journal and
+/// snapshots): a restart loses no applied message and announces the last one applied.
+pub const DESCRIPTOR_FLAG_DURABLE: u16 = 1;
+/// [`Descriptor::flags`]: the service restarted from its state directory and refuses the
+/// controlling host's messages ([`ERR_EPOCH_UNACKNOWLEDGED`]) until that host (the descriptor's
+/// `controller`) acknowledges the epoch with [`REQUEST_ACK_EPOCH`].
+pub const DESCRIPTOR_FLAG_AWAITING_ACK: u16 = 2;
+
 /// [`InstrumentInfo::flags`]: `min_elevation_deg` is a limit.
 pub const INSTRUMENT_FLAG_MIN_ELEVATION: u16 = 1;
 /// [`InstrumentInfo::flags`]: `max_elevation_deg` is a limit.
@@ -955,8 +983,10 @@ pub struct Descriptor {
     pub keyframe_interval_ms: u32,
     /// [`HEIGHT_FRAME_Z_UP`]
     pub height_frame: u16,
+    /// `DESCRIPTOR_FLAG_*` bits
+    pub flags: u16,
     /// explicit padding
-    pub _pad: [u8; 6],
+    pub _pad: [u8; 4],
     /// the instrument catalogue, `instrument_count` entries by index
     pub instruments: [InstrumentInfo; MAX_INSTRUMENTS],
 }
