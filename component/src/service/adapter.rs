@@ -77,6 +77,8 @@ pub trait RankingEngine {
     fn block(&self, id: ObsId) -> Option<CellWindow>;
     /// observations per state
     fn counts(&self) -> StateCounts;
+    /// the ids of the live observations
+    fn live_ids(&self) -> Vec<ObsId>;
 }
 
 impl RankingEngine for CoverageEngine {
@@ -131,5 +133,8 @@ impl RankingEngine for CoverageEngine {
     }
     fn counts(&self) -> StateCounts {
         CoverageEngine::counts(self)
+    }
+    fn live_ids(&self) -> Vec<ObsId> {
+        self.observations().into_iter().map(|(s, _)| s.id).collect()
     }
 }

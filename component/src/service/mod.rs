@@ -43,7 +43,12 @@
 //! [`Answer`]: covrank_ipc_types::Answer
 
 pub mod adapter;
+mod coverage;
+pub mod durable;
 pub mod edge;
+pub mod journal;
+pub mod limits;
+pub mod snapshot;
 
 use std::cell::Cell;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -59,10 +64,15 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::engine::grid::CellWindow;
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
 use adapter::{Event, ObsId, RankingEngine, Rejection};
+use coverage::Dirty;
+use durable::Durable;
+pub use durable::{Restored, StateConfig};
 use edge::EdgeContext;
+use journal::{Entry, EventRecord};
+use limits::Limits;
+use snapshot::DurableEngine;
 
 /// Errors that stop the service (start-up or transport failures; host data never does).
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +84,12 @@ pub enum ServiceError {
     /// The engine's instrument catalogue does not fit the descriptor's fixed capacity.
     #[error("the instrument catalogue does not fit the descriptor: {0}")]
     Catalogue(String),
+    /// The state directory cannot be read or written, or belongs to another site.
+    #[error("service state: {0}")]
+    State(String),
+    /// A configured size is above its cap.
+    #[error("{0}")]
+    Limit(String),
 }
 
 /// How the event loop waits for the next message.
@@ -111,6 +127,12 @@ pub struct ServiceConfig {
     pub window_cells: usize,
     /// a changed matrix is also published in full at least this often (`ZERO`: only on demand)
     pub keyframe_interval: Duration,
+    /// the state directory (journal and snapshots; `None`: nothing survives a restart)
+    pub state: Option<StateConfig>,
+    /// cap on live observations (an add beyond it is refused with `ERR_CAPACITY`)
+    pub max_observations: usize,
+    /// memory budget of the live observations by the estimate of [`limits`], bytes
+    pub max_state_bytes: usize,
 }
 
 impl ServiceConfig {
@@ -128,6 +150,9 @@ impl ServiceConfig {
             max_monitors: wire::DEFAULT_MAX_MONITORS,
             window_cells: wire::DEFAULT_WINDOW_CELLS,
             keyframe_interval: Duration::from_secs(1),
+            state: None,
+            max_observations: limits::DEFAULT_MAX_OBSERVATIONS,
+            max_state_bytes: limits::DEFAULT_MAX_STATE_BYTES,
         }
     }
 }
@@ -165,42 +190,12 @@ impl Incoming {
     }
 }
 
-/// The host in control: its id and the publisher its claim came from (to notice its death).
+/// The host in control: its id and the publisher its claim came from (to notice its death;
+/// `None` for a claim restored from the state directory until the host acknowledges the epoch).
 #[derive(Debug, Clone, Copy)]
 struct Holder {
     host: u64,
-    publisher: UniquePublisherId,
-}
-
-/// What changed in a matrix since it was last published.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Dirty {
-    Clean,
-    Window(CellWindow),
-    Anywhere,
-}
-
-impl Dirty {
-    fn add(&mut self, window: Option<CellWindow>) {
-        *self = match (*self, window) {
-            (Dirty::Anywhere, _) | (_, None) => Dirty::Anywhere,
-            (Dirty::Clean, Some(w)) => Dirty::Window(w),
-            (Dirty::Window(a), Some(b)) => Dirty::Window(union(&a, &b)),
-        };
-    }
-}
-
-/// The bounding window of two windows (an empty one adds nothing).
-fn union(a: &CellWindow, b: &CellWindow) -> CellWindow {
-    if a.is_empty() {
-        return *b;
-    }
-    if b.is_empty() {
-        return *a;
-    }
-    let (r0, c0) = (a.row0.min(b.row0), a.col0.min(b.col0));
-    let (r1, c1) = ((a.row0 + a.rows).max(b.row0 + b.rows), (a.col0 + a.cols).max(b.col0 + b.cols));
-    CellWindow { row0: r0, col0: c0, rows: r1 - r0, cols: c1 - c0 }
+    publisher: Option<UniquePublisherId>,
 }
 
 /// The ports the service owns.
@@ -268,12 +263,17 @@ struct Core<E> {
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
     handled: u64,
+    /// added to the engine's versions when published (they keep increasing across rebuilds)
+    version_offset: [u64; 2],
+    limits: Limits,
+    durable: Option<Durable<E>>,
 }
 
 /// A running service instance: owns the engine and the iceoryx2 ports.
 pub struct CoverageService<E: RankingEngine> {
     core: Core<E>,
     listener: Listener<ipc::Service>,
+    restored: Restored,
 }
 
 impl<E: RankingEngine> core::fmt::Debug for CoverageService<E> {
@@ -295,10 +295,28 @@ fn c32(n: usize) -> u32 {
     u32::try_from(n).unwrap_or(u32::MAX)
 }
 
+impl<E: DurableEngine> CoverageService<E> {
+    /// [`CoverageService::new`], with the state directory of `config.state` when given: the
+    /// state is restored from it first ([`durable`]).
+    pub fn open(engine: E, config: ServiceConfig) -> Result<Self, ServiceError> {
+        let durable = config.state.clone().map(|s| Durable::new(&engine, s));
+        Self::start(engine, config, durable)
+    }
+}
+
 impl<E: RankingEngine> CoverageService<E> {
     /// Creates the node, the services and the ports, and publishes the descriptor, the initial
     /// coverage grids and ranking (so a host that attaches learns everything from history).
+    /// A state directory needs [`CoverageService::open`].
     pub fn new(engine: E, config: ServiceConfig) -> Result<Self, ServiceError> {
+        if config.state.is_some() {
+            return Err(ServiceError::State("this engine cannot keep a state directory".into()));
+        }
+        Self::start(engine, config, None)
+    }
+
+    fn start(engine: E, config: ServiceConfig, durable: Option<Durable<E>>) -> Result<Self, ServiceError> {
+        limits::check_top_k(config.top_k, config.max_monitors).map_err(ServiceError::Limit)?;
         let names = ServiceNames::new(&config.instance).map_err(TransportError::from)?;
         let node = transport::node(&names, "covrank-service", config.handle_signals)?;
         let services = Services::new(&node, &names, Side::Service { max_monitors: config.max_monitors })?;
@@ -327,12 +345,16 @@ impl<E: RankingEngine> CoverageService<E> {
             scratch: Vec::with_capacity(2 * top_k),
             suggestion: (None, None),
             handled: 0,
+            version_offset: [0, 0],
+            limits: Limits::new(config.max_observations, config.max_state_bytes, &engine),
+            durable,
             epoch,
             engine,
             config,
         };
-        let mut service = Self { core, listener };
-        service.core.refresh_suggestions();
+        let mut service = Self { core, listener, restored: Restored::default() };
+        service.restored = service.core.recover()?;
+        service.core.limits.reset(&service.core.engine);
         service.core.publish_descriptor();
         service.core.publish_ranking(false);
         service.core.publish_coverage();
@@ -351,10 +373,15 @@ impl<E: RankingEngine> CoverageService<E> {
         &self.core.engine
     }
 
+    /// What the start restored from the state directory (all zero without one).
+    pub fn restored(&self) -> Restored {
+        self.restored
+    }
+
     /// Runs the event loop until SIGINT/SIGTERM (when signals are handled) or until `stop`
     /// returns true (checked at least every tick).
     pub fn run(self, stop: impl Fn() -> bool) -> Result<Stop, ServiceError> {
-        let Self { mut core, listener } = self;
+        let Self { mut core, listener, .. } = self;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(transport::signal_mode(core.config.handle_signals))
             .create::<ipc::Service>()
@@ -396,6 +423,9 @@ impl<E: RankingEngine> CoverageService<E> {
                 }
             }
             let n = core.drain();
+            if let Some(why) = core.durable_failure() {
+                return Err(ServiceError::State(why.to_owned()));
+            }
             if n > 0 {
                 last_activity = Instant::now();
                 if !sleep {
@@ -477,6 +507,19 @@ impl<E: RankingEngine> Core<E> {
             {
                 self.claim(&msg, *r, *publisher);
                 handled += 1;
+            } else if let Incoming::Request(r, publisher) = &msg
+                && r.kind == wire::REQUEST_ACK_EPOCH
+            {
+                self.ack(&msg, *publisher);
+                handled += 1;
+            } else if self.awaiting_ack() && self.holder.is_some_and(|h| h.host == msg.host()) {
+                self.handled += 1;
+                let mut answer = self.answer_for(&msg);
+                answer.expected_sequence = self.next_expected.unwrap_or(0);
+                answer.code = wire::ERR_EPOCH_UNACKNOWLEDGED;
+                answer.set_field("sequence");
+                self.send_answer(&answer);
+                handled += 1;
             } else if self.holder.is_none_or(|h| h.host != msg.host()) {
                 self.handled += 1;
                 let code = if msg.host() == wire::NO_HOST { ErrorCode::BadHost } else { ErrorCode::NotController };
@@ -536,12 +579,17 @@ impl<E: RankingEngine> Core<E> {
         {
             // the controller may have died since the last tick: look before refusing
             let _ = self.node.try_cleanup_dead_nodes();
-            if transport::has_publisher(&self.services.requests, &h.publisher) {
+            let alive = match &h.publisher {
+                Some(p) => transport::has_publisher(&self.services.requests, p),
+                None => !self.restored_claim_lapsed(),
+            };
+            if alive {
                 return self.refuse(msg, ErrorCode::Claimed, "host");
             }
             tracing::warn!(holder = h.host, claimant = r.host, "the controlling host's node is gone");
         }
-        let previous = self.holder.replace(Holder { host: r.host, publisher });
+        let previous = self.holder.replace(Holder { host: r.host, publisher: Some(publisher) });
+        let _ = self.acknowledge(r.host);
         // messages a previous controller left queued are not the new one's
         for i in 0..3 {
             if let Some(m) = self.heads[i].take_if(|m| m.host() != r.host) {
@@ -550,6 +598,9 @@ impl<E: RankingEngine> Core<E> {
         }
         self.next_expected = Some(r.sequence + 1);
         self.last_sequence = r.sequence;
+        if !self.journal(Entry::Claim { host: r.host, sequence: r.sequence }) {
+            return;
+        }
         if previous.is_none_or(|p| p.host != r.host) {
             tracing::info!(host = r.host, "host in control");
         }
@@ -558,6 +609,7 @@ impl<E: RankingEngine> Core<E> {
         self.published = [None, None];
         let answer = self.answer_for(msg);
         self.send_answer(&answer);
+        self.after_message();
     }
 
     /// Gives up the claim (a released instance, or a controller whose node died).
@@ -565,6 +617,8 @@ impl<E: RankingEngine> Core<E> {
         if let Some(h) = self.holder.take() {
             tracing::info!(host = h.host, "control released");
             self.next_expected = None;
+            let _ = self.acknowledge(h.host);
+            self.journal(Entry::Release);
             self.publish_descriptor();
         }
     }
@@ -599,14 +653,14 @@ impl<E: RankingEngine> Core<E> {
         let result = match msg {
             Incoming::Event(ev) => {
                 tracing::debug!(kind = ev.kind, id = ev.id, "event");
-                edge::decode_event(&ev, &self.edge).and_then(|e| self.apply(&e)).map(|()| true)
+                edge::decode_event(&ev, &self.edge).and_then(|e| self.apply_checked(e))
             }
             Incoming::Grid(sample) => {
                 let h = *sample.user_header();
                 tracing::debug!(kind = h.kind, scope = h.scope, rows = h.rows, cols = h.cols, "grid");
                 let decoded = edge::decode_grid(&h, sample.payload(), &self.edge);
                 drop(sample);
-                decoded.and_then(|e| self.apply(&e)).map(|()| true)
+                decoded.and_then(|e| self.apply_checked(e))
             }
             Incoming::Request(r, _) => edge::decode_request(&r).map(|kind| {
                 tracing::debug!(?kind, "request");
@@ -618,16 +672,24 @@ impl<E: RankingEngine> Core<E> {
                     }
                     RequestKind::Descriptor => self.publish_descriptor(),
                     RequestKind::Release => self.release(),
+                    RequestKind::AckEpoch => {} // handled on receipt (never sequenced)
                 }
-                false
+                None
             }),
         };
+        let entry = match &result {
+            Ok(Some(event)) => Entry::Applied { sequence, event: EventRecord::of(event) },
+            _ => Entry::Passed { sequence },
+        };
+        if !self.journal(entry) {
+            return; // the service stops; a restart recovers what was journaled
+        }
         match result {
-            Ok(true) => {
+            Ok(Some(_)) => {
                 self.refresh_suggestions();
                 self.publish_ranking(false);
             }
-            Ok(false) => {}
+            Ok(None) => {}
             Err(Rejection { code, field, message }) => {
                 answer.code = code.code();
                 answer.set_field(field);
@@ -635,6 +697,37 @@ impl<E: RankingEngine> Core<E> {
             }
         }
         answer.holder = self.holder_host();
+        self.send_answer(&answer);
+        self.after_message();
+    }
+
+    /// Applies an event within the limits; returns it when applied (for the journal).
+    fn apply_checked(&mut self, event: Event) -> Result<Option<Event>, Rejection> {
+        self.limits.check(&event, &self.engine)?;
+        self.apply(&event)?;
+        self.limits.note(&event, &self.engine);
+        Ok(Some(event))
+    }
+
+    /// The restored controller acknowledges the epoch (sequence number 0, never sequenced): the
+    /// answer's `expected_sequence` is the first number not applied; then the full ranking and
+    /// grids go out again.
+    fn ack(&mut self, msg: &Incoming, publisher: UniquePublisherId) {
+        self.handled += 1;
+        let host = msg.host();
+        if !self.acknowledge(host) {
+            let code = if host == wire::NO_HOST { ErrorCode::BadHost } else { ErrorCode::NotController };
+            return self.refuse(msg, code, "host");
+        }
+        if let Some(h) = self.holder.as_mut() {
+            h.publisher = Some(publisher);
+        }
+        tracing::info!(host, next = ?self.next_expected, "epoch acknowledged");
+        let mut answer = self.answer_for(msg);
+        answer.expected_sequence = self.next_expected.unwrap_or(0);
+        self.publish_descriptor();
+        self.publish_ranking(true);
+        self.published = [None, None];
         self.send_answer(&answer);
     }
 
@@ -652,14 +745,15 @@ impl<E: RankingEngine> Core<E> {
             Event::TerrainPatch(_) | Event::PriorityPatch(_) => None,
         };
         let before = id.and_then(|i| self.engine.block(i));
-        let versions = (self.engine.executed_version(), self.engine.pending_version());
+        let versions = self.versions();
         self.engine.apply(event)?;
         let window = before.or_else(|| id.and_then(|i| self.engine.block(i)));
         let window = if id.is_some() { window } else { None };
-        if self.engine.executed_version() != versions.0 {
+        let after = self.versions();
+        if after[0] != versions[0] {
             self.dirty[0].add(window);
         }
-        if self.engine.pending_version() != versions.1 {
+        if after[1] != versions[1] {
             self.dirty[1].add(window);
         }
         Ok(())
@@ -685,6 +779,7 @@ impl<E: RankingEngine> Core<E> {
 
     fn publish_descriptor(&mut self) {
         self.descriptor.controller = self.holder_host();
+        self.descriptor.flags = self.descriptor_flags();
         if let Err(e) = self.ports.descriptor.send_copy(self.descriptor) {
             tracing::warn!(error = ?e, "descriptor not sent");
         }
@@ -713,8 +808,8 @@ impl<E: RankingEngine> Core<E> {
             host: self.holder_host(),
             last_sequence: self.last_sequence,
             ranking_number: self.ranking_number,
-            executed_version: self.engine.executed_version(),
-            pending_version: self.engine.pending_version(),
+            executed_version: self.versions()[0],
+            pending_version: self.versions()[1],
             executed_score: self.engine.executed_score(),
             pending_score: self.engine.pending_score(),
             upper_bound: self.engine.upper_bound(self.config.top_k),
@@ -755,122 +850,6 @@ impl<E: RankingEngine> Core<E> {
         }
     }
 
-    fn coverage_header(&self, i: usize, version: u64) -> wire::CoverageHeader {
-        let g = *self.engine.geometry();
-        let (matrix, score) = if i == 0 {
-            (wire::MATRIX_EXECUTED, self.engine.executed_score())
-        } else {
-            (wire::MATRIX_PENDING, self.engine.pending_score())
-        };
-        wire::CoverageHeader {
-            epoch: self.epoch,
-            version,
-            base_version: 0,
-            last_sequence: self.last_sequence,
-            score,
-            cell_size: g.cell_size,
-            origin_x: g.origin_x,
-            origin_y: g.origin_y,
-            rows: c32(g.rows),
-            cols: c32(g.cols),
-            row0: 0,
-            col0: 0,
-            win_rows: c32(g.rows),
-            win_cols: c32(g.cols),
-            matrix,
-            flags: wire::COVERAGE_FLAG_FULL,
-            _pad: 0,
-        }
-    }
-
-    /// Publishes what changed in E and P since their last publication: the changed window, or
-    /// the full grid when it is due (start, claim, resync, resend, interval), when the change may
-    /// lie anywhere (a patch) or when the window is larger than `window_cells`.
-    fn publish_coverage(&mut self) {
-        for i in 0..2 {
-            let version = if i == 0 { self.engine.executed_version() } else { self.engine.pending_version() };
-            let dirty = core::mem::replace(&mut self.dirty[i], Dirty::Clean);
-            let Some(base) = self.published[i] else {
-                self.publish_full(i, version);
-                continue;
-            };
-            if base == version {
-                continue;
-            }
-            match dirty {
-                Dirty::Window(w) if !w.is_empty() && w.len() <= self.config.window_cells => {
-                    self.publish_window(i, base, version, w)
-                }
-                _ => self.publish_full(i, version),
-            }
-        }
-    }
-
-    fn publish_full(&mut self, i: usize, version: u64) {
-        let header = self.coverage_header(i, version);
-        let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
-        let sample = match self.ports.keyframes[i].loan_slice_uninit(grid.data().len()) {
-            Ok(mut s) => {
-                *s.user_header_mut() = header;
-                s
-            }
-            Err(e) => {
-                tracing::warn!(error = ?e, matrix = header.matrix, "coverage not published");
-                self.published[i] = None;
-                return;
-            }
-        };
-        match sample.write_from_slice(grid.data()).send() {
-            Ok(_) => {
-                self.published[i] = Some(version);
-                self.keyframe_version[i] = Some(version);
-            }
-            Err(e) => {
-                tracing::warn!(error = ?e, matrix = header.matrix, "coverage not sent");
-                self.published[i] = None;
-            }
-        }
-    }
-
-    fn publish_window(&mut self, i: usize, base: u64, version: u64, w: CellWindow) {
-        let mut header = self.coverage_header(i, version);
-        header.base_version = base;
-        header.flags = 0;
-        (header.row0, header.col0, header.win_rows, header.win_cols) =
-            (c32(w.row0), c32(w.col0), c32(w.rows), c32(w.cols));
-        let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
-        let (data, grid_cols) = (grid.data(), grid.geometry().cols);
-        let mut sample = match self.ports.windows.loan_slice_uninit(w.len()) {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!(error = ?e, "coverage window not published");
-                self.published[i] = None;
-                return;
-            }
-        };
-        *sample.user_header_mut() = header;
-        // row by row, without a division per cell when the loan is filled in order
-        let (mut row, mut col) = (0usize, 0usize);
-        let sample = sample.write_from_fn(|k| {
-            if k != row * w.cols + col {
-                (row, col) = (k / w.cols, k % w.cols);
-            }
-            let v = data[(w.row0 + row) * grid_cols + w.col0 + col];
-            col += 1;
-            if col == w.cols {
-                (row, col) = (row + 1, 0);
-            }
-            v
-        });
-        match sample.send() {
-            Ok(_) => self.published[i] = Some(version),
-            Err(e) => {
-                tracing::warn!(error = ?e, "coverage window not sent");
-                self.published[i] = None;
-            }
-        }
-    }
-
     fn housekeeping(&mut self, ticks: u64) {
         for (name, r) in [
             ("descriptor", self.ports.descriptor.update_connections()),
@@ -889,28 +868,14 @@ impl<E: RankingEngine> Core<E> {
             tracing::trace!(?state, "dead node cleanup");
             // a controller whose node died (its ports were cleaned up) frees the instance
             if let Some(h) = self.holder
-                && !transport::has_publisher(&self.services.requests, &h.publisher)
+                && h.publisher.map_or(self.restored_claim_lapsed(), |p| !transport::has_publisher(&self.services.requests, &p))
             {
                 tracing::warn!(host = h.host, "the controlling host's node is gone");
                 self.release();
                 self.notify();
             }
         }
-        let interval = self.config.keyframe_interval;
-        if !interval.is_zero() && self.last_keyframe.elapsed() >= interval {
-            self.last_keyframe = Instant::now();
-            let versions = [self.engine.executed_version(), self.engine.pending_version()];
-            let mut sent = false;
-            for (i, version) in versions.into_iter().enumerate() {
-                if self.keyframe_version[i] != Some(version) && self.published[i] == Some(version) {
-                    self.publish_full(i, version);
-                    sent = true;
-                }
-            }
-            if sent {
-                self.notify();
-            }
-        }
+        self.keyframe_tick();
     }
 }
 

@@ -196,6 +196,9 @@ impl RankingEngine for CellEngine {
         }
         c
     }
+    fn live_ids(&self) -> Vec<ObsId> {
+        self.obs.keys().copied().collect()
+    }
 }
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);

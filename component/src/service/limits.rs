@@ -1,0 +1,206 @@
+//! What a service may hold: a cap on live observations, a memory budget for them, and the cap
+//! on the ranking size K. An add beyond either observation limit is refused with
+//! [`ErrorCode::Capacity`] (field `id`) and changes nothing.
+//!
+//! # The memory estimate
+//!
+//! An observation costs the engine, from its own structures (`coverage_engine::slots`,
+//! `overlay`):
+//!
+//! * per cell of its block: the overlay's quality and weighted value (2 x f32) and the copy of
+//!   the weighted value in the value arena (f32), which may stand as garbage once more until
+//!   the arena is compacted: [`BYTES_PER_BLOCK_CELL`] = 16;
+//! * per other live observation whose block overlaps its block: an entry (u32) in each of the
+//!   two neighbour lists, which a `Vec` may hold at up to twice their length:
+//!   [`BYTES_PER_NEIGHBOUR_PAIR`] = 16. This is the term that grows with the square of the
+//!   density;
+//! * fixed: the hot record (64 B), the kept and cold records (spec, overlay and terrain
+//!   dependency headers), the id map and both ranking indexes: [`BYTES_PER_OBSERVATION`] = 512.
+//!
+//! The service keeps the blocks of the live observations and the running sum of these costs; a
+//! new observation's block is known before it is added (the field-of-view sector's window,
+//! which depends on geometry only), so the check is exact with respect to the estimate and
+//! costs one pass over the live blocks.
+
+use std::collections::HashMap;
+
+use covrank_ipc_types::ErrorCode;
+
+use super::adapter::{Event, ObsId, ObservationSpec, RankingEngine, Rejection};
+use crate::engine::grid::CellWindow;
+use crate::engine::overlay::Overlay;
+
+/// Estimated engine bytes per cell of an observation's block.
+pub const BYTES_PER_BLOCK_CELL: usize = 16;
+/// Estimated engine bytes per pair of observations whose blocks overlap.
+pub const BYTES_PER_NEIGHBOUR_PAIR: usize = 16;
+/// Estimated engine bytes per observation besides its block and neighbours.
+pub const BYTES_PER_OBSERVATION: usize = 512;
+/// Default cap on live observations.
+pub const DEFAULT_MAX_OBSERVATIONS: usize = 100_000;
+/// Default memory budget of the live observations (1 GiB).
+pub const DEFAULT_MAX_STATE_BYTES: usize = 1 << 30;
+/// Largest K (requested and pending entries per ranking) a service takes: the rankings stream
+/// maps [`ranking_shm_bytes`] of /dev/shm for it.
+pub const MAX_TOP_K: usize = 10_000;
+
+/// Bytes of /dev/shm the rankings stream maps for a K and a monitor count: (2 K or at least
+/// 256) entries of 24 bytes in each of the publisher's samples (every subscriber's buffer and
+/// borrowed sample, the history, two loans).
+pub fn ranking_shm_bytes(top_k: usize, max_monitors: usize) -> u128 {
+    let subscribers = covrank_ipc_types::host_subscribers(max_monitors) as u128;
+    let samples = subscribers * (covrank_ipc_types::RANKING_BUFFER as u128 + 1) + 1 + 2;
+    let entries = (2 * top_k as u128).max(256);
+    samples * entries * core::mem::size_of::<covrank_ipc_types::RankEntry>() as u128
+}
+
+/// Refuses a K above [`MAX_TOP_K`], naming the cap and the memory it would take.
+pub fn check_top_k(top_k: usize, max_monitors: usize) -> Result<(), String> {
+    if top_k <= MAX_TOP_K {
+        return Ok(());
+    }
+    let mb = |b: u128| b as f64 / 1e6;
+    Err(format!(
+        "--top-k {top_k} is above the cap of {MAX_TOP_K}: its rankings stream would map {:.0} MB of /dev/shm with {max_monitors} monitors ({:.1} MB at the cap); ask for the full ranking instead",
+        mb(ranking_shm_bytes(top_k, max_monitors)),
+        mb(ranking_shm_bytes(MAX_TOP_K, max_monitors)),
+    ))
+}
+
+/// The observation limits of a service and what its live observations take by the estimate.
+#[derive(Debug, Clone, Default)]
+pub struct Limits {
+    /// cap on live observations
+    pub max_observations: usize,
+    /// budget of the estimate, bytes (`usize::MAX`: none, and no blocks are kept)
+    pub max_state_bytes: usize,
+    blocks: HashMap<ObsId, CellWindow>,
+    bytes: usize,
+}
+
+fn cost(block: &CellWindow, overlaps: usize) -> usize {
+    BYTES_PER_OBSERVATION + BYTES_PER_BLOCK_CELL * block.len() + BYTES_PER_NEIGHBOUR_PAIR * overlaps
+}
+
+impl Limits {
+    /// Limits over the observations an engine holds already.
+    pub fn new<E: RankingEngine>(max_observations: usize, max_state_bytes: usize, engine: &E) -> Self {
+        let mut l = Self { max_observations, max_state_bytes, blocks: HashMap::new(), bytes: 0 };
+        l.reset(engine);
+        l
+    }
+
+    /// Recounts from the engine (after it was replaced).
+    pub fn reset<E: RankingEngine>(&mut self, engine: &E) {
+        self.blocks.clear();
+        self.bytes = 0;
+        if self.max_state_bytes == usize::MAX {
+            return;
+        }
+        for id in engine.live_ids() {
+            if let Some(b) = engine.block(id) {
+                self.insert(id, b);
+            }
+        }
+    }
+
+    /// The estimate of what the live observations take, bytes.
+    pub fn state_bytes(&self) -> usize {
+        self.bytes
+    }
+
+    fn overlaps(&self, block: &CellWindow) -> usize {
+        self.blocks.values().filter(|b| b.overlaps(block)).count()
+    }
+
+    fn insert(&mut self, id: ObsId, block: CellWindow) {
+        self.bytes += cost(&block, self.overlaps(&block));
+        self.blocks.insert(id, block);
+    }
+
+    /// Refuses an add beyond the cap or the budget.
+    pub fn check<E: RankingEngine>(&self, event: &Event, engine: &E) -> Result<(), Rejection> {
+        let Event::Add(spec) = event else { return Ok(()) };
+        let c = engine.counts();
+        let live = c.requested + c.pending + c.committed + c.executed;
+        if live >= self.max_observations {
+            return Err(Rejection {
+                code: ErrorCode::Capacity,
+                field: "id",
+                message: format!(
+                    "observation {} refused: the service holds {live} live observations, its cap (--max-observations)",
+                    spec.id
+                ),
+            });
+        }
+        if self.max_state_bytes == usize::MAX {
+            return Ok(());
+        }
+        let block = prospective_block(spec, engine);
+        let need = cost(&block, self.overlaps(&block));
+        if self.bytes.saturating_add(need) > self.max_state_bytes {
+            return Err(Rejection {
+                code: ErrorCode::Capacity,
+                field: "id",
+                message: format!(
+                    "observation {} refused: it would take about {:.1} MB ({} block cells, {} overlapping observations) on top of {:.1} MB, over the memory budget of {:.1} MB (--max-state-mb)",
+                    spec.id,
+                    need as f64 / 1e6,
+                    block.len(),
+                    self.overlaps(&block),
+                    self.bytes as f64 / 1e6,
+                    self.max_state_bytes as f64 / 1e6
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Notes an applied event (`block` is the observation's block before it, for a withdraw).
+    pub fn note<E: RankingEngine>(&mut self, event: &Event, engine: &E) {
+        if self.max_state_bytes == usize::MAX {
+            return;
+        }
+        match event {
+            Event::Add(s) => {
+                if let Some(b) = engine.block(s.id) {
+                    self.insert(s.id, b);
+                }
+            }
+            Event::Withdraw(id) => {
+                if let Some(b) = self.blocks.remove(id) {
+                    self.bytes = self.bytes.saturating_sub(cost(&b, self.overlaps(&b)));
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The block an observation will have: its field-of-view sector's window.
+fn prospective_block<E: RankingEngine>(spec: &ObservationSpec, engine: &E) -> CellWindow {
+    match engine.instruments().get(usize::from(spec.instrument)) {
+        Some(i) => Overlay::sector_block(engine.geometry(), i, &spec.position, spec.azimuth_deg),
+        None => CellWindow::default(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn top_k_above_the_cap_names_the_cap_and_the_memory() {
+        assert!(check_top_k(MAX_TOP_K, 2).is_ok());
+        let e = check_top_k(1_000_000, 2).expect_err("refused");
+        assert!(e.contains("cap of 10000") && e.contains("MB of /dev/shm"), "{e}");
+        // 4 subscribers x 5 + 3 samples of 2 000 000 x 24 B
+        assert_eq!(ranking_shm_bytes(1_000_000, 2), 23 * 2_000_000 * 24);
+    }
+
+    #[test]
+    fn cost_counts_cells_and_pairs() {
+        let w = CellWindow { row0: 0, col0: 0, rows: 10, cols: 10 };
+        assert_eq!(cost(&w, 3), 512 + 16 * 100 + 16 * 3);
+    }
+}
