@@ -119,6 +119,11 @@ impl ServiceProcess {
         Client::connect(cfg).expect("monitor connects to the service")
     }
 
+    /// True while the child has not exited.
+    pub fn running(&mut self) -> bool {
+        self.child.as_mut().is_some_and(|c| matches!(c.try_wait(), Ok(None)))
+    }
+
     /// SIGKILLs the child and reaps it (a crash).
     pub fn crash(&mut self) {
         if let Some(mut c) = self.child.take() {

@@ -34,6 +34,8 @@ use iceoryx2::prelude::*;
 
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
 
+pub mod recovery;
+
 /// Errors of the client.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

@@ -186,5 +186,4 @@ impl<E: RankingEngine> Core<E> {
             }
         }
     }
-
 }

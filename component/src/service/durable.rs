@@ -49,9 +49,10 @@ pub struct StateConfig {
 }
 
 impl StateConfig {
-    /// Defaults: fdatasync per message, a snapshot every 4096 applied events, two generations.
+    /// Defaults: written per message and flushed by the kernel ([`SyncPolicy::Os`]), a snapshot
+    /// every 4096 applied events, two generations.
     pub fn new(dir: impl Into<PathBuf>) -> Self {
-        Self { dir: dir.into(), sync: SyncPolicy::PerMessage, snapshot_every: 4096, keep_all: false }
+        Self { dir: dir.into(), sync: SyncPolicy::Os, snapshot_every: 4096, keep_all: false }
     }
 }
 

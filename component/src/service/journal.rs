@@ -26,11 +26,20 @@
 //!
 //! # Sync policy
 //!
-//! [`SyncPolicy::PerMessage`] (the default) calls `fdatasync` after every record, before the
-//! answer: nothing answered is lost even to a power failure. [`SyncPolicy::Os`] only writes
-//! (one `write` per record): every record survives a crash of the service process (the kernel
-//! holds it), but a power failure or kernel crash loses what the kernel had not written back
-//! (Linux: up to about 30 s). The costs per event are in the `service` module docs.
+//! [`SyncPolicy::Os`] (the default) writes every record with one `write` before the answer and
+//! leaves the flush to the kernel: every record survives a crash of the service process
+//! (SIGKILL, a panic, the OOM killer: the kernel holds the data), but a kernel crash or power
+//! failure loses what the kernel had not written back yet (Linux: dirty pages older than
+//! `vm.dirty_expire_centisecs`, 30 s by default). [`SyncPolicy::PerMessage`] calls
+//! `fdatasync` after every record, before the answer: nothing answered is lost even to a power
+//! failure.
+//!
+//! Measured on the development VM (ext4 on a virtio disk, a machine shared with other builds):
+//! a 120-byte record costs about 0.7 us with `write` alone and 5.4 ms with `write` +
+//! `fdatasync` (`dd bs=120 count=3000`, with and without `oflag=dsync`), against an event ->
+//! ranking round trip of tens of microseconds. Per-message syncing would make the disk, not
+//! the engine or the transport, the latency of every event, hence the default; a deployment
+//! that must survive power loss without the host's help chooses `PerMessage`.
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
@@ -50,9 +59,9 @@ pub const MAX_RECORD: usize = 1 << 31;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SyncPolicy {
     /// `fdatasync` after every record, before the answer is sent.
-    #[default]
     PerMessage,
     /// Write only; the kernel writes back (survives a killed service, not a power failure).
+    #[default]
     Os,
 }
 

@@ -78,6 +78,10 @@ pub struct Limits {
     bytes: usize,
 }
 
+fn mib(bytes: usize) -> f64 {
+    bytes as f64 / f64::from(1u32 << 20)
+}
+
 fn cost(block: &CellWindow, overlaps: usize) -> usize {
     BYTES_PER_OBSERVATION + BYTES_PER_BLOCK_CELL * block.len() + BYTES_PER_NEIGHBOUR_PAIR * overlaps
 }
@@ -143,13 +147,13 @@ impl Limits {
                 code: ErrorCode::Capacity,
                 field: "id",
                 message: format!(
-                    "observation {} refused: it would take about {:.1} MB ({} block cells, {} overlapping observations) on top of {:.1} MB, over the memory budget of {:.1} MB (--max-state-mb)",
+                    "observation {} refused: it would take about {:.2} MiB ({} block cells, {} overlapping observations) on top of {:.1} MiB, over the memory budget of {:.1} MiB (--max-state-mb)",
                     spec.id,
-                    need as f64 / 1e6,
+                    mib(need),
                     block.len(),
                     self.overlaps(&block),
-                    self.bytes as f64 / 1e6,
-                    self.max_state_bytes as f64 / 1e6
+                    mib(self.bytes),
+                    mib(self.max_state_bytes)
                 ),
             });
         }

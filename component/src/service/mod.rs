@@ -868,7 +868,8 @@ impl<E: RankingEngine> Core<E> {
             tracing::trace!(?state, "dead node cleanup");
             // a controller whose node died (its ports were cleaned up) frees the instance
             if let Some(h) = self.holder
-                && h.publisher.map_or(self.restored_claim_lapsed(), |p| !transport::has_publisher(&self.services.requests, &p))
+                && h.publisher
+                    .map_or(self.restored_claim_lapsed(), |p| !transport::has_publisher(&self.services.requests, &p))
             {
                 tracing::warn!(host = h.host, "the controlling host's node is gone");
                 self.release();
