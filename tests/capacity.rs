@@ -120,7 +120,7 @@ fn a_flood_of_overlapping_observations_meets_the_memory_budget_under_a_4_gib_lim
     }
     let (k, x, y) = refused.expect("the budget refuses an add before 20 000 observations");
     let rss = svc.rss_kb();
-    println!("budget of 64 MiB met after {accepted} adds (add {k} refused); service RSS {rss:?} kB");
+    eprintln!("budget of 64 MiB met after {accepted} adds (add {k} refused); service RSS {rss:?} kB");
     let before = c.full_ranking(T).expect("the service still serves");
     let (a, _) = c.call(|c| c.add(&navcam_at(c, 9_999, x, y)), T).expect("answered");
     assert_eq!(a.error_code(), Ok(ErrorCode::Capacity), "still refused");

@@ -119,7 +119,7 @@ fn plan(d: &wire::Descriptor, seed: u64) -> Vec<Message> {
                 None => continue,
             },
             86..88 => Message::Event(event(wire::EVENT_SCHEDULE, 999_999)), // refused: unknown id
-            88..94 | 94..100 => {
+            88..100 => {
                 let terrain = roll < 94;
                 let pr = 1 + rng.below(6) as u32;
                 let pc = 1 + rng.below(6) as u32;
@@ -295,7 +295,7 @@ fn run(test: &str, seed: u64, kills: &[usize]) -> (Final, Vec<Duration>) {
         let name = config.instance.clone();
         let service = CoverageService::open(engine, config).expect("restarts in process");
         let r = service.restored();
-        println!(
+        eprintln!(
             "restart from the final state: snapshot at record {} loaded and rebuilt in {:.2} ms, {} records replayed in {:.2} ms",
             r.snapshot_records,
             r.load.as_secs_f64() * 1e3,
@@ -306,7 +306,7 @@ fn run(test: &str, seed: u64, kills: &[usize]) -> (Final, Vec<Duration>) {
         assert_eq!(r.last_sequence, MESSAGES as u64 + 3, "every message of the host restored");
         drop(service);
         common::remove_shm_files(&name);
-        println!(
+        eprintln!(
             "in flight at the kills: {} handled but unanswered (not sent again), {} sent again, {} answered before the kill",
             outcomes.0, outcomes.1, outcomes.2
         );
@@ -327,18 +327,18 @@ fn a_service_killed_at_random_points_loses_nothing_and_applies_nothing_twice() {
         }
     }
     kills.sort_unstable();
-    println!("COVRANK_KILL_SEED={seed}: SIGKILL after messages {kills:?}");
+    eprintln!("COVRANK_KILL_SEED={seed}: SIGKILL after messages {kills:?}");
     let (crashed, restarts) = run("restart-kill", seed, &kills);
     let (reference, _) = run("restart-ref", seed, &[]);
     let ms: Vec<String> = restarts.iter().map(|d| format!("{:.0}", d.as_secs_f64() * 1e3)).collect();
-    println!("restart (spawn to recovered host), ms: {}", ms.join(" "));
+    eprintln!("restart (spawn to recovered host), ms: {}", ms.join(" "));
     assert_eq!(restarts.len(), KILLS);
     // the journal: every message of the host exactly once, in order (claim = 1, then 2 ..)
     let expected: Vec<u64> = (2..2 + MESSAGES as u64).collect();
     let seqs: Vec<u64> = crashed.journal.iter().map(|(s, _)| *s).collect();
     assert_eq!(seqs, expected, "each message journaled exactly once, in order");
     let applied = crashed.journal.iter().filter(|(_, a)| *a).count();
-    println!("{applied} of {MESSAGES} messages applied, {} refused, identical in both runs", MESSAGES - applied);
+    eprintln!("{applied} of {MESSAGES} messages applied, {} refused, identical in both runs", MESSAGES - applied);
     assert!(applied > MESSAGES / 2, "the sequence is mostly valid ({applied} applied)");
     assert_eq!(crashed.journal, reference.journal, "same outcome per message as the run that never crashed");
     assert_eq!(crashed.counts, reference.counts);

@@ -1,8 +1,8 @@
 //! A service whose truth survives a restart: with a state directory
 //! ([`ServiceConfig::state`](super::ServiceConfig::state)), the service journals every
 //! sequenced message of the controlling host and every change of control
-//! ([`journal`](super::journal)), snapshots its logical state every `snapshot_every` applied
-//! events ([`snapshot`](super::snapshot)), and on start loads the newest whole snapshot and
+//! ([`journal`] records), snapshots its logical state every `snapshot_every` applied
+//! events ([`snapshot`] files), and on start loads the newest whole snapshot and
 //! replays the journal after it.
 //!
 //! # The restart protocol
