@@ -19,7 +19,8 @@
 //! controlling host whose node is gone.
 //!
 //! Host data never panics the service: every refusal is an error answer naming the field, and the
-//! state is unchanged.
+//! state is unchanged. Adds beyond the configured capacity are refused ([`limits`]). With a state
+//! directory the service journals what it applies and restores it on restart ([`durable`]).
 //!
 //! # Shared memory needed (`/dev/shm`)
 //!
