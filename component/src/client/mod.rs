@@ -36,6 +36,7 @@ use crate::transport::{self, Services, Side, TransportError, ipc_err};
 
 mod loan;
 pub use loan::GridLoan;
+pub mod recovery;
 
 /// Errors of the client.
 #[derive(Debug, thiserror::Error)]
