@@ -170,6 +170,7 @@ fn layouts() -> Vec<Layout> {
                 window_cells,
                 keyframe_interval_ms,
                 height_frame,
+                flags,
                 _pad,
                 instruments,
             ]

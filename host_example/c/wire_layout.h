@@ -132,5 +132,6 @@ COVRANK_LAYOUT(covrank_descriptor_t, "offsetof window_buffer", offsetof(covrank_
 COVRANK_LAYOUT(covrank_descriptor_t, "offsetof window_cells", offsetof(covrank_descriptor_t, window_cells), 104)
 COVRANK_LAYOUT(covrank_descriptor_t, "offsetof keyframe_interval_ms", offsetof(covrank_descriptor_t, keyframe_interval_ms), 108)
 COVRANK_LAYOUT(covrank_descriptor_t, "offsetof height_frame", offsetof(covrank_descriptor_t, height_frame), 112)
-COVRANK_LAYOUT(covrank_descriptor_t, "offsetof _pad", offsetof(covrank_descriptor_t, _pad), 114)
+COVRANK_LAYOUT(covrank_descriptor_t, "offsetof flags", offsetof(covrank_descriptor_t, flags), 114)
+COVRANK_LAYOUT(covrank_descriptor_t, "offsetof _pad", offsetof(covrank_descriptor_t, _pad), 116)
 COVRANK_LAYOUT(covrank_descriptor_t, "offsetof instruments", offsetof(covrank_descriptor_t, instruments), 120)
