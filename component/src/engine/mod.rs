@@ -10,7 +10,8 @@
 //!   updates over a [`spatial_index`]; [`event`]: what a host tells it and what it reports;
 //!   [`error`]: why it refuses; [`lifecycle`], [`ranking`] and [`rank_index`]: states, keys
 //!   and the ordered rankings; [`oracle`]: the from-scratch recomputation; [`optimum`]: greedy
-//!   and exact selection; [`scenario`]: the scenario file.
+//!   and exact selection; [`scenario`]: the scenario file; [`parallel`]: the thread count of
+//!   the bulk work (bit-identical on any count).
 #![forbid(unsafe_code)]
 
 pub mod grid;
@@ -27,6 +28,7 @@ pub mod lifecycle;
 pub mod optimum;
 pub mod oracle;
 pub mod overlay;
+pub mod parallel;
 pub mod prefetch;
 pub mod priority;
 pub mod rank_index;
@@ -34,12 +36,13 @@ pub mod ranking;
 pub mod scenario;
 pub mod spatial_index;
 
-pub use coverage_engine::{CoverageEngine, EngineViewshed};
+pub use coverage_engine::{BatchError, CoverageEngine, EngineViewshed};
 pub use error::{BuildError, EngineErrorKind, EventError};
 pub use event::{EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts, WorkCounters};
 pub use grid::{CellWindow, Grid, GridGeometry, GridPatch};
 pub use instrument::{FieldOfView, Instrument, InstrumentSpec, Knot, QualityProfile};
 pub use lifecycle::ObsState;
 pub use math::{Point2, Real};
+pub use parallel::{Threads, Workers};
 pub use ranking::{EngineConfig, RankBy, RankEntry, ShedMode};
 pub use scenario::{Scenario, ScenarioError};

@@ -170,6 +170,11 @@ impl<V: Viewshed> OverlayBuilder<V> {
         Self { viewshed, vis: Vec::new() }
     }
 
+    /// The viewshed algorithm.
+    pub fn viewshed(&self) -> &V {
+        &self.viewshed
+    }
+
     /// The overlay of an observation by `instrument` at `position` looking at `azimuth_deg`.
     ///
     /// The position must lie in the grid (checked by the engine). If the ground under the

@@ -89,10 +89,30 @@ impl CoverageEngine {
         Ok(())
     }
 
+    /// Can the overlay of `spec` be computed (a known instrument, a finite position inside the
+    /// grid)? What [`Self::check_spec`] checks beyond this depends on the other observations.
+    pub(super) fn computable(&self, spec: &ObservationSpec) -> bool {
+        let p = spec.position;
+        (spec.instrument as usize) < self.instruments.len()
+            && p.x.is_finite()
+            && p.y.is_finite()
+            && spec.azimuth_deg.is_finite()
+            && self.terrain.geometry().cell_of(&p).is_some()
+    }
+
     pub(super) fn add(&mut self, spec: &ObservationSpec) -> Result<(), EventError> {
+        self.add_computed(spec, None)
+    }
+
+    /// Adds `spec`, its overlay given when computed already (over the terrain and priority the
+    /// engine has now, by [`Self::apply_batch`]), else computed here.
+    pub(super) fn add_computed(&mut self, spec: &ObservationSpec, overlay: Option<Overlay>) -> Result<(), EventError> {
         self.check_spec(spec)?;
         let ins = &self.instruments[spec.instrument as usize];
-        let overlay = self.builder.compute(&self.terrain, &self.priority, ins, &spec.position, spec.azimuth_deg);
+        let overlay = match overlay {
+            Some(o) => o,
+            None => self.builder.compute(&self.terrain, &self.priority, ins, &spec.position, spec.azimuth_deg),
+        };
         let block = overlay.window;
         let dep = Overlay::terrain_dependency(self.terrain.geometry(), &spec.position, &block);
         if !block.is_empty() {
@@ -227,12 +247,11 @@ impl CoverageEngine {
         slots.retain(|&s| self.store.cold(s as usize).is_some_and(|c| c.terrain_dependency.overlaps(&pw)));
         // By id, as the observations are recomputed in that order.
         slots.sort_unstable_by_key(|&s| self.store.hot[s as usize].id);
+        let mut computed = self.recompute_overlays(&slots).into_iter();
         let mut blocks = Vec::with_capacity(slots.len());
         for &s in &slots {
             let s = s as usize;
-            let Some(c) = self.store.cold(s) else { continue };
-            let ins = &self.instruments[c.spec.instrument as usize];
-            let ov = self.builder.compute(&self.terrain, &self.priority, ins, &c.spec.position, c.spec.azimuth_deg);
+            let Some(ov) = computed.next().flatten() else { continue };
             // The block depends on the geometry and the spec only, so the index entry holds.
             debug_assert_eq!(ov.window, self.store.hot[s].window(), "a terrain patch moved a block");
             let window = ov.window;
@@ -251,9 +270,7 @@ impl CoverageEngine {
         }
         touched.sort_unstable_by_key(|&s| self.store.hot[s as usize].id);
         touched.dedup();
-        for &s in &touched {
-            self.rescore(s as usize);
-        }
+        self.rescore_all(&touched);
         self.scratch.slots = slots;
         self.store.compact_if_due();
         tracing::debug!(window = ?pw, recomputed = blocks.len(), rescored = touched.len(), "terrain patch applied");
@@ -278,9 +295,7 @@ impl CoverageEngine {
             }
         }
         self.rebuild(&pw, Near::OverlappingWindow(pw));
-        for &s in &slots {
-            self.rescore(s as usize);
-        }
+        self.rescore_all(&slots);
         tracing::debug!(window = ?pw, reweighted = slots.len(), "priority patch applied");
         self.scratch.slots = slots;
         Ok(())

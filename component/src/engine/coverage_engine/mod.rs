@@ -41,6 +41,8 @@
 //! * `rankings`: the requested and pending rankings over the hot records;
 //! * `events`: validation and the path of each event;
 //! * `rescore`: delta re-scoring, full re-scores and the rebuilds of E and P;
+//! * `batch`: the bulk work on the engine's workers (batched adds, the overlays of a terrain
+//!   patch), bit-identical to the serial path on any thread count;
 //! * `prefetch_pass`: the passes that start fetching what a schedule or a rebuild reads.
 
 use rand::{Rng, SeedableRng};
@@ -52,6 +54,7 @@ use super::instrument::Instrument;
 use super::lifecycle::{ObsState, Transition};
 use super::math::Real;
 use super::overlay::{Overlay, OverlayBuilder};
+use super::parallel::{Threads, Workers};
 use super::priority::first_bad_weight;
 use super::ranking::{EngineConfig, RankEntry, pick_add, pick_shed};
 use super::spatial_index::BucketIndex;
@@ -60,7 +63,10 @@ use super::visibility::{ProductionViewshed, ReferenceR3, Viewshed, ViewshedReque
 pub use super::error::EventError;
 pub use super::event::{EngineSnapshot, Event, InstrumentId, ObsId, ObservationSpec, StateCounts, WorkCounters};
 
+mod batch;
 mod events;
+#[cfg(test)]
+mod parallel_tests;
 mod prefetch_pass;
 mod rankings;
 mod rescore;
@@ -68,6 +74,7 @@ mod slots;
 #[cfg(test)]
 mod tests;
 
+pub use batch::BatchError;
 use rankings::Rankings;
 use slots::SlotStore;
 
@@ -146,6 +153,12 @@ pub struct CoverageEngine {
     /// the farthest any observation's terrain dependency window has reached beyond its block,
     /// cells (never decreases; the margin of the index query of a terrain patch)
     dep_reach: usize,
+    /// where bulk work runs ([`Self::with_threads`])
+    workers: Workers,
+    /// fewest overlays, and cells of full re-scores, computed on the workers rather than on the
+    /// calling thread (`batch::PARALLEL_OVERLAYS_FROM`, `rescore::PARALLEL_RESCORE_CELLS`;
+    /// tests set 0 to run every bulk path on the workers)
+    parallel_from: (usize, usize),
 }
 
 /// Arena size (bytes of overlay values) from which a schedule first prefetches what it will
@@ -239,6 +252,8 @@ impl CoverageEngine {
             prefetch_above: PREFETCH_ABOVE_BYTES,
             work: WorkCounters::default(),
             dep_reach: 0,
+            workers: Workers::default(),
+            parallel_from: (batch::PARALLEL_OVERLAYS_FROM, rescore::PARALLEL_RESCORE_CELLS),
             terrain,
             priority,
             instruments,
@@ -251,6 +266,24 @@ impl CoverageEngine {
     pub fn with_viewshed(mut self, viewshed: EngineViewshed) -> Self {
         self.builder = OverlayBuilder::new(viewshed);
         self
+    }
+
+    /// The engine running its bulk work (the overlays of [`Self::apply_batch`] and of terrain
+    /// patches, the re-scores of patches) on `threads` threads: every core by default, 1 for
+    /// the serial path (no pool). The answers are the same bit for bit on any count.
+    pub fn with_threads(self, threads: Threads) -> Self {
+        self.with_workers(Workers::new(threads))
+    }
+
+    /// The engine running its bulk work on `workers` (a pool shared with other work).
+    pub fn with_workers(mut self, workers: Workers) -> Self {
+        self.workers = workers;
+        self
+    }
+
+    /// Where the engine runs its bulk work.
+    pub fn workers(&self) -> &Workers {
+        &self.workers
     }
 
     /// Applies one event. Atomic: on `Err` nothing changed.

@@ -281,12 +281,25 @@ impl CoverageEngine {
     /// Computes the contribution of slot `s` in its current state and ranks it (it must not be
     /// ranked yet).
     pub(super) fn rank(&mut self, s: usize) {
-        let (c, cells, deltas) = self.compute_contribution(s);
+        let mut slots = std::mem::take(&mut self.scratch.slots);
+        let mut buf = std::mem::take(&mut self.scratch.executed);
+        let full = self.full_contribution(s, &mut slots, &mut buf);
+        self.scratch.slots = slots;
+        self.scratch.executed = buf;
+        self.place(s, full);
+    }
+
+    /// Keeps `full`, the contribution of slot `s` just computed, and ranks it (it must not be
+    /// ranked yet).
+    fn place(&mut self, s: usize, full: Full) {
+        if let Some(c) = full.executed {
+            self.store.kept[s].set_executed(c);
+        }
         let h = &mut self.store.hot[s];
-        h.contribution = c;
-        h.deltas = deltas;
+        h.contribution = full.contribution;
+        h.deltas = full.deltas;
         self.work.full_rescores += 1;
-        self.work.cells += cells as u64;
+        self.work.cells += full.cells as u64;
         self.rankings.insert(&mut self.store.hot[s], &self.store.kept[s]);
     }
 
@@ -296,41 +309,62 @@ impl CoverageEngine {
         self.rank(s);
     }
 
-    /// The contribution of slot `s` in its state, the cells read for it, and the delta moves
-    /// it carries (those of a kept c(o, E); 0 for a full sum).
-    fn compute_contribution(&mut self, s: usize) -> (f64, usize, u8) {
+    /// Re-scores the ranked observations of `slots`, in order, as [`Self::rescore`] on each
+    /// would: their contributions are computed on the engine's workers when there is enough
+    /// work (each a sum of its own, so the same bits on any thread), then ranked in order.
+    pub(super) fn rescore_all(&mut self, slots: &[u32]) {
+        let cells: usize = slots.iter().map(|&s| self.store.hot[s as usize].window().len()).sum();
+        if self.workers.is_serial() || slots.len() < 2 || cells < self.parallel_from.1 {
+            for &s in slots {
+                self.rescore(s as usize);
+            }
+            return;
+        }
+        let this = &*self;
+        let fulls = this.workers.map(
+            slots,
+            || (Vec::new(), Vec::new()),
+            |(near, buf), &s| this.full_contribution(s as usize, near, buf),
+        );
+        for (&s, full) in slots.iter().zip(fulls) {
+            self.unrank(s as usize);
+            self.place(s as usize, full);
+        }
+    }
+
+    /// The contribution of slot `s` in its state, computed in full or taken from its kept
+    /// c(o, E), changing nothing (`near` and `buf` are scratch).
+    fn full_contribution(&self, s: usize, near: &mut Vec<u32>, buf: &mut Vec<f32>) -> Full {
         let h = &self.store.hot[s];
         let (w, n) = (h.window(), h.window().len());
+        let full = |contribution: f64, cells: usize| Full { contribution, cells, deltas: 0, executed: None };
         match h.state {
-            ObsState::Requested => (contribution_of(&w, self.store.values(s), &self.pending), n, 0),
+            ObsState::Requested => full(contribution_of(&w, self.store.values(s), &self.pending), n),
             ObsState::Pending => match self.config.shed_mode {
                 // The kept c(o, E): the full sum, moved by the exact change of each execute
                 // since (fewer than REFRESH_AFTER_DELTAS of them).
                 ShedMode::Contribution if self.store.kept[s].knows_executed() => {
                     let k = &self.store.kept[s];
-                    (k.executed_contribution, 0, k.executed_moves)
+                    Full { contribution: k.executed_contribution, cells: 0, deltas: k.executed_moves, executed: None }
                 }
                 ShedMode::Contribution => {
                     let c = contribution_of(&w, self.store.values(s), &self.executed);
-                    self.store.kept[s].set_executed(c);
-                    (c, n, 0)
+                    Full { executed: Some(c), ..full(c, n) }
                 }
-                ShedMode::RemovalLoss => (self.removal_loss(s), n, 0),
+                ShedMode::RemovalLoss => full(self.removal_loss(s, near, buf), n),
             },
-            ObsState::Committed | ObsState::Executed => (0.0, n, 0),
+            ObsState::Committed | ObsState::Executed => full(0.0, n),
         }
     }
 
-    /// score(P) - score(P without slot `s`), over its block.
-    fn removal_loss(&mut self, s: usize) -> f64 {
+    /// score(P) - score(P without slot `s`), over its block (`slots` and `buf` are scratch).
+    fn removal_loss(&self, s: usize, slots: &mut Vec<u32>, buf: &mut Vec<f32>) -> f64 {
         let w = self.store.hot[s].window();
         if w.is_empty() {
             return 0.0;
         }
-        let mut slots = std::mem::take(&mut self.scratch.slots);
         let start = slots.len();
-        self.near(Near::BlockNeighbours(s), &mut slots);
-        let mut buf = std::mem::take(&mut self.scratch.executed);
+        self.near(Near::BlockNeighbours(s), slots);
         buf.clear();
         for row in self.executed.window_rows(&w) {
             buf.extend_from_slice(row);
@@ -339,7 +373,7 @@ impl CoverageEngine {
             let other = other as usize;
             let x = &self.store.hot[other];
             if other != s && x.state.in_plan() {
-                max_into_window_of(&mut buf, &w, &x.window(), self.store.values(other));
+                max_into_window_of(buf, &w, &x.window(), self.store.values(other));
             }
         }
         let mut loss = 0.0f64;
@@ -351,8 +385,22 @@ impl CoverageEngine {
             }
         }
         slots.truncate(start);
-        self.scratch.slots = slots;
-        self.scratch.executed = buf;
         loss
     }
 }
+
+/// A contribution computed in full (or taken from a kept c(o, E)), before it is kept.
+#[derive(Debug, Clone, Copy)]
+struct Full {
+    contribution: f64,
+    /// the cells read for it
+    cells: usize,
+    /// the delta moves it carries (those of a kept c(o, E); 0 for a full sum)
+    deltas: u8,
+    /// c(o, E) to keep, when just summed in full
+    executed: Option<f64>,
+}
+
+/// Re-scores reading fewer cells than this in all run on the calling thread (waking the
+/// workers costs tens of microseconds on a loaded machine).
+pub(super) const PARALLEL_RESCORE_CELLS: usize = 1 << 20;

@@ -42,8 +42,14 @@ use std::fmt;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use std::ops::Range;
+
 use super::{SYNTHETIC_PREFIX, TerrainError};
 use crate::engine::grid::{Grid, GridGeometry};
+use crate::engine::parallel::Workers;
+
+/// Rows of one band of [`SyntheticSite::generate_on`] (the unit of parallel work).
+const BAND_ROWS: usize = 32;
 
 /// The kinds of synthetic site (they differ in their default feature densities).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -271,32 +277,57 @@ impl SyntheticSite {
         &self.geometry
     }
 
-    /// Builds the elevation grid (metres, z up, no NaN).
+    /// Builds the elevation grid (metres, z up, no NaN), on every core
+    /// ([`SyntheticSite::generate_on`] with the default [`Workers`]).
     pub fn generate(&self) -> Grid<f32> {
+        self.generate_on(&Workers::default())
+    }
+
+    /// Builds the elevation grid on `workers`: the same grid bit for bit on any thread count.
+    ///
+    /// The random streams are drawn first, in the serial order (each layer's features, one
+    /// after the other); then bands of rows are computed independently, each cell adding the
+    /// relief's octaves and the craters in the same order as a serial sweep would and taking
+    /// the rocks' per-cell maximum, so the sums are the serial ones.
+    pub fn generate_on(&self, workers: &Workers) -> Grid<f32> {
         let g = self.geometry;
-        let mut z = vec![0.0f64; g.len()];
-        if self.relief_m > 0.0 {
-            add_relief(&mut z, &g, self.relief_m, &mut self.rng(self.seed, 1));
-        }
+        let octaves = if self.relief_m > 0.0 {
+            relief_octaves(&g, self.relief_m, &mut self.rng(self.seed, 1))
+        } else {
+            Vec::new()
+        };
         let n_craters = self.crater_count() as usize;
-        if n_craters > 0 {
-            add_craters(&mut z, &g, n_craters, &mut self.rng(self.seed, 2));
-        }
+        let craters = if n_craters > 0 { draw_craters(&g, n_craters, &mut self.rng(self.seed, 2)) } else { Vec::new() };
         let n_rocks = self.rock_count(self.rocks_per_100m2) as usize;
         let extra = self.extra.map(|e| (e, self.rock_count(e.per_100m2) as usize));
-        if n_rocks > 0 || extra.is_some_and(|(_, n)| n > 0) {
-            let mut layer = vec![0.0f64; g.len()];
-            add_rocks(&mut layer, &g, n_rocks, (0.3, 2.0), &mut self.rng(self.seed, 3));
+        let with_rocks = n_rocks > 0 || extra.is_some_and(|(_, n)| n > 0);
+        let mut rocks = Vec::new();
+        if with_rocks {
+            rocks = draw_rocks(&g, n_rocks, (0.3, 2.0), &mut self.rng(self.seed, 3));
             if let Some((e, n)) = extra {
                 // mixing in the site seed keeps two sites' extra rocks apart for the same extra seed
                 let mixed = e.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ self.seed;
-                add_rocks(&mut layer, &g, n, (0.5, 2.5), &mut self.rng(mixed, 4));
-            }
-            for (v, r) in z.iter_mut().zip(&layer) {
-                *v += r;
+                rocks.extend(draw_rocks(&g, n, (0.5, 2.5), &mut self.rng(mixed, 4)));
             }
         }
-        let data = z.into_iter().map(|v| v as f32).collect();
+        let mut data = vec![0.0f32; g.len()];
+        let band = BAND_ROWS.min(g.rows).max(1);
+        workers.for_each_chunk(&mut data, band * g.cols, |i, out| {
+            let rows = i * band..(i * band + out.len() / g.cols);
+            let mut z = vec![0.0f64; out.len()];
+            add_relief(&mut z, &g, rows.clone(), &octaves);
+            add_craters(&mut z, &g, rows.clone(), &craters);
+            if with_rocks {
+                let mut layer = vec![0.0f64; out.len()];
+                add_rocks(&mut layer, &g, rows, &rocks);
+                for (v, r) in z.iter_mut().zip(&layer) {
+                    *v += r;
+                }
+            }
+            for (o, v) in out.iter_mut().zip(z) {
+                *o = v as f32;
+            }
+        });
         Grid::from_vec(g, data).unwrap_or_else(|_| unreachable!("the data has rows x cols values"))
     }
 
@@ -378,22 +409,29 @@ impl ValueNoise {
 }
 
 /// Octaves of 128, 64, 32, 16 and 8 m (those at least two cells long), amplitude proportional to
-/// wavelength, summing to `relief`.
-fn add_relief(z: &mut [f64], g: &GridGeometry, relief: f64, rng: &mut ChaCha8Rng) {
-    let h = g.rows as f64 * g.cell_size;
+/// wavelength, summing to `relief`: (amplitude, noise) each, drawn in order.
+fn relief_octaves(g: &GridGeometry, relief: f64, rng: &mut ChaCha8Rng) -> Vec<(f64, ValueNoise)> {
     let wavelengths: Vec<f64> =
         [128.0, 64.0, 32.0, 16.0, 8.0].into_iter().filter(|&l| l >= 2.0 * g.cell_size).collect();
     // a coarse grid keeps one octave at its own scale
     let wavelengths = if wavelengths.is_empty() { vec![2.0 * g.cell_size] } else { wavelengths };
     let total: f64 = wavelengths.iter().sum();
-    for l in wavelengths {
-        let noise = ValueNoise::new(l, rng);
-        let amp = relief * l / total;
-        for r in 0..g.rows {
-            let y = h - (r as f64 + 0.5) * g.cell_size;
-            for c in 0..g.cols {
-                let x = (c as f64 + 0.5) * g.cell_size;
-                z[r * g.cols + c] += amp * noise.at(x, y);
+    wavelengths.into_iter().map(|l| (relief * l / total, ValueNoise::new(l, rng))).collect()
+}
+
+/// Adds the relief's octaves, in order, to the cells of `rows` (`z` holds those rows).
+fn add_relief(z: &mut [f64], g: &GridGeometry, rows: Range<usize>, octaves: &[(f64, ValueNoise)]) {
+    if octaves.is_empty() {
+        return;
+    }
+    let h = g.rows as f64 * g.cell_size;
+    for (i, r) in rows.enumerate() {
+        let y = h - (r as f64 + 0.5) * g.cell_size;
+        for c in 0..g.cols {
+            let x = (c as f64 + 0.5) * g.cell_size;
+            let v = &mut z[i * g.cols + c];
+            for (amp, noise) in octaves {
+                *v += amp * noise.at(x, y);
             }
         }
     }
@@ -409,9 +447,16 @@ fn power_law(rng: &mut ChaCha8Rng, lo: f64, hi: f64, b: f64) -> f64 {
     lo * (1.0 - u * (1.0 - tail)).powf(-1.0 / b)
 }
 
-/// Calls `f(index, dx, dy)` for every cell whose centre is within `radius` of (cx, cy) (site
-/// metres from the south-west corner).
-fn for_cells_within(g: &GridGeometry, cx: f64, cy: f64, radius: f64, mut f: impl FnMut(usize, f64, f64)) {
+/// Calls `f(index, dx, dy)` for every cell of `rows` whose centre is within `radius` of (cx,
+/// cy) (site metres from the south-west corner); `index` counts from the first cell of `rows`.
+fn for_cells_within(
+    g: &GridGeometry,
+    rows: &Range<usize>,
+    cx: f64,
+    cy: f64,
+    radius: f64,
+    mut f: impl FnMut(usize, f64, f64),
+) {
     let s = g.cell_size;
     let h = g.rows as f64 * s;
     // columns: centre x = (c + 0.5) s; rows: centre y = h - (r + 0.5) s
@@ -422,44 +467,87 @@ fn for_cells_within(g: &GridGeometry, cx: f64, cy: f64, radius: f64, mut f: impl
     if c_lo > c_hi || r_lo > r_hi {
         return;
     }
-    for r in r_lo as usize..=r_hi as usize {
+    let (r_lo, r_hi) = ((r_lo as usize).max(rows.start), (r_hi as usize).min(rows.end.saturating_sub(1)));
+    if rows.is_empty() || r_lo > r_hi {
+        return;
+    }
+    for r in r_lo..=r_hi {
         let dy = h - (r as f64 + 0.5) * s - cy;
         for c in c_lo as usize..=c_hi as usize {
             let dx = (c as f64 + 0.5) * s - cx;
             if dx * dx + dy * dy <= radius * radius {
-                f(r * g.cols + c, dx, dy);
+                f((r - rows.start) * g.cols + c, dx, dy);
             }
         }
     }
 }
 
-fn add_craters(z: &mut [f64], g: &GridGeometry, n: usize, rng: &mut ChaCha8Rng) {
+/// One crater: centre, radius, bowl depth and rim height, metres.
+#[derive(Debug, Clone, Copy)]
+struct Crater {
+    cx: f64,
+    cy: f64,
+    radius: f64,
+    depth: f64,
+    rim: f64,
+}
+
+/// Ejecta reach this many crater radii.
+const CRATER_CUTOFF: f64 = 3.0;
+
+fn draw_craters(g: &GridGeometry, n: usize, rng: &mut ChaCha8Rng) -> Vec<Crater> {
     let (w, h) = (g.cols as f64 * g.cell_size, g.rows as f64 * g.cell_size);
     let d_min = (2.0f64).max(3.0 * g.cell_size);
     let d_max = 60.0f64.min(w.min(h) / 3.0).max(d_min);
-    const CUTOFF: f64 = 3.0; // ejecta out to 3 radii
-    let tail = CUTOFF.powi(-3);
-    for _ in 0..n {
-        let d = power_law(rng, d_min, d_max, 1.8);
-        let (cx, cy) = (rng.random::<f64>() * w, rng.random::<f64>() * h);
-        let fresh: f64 = rng.random_range(0.25..=1.0);
-        let (depth, rim, radius) = (0.2 * d * fresh, 0.04 * d * fresh, 0.5 * d);
-        for_cells_within(g, cx, cy, CUTOFF * radius, |i, dx, dy| {
+    (0..n)
+        .map(|_| {
+            let d = power_law(rng, d_min, d_max, 1.8);
+            let (cx, cy) = (rng.random::<f64>() * w, rng.random::<f64>() * h);
+            let fresh: f64 = rng.random_range(0.25..=1.0);
+            Crater { cx, cy, radius: 0.5 * d, depth: 0.2 * d * fresh, rim: 0.04 * d * fresh }
+        })
+        .collect()
+}
+
+/// Adds the craters, in order, to the cells of `rows` (`z` holds those rows).
+fn add_craters(z: &mut [f64], g: &GridGeometry, rows: Range<usize>, craters: &[Crater]) {
+    let tail = CRATER_CUTOFF.powi(-3);
+    for k in craters {
+        let (depth, rim, radius) = (k.depth, k.rim, k.radius);
+        for_cells_within(g, &rows, k.cx, k.cy, CRATER_CUTOFF * radius, |i, dx, dy| {
             let x = (dx * dx + dy * dy).sqrt() / radius;
             z[i] += if x < 1.0 { -depth + (depth + rim) * x * x } else { rim * (x.powi(-3) - tail) / (1.0 - tail) };
         });
     }
 }
 
-/// Rocks as half-ellipsoids into `layer` (per-cell max, so overlapping rocks do not stack).
-fn add_rocks(layer: &mut [f64], g: &GridGeometry, n: usize, diameters: (f64, f64), rng: &mut ChaCha8Rng) {
+/// One rock: centre, radius and height, metres.
+#[derive(Debug, Clone, Copy)]
+struct Rock {
+    cx: f64,
+    cy: f64,
+    radius: f64,
+    height: f64,
+}
+
+fn draw_rocks(g: &GridGeometry, n: usize, diameters: (f64, f64), rng: &mut ChaCha8Rng) -> Vec<Rock> {
     let (w, h) = (g.cols as f64 * g.cell_size, g.rows as f64 * g.cell_size);
-    for _ in 0..n {
-        let d = power_law(rng, diameters.0, diameters.1, 2.5);
-        let (cx, cy) = (rng.random::<f64>() * w, rng.random::<f64>() * h);
-        let height = d * rng.random_range(0.3..=0.6);
-        let radius = 0.5 * d;
-        for_cells_within(g, cx, cy, radius, |i, dx, dy| {
+    (0..n)
+        .map(|_| {
+            let d = power_law(rng, diameters.0, diameters.1, 2.5);
+            let (cx, cy) = (rng.random::<f64>() * w, rng.random::<f64>() * h);
+            let height = d * rng.random_range(0.3..=0.6);
+            Rock { cx, cy, radius: 0.5 * d, height }
+        })
+        .collect()
+}
+
+/// Rocks as half-ellipsoids into `layer` over the cells of `rows` (per-cell max, so overlapping
+/// rocks do not stack).
+fn add_rocks(layer: &mut [f64], g: &GridGeometry, rows: Range<usize>, rocks: &[Rock]) {
+    for k in rocks {
+        let (height, radius) = (k.height, k.radius);
+        for_cells_within(g, &rows, k.cx, k.cy, radius, |i, dx, dy| {
             let t = 1.0 - (dx * dx + dy * dy) / (radius * radius);
             let v = height * t.max(0.0).sqrt();
             if v > layer[i] {
@@ -485,6 +573,36 @@ mod tests {
         let c = site("synthetic:craters?seed=8&size=128&cell=0.5").generate();
         let differ = a.data().iter().zip(c.data()).filter(|(x, y)| x != y).count();
         assert!(differ > a.data().len() / 2, "only {differ} cells differ");
+    }
+
+    /// FNV-1a over the bits of the grid's values.
+    fn digest(g: &Grid<f32>) -> u64 {
+        g.data()
+            .iter()
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, v| (h ^ u64::from(v.to_bits())).wrapping_mul(0x100_0000_01b3))
+    }
+
+    #[test]
+    fn any_thread_count_gives_the_serial_grid() {
+        // The digests of the grids of the serial generator (one sweep per layer over the whole
+        // site), from before generation ran in bands: the bands changed no bit.
+        let cases = [
+            ("synthetic:craters?seed=7&size=300&cell=0.5", 0x4f4b_023c_cc1e_51e6u64),
+            ("synthetic:craters?seed=3&rows=77&cols=130&cell=0.25&extra_seed=5", 0xa6be_c87a_c837_d9ca),
+            ("synthetic:rolling?seed=1&size=64&cell=3", 0x1ef7_a5fb_3473_3256),
+            ("synthetic:flat?size=40&rocks=3&craters=40", 0x69a1_5959_7bb3_1d60),
+        ];
+        let pools = [
+            Workers::serial(),
+            Workers::new(crate::engine::Threads::count(2)),
+            Workers::new(crate::engine::Threads::count(3)),
+        ];
+        for (spec, expected) in cases {
+            for w in &pools {
+                let g = site(spec).generate_on(w);
+                assert_eq!(digest(&g), expected, "{spec} on {} threads", w.threads());
+            }
+        }
     }
 
     #[test]
