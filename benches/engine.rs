@@ -1,7 +1,9 @@
 //! Engine kernels (criterion): overlay initialisation, one contribution, a full ranking and one
 //! incremental event (schedule, unschedule, terrain patch) at 100, 1 000 and 10 000
 //! observations with the SAME overlap density (the site grows with the count), at several
-//! resolutions. `cargo bench --bench engine`; the Engine section of BENCHMARKS.md reports a run.
+//! resolutions; and the engine's build (10 000 observations' overlays and contributions on a
+//! 2048^2 site, `apply_batch`) on 1 and 2 threads. `cargo bench --bench engine`; the Engine
+//! section of BENCHMARKS.md reports a run.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -9,9 +11,13 @@ use std::time::{Duration, Instant};
 use covrank_component::engine::coverage::contribution;
 use covrank_component::engine::instrument::Instrument;
 use covrank_component::engine::overlay::OverlayBuilder;
+use covrank_component::engine::terrain::synthetic::SyntheticSite;
 use covrank_component::engine::visibility::ProductionViewshed;
-use covrank_component::engine::{CellWindow, Event, Grid, GridPatch, Point2};
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use covrank_component::engine::{
+    CellWindow, CoverageEngine, EngineConfig, Event, Grid, GridPatch, ObservationSpec, Point2, Threads,
+};
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
 
 mod common;
 use common::engine_site::{site, terrain};
@@ -186,5 +192,47 @@ fn overlays(c: &mut Criterion) {
     }
 }
 
-criterion_group! { name = engine; config = cfg(); targets = kernels, overlays }
+/// The engine's build for 10 000 navcam observations (30 % scheduled) on a 2048^2 synthetic
+/// crater site of 0.5 m cells, as `benches/latency.rs` builds its largest site: one batch of
+/// events (`apply_batch`: every overlay, contribution and schedule) on 1 and on 2 threads. The
+/// engine itself is made untimed before each run.
+fn build(c: &mut Criterion) {
+    let terrain = SyntheticSite::parse("synthetic:craters?seed=7&size=2048&cell=0.5").expect("spec").generate();
+    let priority = Grid::filled(*terrain.geometry(), 1.0f32);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10_000 ^ 2048);
+    let mut events = Vec::new();
+    for id in 0..10_000u32 {
+        let position = Point2::new(rng.random::<f64>() * 1024.0, rng.random::<f64>() * 1024.0);
+        events.push(Event::Add(ObservationSpec { id, instrument: 0, position, azimuth_deg: 0.0, cost: 1.0 }));
+        if rng.random::<f64>() < 0.3 {
+            events.push(Event::Schedule(id));
+        }
+    }
+    let mut group = c.benchmark_group("engine/build_10000_obs_2048");
+    group.sample_size(10).measurement_time(Duration::from_secs(20));
+    for threads in [1usize, 2] {
+        group.bench_function(format!("threads_{threads}"), |b| {
+            b.iter_batched(
+                || {
+                    CoverageEngine::new(
+                        terrain.clone(),
+                        priority.clone(),
+                        vec![Instrument::navcam()],
+                        EngineConfig::default(),
+                    )
+                    .expect("engine")
+                    .with_threads(Threads::count(threads))
+                },
+                |mut e| {
+                    e.apply_batch(&events).expect("applies");
+                    e
+                },
+                BatchSize::PerIteration,
+            )
+        });
+    }
+    group.finish();
+}
+
+criterion_group! { name = engine; config = cfg(); targets = kernels, overlays, build }
 criterion_main!(engine);

@@ -9,7 +9,8 @@
 //!   observer positions near the centre of the site;
 //! * **(b)** the median time to rank a set of M requested observations against the pending
 //!   matrix P (their M contributions and the sort, overlays given: the paper's Fig. 10), and the
-//!   time to build the whole engine for the set from scratch (overlays included);
+//!   time to build the whole engine for the set from scratch (overlays included, computed on
+//!   `--threads` threads, every core by default);
 //! * **(c)** the ranking quality: N random problem sets, each of `planned` observations already
 //!   in the plan (they make P) and M requested ones of random instruments (Navcam panorama and
 //!   frame, Pancam, Mini-TES, Hazcam), positions and azimuths. Each set is ranked at every k; the

@@ -1,4 +1,4 @@
-//! `covrank rank --scenario S [--json] [--k K] [--shed-mode M] [--rank-by R]`: builds the engine
+//! `covrank rank --scenario S [--json] [--k K] [--shed-mode M] [--rank-by R] [--threads N]`: builds the engine
 //! from a scenario and prints the scores, both rankings (each headed by what orders it) and the
 //! upper bound.
 
@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use covrank_component::engine::{CoverageEngine, EngineConfig, RankBy, Scenario, ShedMode};
+use covrank_component::engine::{CoverageEngine, EngineConfig, RankBy, Scenario, ShedMode, Threads};
 use serde::Serialize;
 
 /// Arguments of `covrank rank`.
@@ -28,6 +28,9 @@ pub struct RankArgs {
     /// whether both rankings divide by the observations' cost: contribution or per-unit-cost
     #[arg(long, value_enum, default_value_t = RankByArg::Contribution)]
     pub rank_by: RankByArg,
+    /// threads of the engine's bulk work (its build, terrain patches): 0 every core, 1 serial
+    #[arg(long, default_value_t = 0)]
+    pub threads: u16,
 }
 
 /// `--shed-mode`
@@ -106,8 +109,9 @@ pub fn run(args: &RankArgs) -> anyhow::Result<()> {
         },
         seed: 0,
     };
-    let engine =
-        scenario.build(&config).with_context(|| format!("building the engine of {}", args.scenario.display()))?;
+    let engine = scenario
+        .build_with(&config, Threads::count(args.threads.into()))
+        .with_context(|| format!("building the engine of {}", args.scenario.display()))?;
     let r = report(&engine, args.k);
     let mut out = std::io::stdout().lock();
     if args.json {

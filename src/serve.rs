@@ -1,11 +1,11 @@
 //! `covrank serve --scenario S --prefix P [--mode spin|spin-sleep|sleep] [--top-k 32]
-//! [--max-monitors 2] [--window-cells 65536] [--keyframe-ms 1000]`: builds the engine from a
+//! [--max-monitors 2] [--window-cells 65536] [--keyframe-ms 1000] [--threads N]`: builds the engine from a
 //! scenario and serves it over iceoryx2 until SIGINT/SIGTERM.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
-use covrank_component::engine::{EngineConfig, Scenario};
+use covrank_component::engine::{EngineConfig, Scenario, Threads};
 use covrank_component::service::{CoverageService, Mode, ServiceConfig};
 
 /// Arguments of `covrank serve`.
@@ -38,6 +38,9 @@ pub struct ServeArgs {
     /// publish a changed coverage matrix in full at least this often, milliseconds (0: never)
     #[arg(long, default_value_t = 1000)]
     pub keyframe_ms: u64,
+    /// threads of the engine's bulk work (its build, terrain patches): 0 every core, 1 serial
+    #[arg(long, default_value_t = 0)]
+    pub threads: u16,
 }
 
 /// `--mode`
@@ -55,7 +58,7 @@ pub enum ModeArg {
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?; // its errors name the file
     let engine = scenario
-        .build(&EngineConfig { seed: args.seed, ..EngineConfig::default() })
+        .build_with(&EngineConfig { seed: args.seed, ..EngineConfig::default() }, Threads::count(args.threads.into()))
         .with_context(|| format!("building the engine from {}", args.scenario.display()))?;
     let mut config = ServiceConfig::new(&args.prefix);
     config.mode = match args.mode {

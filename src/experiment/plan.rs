@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use covrank_component::engine::Grid;
 use covrank_component::engine::instrument::Instrument;
 use covrank_component::engine::terrain::downsample;
 use covrank_component::engine::terrain::synthetic::SyntheticSite;
+use covrank_component::engine::{Grid, Threads, Workers};
 
 /// Arguments of `covrank experiment fig11`.
 #[derive(Debug, clap::Args)]
@@ -31,6 +31,10 @@ pub struct Fig11Args {
     /// a small, fast run: a 40 m site, five resolutions, short timings
     #[arg(long)]
     pub quick: bool,
+    /// threads of the site's generation and of the problem sets' engine builds (their
+    /// overlays): 0 every core, 1 serial; the single-overlay timings of (a) run on one
+    #[arg(long, default_value_t = 0)]
+    pub threads: u16,
 }
 
 /// Finest cell size, metres (the paper's 0.1 m per pixel).
@@ -53,6 +57,8 @@ pub(super) struct Plan {
     pub(super) min_samples: usize,
     /// observer positions per timing point of (a)
     pub(super) positions: usize,
+    /// where the site is generated and the problem sets' overlays are computed
+    pub(super) workers: Workers,
 }
 
 impl Plan {
@@ -69,6 +75,7 @@ impl Plan {
         if a.planned > 1000 {
             bail!("--planned {}: give at most 1000 planned observations", a.planned);
         }
+        let workers = Workers::new(Threads::count(a.threads.into()));
         Ok(if a.quick {
             Plan {
                 side_cells: 400,
@@ -80,6 +87,7 @@ impl Plan {
                 budget: Duration::from_millis(4),
                 min_samples: 3,
                 positions: 3,
+                workers,
             }
         } else {
             Plan {
@@ -92,6 +100,7 @@ impl Plan {
                 budget: Duration::from_millis(400),
                 min_samples: 9,
                 positions: 8,
+                workers,
             }
         })
     }
@@ -111,7 +120,7 @@ pub(super) struct Site {
 
 pub(super) fn site(plan: &Plan) -> anyhow::Result<Site> {
     let spec = format!("synthetic:craters?seed={}&size={}&cell={FINE_CELL}", plan.seed, plan.side_cells);
-    let fine = SyntheticSite::parse(&spec).context("the experiment's site")?.generate();
+    let fine = SyntheticSite::parse(&spec).context("the experiment's site")?.generate_on(&plan.workers);
     let mut grids = Vec::new();
     for &k in &plan.ks {
         grids.push((k, downsample(&fine, k).with_context(|| format!("downsampling by {k}"))?));

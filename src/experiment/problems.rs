@@ -61,18 +61,20 @@ pub(super) fn spec(id: ObsId, o: &Obs) -> Event {
 }
 
 /// The engine of one set at one resolution: planned observations added and scheduled, requested
-/// ones added.
-pub(super) fn build(terrain: &Grid<f32>, set: &ProblemSet) -> anyhow::Result<CoverageEngine> {
+/// ones added, in one batch whose overlays are computed on the plan's workers (the same engine
+/// on any thread count).
+pub(super) fn build(plan: &Plan, terrain: &Grid<f32>, set: &ProblemSet) -> anyhow::Result<CoverageEngine> {
     let priority = Grid::filled(*terrain.geometry(), 1.0f32);
-    let mut e = CoverageEngine::new(terrain.clone(), priority, instruments(), EngineConfig::default())?;
+    let mut e = CoverageEngine::new(terrain.clone(), priority, instruments(), EngineConfig::default())?
+        .with_workers(plan.workers.clone());
+    let mut events = Vec::with_capacity(2 * set.planned.len() + set.requested.len());
     for (i, o) in set.planned.iter().enumerate() {
         let id = PLANNED_ID0 + i as ObsId;
-        e.apply(&spec(id, o))?;
-        e.apply(&Event::Schedule(id))?;
+        events.push(spec(id, o));
+        events.push(Event::Schedule(id));
     }
-    for (i, o) in set.requested.iter().enumerate() {
-        e.apply(&spec(i as ObsId, o))?;
-    }
+    events.extend(set.requested.iter().enumerate().map(|(i, o)| spec(i as ObsId, o)));
+    e.apply_batch(&events)?;
     Ok(e)
 }
 
@@ -96,7 +98,7 @@ pub(super) struct SetResult {
 
 pub(super) fn run_set(plan: &Plan, terrain: &Grid<f32>, set: &ProblemSet) -> anyhow::Result<SetResult> {
     let t = Instant::now();
-    let engine = build(terrain, set)?;
+    let engine = build(plan, terrain, set)?;
     let top = engine.requested_ranking().next().map(|e| e.id).context("the ranking is empty")?;
     let build_s = t.elapsed().as_secs_f64();
     let mut contributions = vec![f64::NAN; set.requested.len()];

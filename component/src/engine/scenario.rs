@@ -14,8 +14,10 @@ use super::grid::{Grid, GridGeometry};
 use super::instrument::{Instrument, InstrumentError, InstrumentSpec};
 use super::lifecycle::ObsState;
 use super::math::{Point2, Real};
+use super::parallel::{Threads, Workers};
 use super::priority::{self, PriorityError, PriorityRegion};
 use super::ranking::EngineConfig;
+use super::terrain::synthetic::SyntheticSite;
 use super::terrain::{self, HeightFrame, TerrainError};
 
 /// Errors of scenario loading and building; each names the file, table or observation.
@@ -303,7 +305,20 @@ impl Scenario {
 
     /// The working-grid terrain: the DEM in the map frame (z up), downsampled by k.
     pub fn load_terrain(&self) -> Result<Grid<f32>, ScenarioError> {
-        let mut dem = load_dem(&self.terrain.dem, &self.base_dir)?;
+        self.load_terrain_on(&Workers::default())
+    }
+
+    /// [`Self::load_terrain`] with a synthetic site generated on `workers` (the same grid on
+    /// any thread count).
+    pub fn load_terrain_on(&self, workers: &Workers) -> Result<Grid<f32>, ScenarioError> {
+        let dem = &self.terrain.dem;
+        let mut dem = if dem.starts_with(terrain::SYNTHETIC_PREFIX) {
+            let site = SyntheticSite::parse(dem)?;
+            tracing::info!(spec = %site, threads = workers.threads(), "generating synthetic terrain");
+            site.generate_on(workers)
+        } else {
+            load_dem(dem, &self.base_dir)?
+        };
         self.terrain.height_frame.to_z_up(&mut dem);
         Ok(downsample(&dem, self.terrain.downsample)?)
     }
@@ -333,18 +348,35 @@ impl Scenario {
     }
 
     /// Builds the engine: terrain, priority, instruments, then every observation in its given
-    /// state (added, then scheduled / committed / executed as needed, in file order).
+    /// state (added, then scheduled / committed / executed as needed, in file order), its bulk
+    /// work on every core ([`Self::build_with`]).
     pub fn build(&self, config: &EngineConfig) -> Result<CoverageEngine, ScenarioError> {
-        let terrain = self.load_terrain()?;
+        self.build_with(config, Threads::All)
+    }
+
+    /// [`Self::build`] with the terrain generation, the overlays and the engine's later bulk
+    /// work on `threads` threads ([`CoverageEngine::with_threads`]): the same engine, bit for
+    /// bit, on any count. The observations' events go through
+    /// [`CoverageEngine::apply_batch`] in file order.
+    pub fn build_with(&self, config: &EngineConfig, threads: Threads) -> Result<CoverageEngine, ScenarioError> {
+        let workers = Workers::new(threads);
+        let terrain = self.load_terrain_on(&workers)?;
         let g = *terrain.geometry();
         let priority = self.load_priority(&g)?;
         let instruments = self.instruments()?;
-        let mut engine = CoverageEngine::new(terrain, priority, instruments, *config).map_err(ScenarioError::Engine)?;
+        let mut engine = CoverageEngine::new(terrain, priority, instruments, *config)
+            .map_err(ScenarioError::Engine)?
+            .with_workers(workers);
+        // Events in file order, up to the first observation naming an unknown instrument (whose
+        // error comes after those of the observations before it).
+        let (mut events, mut owners) = (Vec::new(), Vec::new());
+        let mut unknown = None;
         for o in &self.observation {
             let id = o.id;
-            let instrument = engine
-                .instrument_id(&o.instrument)
-                .ok_or_else(|| ScenarioError::UnknownInstrument { id, name: o.instrument.clone() })?;
+            let Some(instrument) = engine.instrument_id(&o.instrument) else {
+                unknown = Some(ScenarioError::UnknownInstrument { id, name: o.instrument.clone() });
+                break;
+            };
             let spec = ObservationSpec {
                 id,
                 instrument,
@@ -352,7 +384,7 @@ impl Scenario {
                 azimuth_deg: o.azimuth_deg,
                 cost: o.cost,
             };
-            let mut events = vec![Event::Add(spec)];
+            events.push(Event::Add(spec));
             let steps: &[fn(ObsId) -> Event] = match o.state {
                 ObsState::Requested => &[],
                 ObsState::Pending => &[Event::Schedule],
@@ -360,11 +392,15 @@ impl Scenario {
                 ObsState::Executed => &[Event::Schedule, Event::Commit, Event::Execute],
             };
             events.extend(steps.iter().map(|f| f(id)));
-            for e in &events {
-                engine.apply(e).map_err(|reason| ScenarioError::Observation { id, reason })?;
-            }
+            owners.resize(events.len(), id);
         }
-        Ok(engine)
+        engine
+            .apply_batch(&events)
+            .map_err(|e| ScenarioError::Observation { id: owners[e.index], reason: e.reason })?;
+        match unknown {
+            Some(e) => Err(e),
+            None => Ok(engine),
+        }
     }
 }
 
