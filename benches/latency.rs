@@ -25,21 +25,15 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
-use covrank_component::client::{Client, ClientConfig, WaitMode};
-use covrank_component::engine::{EngineConfig, Event, ObsState, Scenario};
+use covrank_component::client::WaitMode;
+use covrank_component::engine::{EngineConfig, ObsState, Scenario};
 use covrank_ipc_types::{self as wire, ServiceNames};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 
-fn pin(core: usize) {
-    if core_affinity::get_core_ids().is_some_and(|ids| ids.len() > core) {
-        core_affinity::set_for_current(core_affinity::CoreId { id: core });
-    }
-}
-
-fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("histogram bounds")
-}
+#[path = "common/round_trip.rs"]
+mod round_trip;
+use round_trip::{client_round_trips, histogram, nth_event, pin, us};
 
 use covrank_component::transport::remove_shm_files;
 
@@ -193,12 +187,6 @@ fn requested_ids(scenario: &std::path::Path) -> Vec<u32> {
     engine.observations().into_iter().filter(|(_, s)| *s == ObsState::Requested).map(|(o, _)| o.id).collect()
 }
 
-/// The k-th event of a run: schedule then unschedule each requested id in turn.
-fn nth_event(ids: &[u32], k: usize) -> Event {
-    let id = ids[(k / 2) % ids.len()];
-    if k.is_multiple_of(2) { Event::Schedule(id) } else { Event::Unschedule(id) }
-}
-
 /// event -> ranking -> coverage round trips through the service.
 fn service(
     scenario: &std::path::Path,
@@ -210,39 +198,8 @@ fn service(
 ) -> Histogram<u64> {
     let spin_host = mode != "sleep";
     let _svc = start_service(scenario, instance, mode, !spin_host);
-    pin(1);
-    let mut cfg = ClientConfig::new(instance);
-    cfg.connect_timeout = Duration::from_secs(600);
-    cfg.wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
-    cfg.notify_service = mode != "spin";
-    let mut client = Client::connect(cfg).expect("connect");
-    let t = Duration::from_secs(30);
-    let first = client.full_ranking(t).expect("first ranking");
-    client.wait_coverage(&first.header, t).expect("first coverage");
-    let mut h = histogram();
-    for i in 0..iters + warmup {
-        let event = nth_event(ids, i);
-        let t0 = Instant::now();
-        let (answer, ranking) = client
-            .call(
-                |c| match &event {
-                    Event::Unschedule(id) => c.unschedule(*id),
-                    Event::Schedule(id) => c.schedule(*id),
-                    _ => unreachable!("the runs schedule and unschedule only"),
-                },
-                t,
-            )
-            .expect("round trip");
-        let ranking = ranking.expect("a ranking");
-        client.wait_coverage(&ranking.header, t).expect("coverage");
-        let dt = t0.elapsed();
-        assert_eq!(answer.code, wire::OK, "{answer:?}");
-        if i >= warmup {
-            let _ = h.record(dt.as_nanos() as u64);
-        }
-    }
-    drop(client);
-    h
+    let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
+    client_round_trips(instance, wait, mode != "spin", ids, iters, warmup)
 }
 
 /// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the
@@ -267,10 +224,6 @@ fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: us
     }
     assert!(sink.is_finite());
     h
-}
-
-fn us(h: &Histogram<u64>, q: f64) -> f64 {
-    h.value_at_quantile(q) as f64 / 1000.0
 }
 
 fn row(name: &str, h: &Histogram<u64>, overhead: Option<f64>) {

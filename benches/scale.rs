@@ -4,10 +4,12 @@
 //!
 //! * the build: synthetic terrain generation and the engine's build (every observation's overlay
 //!   and initial contributions through `apply_batch`), wall time on 1 and 2 threads, and the
-//!   speedup the threads' CPU times imply for an idle machine (serial CPU time over the
-//!   calling thread's CPU time plus the busiest worker's, from `/proc/self/task/*/stat`, 10 ms
-//!   ticks): on a machine shared with other work the wall ratio mixes in the others' load, the
-//!   CPU-time one does not;
+//!   speedup the threads' CPU times imply for an idle machine (from `/proc/self/task/*/stat`,
+//!   10 ms ticks): the serial run's CPU time over the calling thread's CPU time plus the
+//!   workers' shared evenly ("balanced"), or plus the busiest worker's (a lower bound: on a
+//!   loaded machine a worker the others' load delays leaves work to the other). On a machine
+//!   shared with other work the wall ratio mixes in the others' load, the CPU-time ones do
+//!   not; the ratio of total CPU time (2 threads / 1) shows what the parallel path adds;
 //! * peak RSS (VmHWM) and the memory per observation ((VmRSS after the build - before the first
 //!   observation) / n), of the 1-thread process;
 //! * the cost of a schedule event (median; an untimed unschedule restores the state) and of a
@@ -36,9 +38,10 @@ use rand::{Rng, SeedableRng};
 struct Run {
     generate_s: f64,
     build_s: f64,
-    /// idle-machine estimates: calling thread's CPU + busiest worker's, seconds
-    generate_cpu_s: f64,
-    build_cpu_s: f64,
+    /// CPU seconds of the terrain generation and of the build: the calling thread's, all the
+    /// workers' together, the busiest worker's
+    generate_cpu: Cpu,
+    build_cpu: Cpu,
     base_kb: f64,
     after_kb: f64,
     peak_kb: f64,
@@ -46,15 +49,44 @@ struct Run {
     patch_us: f64,
 }
 
-const FIELDS: usize = 9;
+/// CPU seconds of a piece of work: the calling thread's, the workers' together, the busiest
+/// worker's.
+#[derive(Debug, Clone, Copy, Default)]
+struct Cpu {
+    main: f64,
+    workers: f64,
+    busiest: f64,
+}
+
+impl Cpu {
+    /// Its time on an idle machine with `threads` workers sharing the parallel part evenly.
+    fn balanced(&self, threads: usize) -> f64 {
+        self.main + self.workers / threads as f64
+    }
+    /// Its time if the busiest worker's share were the imbalance of the work itself (on a
+    /// loaded machine part of it is the other load's).
+    fn busiest(&self) -> f64 {
+        self.main + self.busiest
+    }
+    fn total(&self) -> f64 {
+        self.main + self.workers
+    }
+}
+
+const FIELDS: usize = 13;
 
 impl Run {
     fn to_line(self) -> String {
+        let (g, b) = (self.generate_cpu, self.build_cpu);
         let v = [
             self.generate_s,
             self.build_s,
-            self.generate_cpu_s,
-            self.build_cpu_s,
+            g.main,
+            g.workers,
+            g.busiest,
+            b.main,
+            b.workers,
+            b.busiest,
             self.base_kb,
             self.after_kb,
             self.peak_kb,
@@ -70,13 +102,13 @@ impl Run {
         (v.len() == FIELDS).then(|| Run {
             generate_s: v[0],
             build_s: v[1],
-            generate_cpu_s: v[2],
-            build_cpu_s: v[3],
-            base_kb: v[4],
-            after_kb: v[5],
-            peak_kb: v[6],
-            schedule_us: v[7],
-            patch_us: v[8],
+            generate_cpu: Cpu { main: v[2], workers: v[3], busiest: v[4] },
+            build_cpu: Cpu { main: v[5], workers: v[6], busiest: v[7] },
+            base_kb: v[8],
+            after_kb: v[9],
+            peak_kb: v[10],
+            schedule_us: v[11],
+            patch_us: v[12],
         })
     }
 }
@@ -114,13 +146,12 @@ fn thread_cpu() -> Vec<(u64, bool, f64)> {
     v
 }
 
-/// The idle-machine time of the work between two [`thread_cpu`] readings: the main thread's
-/// CPU time plus the busiest other thread's.
-fn cpu_estimate(before: &[(u64, bool, f64)], after: &[(u64, bool, f64)]) -> f64 {
+/// The CPU time of the work between two [`thread_cpu`] readings.
+fn cpu_between(before: &[(u64, bool, f64)], after: &[(u64, bool, f64)]) -> Cpu {
     let delta = |tid: u64, t: f64| t - before.iter().find(|b| b.0 == tid).map_or(0.0, |b| b.2);
     let main: f64 = after.iter().filter(|a| a.1).map(|a| delta(a.0, a.2)).sum();
-    let busiest = after.iter().filter(|a| !a.1).map(|a| delta(a.0, a.2)).fold(0.0, f64::max);
-    main + busiest
+    let others: Vec<f64> = after.iter().filter(|a| !a.1).map(|a| delta(a.0, a.2)).collect();
+    Cpu { main, workers: others.iter().sum(), busiest: others.iter().copied().fold(0.0, f64::max) }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -191,8 +222,8 @@ fn child(size: usize, n: usize, threads: usize, events: usize) -> Run {
     Run {
         generate_s,
         build_s,
-        generate_cpu_s: cpu_estimate(&cpu0, &cpu1),
-        build_cpu_s: cpu_estimate(&cpu2, &cpu3),
+        generate_cpu: cpu_between(&cpu0, &cpu1),
+        build_cpu: cpu_between(&cpu2, &cpu3),
         base_kb,
         after_kb,
         peak_kb,
@@ -245,24 +276,28 @@ fn main() {
     let events = if quick { 200 } else { 2_000 };
     println!(
         "| site | observations | terrain 1 thr s | terrain 2 thr s | build 1 thr s | build 2 thr s | build wall \
-         ratio | build CPU-time ratio | terrain + build CPU-time ratio | peak RSS MB | bytes / observation | \
-         schedule µs p50 | terrain patch µs p50 |"
+         ratio | build CPU ratio, balanced | build CPU ratio, busiest worker | terrain CPU ratio, balanced | CPU \
+         2 thr / 1 thr | peak RSS MB | bytes / observation | schedule µs p50 | terrain patch µs p50 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut results: Vec<(usize, usize, Run, Run)> = Vec::new();
     for (size, counts) in &plan {
         for &n in counts {
             let (Some(one), Some(two)) = (spawn(*size, n, 1, events), spawn(*size, n, 2, events)) else { continue };
             let per_obs = (one.after_kb - one.base_kb) * 1024.0 / n as f64;
+            let (b1, b2, g1, g2) = (one.build_cpu, two.build_cpu, one.generate_cpu, two.generate_cpu);
             println!(
-                "| {size}^2 | {n} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.0} | {:.0} | {:.1} | {:.1} |",
+                "| {size}^2 | {n} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.0} \
+                 | {:.1} | {:.1} |",
                 one.generate_s,
                 two.generate_s,
                 one.build_s,
                 two.build_s,
                 one.build_s / two.build_s,
-                one.build_cpu_s / two.build_cpu_s,
-                (one.generate_cpu_s + one.build_cpu_s) / (two.generate_cpu_s + two.build_cpu_s),
+                b1.total() / b2.balanced(2),
+                b1.total() / b2.busiest(),
+                g1.total() / g2.balanced(2),
+                (b2.total() + g2.total()) / (b1.total() + g1.total()),
                 one.peak_kb / 1024.0,
                 per_obs,
                 one.schedule_us,

@@ -29,9 +29,9 @@ use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Barrier};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use covrank_component::client::{Client, ClientConfig, WaitMode};
+use covrank_component::client::WaitMode;
 use covrank_component::engine::instrument::Instrument;
 use covrank_component::engine::terrain::synthetic::SyntheticSite;
 use covrank_component::engine::{CoverageEngine, EngineConfig, Event, Grid, ObservationSpec, Point2};
@@ -45,19 +45,9 @@ use plotters::prelude::*;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-fn pin(core: usize) {
-    if core_affinity::get_core_ids().is_some_and(|ids| ids.len() > core) {
-        core_affinity::set_for_current(core_affinity::CoreId { id: core });
-    }
-}
-
-fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("histogram bounds")
-}
-
-fn us(h: &Histogram<u64>, q: f64) -> f64 {
-    h.value_at_quantile(q) as f64 / 1000.0
-}
+#[path = "common/round_trip.rs"]
+mod round_trip;
+use round_trip::{client_round_trips, histogram, nth_event, pin, us};
 
 // ----- the engine both paths serve -----
 
@@ -83,12 +73,6 @@ fn engine() -> (CoverageEngine, Vec<u32>) {
     (e, requested)
 }
 
-/// The k-th event of a run: schedule then unschedule each requested id in turn.
-fn nth_event(ids: &[u32], k: usize) -> Event {
-    let id = ids[(k / 2) % ids.len()];
-    if k.is_multiple_of(2) { Event::Schedule(id) } else { Event::Unschedule(id) }
-}
-
 // ----- covrank's path -----
 
 /// Event -> ranking + coverage round trips through a `CoverageService` thread.
@@ -106,38 +90,8 @@ fn covrank_round_trips(instance: &str, spin: bool, iters: usize, warmup: usize) 
         let svc = CoverageService::new(engine, cfg).expect("service");
         svc.run(|| s.load(Ordering::Relaxed)).expect("service loop");
     });
-    pin(1);
-    let mut cc = ClientConfig::new(instance);
-    cc.connect_timeout = Duration::from_secs(60);
-    cc.wait = if spin { WaitMode::Spin } else { WaitMode::Sleep };
-    cc.notify_service = !spin;
-    let mut client = Client::connect(cc).expect("connect");
-    let t = Duration::from_secs(30);
-    let first = client.full_ranking(t).expect("first ranking");
-    client.wait_coverage(&first.header, t).expect("first coverage");
-    let mut h = histogram();
-    for i in 0..iters + warmup {
-        let event = nth_event(&ids, i);
-        let t0 = Instant::now();
-        let (answer, ranking) = client
-            .call(
-                |c| match &event {
-                    Event::Unschedule(id) => c.unschedule(*id),
-                    Event::Schedule(id) => c.schedule(*id),
-                    _ => unreachable!("the runs schedule and unschedule only"),
-                },
-                t,
-            )
-            .expect("round trip");
-        let ranking = ranking.expect("a ranking");
-        client.wait_coverage(&ranking.header, t).expect("coverage");
-        let dt = t0.elapsed();
-        assert_eq!(answer.code, wire::OK, "{answer:?}");
-        if i >= warmup {
-            let _ = h.record(dt.as_nanos() as u64);
-        }
-    }
-    drop(client);
+    let wait = if spin { WaitMode::Spin } else { WaitMode::Sleep };
+    let h = client_round_trips(instance, wait, !spin, &ids, iters, warmup);
     stop.store(true, Ordering::Relaxed);
     let _ = service.join();
     h

@@ -226,3 +226,33 @@ fn a_large_batch_and_large_patches_agree() {
         same(&es[0], e).unwrap_or_else(|m| panic!("engine {i}: {m}"));
     }
 }
+
+#[test]
+fn a_scenario_builds_the_same_engine_on_any_thread_count() {
+    use crate::engine::scenario::Scenario;
+    let mut toml = String::from("[terrain]\ndem = \"synthetic:craters?seed=3&size=120&cell=0.5\"\n");
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let states = ["requested", "pending", "committed", "executed"];
+    let names = ["navcam", "pancam", "hazcam"];
+    for id in 0..300 {
+        let (x, y) = (rng.random::<f64>() * 60.0, rng.random::<f64>() * 60.0);
+        let state = states[rng.random_range(0..states.len())];
+        let ins = names[rng.random_range(0..names.len())];
+        let az = rng.random_range(0.0..360.0);
+        toml.push_str(&format!(
+            "[[observation]]\nid = {id}\ninstrument = \"{ins}\"\nx = {x}\ny = {y}\nazimuth_deg = {az}\nstate = \"{state}\"\n"
+        ));
+    }
+    let s = Scenario::from_toml_str(&toml).expect("parses");
+    let config = EngineConfig::default();
+    let serial = s.build_with(&config, Threads::SERIAL).expect("builds");
+    for threads in [2, 3] {
+        let parallel = s.build_with(&config, Threads::count(threads)).expect("builds");
+        assert_eq!(parallel.workers().threads(), threads);
+        same(&serial, &parallel).unwrap_or_else(|m| panic!("{threads} threads: {m}"));
+    }
+    assert_eq!(
+        serial.counts().requested + serial.counts().pending + serial.counts().committed + serial.counts().executed,
+        300
+    );
+}
