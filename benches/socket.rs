@@ -404,24 +404,27 @@ fn plot(path: &std::path::Path, sides: &[usize], zero_copy: &[f64], socket: &[f6
             .y_label_area_size(84)
             .build_cartesian_2d(xa.clone(), ya.clone())?;
         figure::axes(&plot, &mut chart, Some(colors::LIGHT))?;
-        // titles through the shared helper, decade labels as powers of ten
+        // the x title through the shared helper, decade labels as powers of ten
         let none = |a: &Ticked| Ticked::with_ticks(a.range().start, a.range().end, Vec::new());
-        figure::label_axes(
-            &plot,
-            &chart,
-            Some((&none(&xa), "grid cells (log scale)")),
-            Some((&none(&ya), "round trip, µs (log scale)")),
-        )?;
+        figure::label_axes(&plot, &chart, Some((&none(&xa), "grid cells (log scale)")), None)?;
         let (bx, by) = plot.get_base_pixel();
         for &v in xa.ticks() {
             let (px, py) = chart.backend_coord(&(v, y0));
             figure::write(&plot, &format!("1e{v}"), Label::new(13.0).at(0.5, 0.0), (px - bx, py - by + 7))?;
         }
+        let mut widest = 0;
         for &v in ya.ticks() {
             let (px, py) = chart.backend_coord(&(x0, v));
             let label = if v >= 0.0 { format!("{}", 10f64.powf(v).round()) } else { format!("{}", 10f64.powf(v)) };
+            widest = widest.max(figure::text_size(&label, 13.0)?.0 as i32);
             figure::write(&plot, &label, Label::new(13.0).at(1.0, 0.5), (px - bx - 8, py - by))?;
         }
+        let title = "round trip, µs (log scale)";
+        let (left, top) = chart.backend_coord(&(x0, y1));
+        let (_, bottom) = chart.backend_coord(&(x0, y0));
+        let th = figure::text_size(title, 14.0)?.1 as i32;
+        let at = (left - bx - 14 - widest - th, (top + bottom) / 2 - by);
+        figure::write(&plot, title, Label::new(14.0).at(0.5, 0.0).upwards(), at)?;
         for (_, c, values) in &series {
             let pts: Vec<(f64, f64)> =
                 cells.iter().zip(values.iter()).map(|(&x, &y)| (x, y.max(1e-3).log10())).collect();
