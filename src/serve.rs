@@ -1,6 +1,6 @@
 //! `covrank serve --scenario S --prefix P [--mode spin|spin-sleep|sleep] [--top-k 32]
 //! [--max-monitors 2] [--window-cells 65536] [--keyframe-ms 1000] [--spin-window-us 1000]
-//! [--state-dir DIR [--fsync os|message] [--snapshot-every N] [--keep-journal]]
+//! [--threads N] [--state-dir DIR [--fsync os|message] [--snapshot-every N] [--keep-journal]]
 //! [--max-observations N] [--max-state-mb MB]`: builds the engine from a scenario and serves it
 //! over iceoryx2 until SIGINT/SIGTERM; with a state directory it first restores what a previous
 //! run applied.
@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use covrank_component::engine::{EngineConfig, Scenario};
+use covrank_component::engine::{EngineConfig, Scenario, Threads};
 use covrank_component::service::journal::SyncPolicy;
 use covrank_component::service::{CoverageService, Mode, ServiceConfig, StateConfig, limits};
 
@@ -46,6 +46,9 @@ pub struct ServeArgs {
     /// microseconds
     #[arg(long, default_value_t = 1000)]
     pub spin_window_us: u64,
+    /// threads of the engine's bulk work (its build, terrain patches): 0 every core, 1 serial
+    #[arg(long, default_value_t = 0)]
+    pub threads: u16,
     /// keep a journal and snapshots here and restore them on start: a restart loses no applied
     /// message (without it, a restart starts again from the scenario)
     #[arg(long)]
@@ -95,7 +98,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     limits::check_top_k(args.top_k, args.max_monitors).map_err(anyhow::Error::msg)?;
     let scenario = Scenario::load(&args.scenario)?; // its errors name the file
     let engine = scenario
-        .build(&EngineConfig { seed: args.seed, ..EngineConfig::default() })
+        .build_with(&EngineConfig { seed: args.seed, ..EngineConfig::default() }, Threads::count(args.threads.into()))
         .with_context(|| format!("building the engine from {}", args.scenario.display()))?;
     let mut config = ServiceConfig::new(&args.prefix);
     config.mode = match args.mode {
