@@ -21,19 +21,18 @@
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
 #![allow(clippy::print_stdout)]
 
-use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Barrier};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use covrank_component::client::WaitMode;
-use covrank_component::engine::{EngineConfig, ObsState, Scenario};
+use covrank_component::engine::{EngineConfig, Scenario};
 use covrank_ipc_types::{self as wire, ServiceNames};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 
 #[path = "common/round_trip.rs"]
 mod round_trip;
-use round_trip::{client_round_trips, histogram, nth_event, pin, us};
+use round_trip::{client_round_trips, histogram, nth_event, pin, requested_ids, start_service, us, write_scenario};
 
 use covrank_component::transport::remove_shm_files;
 
@@ -121,72 +120,6 @@ fn floor(instance: &str, iters: usize, warmup: usize) -> Histogram<u64> {
     h
 }
 
-struct Service {
-    child: Child,
-    instance: String,
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        let _ = Command::new("kill").arg("-TERM").arg(self.child.id().to_string()).status();
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        remove_shm_files(&self.instance);
-    }
-}
-
-fn start_service(scenario: &std::path::Path, instance: &str, mode: &str, notify: bool) -> Service {
-    let exe = env!("CARGO_BIN_EXE_covrank");
-    let mut cmd = Command::new("taskset");
-    cmd.args(["-c", "0", exe, "serve", "--prefix", instance, "--mode", mode, "--top-k", "32"])
-        .arg("--scenario")
-        .arg(scenario)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null());
-    if !notify {
-        cmd.arg("--no-notify");
-    }
-    let child = cmd.spawn().expect("spawn covrank serve");
-    Service { child, instance: instance.to_owned() }
-}
-
-/// A site: synthetic craters of `size`^2 cells of 0.5 m, `n` navcam observations uniformly
-/// inside it (a 30 % share pending), written as a scenario file. Returns the file.
-fn write_scenario(dir: &std::path::Path, size: usize, n: usize) -> std::path::PathBuf {
-    use rand::{Rng, SeedableRng};
-    let cell = 0.5;
-    let side = size as f64 * cell;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64 ^ size as u64);
-    let mut s = format!(
-        "[terrain]\ndem = \"synthetic:craters?seed=7&size={size}&cell={cell}\"\n\n\
-         [[instrument]]\nname = \"navcam\"\nmast_height = 1.5\nfov_deg = 360.0\n\
-         r0 = 0.6\nr1 = 6.0\nq1 = 0.5\nr2 = 9.0\nq_spread = 0.2\n"
-    );
-    for id in 1..=n {
-        let (x, y) = (rng.random::<f64>() * side, rng.random::<f64>() * side);
-        let state = if rng.random::<f64>() < 0.3 { "pending" } else { "requested" };
-        s.push_str(&format!(
-            "\n[[observation]]\nid = {id}\ninstrument = \"navcam\"\nx = {x}\ny = {y}\nstate = \"{state}\"\n"
-        ));
-    }
-    let path = dir.join(format!("site-{size}-{n}.toml"));
-    std::fs::write(&path, s).expect("write the scenario");
-    path
-}
-
-/// The requested ids of a scenario (the events cycle through them).
-fn requested_ids(scenario: &std::path::Path) -> Vec<u32> {
-    let engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
-    engine.observations().into_iter().filter(|(_, s)| *s == ObsState::Requested).map(|(o, _)| o.id).collect()
-}
-
 /// event -> ranking -> coverage round trips through the service.
 fn service(
     scenario: &std::path::Path,
@@ -197,7 +130,7 @@ fn service(
     warmup: usize,
 ) -> Histogram<u64> {
     let spin_host = mode != "sleep";
-    let _svc = start_service(scenario, instance, mode, !spin_host);
+    let _svc = start_service(scenario, instance, mode, if spin_host { &["--no-notify"] } else { &[] });
     let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
     client_round_trips(instance, wait, mode != "spin", ids, iters, warmup)
 }

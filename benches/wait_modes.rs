@@ -21,17 +21,15 @@
 //! passed as `--spin-window-us`.
 #![allow(clippy::print_stdout)]
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use covrank_component::client::{Client, ClientConfig, WaitMode};
-use covrank_component::engine::{EngineConfig, ObsState, Scenario};
 use covrank_component::transport::remove_shm_files;
 use hdrhistogram::Histogram;
 
-fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("histogram bounds")
-}
+#[path = "common/round_trip.rs"]
+mod round_trip;
+use round_trip::{histogram, pin, requested_ids, start_service, us, write_scenario};
 
 /// Nanoseconds spent on a CPU by the process or thread whose `/proc` directory this is.
 fn cpu_ns(proc_dir: &str) -> u64 {
@@ -59,70 +57,6 @@ impl CpuMeter {
         let cpu = cpu_ns(&self.dir).saturating_sub(self.cpu0) as f64;
         100.0 * cpu / self.wall0.elapsed().as_nanos().max(1) as f64
     }
-}
-
-struct Service {
-    child: Child,
-    instance: String,
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        let _ = Command::new("kill").arg("-TERM").arg(self.child.id().to_string()).status();
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        remove_shm_files(&self.instance);
-    }
-}
-
-fn start_service(scenario: &std::path::Path, instance: &str, mode: &str, spin_us: Option<u64>) -> Service {
-    let exe = env!("CARGO_BIN_EXE_covrank");
-    let mut cmd = Command::new(exe);
-    cmd.args(["serve", "--prefix", instance, "--mode", mode, "--top-k", "32"])
-        .arg("--scenario")
-        .arg(scenario)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null());
-    if let (Some(us), "spin-sleep") = (spin_us, mode) {
-        cmd.arg("--spin-window-us").arg(us.to_string());
-    }
-    let child = cmd.spawn().expect("spawn covrank serve");
-    Service { child, instance: instance.to_owned() }
-}
-
-/// A site of `size`^2 cells of 0.5 m with `n` navcam observations, written as a scenario file.
-fn write_scenario(dir: &std::path::Path, size: usize, n: usize) -> std::path::PathBuf {
-    use rand::{Rng, SeedableRng};
-    let cell = 0.5;
-    let side = size as f64 * cell;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64 ^ size as u64);
-    let mut s = format!(
-        "[terrain]\ndem = \"synthetic:craters?seed=7&size={size}&cell={cell}\"\n\n\
-         [[instrument]]\nname = \"navcam\"\nmast_height = 1.5\nfov_deg = 360.0\n\
-         r0 = 0.6\nr1 = 6.0\nq1 = 0.5\nr2 = 9.0\nq_spread = 0.2\n"
-    );
-    for id in 1..=n {
-        let (x, y) = (rng.random::<f64>() * side, rng.random::<f64>() * side);
-        let state = if rng.random::<f64>() < 0.3 { "pending" } else { "requested" };
-        s.push_str(&format!(
-            "\n[[observation]]\nid = {id}\ninstrument = \"navcam\"\nx = {x}\ny = {y}\nstate = \"{state}\"\n"
-        ));
-    }
-    let path = dir.join(format!("site-{size}-{n}.toml"));
-    std::fs::write(&path, s).expect("write the scenario");
-    path
-}
-
-fn requested_ids(scenario: &std::path::Path) -> Vec<u32> {
-    let engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
-    engine.observations().into_iter().filter(|(_, s)| *s == ObsState::Requested).map(|(o, _)| o.id).collect()
 }
 
 /// One event -> answer + ranking + coverage round trip (schedule on even k, unschedule on odd).
@@ -157,7 +91,13 @@ fn measure(
     phase: Duration,
     rate_hz: f64,
 ) -> Figures {
-    let service = start_service(scenario, instance, mode, spin_us);
+    let spin = spin_us.map(|us| us.to_string());
+    let extra: Vec<&str> = match (&spin, mode) {
+        (Some(us), "spin-sleep") => vec!["--spin-window-us", us],
+        _ => vec![],
+    };
+    let service = start_service(scenario, instance, mode, &extra);
+    pin(1);
     let service_dir = format!("/proc/{}", service.child.id());
     let host_dir = "/proc/thread-self".to_owned();
     let mut cfg = ClientConfig::new(instance);
@@ -207,10 +147,6 @@ fn measure(
     drop(client);
     drop(service);
     Figures { idle_service, idle_host, rate, rate_service, rate_host, back_to_back }
-}
-
-fn us(h: &Histogram<u64>, q: f64) -> f64 {
-    h.value_at_quantile(q) as f64 / 1000.0
 }
 
 fn env<T: std::str::FromStr>(var: &str) -> Option<T> {

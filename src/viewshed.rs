@@ -25,7 +25,7 @@ use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::geotiff::{WriteOptions, write_geotiff_u8_opts};
 use covrank_component::engine::terrain::{Body, Curvature, GeoTiffCrs, load_dem_with_crs};
 use covrank_component::engine::visibility::{
-    ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest, Visibility,
+    ProductionViewshed, ReferenceR3, SightOrigin, Viewshed, ViewshedRequest, Visibility,
 };
 use covrank_host_example::viewshed_picture::{self, ViewshedScene};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -280,7 +280,7 @@ fn compute(terrain: &Grid<f32>, req: &ViewshedRequest, reference: bool) -> anyho
         if !bar.is_hidden() {
             bar.enable_steady_tick(Duration::from_millis(120));
         }
-        SweepViewshed::new().compute(terrain, req, &mut codes)?;
+        ProductionViewshed::new().compute(terrain, req, &mut codes)?;
         bar.finish_and_clear();
     }
     Ok(codes)

@@ -8,7 +8,7 @@ use std::path::Path;
 use covrank_component::engine::grid::Grid;
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::read_raw_f32;
-use covrank_component::engine::visibility::{ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
+use covrank_component::engine::visibility::{ProductionViewshed, ReferenceR3, SightOrigin, Viewshed, ViewshedRequest};
 
 use common::{TempDir, covrank, data};
 
@@ -56,7 +56,7 @@ fn raw_output_equals_the_in_process_viewshed() {
         let want = if reference {
             expected(&mut ReferenceR3::new(), xf, yf, height, range)
         } else {
-            expected(&mut SweepViewshed::new(), xf, yf, height, range)
+            expected(&mut ProductionViewshed::new(), xf, yf, height, range)
         };
         assert_eq!(written, want, "{args:?}");
         if range.is_finite() {
@@ -80,7 +80,7 @@ fn geotiff_and_png_outputs_are_written() {
     let tiff::decoder::DecodingResult::U8(codes) = dec.read_image().expect("pixels") else {
         panic!("the viewshed GeoTIFF is not u8");
     };
-    assert_eq!(codes, expected(&mut SweepViewshed::new(), 275.0, 295.0, 1.5, f64::INFINITY));
+    assert_eq!(codes, expected(&mut ProductionViewshed::new(), 275.0, 295.0, 1.5, f64::INFINITY));
 
     let png_path = dir.join("v.png");
     let run =
@@ -96,7 +96,7 @@ fn geotiff_and_png_outputs_are_written() {
     let layout = covrank_host_example::viewshed_picture::layout(&geometry);
     assert_eq!((info.width, info.height), layout.size);
     // visible cells read warm (amber over the relief), hidden ones cool (indigo)
-    let codes = expected(&mut SweepViewshed::new(), 275.0, 295.0, 1.5, f64::INFINITY);
+    let codes = expected(&mut ProductionViewshed::new(), 275.0, 295.0, 1.5, f64::INFINITY);
     let (mut agree, mut n) = (0, 0);
     for r in 10..geometry.rows - 10 {
         for c in 10..geometry.cols - 10 {

@@ -13,7 +13,7 @@ use covrank_component::engine::grid::{Grid, GridGeometry};
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::geotiff::{WriteOptions, write_geotiff_f32_opts};
 use covrank_component::engine::terrain::{GeoTiffCrs, read_raw_f32};
-use covrank_component::engine::visibility::{ReferenceR3, SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
+use covrank_component::engine::visibility::{ProductionViewshed, ReferenceR3, SightOrigin, Viewshed, ViewshedRequest};
 
 /// Runs `covrank viewshed --dem dem --out out extra...`, which must succeed; returns `out`'s bytes.
 fn viewshed(dem: &Path, out: &Path, extra: &[&str]) -> Vec<u8> {
@@ -99,7 +99,7 @@ fn output_values_and_nodata_follow_the_options() {
     let dir = TempDir::new("viewshed-gis-values");
     let holes = volcano_with_holes();
     let dem = write_raw(&dir, "holes", &holes);
-    let want = codes(&mut SweepViewshed::new(), &holes, &holes, (305.0, 195.0), 1.5, 300.0);
+    let want = codes(&mut ProductionViewshed::new(), &holes, &holes, (305.0, 195.0), 1.5, 300.0);
     let map = |vis: u8, hid: u8, oor: u8, nodata: u8| -> Vec<u8> {
         want.iter()
             .zip(holes.data())
@@ -253,7 +253,7 @@ fn curvature_equals_r3_on_heights_lowered_by_the_formula() {
     assert!(hidden(&want) > hidden(&flat), "curvature hides cells ({} vs {})", hidden(&want), hidden(&flat));
     // the production sweep runs on the same lowered heights
     let got = viewshed(&dem, &dir.join("sweep.u8"), &curved);
-    assert_eq!(got, codes(&mut SweepViewshed::new(), &v, &low, at, 1.5, f64::INFINITY));
+    assert_eq!(got, codes(&mut ProductionViewshed::new(), &v, &low, at, 1.5, f64::INFINITY));
     // GDAL's coefficient is 1 - k
     let cc = ["--x", "305", "--y", "195", "--body-radius", "20000", "--curvature-coefficient", "0.75"];
     assert_eq!(viewshed(&dem, &dir.join("cc.u8"), &cc), got);

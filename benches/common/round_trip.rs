@@ -1,11 +1,14 @@
-//! What the round-trip benches (`benches/latency.rs`, `benches/socket.rs`) share: pinning,
-//! histograms, the cycle of events and the host's event -> ranking -> coverage loop over a
-//! covrank client.
+//! What the round-trip benches (`benches/latency.rs`, `benches/socket.rs`,
+//! `benches/wait_modes.rs`) share: pinning, histograms, the bench site, a `covrank serve` child,
+//! the cycle of events and the host's event -> ranking -> coverage loop over a covrank client.
+#![allow(dead_code)] // each bench uses a part
 
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use covrank_component::client::{Client, ClientConfig, WaitMode};
-use covrank_component::engine::Event;
+use covrank_component::engine::{EngineConfig, Event, ObsState, Scenario};
+use covrank_component::transport::remove_shm_files;
 use covrank_ipc_types as wire;
 use hdrhistogram::Histogram;
 
@@ -76,4 +79,74 @@ pub fn client_round_trips(
         }
     }
     h
+}
+
+/// A `covrank serve` child; dropping it stops it (SIGTERM, then SIGKILL after 5 s) and removes
+/// its /dev/shm files.
+pub struct Service {
+    /// the process
+    pub child: Child,
+    /// its instance prefix
+    pub instance: String,
+}
+
+impl Drop for Service {
+    fn drop(&mut self) {
+        let _ = Command::new("kill").arg("-TERM").arg(self.child.id().to_string()).status();
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        remove_shm_files(&self.instance);
+    }
+}
+
+/// Starts `covrank serve` on `scenario` as instance `instance` in `mode`, pinned to core 0, with
+/// top-K 32 and the `extra` arguments.
+pub fn start_service(scenario: &std::path::Path, instance: &str, mode: &str, extra: &[&str]) -> Service {
+    let exe = env!("CARGO_BIN_EXE_covrank");
+    let mut cmd = Command::new("taskset");
+    cmd.args(["-c", "0", exe, "serve", "--prefix", instance, "--mode", mode, "--top-k", "32"])
+        .arg("--scenario")
+        .arg(scenario)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null());
+    cmd.args(extra);
+    let child = cmd.spawn().expect("spawn covrank serve");
+    Service { child, instance: instance.to_owned() }
+}
+
+/// A site: synthetic craters of `size`^2 cells of 0.5 m, `n` navcam observations uniformly
+/// inside it (a 30 % share pending), written as a scenario file. Returns the file.
+pub fn write_scenario(dir: &std::path::Path, size: usize, n: usize) -> std::path::PathBuf {
+    use rand::{Rng, SeedableRng};
+    let cell = 0.5;
+    let side = size as f64 * cell;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64 ^ size as u64);
+    let mut s = format!(
+        "[terrain]\ndem = \"synthetic:craters?seed=7&size={size}&cell={cell}\"\n\n\
+         [[instrument]]\nname = \"navcam\"\nmast_height = 1.5\nfov_deg = 360.0\n\
+         r0 = 0.6\nr1 = 6.0\nq1 = 0.5\nr2 = 9.0\nq_spread = 0.2\n"
+    );
+    for id in 1..=n {
+        let (x, y) = (rng.random::<f64>() * side, rng.random::<f64>() * side);
+        let state = if rng.random::<f64>() < 0.3 { "pending" } else { "requested" };
+        s.push_str(&format!(
+            "\n[[observation]]\nid = {id}\ninstrument = \"navcam\"\nx = {x}\ny = {y}\nstate = \"{state}\"\n"
+        ));
+    }
+    let path = dir.join(format!("site-{size}-{n}.toml"));
+    std::fs::write(&path, s).expect("write the scenario");
+    path
+}
+
+/// The requested ids of a scenario (the events cycle through them).
+pub fn requested_ids(scenario: &std::path::Path) -> Vec<u32> {
+    let engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
+    engine.observations().into_iter().filter(|(_, s)| *s == ObsState::Requested).map(|(o, _)| o.id).collect()
 }

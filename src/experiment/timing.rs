@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use covrank_component::engine::coverage::{contribution, max_into};
 use covrank_component::engine::instrument::Instrument;
 use covrank_component::engine::overlay::{Overlay, OverlayBuilder};
-use covrank_component::engine::visibility::{SightOrigin, SweepViewshed, Viewshed, ViewshedRequest};
+use covrank_component::engine::visibility::{ProductionViewshed, SightOrigin, Viewshed, ViewshedRequest};
 use covrank_component::engine::{Grid, Point2};
 use indicatif::ProgressBar;
 use rand::{Rng, SeedableRng};
@@ -55,7 +55,7 @@ pub(super) struct RowA {
 /// The share of in-range cells that the sweep viewshed answers with its exact R3 fallback, over
 /// the overlays of `ins` at `positions` (it explains how overlay time grows with the radius).
 pub(super) fn exact_fraction(terrain: &Grid<f32>, ins: &Instrument, positions: &[(Point2, f64)]) -> f64 {
-    let mut v = SweepViewshed::new();
+    let mut v = ProductionViewshed::new();
     let g = *terrain.geometry();
     let (mut exact, mut cells) = (0usize, 0usize);
     for (p, _) in positions {
@@ -97,7 +97,7 @@ pub(super) fn fig11a(plan: &Plan, site: &Site, bar: &ProgressBar) -> Vec<RowA> {
     for (k, terrain) in &site.grids {
         let g = *terrain.geometry();
         let priority = Grid::filled(g, 1.0f32);
-        let mut builder = OverlayBuilder::new(SweepViewshed::new());
+        let mut builder = OverlayBuilder::new(ProductionViewshed::new());
         let mut m = Grid::filled(g, 0.0f32);
         for (p, az) in &cover {
             let ov = builder.compute(terrain, &priority, &Instrument::navcam(), p, *az);

@@ -40,9 +40,6 @@ pub use horizon::ProductionViewshed;
 pub use r3::ReferenceR3;
 pub use rays::RayViewshed;
 
-/// [`ProductionViewshed`] under the name the CLI and the integration tests use.
-pub type SweepViewshed = ProductionViewshed;
-
 /// Errors of visibility queries; each names the value at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
