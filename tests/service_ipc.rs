@@ -404,15 +404,16 @@ fn service_restart_announces_a_new_epoch_and_the_host_resyncs() {
         let (a, _) = c.call(|c| c.schedule(5), T).expect("answered");
         assert_eq!(a.code, wire::OK);
         svc.crash();
-        c.cleanup_dead_nodes();
-        let svc2 = ServiceProcess::start_on(prefix.clone(), K);
-        // the new service starts from the scenario again: the host sees a new epoch and resyncs
+        // the client notices the dead service by itself, then reconnects to the new one
         let deadline = std::time::Instant::now() + T;
-        while !c.epoch_changed() {
-            assert!(std::time::Instant::now() < deadline, "new epoch not seen");
+        while !c.service_gone() {
+            assert!(std::time::Instant::now() < deadline, "dead service not noticed");
             let _ = c.latest_ranking();
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
+        let svc2 = ServiceProcess::start_on(prefix.clone(), K);
+        // the new service starts from the scenario again: the host sees a new epoch and resyncs
+        c.reconnect().expect("reconnect");
         assert_ne!(c.epoch(), first_epoch);
         let full = c.resync(T).expect("resync");
         assert_eq!(full.header.epoch, c.epoch());

@@ -33,6 +33,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
+use liveness::{Liveness, Probe};
+
+mod liveness;
 
 /// Errors of the client.
 #[derive(Debug, thiserror::Error)]
@@ -62,9 +65,10 @@ pub enum ClientError {
         /// why
         reason: &'static str,
     },
-    /// Nothing arrived in time and the service's notifier died meanwhile (the service process is
-    /// gone; a restarted one announces a new epoch).
-    #[error("the service is gone (its notifier died) and nothing arrived in time")]
+    /// The service is gone: its process died or stopped (noticed by the client itself within
+    /// [`ClientConfig::liveness_interval`]). Every call returns this until
+    /// [`Client::reconnect`].
+    #[error("the covrank service is gone (its process died or stopped); reconnect once it is back")]
     ServiceGone,
     /// Another host controls the instance.
     #[error(
@@ -134,11 +138,14 @@ pub struct ClientConfig {
     pub connect_timeout: Duration,
     /// let iceoryx2 install SIGINT/SIGTERM handlers in this process
     pub handle_signals: bool,
+    /// how often the client checks that the service's process is alive (the bound of noticing
+    /// a dead service, see [`ClientError::ServiceGone`])
+    pub liveness_interval: Duration,
 }
 
 impl ClientConfig {
     /// Defaults: controlling host, fresh id, sleep, notify, 10 s connect timeout, signals left
-    /// to the host.
+    /// to the host, a liveness check every 100 ms.
     pub fn new(instance: &str) -> Self {
         Self {
             instance: instance.to_owned(),
@@ -148,6 +155,7 @@ impl ClientConfig {
             notify_service: true,
             connect_timeout: Duration::from_secs(10),
             handle_signals: false,
+            liveness_interval: Duration::from_millis(100),
         }
     }
 
@@ -243,6 +251,7 @@ pub struct Client {
     views: [MatrixView; 2],
     held: Vec<(wire::CoverageHeader, Vec<f32>)>,
     resend_asked: Option<Instant>,
+    liveness: Liveness,
     ports: HostPorts,
     _services: Services,
     node: Node<ipc::Service>,
@@ -286,6 +295,11 @@ impl Client {
     /// the connect timeout), reads the descriptor and, as a controlling host, claims the instance
     /// (its sequence baseline; the service then republishes the full ranking and both grids).
     pub fn connect(config: ClientConfig) -> Result<Self, ClientError> {
+        Self::connect_from(config, 1)
+    }
+
+    /// [`Client::connect`] whose first message (the claim) carries `first_sequence`.
+    fn connect_from(config: ClientConfig, first_sequence: u64) -> Result<Self, ClientError> {
         let names = ServiceNames::new(&config.instance).map_err(TransportError::from)?;
         let node = transport::node(&names, "covrank-host", config.handle_signals)?;
         let deadline = Instant::now() + config.connect_timeout;
@@ -330,7 +344,7 @@ impl Client {
         let host = if config.host_id == wire::NO_HOST { new_host_id() } else { config.host_id };
         let mut client = Self {
             host,
-            next_sequence: 1,
+            next_sequence: first_sequence,
             epoch: descriptor.epoch,
             epoch_changed: false,
             service_gone: false,
@@ -342,6 +356,7 @@ impl Client {
             views: [MatrixView::default(), MatrixView::default()],
             held: Vec::new(),
             resend_asked: None,
+            liveness: Liveness::new(config.liveness_interval),
             ports,
             _services: services,
             node,
@@ -443,6 +458,7 @@ impl Client {
         if self.config.role == Role::Monitor {
             return Err(ClientError::ReadOnly);
         }
+        self.check_alive()?;
         let s = self.next_sequence;
         if s == u64::MAX {
             return Err(ClientError::SequenceExhausted);
@@ -451,9 +467,17 @@ impl Client {
         Ok(s)
     }
 
-    fn after_send(&self, delivered: Result<usize, impl core::fmt::Debug>, sequence: u64) -> Result<u64, ClientError> {
+    fn after_send(
+        &mut self,
+        delivered: Result<usize, impl core::fmt::Debug>,
+        sequence: u64,
+    ) -> Result<u64, ClientError> {
         match delivered {
-            Ok(0) => Err(ClientError::NotDelivered { sequence }),
+            Ok(0) => {
+                // nobody took it: a service that is gone says so rather than "not delivered"
+                self.probe_now()?;
+                Err(ClientError::NotDelivered { sequence })
+            }
             Ok(_) => {
                 if self.config.notify_service {
                     let _ = self.ports.notifier.notify();
@@ -610,12 +634,12 @@ impl Client {
             tracing::warn!(old = self.epoch, new = epoch, "service epoch changed");
             self.epoch = epoch;
             self.epoch_changed = true;
-            self.service_gone = false;
             self.held.clear();
         }
     }
 
     fn pump(&mut self) -> Result<(), ClientError> {
+        self.check_alive()?;
         loop {
             match self.ports.descriptor.receive() {
                 Ok(Some(s)) => {
@@ -754,11 +778,9 @@ impl Client {
     }
 
     fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
+        self.check_alive()?;
         let now = Instant::now();
         if now >= deadline {
-            if self.service_gone {
-                return Err(ClientError::ServiceGone);
-            }
             return Ok(false);
         }
         match self.config.wait {
@@ -771,13 +793,11 @@ impl Client {
                             dead = true;
                         }
                     },
-                    (deadline - now).min(Duration::from_millis(100)),
+                    (deadline - now).min(self.liveness.interval()),
                 );
                 if dead {
-                    // Keep waiting: a restarted service may answer before the timeout; the host
-                    // can check `service_gone()` and the error says what happened.
-                    tracing::warn!("the service's notifier died");
-                    self.service_gone = true;
+                    self.mark_gone("its notifier died");
+                    return Err(ClientError::ServiceGone);
                 }
             }
         }
@@ -954,9 +974,62 @@ impl Client {
         self.node.wait(Duration::ZERO).is_err()
     }
 
-    /// True once the service's death was observed.
+    /// True once the service was found gone (every call then returns
+    /// [`ClientError::ServiceGone`] until [`Client::reconnect`]).
     pub fn service_gone(&self) -> bool {
         self.service_gone
+    }
+
+    /// Checks now (not waiting for the next due check) that the service's process is alive.
+    pub fn check_service(&mut self) -> Result<(), ClientError> {
+        if self.service_gone {
+            return Err(ClientError::ServiceGone);
+        }
+        self.probe_now()
+    }
+
+    /// [`ClientError::ServiceGone`] once the service is gone; probes when a check is due (one
+    /// clock read otherwise).
+    fn check_alive(&mut self) -> Result<(), ClientError> {
+        if self.service_gone {
+            return Err(ClientError::ServiceGone);
+        }
+        if self.liveness.due() {
+            self.probe_now()?;
+        }
+        Ok(())
+    }
+
+    fn probe_now(&mut self) -> Result<(), ClientError> {
+        match self.liveness.probe(self.node.config(), &self._services.descriptor) {
+            Probe::Alive => Ok(()),
+            Probe::Gone => {
+                self.mark_gone("no live process publishes its descriptor");
+                Err(ClientError::ServiceGone)
+            }
+        }
+    }
+
+    fn mark_gone(&mut self, why: &str) {
+        if !self.service_gone {
+            tracing::warn!(instance = %self.config.instance, why, "the covrank service is gone");
+            self.service_gone = true;
+            // free what the dead process left (its ports in the services this host holds)
+            let _ = self.node.try_cleanup_dead_nodes();
+        }
+    }
+
+    /// Connects anew to the instance (after [`ClientError::ServiceGone`], or at any time): new
+    /// ports, the same host id and role, the sequence counter continued, the instance claimed
+    /// again by a controlling host. Waits up to the connect timeout for the service; on error
+    /// this client is unchanged. A restarted service shows its new [`Client::epoch`].
+    pub fn reconnect(&mut self) -> Result<(), ClientError> {
+        let config = ClientConfig { host_id: self.host, ..self.config.clone() };
+        let fresh = Self::connect_from(config, self.next_sequence)?;
+        let mut old = core::mem::replace(self, fresh);
+        // the old handle must not release the claim the new one holds
+        old.service_gone = true;
+        Ok(())
     }
 }
 
@@ -965,6 +1038,7 @@ impl Drop for Client {
         // best effort: a controller that leaves frees the instance at once (a dead one is noticed
         // by the service when iceoryx2 cleans its node up)
         if self.config.role == Role::Control
+            && !self.service_gone
             && self.ports.events.is_some()
             && let Ok(seq) = self.take_sequence()
             && let Some(p) = &self.ports.requests
