@@ -108,7 +108,7 @@ fn a_service_killed_while_the_host_sends_is_noticed() {
     let (mut sent, mut not_delivered, mut last_ok) = (0u64, 0u64, start);
     let gone = loop {
         // schedule / unschedule 5 back to back, answers left unread (the service drains them)
-        let r = if sent % 2 == 0 { c.schedule(5) } else { c.unschedule(5) };
+        let r = if sent.is_multiple_of(2) { c.schedule(5) } else { c.unschedule(5) };
         match r {
             Ok(_) => {
                 sent += 1;
@@ -118,7 +118,7 @@ fn a_service_killed_while_the_host_sends_is_noticed() {
             Err(ClientError::ServiceGone) => break Instant::now(),
             Err(e) => panic!("unexpected error while sending: {e}"),
         }
-        if sent % 64 == 0 {
+        if sent.is_multiple_of(64) {
             let _ = c.latest_ranking();
         }
         assert!(start.elapsed() < Duration::from_secs(60), "the dead service was never noticed");

@@ -6,9 +6,26 @@
 //! service reattaches to services its hosts still hold); hosts only *open* them, so a host never
 //! decides the QoS and a host that starts first waits for the service instead of creating
 //! services the service could not open. Nothing here is `unsafe`.
+//!
+//! # Files and permissions
+//!
+//! iceoryx2 keeps an instance's shared memory in `/dev/shm` (POSIX `shm_open`: the directory
+//! cannot be chosen), every file named `covrank_<instance>_…`, and its node, service and socket
+//! files under a root directory (`/tmp/iceoryx2/` by default; [`IPC_ROOT_ENV`] chooses another,
+//! e.g. a directory only the deployment's user can enter). Every file is owner-only (0600, the
+//! root directory 0750), except the one iceoryx2 makes world-writable on purpose: the
+//! `….global_mgmt` counter it reads to make node ids. [`node`] refuses to start on a counter that
+//! belongs to another user (whoever could write it could stop every node of the prefix from
+//! starting), makes it owner-only once the node exists, and removes it when the last node of the
+//! instance goes ([`InstanceNode`]), so a clean stop leaves nothing behind. Hosts and the service
+//! of an instance therefore run as one user.
+
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
+use std::path::{Path as StdPath, PathBuf};
 
 use covrank_ipc_types::{self as wire, InstanceNameError, ServiceNames};
 use iceoryx2::identifiers::UniquePublisherId;
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::event::EventOpenError;
@@ -48,6 +65,22 @@ pub enum TransportError {
         /// which service was missing
         context: &'static str,
     },
+    /// Another covrank service serves the instance already (it holds the host streams).
+    #[error("another covrank service already serves prefix {instance:?} (stop it first, or serve another prefix)")]
+    AlreadyServed {
+        /// the instance prefix
+        instance: String,
+    },
+    /// A file or directory of the instance belongs to another user or is not accessible.
+    #[error("{context}: permission denied on {path}: {reason}")]
+    Permission {
+        /// what was being done
+        context: &'static str,
+        /// the file or directory at fault
+        path: String,
+        /// who owns it, what is missing, what to do
+        reason: String,
+    },
     /// An iceoryx2 call failed.
     #[error("iceoryx2 {context}: {message}")]
     Ipc {
@@ -63,22 +96,155 @@ pub fn ipc_err<E: core::fmt::Debug>(context: &'static str) -> impl FnOnce(E) -> 
     move |e| TransportError::Ipc { context, message: format!("{e:?}") }
 }
 
+/// Environment variable: the directory of the instance's iceoryx2 node, service and socket files
+/// (iceoryx2's root path; default `/tmp/iceoryx2/`). Hosts and the service must agree on it.
+pub const IPC_ROOT_ENV: &str = "COVRANK_IPC_ROOT";
+
 /// An iceoryx2 config whose global prefix is the instance's (so /dev/shm files start with
-/// `covrank_<instance>_`).
+/// `covrank_<instance>_`), under the root directory of [`IPC_ROOT_ENV`] when it is set.
 pub fn config_for(names: &ServiceNames) -> Result<Config, TransportError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(names.global_prefix.as_bytes()).map_err(ipc_err("global prefix"))?;
+    if let Some(root) = std::env::var_os(IPC_ROOT_ENV).filter(|r| !r.is_empty()) {
+        let mut root = root.into_encoded_bytes();
+        if root.last() != Some(&b'/') {
+            root.push(b'/');
+        }
+        let path = Path::new(&root).map_err(ipc_err("COVRANK_IPC_ROOT (an absolute directory path)"))?;
+        config.global.set_root_path(&path);
+    }
     Ok(config)
 }
 
+/// The uid this process runs as (the owner of its `/proc/self`).
+fn own_uid() -> Option<u32> {
+    std::fs::metadata("/proc/self").ok().map(|m| m.uid())
+}
+
+/// The `/dev/shm` node-id counter files of an instance (`….global_mgmt`).
+fn mgmt_files(names: &ServiceNames) -> Vec<PathBuf> {
+    let start = &names.global_prefix;
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .filter(|e| {
+                    let n = e.file_name();
+                    let n = n.to_string_lossy();
+                    n.starts_with(start.as_str()) && n.ends_with(".global_mgmt")
+                })
+                .map(|e| e.path())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Refuses counter files of another user; makes ours owner-only.
+fn guard_mgmt_files(names: &ServiceNames) -> Result<(), TransportError> {
+    let Some(uid) = own_uid() else { return Ok(()) };
+    for path in mgmt_files(names) {
+        let Ok(meta) = std::fs::symlink_metadata(&path) else { continue };
+        if meta.uid() != uid || !meta.file_type().is_file() {
+            return Err(TransportError::Permission {
+                context: "node",
+                path: path.display().to_string(),
+                reason: format!(
+                    "iceoryx2's node-id counter of prefix {:?} belongs to uid {}, not to this user (uid {uid}): another user holds the prefix; remove the file (as its owner or root) or serve another prefix",
+                    names.instance,
+                    meta.uid()
+                ),
+            });
+        }
+        if meta.permissions().mode() & 0o077 != 0 {
+            let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600));
+        }
+    }
+    Ok(())
+}
+
+/// What was denied and where, when a node could not be created or a service not opened: the
+/// first file or directory of the instance that belongs to another user.
+pub fn diagnose_permissions(names: &ServiceNames, context: &'static str) -> Option<TransportError> {
+    let uid = own_uid()?;
+    let config = config_for(names).ok()?;
+    let root = StdPath::new(std::str::from_utf8(config.global.root_path().as_bytes()).ok()?).to_path_buf();
+    let mut candidates = vec![root.clone(), root.join("nodes"), root.join("services")];
+    candidates.extend(shm_files(&names.instance).into_iter().map(|n| StdPath::new("/dev/shm").join(n)));
+    for path in candidates {
+        let Ok(meta) = std::fs::symlink_metadata(&path) else { continue };
+        if meta.uid() != uid {
+            return Some(TransportError::Permission {
+                context,
+                path: path.display().to_string(),
+                reason: format!(
+                    "it belongs to uid {} (mode {:o}), this process runs as uid {uid}: the service and its hosts must run as one user, or set {IPC_ROOT_ENV} to a directory of this user",
+                    meta.uid(),
+                    meta.permissions().mode() & 0o7777
+                ),
+            });
+        }
+    }
+    None
+}
+
+/// An iceoryx2 node of an instance. Dropping it drops the node and then, when it was the
+/// instance's last node, removes the instance's node-id counter from `/dev/shm`.
+pub struct InstanceNode {
+    node: Option<Node<ipc::Service>>,
+    names: ServiceNames,
+}
+
+impl core::fmt::Debug for InstanceNode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("InstanceNode").field("instance", &self.names.instance).finish_non_exhaustive()
+    }
+}
+
+impl core::ops::Deref for InstanceNode {
+    type Target = Node<ipc::Service>;
+    fn deref(&self) -> &Self::Target {
+        // Some from `node` until `drop`
+        self.node.as_ref().unwrap_or_else(|| unreachable!("an InstanceNode holds its node until dropped"))
+    }
+}
+
+impl Drop for InstanceNode {
+    fn drop(&mut self) {
+        let Some(node) = self.node.take() else { return };
+        let config = node.config().clone();
+        drop(node);
+        let mut others = false;
+        let listed = Node::<ipc::Service>::list(&config, |state| {
+            others = !matches!(state, NodeState::Dead(_));
+            if others { CallbackProgression::Stop } else { CallbackProgression::Continue }
+        });
+        if listed.is_ok() && !others {
+            for path in mgmt_files(&self.names) {
+                let _ = std::fs::remove_file(path);
+            }
+        }
+    }
+}
+
 /// A node of the instance; `handle_signals` lets iceoryx2 install SIGINT/SIGTERM handlers.
-pub fn node(names: &ServiceNames, name: &str, handle_signals: bool) -> Result<Node<ipc::Service>, TransportError> {
-    NodeBuilder::new()
+/// Refuses a node-id counter of another user and leaves ours owner-only (see the module's
+/// "Files and permissions").
+pub fn node(names: &ServiceNames, name: &str, handle_signals: bool) -> Result<InstanceNode, TransportError> {
+    guard_mgmt_files(names)?;
+    let node = NodeBuilder::new()
         .config(&config_for(names)?)
         .name(&NodeName::new(name).map_err(ipc_err("node name"))?)
         .signal_handling_mode(signal_mode(handle_signals))
         .create::<ipc::Service>()
-        .map_err(ipc_err("node"))
+        .map_err(|e| match e {
+            NodeCreationFailure::InsufficientPermissions
+            | NodeCreationFailure::InternalError
+            | NodeCreationFailure::UnableToGenerateUniqueNodeId => {
+                diagnose_permissions(names, "node").unwrap_or_else(|| ipc_err("node")(e))
+            }
+            e => ipc_err("node")(e),
+        })?;
+    guard_mgmt_files(names)?;
+    Ok(InstanceNode { node: Some(node), names: names.clone() })
 }
 
 /// The iceoryx2 signal handling for `handle_signals`.
@@ -151,6 +317,9 @@ macro_rules! pubsub {
                 PublishSubscribeOpenError::DoesNotExist => {
                     TransportError::NoService { instance: $names.instance.clone(), context: $context }
                 }
+                PublishSubscribeOpenError::InsufficientPermissions | PublishSubscribeOpenError::InternalFailure => {
+                    diagnose_permissions($names, $context).unwrap_or_else(|| ipc_err($context)(e))
+                }
                 e => ipc_err($context)(e),
             }),
         }
@@ -212,21 +381,31 @@ pub struct Services {
 }
 
 impl Services {
-    /// Opens (host) or creates (service) every service of the instance.
+    /// Opens (host) or creates (service) every service of the instance. The service side first
+    /// cleans up what dead processes left (a crashed service's ports would otherwise keep its
+    /// successor out) and refuses an instance another live service serves.
     pub fn new(node: &Node<ipc::Service>, names: &ServiceNames, side: Side) -> Result<Self, TransportError> {
+        use iceoryx2::service::port_factory::PortFactory as _;
         let n = names;
+        if matches!(side, Side::Service { .. }) {
+            let _ = node.try_cleanup_dead_nodes();
+        }
+        // events first: a peer of another wire version is named as such before anything else
+        let events = pubsub!(
+            node,
+            n,
+            &n.events,
+            wire::ObservationEvent,
+            (),
+            to_service(wire::EVENT_BUFFER),
+            side,
+            "events service"
+        )?;
+        if matches!(side, Side::Service { .. }) && events.dynamic_config().number_of_subscribers() > 0 {
+            return Err(TransportError::AlreadyServed { instance: n.instance.clone() });
+        }
         Ok(Self {
-            // events first: a peer of another wire version is named as such before anything else
-            events: pubsub!(
-                node,
-                n,
-                &n.events,
-                wire::ObservationEvent,
-                (),
-                to_service(wire::EVENT_BUFFER),
-                side,
-                "events service"
-            )?,
+            events,
             descriptor: pubsub!(
                 node,
                 n,

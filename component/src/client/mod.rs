@@ -254,7 +254,7 @@ pub struct Client {
     liveness: Liveness,
     ports: HostPorts,
     _services: Services,
-    node: Node<ipc::Service>,
+    node: transport::InstanceNode,
 }
 
 impl core::fmt::Debug for Client {

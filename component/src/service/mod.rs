@@ -250,7 +250,7 @@ struct Core<E> {
     edge: EdgeContext,
     ports: Ports,
     services: Services,
-    node: Node<ipc::Service>,
+    node: transport::InstanceNode,
     /// the next message of the controlling host per stream (events, grids, requests)
     heads: [Option<Incoming>; 3],
     holder: Option<Holder>,
@@ -284,6 +284,9 @@ impl<E: RankingEngine> core::fmt::Debug for CoverageService<E> {
             .finish_non_exhaustive()
     }
 }
+
+/// How often a spinning event loop looks for a termination request.
+const SIGNAL_CHECK: Duration = Duration::from_millis(10);
 
 /// A fresh service epoch: wall-clock nanoseconds mixed with the process id (never 0).
 pub fn new_epoch() -> u64 {
@@ -372,6 +375,7 @@ impl<E: RankingEngine> CoverageService<E> {
         let tick = core.config.tick;
         let mut last_tick = Instant::now();
         let mut last_activity = Instant::now();
+        let mut last_signal_check = Instant::now();
         let mut ticks: u64 = 0;
         loop {
             let sleep = match core.config.mode {
@@ -407,15 +411,19 @@ impl<E: RankingEngine> CoverageService<E> {
             if resend.replace(false) {
                 core.resend();
             }
+            // a spinning loop looks for SIGINT/SIGTERM every 10 ms (a sleeping one is woken by it)
+            if !sleep && core.config.handle_signals && last_signal_check.elapsed() >= SIGNAL_CHECK {
+                last_signal_check = Instant::now();
+                if core.node.wait(Duration::ZERO).is_err() {
+                    return Ok(Stop::TerminationRequest);
+                }
+            }
             if last_tick.elapsed() >= tick {
                 last_tick = Instant::now();
                 ticks += 1;
                 core.housekeeping(ticks);
                 if !sleep {
                     drain_listener();
-                    if core.config.handle_signals && core.node.wait(Duration::ZERO).is_err() {
-                        return Ok(Stop::TerminationRequest);
-                    }
                 }
                 if stop() {
                     return Ok(Stop::Requested);

@@ -1,0 +1,148 @@
+//! `covrank serve` stops promptly and cleanly on SIGTERM (idle, under a flood of events, in spin
+//! mode), leaving nothing of its prefix in /dev/shm; a second service on a served prefix is
+//! refused with a message naming the cause. The exit times are measured and printed; the test
+//! only bounds them generously (a hang, not a performance figure).
+
+mod common;
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use covrank_component::client::{Client, ClientConfig, ClientError};
+
+/// Generous: the service exits in tens of milliseconds; this catches a hang.
+const BOUND: Duration = Duration::from_secs(5);
+
+fn serve(prefix: &str, mode: &str) -> Child {
+    common::covrank_command()
+        .arg("serve")
+        .arg("--scenario")
+        .arg(common::scenario())
+        .args(["--prefix", prefix, "--mode", mode])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn covrank serve")
+}
+
+fn connect(prefix: &str) -> Client {
+    let mut cfg = ClientConfig::new(prefix);
+    cfg.connect_timeout = Duration::from_secs(30);
+    Client::connect(cfg).expect("client connects")
+}
+
+/// SIGTERM, then waits (SIGKILL after a minute): the time to exit and whether it succeeded.
+fn terminate(child: &mut Child) -> (Duration, bool) {
+    let start = Instant::now();
+    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return (start.elapsed(), status.success());
+        }
+        if start.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            return (start.elapsed(), false);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+fn stderr_of(child: &mut Child) -> String {
+    use std::io::Read;
+    let mut s = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut s);
+    }
+    s
+}
+
+fn check_stop(label: &str, prefix: &str, child: &mut Child) {
+    stop(label, child);
+    assert_nothing_left(label, prefix);
+}
+
+fn stop(label: &str, child: &mut Child) {
+    let (took, ok) = terminate(child);
+    eprintln!("SIGTERM ({label}): exited after {:.1} ms", took.as_secs_f64() * 1e3);
+    assert!(ok, "{label}: exit status not success; stderr: {}", stderr_of(child));
+    assert!(took < BOUND, "{label}: took {took:?}");
+    let errors = stderr_of(child);
+    assert!(!errors.contains("panicked"), "{label}: {errors}");
+}
+
+fn assert_nothing_left(label: &str, prefix: &str) {
+    let left = common::shm_files(prefix);
+    common::remove_shm_files(prefix);
+    assert!(left.is_empty(), "{label}: left in /dev/shm after a clean stop: {left:?}");
+}
+
+#[test]
+fn sigterm_stops_an_idle_service_promptly() {
+    for mode in ["sleep", "spin-sleep", "spin"] {
+        let prefix = common::unique_prefix(&format!("term-idle-{mode}"));
+        let mut child = serve(&prefix, mode);
+        drop(connect(&prefix)); // up and serving
+        std::thread::sleep(Duration::from_millis(200));
+        check_stop(&format!("idle, {mode} mode"), &prefix, &mut child);
+    }
+}
+
+#[test]
+fn sigterm_stops_a_flooded_service_promptly() {
+    let prefix = common::unique_prefix("term-flood");
+    let mut child = serve(&prefix, "sleep");
+    let p = prefix.clone();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    // the flooding host: schedule / unschedule as fast as it can until the service is gone
+    let flood = std::thread::spawn(move || {
+        let mut c = connect(&p);
+        let _ = ready_tx.send(());
+        let mut sent = 0u64;
+        loop {
+            let r = if sent.is_multiple_of(2) { c.schedule(5) } else { c.unschedule(5) };
+            match r {
+                Ok(_) => sent += 1,
+                Err(ClientError::NotDelivered { .. }) => std::thread::yield_now(),
+                Err(ClientError::ServiceGone) => return sent,
+                Err(e) => panic!("flood: {e}"),
+            }
+            if sent.is_multiple_of(256) {
+                let _ = c.latest_ranking();
+            }
+        }
+    });
+    ready_rx.recv().expect("flood connected");
+    std::thread::sleep(Duration::from_millis(500));
+    stop("under a flood of events", &mut child);
+    let sent = flood.join().expect("flood thread");
+    eprintln!("the flood sent {sent} events before the service stopped");
+    // the host noticed the service had gone and dropped its client: nothing is left
+    assert_nothing_left("under a flood of events", &prefix);
+}
+
+#[test]
+fn a_second_service_on_a_served_prefix_is_refused_by_name() {
+    let prefix = common::unique_prefix("term-second");
+    let mut first = serve(&prefix, "sleep");
+    drop(connect(&prefix));
+    let second = common::covrank_command()
+        .arg("serve")
+        .arg("--scenario")
+        .arg(common::scenario())
+        .args(["--prefix", &prefix])
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("second covrank serve");
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "a second service started");
+    assert!(err.contains(&format!("another covrank service already serves prefix {prefix:?}")), "{err}");
+    // the first one is unharmed
+    let mut c = connect(&prefix);
+    let (a, _) = c.call(|c| c.schedule(5), common::T).expect("first service answers");
+    assert_eq!(a.code, covrank_ipc_types::OK);
+    drop(c);
+    check_stop("after a refused second service", &prefix, &mut first);
+}
