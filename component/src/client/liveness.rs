@@ -16,6 +16,7 @@ use covrank_ipc_types as wire;
 use iceoryx2::node::NodeState;
 use iceoryx2::prelude::*;
 
+use super::{Client, ClientConfig, ClientError};
 use crate::transport::Stream;
 
 /// What a probe found.
@@ -67,5 +68,70 @@ impl Liveness {
             }
         });
         if alive { Probe::Alive } else { Probe::Gone }
+    }
+}
+
+impl Client {
+    /// Runs iceoryx2's stale-resource cleanup (after a service crash).
+    pub fn cleanup_dead_nodes(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+    }
+
+    /// True once the service was found gone (every call then returns
+    /// [`ClientError::ServiceGone`] until [`Client::reconnect`]).
+    pub fn service_gone(&self) -> bool {
+        self.service_gone
+    }
+
+    /// Checks now (not waiting for the next due check) that the service's process is alive.
+    pub fn check_service(&mut self) -> Result<(), ClientError> {
+        if self.service_gone {
+            return Err(ClientError::ServiceGone);
+        }
+        self.probe_now()
+    }
+
+    /// [`ClientError::ServiceGone`] once the service is gone; probes when a check is due (one
+    /// clock read otherwise).
+    pub(super) fn check_alive(&mut self) -> Result<(), ClientError> {
+        if self.service_gone {
+            return Err(ClientError::ServiceGone);
+        }
+        if self.liveness.due() {
+            self.probe_now()?;
+        }
+        Ok(())
+    }
+
+    pub(super) fn probe_now(&mut self) -> Result<(), ClientError> {
+        match self.liveness.probe(self.node.config(), &self._services.descriptor) {
+            Probe::Alive => Ok(()),
+            Probe::Gone => {
+                self.mark_gone("no live process publishes its descriptor");
+                Err(ClientError::ServiceGone)
+            }
+        }
+    }
+
+    pub(super) fn mark_gone(&mut self, why: &str) {
+        if !self.service_gone {
+            tracing::warn!(instance = %self.config.instance, why, "the covrank service is gone");
+            self.service_gone = true;
+            // free what the dead process left (its ports in the services this host holds)
+            let _ = self.node.try_cleanup_dead_nodes();
+        }
+    }
+
+    /// Connects anew to the instance (after [`ClientError::ServiceGone`], or at any time): new
+    /// ports, the same host id and role, the sequence counter continued, the instance claimed
+    /// again by a controlling host. Waits up to the connect timeout for the service; on error
+    /// this client is unchanged. A restarted service shows its new [`Client::epoch`].
+    pub fn reconnect(&mut self) -> Result<(), ClientError> {
+        let config = ClientConfig { host_id: self.host, ..self.config.clone() };
+        let fresh = Self::connect_from(config, self.next_sequence)?;
+        let mut old = core::mem::replace(self, fresh);
+        // the old handle must not release the claim the new one holds
+        old.service_gone = true;
+        Ok(())
     }
 }

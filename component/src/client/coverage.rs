@@ -1,0 +1,184 @@
+//! The host's view of the coverage matrices E and P, kept current from the full grids and the
+//! changed windows the service publishes, and the read-only views of it.
+
+use std::time::{Duration, Instant};
+
+use covrank_ipc_types as wire;
+
+use super::{Client, ClientError};
+use crate::transport::ipc_err;
+
+/// The host's copy of one coverage matrix.
+#[derive(Debug, Default)]
+pub(super) struct MatrixView {
+    /// the state of the view (window fields = the whole grid), `None` before the first full grid
+    pub(super) header: Option<wire::CoverageHeader>,
+    pub(super) values: Vec<f32>,
+}
+
+impl MatrixView {
+    pub(super) fn version(&self, epoch: u64) -> Option<u64> {
+        self.header.filter(|h| h.epoch == epoch).map(|h| h.version)
+    }
+}
+
+/// Windows held while the view waits for the one before them (or a full grid).
+pub(super) const MAX_HELD_WINDOWS: usize = 64;
+
+impl Client {
+    pub(super) fn pump_coverage(&mut self) -> Result<(), ClientError> {
+        for i in 0..2 {
+            loop {
+                let sample = match self.ports.keyframes[i].receive() {
+                    Ok(Some(s)) => s,
+                    Ok(None) => break,
+                    Err(e) => return Err(ipc_err("coverage receive")(e).into()),
+                };
+                let h = *sample.user_header();
+                self.note_epoch(h.epoch);
+                let view = &mut self.views[i];
+                if h.epoch == self.epoch
+                    && h.is_full()
+                    && h.window().cells() == sample.payload().len()
+                    && view.version(self.epoch).is_none_or(|v| h.version >= v)
+                {
+                    view.values.clear();
+                    view.values.extend_from_slice(sample.payload());
+                    view.header = Some(h);
+                }
+            }
+        }
+        loop {
+            let sample = match self.ports.windows.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => return Err(ipc_err("coverage window receive")(e).into()),
+            };
+            let h = *sample.user_header();
+            self.note_epoch(h.epoch);
+            let Ok(m) = wire::Matrix::try_from(h.matrix) else { continue };
+            let i = usize::from(m == wire::Matrix::Pending);
+            let w = h.window();
+            let fits = w.cells() == sample.payload().len()
+                && (w.row0 as usize + w.rows as usize) <= h.rows as usize
+                && (w.col0 as usize + w.cols as usize) <= h.cols as usize;
+            if h.epoch != self.epoch || !fits {
+                continue;
+            }
+            match self.views[i].version(self.epoch) {
+                Some(v) if v == h.base_version => apply_window(&mut self.views[i], &h, sample.payload()),
+                Some(v) if v >= h.version => {}
+                _ => {
+                    if self.held.len() == MAX_HELD_WINDOWS {
+                        self.held.remove(0);
+                    }
+                    self.held.push((h, sample.payload().to_vec()));
+                }
+            }
+        }
+        // windows that arrived before the sample they build on
+        loop {
+            let epoch = self.epoch;
+            let views = &self.views;
+            let Some(k) = self.held.iter().position(|(h, _)| {
+                let i = usize::from(h.matrix == wire::MATRIX_PENDING);
+                views[i].version(epoch) == Some(h.base_version)
+            }) else {
+                break;
+            };
+            let (h, values) = self.held.swap_remove(k);
+            let i = usize::from(h.matrix == wire::MATRIX_PENDING);
+            apply_window(&mut self.views[i], &h, &values);
+        }
+        let views = &self.views;
+        let epoch = self.epoch;
+        self.held.retain(|(h, _)| {
+            let i = usize::from(h.matrix == wire::MATRIX_PENDING);
+            views[i].version(epoch).is_none_or(|v| v < h.version)
+        });
+        if !self.held.is_empty() {
+            self.ask_resend();
+        }
+        Ok(())
+    }
+
+    /// The host's view of the executed coverage E (read-only, kept current by [`Client`]'s waits
+    /// and by this call).
+    pub fn executed_coverage(&mut self) -> Result<Option<CoverageView<'_>>, ClientError> {
+        self.coverage(0)
+    }
+
+    /// The host's view of the pending coverage P.
+    pub fn pending_coverage(&mut self) -> Result<Option<CoverageView<'_>>, ClientError> {
+        self.coverage(1)
+    }
+
+    pub(super) fn coverage(&mut self, i: usize) -> Result<Option<CoverageView<'_>>, ClientError> {
+        self.pump()?;
+        let view = &self.views[i];
+        Ok(view
+            .header
+            .as_ref()
+            .filter(|h| h.epoch == self.epoch)
+            .map(|header| CoverageView { header, values: &view.values }))
+    }
+
+    /// Waits until the host's views of E and P belong to the ranking `header` or a later one: E
+    /// at least at its `executed_version` and P at least at its `pending_version`, both of its
+    /// epoch.
+    pub fn wait_coverage(&mut self, header: &wire::RankingHeader, timeout: Duration) -> Result<(), ClientError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.pump()?;
+            let e = self.views[0].version(header.epoch);
+            let p = self.views[1].version(header.epoch);
+            if e.is_some_and(|v| v >= header.executed_version) && p.is_some_and(|v| v >= header.pending_version) {
+                return Ok(());
+            }
+            if e.is_none() || p.is_none() {
+                self.ask_resend();
+            }
+            if !self.wait_step(deadline)? {
+                return Err(ClientError::Timeout(timeout, "coverage grids"));
+            }
+        }
+    }
+}
+
+/// Writes a changed window into a view and moves it to the window's version.
+fn apply_window(view: &mut MatrixView, h: &wire::CoverageHeader, values: &[f32]) {
+    let Some(state) = view.header.as_mut() else { return };
+    if (state.rows, state.cols) != (h.rows, h.cols) || view.values.len() != h.rows as usize * h.cols as usize {
+        return;
+    }
+    let cols = state.cols as usize;
+    let w = h.window();
+    let (r0, c0, wc) = (w.row0 as usize, w.col0 as usize, w.cols as usize);
+    if wc > 0 {
+        for (r, src) in values.chunks_exact(wc).enumerate() {
+            let start = (r0 + r) * cols + c0;
+            view.values[start..start + wc].copy_from_slice(src);
+        }
+    }
+    state.version = h.version;
+    state.score = h.score;
+    state.last_sequence = h.last_sequence;
+}
+
+/// A read-only view of the host's copy of a coverage matrix.
+#[derive(Debug, Clone, Copy)]
+pub struct CoverageView<'a> {
+    header: &'a wire::CoverageHeader,
+    values: &'a [f32],
+}
+
+impl CoverageView<'_> {
+    /// Version, geometry, score, epoch and last sequence of the view (its window is the grid).
+    pub fn header(&self) -> &wire::CoverageHeader {
+        self.header
+    }
+    /// Row-major values of the working grid.
+    pub fn values(&self) -> &[f32] {
+        self.values
+    }
+}

@@ -1,0 +1,228 @@
+//! Receiving and waiting: the descriptor, this host's answers and the rankings drained from
+//! their streams, the waits on them, and the calls built on the waits.
+
+use std::time::{Duration, Instant};
+
+use covrank_ipc_types::{self as wire, RequestKind};
+
+use super::{Client, ClientError, Ranking, Role, WaitMode};
+use crate::transport::{self, ipc_err};
+
+impl Client {
+    pub(super) fn note_epoch(&mut self, epoch: u64) {
+        if epoch != self.epoch {
+            tracing::warn!(old = self.epoch, new = epoch, "service epoch changed");
+            self.epoch = epoch;
+            self.epoch_changed = true;
+            self.held.clear();
+        }
+    }
+
+    pub(super) fn pump(&mut self) -> Result<(), ClientError> {
+        self.check_alive()?;
+        loop {
+            match self.ports.descriptor.receive() {
+                Ok(Some(s)) => {
+                    let d = *s.payload();
+                    self.note_epoch(d.epoch);
+                    self.descriptor = d;
+                }
+                Ok(None) => break,
+                Err(e) => return Err(ipc_err("descriptor receive")(e).into()),
+            }
+        }
+        while let Some(answers) = &self.ports.answers {
+            match answers.receive() {
+                Ok(Some(s)) => {
+                    let a = *s.payload();
+                    drop(s);
+                    if a.host == self.host {
+                        self.note_epoch(a.epoch);
+                        self.answers_buffer.push_back(a);
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => return Err(ipc_err("answers receive")(e).into()),
+            }
+        }
+        loop {
+            match self.ports.rankings.receive() {
+                Ok(Some(s)) => {
+                    let header = *s.user_header();
+                    self.note_epoch(header.epoch);
+                    if let Some(prev) = &self.latest_ranking
+                        && prev.header.epoch == header.epoch
+                        && header.ranking_number > prev.header.ranking_number + 1
+                    {
+                        self.rankings_missed += header.ranking_number - prev.header.ranking_number - 1;
+                    }
+                    let entries = s.payload();
+                    let nr = (header.n_requested as usize).min(entries.len());
+                    let np = (header.n_pending as usize).min(entries.len() - nr);
+                    self.latest_ranking = Some(Ranking {
+                        header,
+                        requested: entries[..nr].to_vec(),
+                        pending: entries[nr..nr + np].to_vec(),
+                    });
+                }
+                Ok(None) => break,
+                Err(e) => return Err(ipc_err("rankings receive")(e).into()),
+            }
+        }
+        self.pump_coverage()
+    }
+
+    /// Asks the service for the descriptor and both full grids (at most every 50 ms).
+    pub(super) fn ask_resend(&mut self) {
+        if self.resend_asked.is_none_or(|t| t.elapsed() >= Duration::from_millis(50)) {
+            self.resend_asked = Some(Instant::now());
+            tracing::debug!("coverage view behind: asking for full grids");
+            let _ = self.ports.notifier.notify_with_custom_event_id(transport::WAKE_RESEND);
+        }
+    }
+
+    pub(super) fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
+        self.check_alive()?;
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(false);
+        }
+        match self.config.wait {
+            WaitMode::Spin => core::hint::spin_loop(),
+            WaitMode::Sleep => {
+                let mut dead = false;
+                let _ = self.ports.listener.timed_wait(
+                    |ev| {
+                        if ev.id == transport::WAKE_DEAD {
+                            dead = true;
+                        }
+                    },
+                    (deadline - now).min(self.liveness.interval()),
+                );
+                if dead {
+                    self.mark_gone("its notifier died");
+                    return Err(ClientError::ServiceGone);
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    /// Waits for this host's answer to message `sequence`.
+    pub fn wait_answer(&mut self, sequence: u64, timeout: Duration) -> Result<wire::Answer, ClientError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.pump()?;
+            while let Some(a) = self.answers_buffer.front().copied() {
+                if a.sequence < sequence {
+                    self.answers_buffer.pop_front();
+                } else if a.sequence == sequence {
+                    self.answers_buffer.pop_front();
+                    return Ok(a);
+                } else {
+                    return Err(ClientError::AnswerLost(sequence));
+                }
+            }
+            if !self.wait_step(deadline)? {
+                return Err(ClientError::Timeout(timeout, "an answer"));
+            }
+        }
+    }
+
+    /// Waits for a ranking that reflects this host's message `sequence` (its `last_sequence` >=
+    /// `sequence` under this host's control); with `full`, only a full ranking counts. A monitor
+    /// takes any ranking of the current epoch whose `last_sequence` >= `sequence`.
+    pub fn wait_ranking(&mut self, sequence: u64, full: bool, timeout: Duration) -> Result<Ranking, ClientError> {
+        let deadline = Instant::now() + timeout;
+        let control = self.config.role == Role::Control;
+        loop {
+            self.pump()?;
+            if let Some(r) = &self.latest_ranking
+                && r.header.last_sequence >= sequence
+                && r.header.epoch == self.epoch
+                && (!control || r.header.host == self.host || sequence == 0)
+                && (!full || r.header.flags & wire::RANKING_FLAG_FULL != 0)
+            {
+                return Ok(r.clone());
+            }
+            if !self.wait_step(deadline)? {
+                return Err(ClientError::Timeout(timeout, "a ranking"));
+            }
+        }
+    }
+
+    /// Waits for a ranking newer than the one numbered `after` (or of another epoch); `None` when
+    /// none arrived within `timeout` (a monitor's loop).
+    pub fn next_ranking(
+        &mut self,
+        after: Option<(u64, u64)>,
+        timeout: Duration,
+    ) -> Result<Option<Ranking>, ClientError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.pump()?;
+            if let Some(r) = &self.latest_ranking
+                && after.is_none_or(|(epoch, n)| r.header.epoch != epoch || r.header.ranking_number > n)
+            {
+                return Ok(Some(r.clone()));
+            }
+            if !self.wait_step(deadline)? {
+                return Ok(None);
+            }
+        }
+    }
+
+    /// The latest ranking received so far (after draining what arrived).
+    pub fn latest_ranking(&mut self) -> Result<Option<Ranking>, ClientError> {
+        self.pump()?;
+        Ok(self.latest_ranking.clone())
+    }
+
+    /// Sends a message via `send`, waits for its answer, and when it was applied waits for the
+    /// ranking after it. Returns the answer and (if applied) the ranking.
+    pub fn call(
+        &mut self,
+        send: impl FnOnce(&mut Self) -> Result<u64, ClientError>,
+        timeout: Duration,
+    ) -> Result<(wire::Answer, Option<Ranking>), ClientError> {
+        let seq = send(self)?;
+        let answer = self.wait_answer(seq, timeout)?;
+        if answer.code != wire::OK {
+            return Ok((answer, None));
+        }
+        let ranking = self.wait_ranking(seq, false, timeout)?;
+        Ok((answer, Some(ranking)))
+    }
+
+    /// [`Client::call`], with a refusal as [`ClientError::Refused`].
+    pub fn apply(
+        &mut self,
+        send: impl FnOnce(&mut Self) -> Result<u64, ClientError>,
+        timeout: Duration,
+    ) -> Result<Ranking, ClientError> {
+        let (answer, ranking) = self.call(send, timeout)?;
+        Self::accepted(&answer)?;
+        ranking.ok_or(ClientError::Timeout(timeout, "a ranking"))
+    }
+
+    /// Requests and waits for the full ranking.
+    pub fn full_ranking(&mut self, timeout: Duration) -> Result<Ranking, ClientError> {
+        let seq = self.request(RequestKind::FullRanking)?;
+        Self::accepted(&self.wait_answer(seq, timeout)?)?;
+        self.wait_ranking(seq, true, timeout)
+    }
+
+    /// Resynchronises after a new epoch: claims the instance again (a restarted service knows no
+    /// controller), new sequence baseline, full ranking, fresh coverage.
+    pub fn resync(&mut self, timeout: Duration) -> Result<Ranking, ClientError> {
+        let seq = self.claim(timeout)?;
+        self.wait_ranking(seq, true, timeout)
+    }
+
+    /// Gives up control (the instance is free for another host); a dropped controlling client
+    /// releases too.
+    pub fn release(&mut self, timeout: Duration) -> Result<(), ClientError> {
+        let seq = self.request(RequestKind::Release)?;
+        Self::accepted(&self.wait_answer(seq, timeout)?)
+    }
+}
