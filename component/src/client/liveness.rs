@@ -5,16 +5,19 @@
 //! somebody looks. The client looks itself: at most every [`ClientConfig::liveness_interval`]
 //! (checked on every call with one clock read, so a busy sender pays nothing measurable), it
 //! finds the node of the `descriptor` stream's publisher (the service is its only publisher) and
-//! asks iceoryx2 for that node's state. A probe reads the instance's node directory: tens of
-//! microseconds, so at the default 100 ms interval it costs well under 0.1 % of a core.
+//! tests that node's monitor lock, the way iceoryx2's `Node::list` does for every node (that
+//! call also reads every node's details: about 0.7 ms a probe in a release build, where this one
+//! opens one file).
 //!
 //! [`ClientConfig::liveness_interval`]: super::ClientConfig::liveness_interval
 
 use std::time::{Duration, Instant};
 
 use covrank_ipc_types as wire;
-use iceoryx2::node::NodeState;
+use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::*;
+use iceoryx2_cal::monitoring::{Monitoring, MonitoringBuilder, MonitoringMonitor, State};
+use iceoryx2_cal::named_concept::{NamedConceptBuilder, NamedConceptConfiguration, NamedConceptMgmt};
 
 use super::{Client, ClientConfig, ClientError};
 use crate::transport::Stream;
@@ -26,6 +29,25 @@ pub(crate) enum Probe {
     Alive,
     /// no live node does: the service died or stopped
     Gone,
+}
+
+/// The state of the node `id` from its file-lock monitor (iceoryx2's node monitoring, with the
+/// configuration its `Node` uses: the node directory under the root path, the instance prefix,
+/// the monitor suffix); `None` when it cannot be judged (another user's node, an I/O error).
+fn node_state(config: &Config, id: &UniqueNodeId) -> Option<State> {
+    type Ipc = <ipc::Service as iceoryx2::service::Service>::Monitoring;
+    let monitoring = <Ipc as NamedConceptMgmt>::Configuration::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.node.monitor_suffix)
+        .path_hint(&config.global.node_dir());
+    let name = FileName::new(id.value().to_string().as_bytes()).ok()?;
+    match <Ipc as Monitoring>::Builder::new(&name).config(&monitoring).monitor() {
+        Ok(monitor) => monitor.state().ok(),
+        Err(e) => {
+            tracing::debug!(error = ?e, "node monitor not readable; taken as alive");
+            None
+        }
+    }
 }
 
 /// When the service was last looked at, and how often to look.
@@ -59,13 +81,9 @@ impl Liveness {
             nodes.push(p.node_id);
             CallbackProgression::Continue
         });
-        let alive = nodes.into_iter().any(|id| match Node::<ipc::Service>::state_of(config, id) {
-            Ok(Some(NodeState::Dead(_))) | Ok(None) => false,
-            Ok(Some(_)) => true,
-            Err(e) => {
-                tracing::debug!(error = ?e, "node state not readable; taken as alive");
-                true
-            }
+        let alive = nodes.into_iter().any(|id| match node_state(config, &id) {
+            Some(State::Alive) | None => true,
+            Some(State::Dead | State::DoesNotExist) => false,
         });
         if alive { Probe::Alive } else { Probe::Gone }
     }
