@@ -13,7 +13,13 @@ use covrank_component::client::{Client, ClientConfig, ClientError};
 /// Generous: the service exits in tens of milliseconds; this catches a hang.
 const BOUND: Duration = Duration::from_secs(5);
 
+/// The service's log file (a file, not a pipe: a full pipe nobody reads would block the service).
+fn log_path(prefix: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("covrank-shutdown-{prefix}.log"))
+}
+
 fn serve(prefix: &str, mode: &str) -> Child {
+    let log = std::fs::File::create(log_path(prefix)).expect("log file");
     common::covrank_command()
         .arg("serve")
         .arg("--scenario")
@@ -22,7 +28,7 @@ fn serve(prefix: &str, mode: &str) -> Child {
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(log)
         .spawn()
         .expect("spawn covrank serve")
 }
@@ -50,26 +56,22 @@ fn terminate(child: &mut Child) -> (Duration, bool) {
     }
 }
 
-fn stderr_of(child: &mut Child) -> String {
-    use std::io::Read;
-    let mut s = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        let _ = e.read_to_string(&mut s);
-    }
-    s
+fn stderr_of(prefix: &str) -> String {
+    std::fs::read_to_string(log_path(prefix)).unwrap_or_default()
 }
 
 fn check_stop(label: &str, prefix: &str, child: &mut Child) {
-    stop(label, child);
+    stop(label, prefix, child);
     assert_nothing_left(label, prefix);
 }
 
-fn stop(label: &str, child: &mut Child) {
+fn stop(label: &str, prefix: &str, child: &mut Child) {
     let (took, ok) = terminate(child);
     eprintln!("SIGTERM ({label}): exited after {:.1} ms", took.as_secs_f64() * 1e3);
-    assert!(ok, "{label}: exit status not success; stderr: {}", stderr_of(child));
+    let errors = stderr_of(prefix);
+    let _ = std::fs::remove_file(log_path(prefix));
+    assert!(ok, "{label}: exit status not success; stderr: {errors}");
     assert!(took < BOUND, "{label}: took {took:?}");
-    let errors = stderr_of(child);
     assert!(!errors.contains("panicked"), "{label}: {errors}");
 }
 
@@ -116,7 +118,7 @@ fn sigterm_stops_a_flooded_service_promptly() {
     });
     ready_rx.recv().expect("flood connected");
     std::thread::sleep(Duration::from_millis(500));
-    stop("under a flood of events", &mut child);
+    stop("under a flood of events", &prefix, &mut child);
     let sent = flood.join().expect("flood thread");
     eprintln!("the flood sent {sent} events before the service stopped");
     // the host noticed the service had gone and dropped its client: nothing is left

@@ -285,6 +285,10 @@ impl<E: RankingEngine> core::fmt::Debug for CoverageService<E> {
     }
 }
 
+/// Messages handled in one round of the event loop before it looks at signals and ticks again (a
+/// host that floods the service cannot keep it from stopping).
+const DRAIN_LIMIT: usize = 256;
+
 /// How often a spinning event loop looks for a termination request.
 const SIGNAL_CHECK: Duration = Duration::from_millis(10);
 
@@ -376,6 +380,8 @@ impl<E: RankingEngine> CoverageService<E> {
         let mut last_tick = Instant::now();
         let mut last_activity = Instant::now();
         let mut last_signal_check = Instant::now();
+        // messages were left for the next round: look at the WaitSet (signals) without sleeping
+        let mut backlog = false;
         let mut ticks: u64 = 0;
         loop {
             let sleep = match core.config.mode {
@@ -391,7 +397,7 @@ impl<E: RankingEngine> CoverageService<E> {
                         }
                         CallbackProgression::Continue
                     },
-                    tick,
+                    if backlog { Duration::ZERO } else { tick },
                 );
                 match result {
                     Ok(WaitSetRunResult::TerminationRequest) => return Ok(Stop::TerminationRequest),
@@ -400,6 +406,7 @@ impl<E: RankingEngine> CoverageService<E> {
                 }
             }
             let n = core.drain();
+            backlog = n >= DRAIN_LIMIT;
             if n > 0 {
                 last_activity = Instant::now();
                 if !sleep {
@@ -502,7 +509,8 @@ impl<E: RankingEngine> Core<E> {
         (0..3).filter_map(|i| self.heads[i].as_ref().map(|m| (m.sequence(), i))).min().map(|(_, i)| i)
     }
 
-    /// Handles every message available, the controller's in its sequence order. Returns how many.
+    /// Handles the messages available (up to [`DRAIN_LIMIT`]), the controller's in its sequence
+    /// order. Returns how many.
     fn drain(&mut self) -> usize {
         let mut n = 0;
         loop {
@@ -521,6 +529,9 @@ impl<E: RankingEngine> Core<E> {
             let Some(msg) = self.heads[i].take() else { break };
             self.handle(msg);
             n += 1;
+            if n >= DRAIN_LIMIT {
+                break; // back to the loop (signals, ticks) before the rest
+            }
         }
         if n > 0 {
             self.publish_coverage();
