@@ -174,6 +174,10 @@ fn restart(prefix: &str, dir: &TempDir, host: &mut RecoveringClient) -> ServiceP
         let deadline = Instant::now() + T;
         while svc.running() && Instant::now() < deadline {
             let _ = host.client().latest_ranking();
+            if host.client().service_gone() {
+                // the client noticed the death on its own: connect to the restarted service
+                let _ = host.client().reconnect();
+            }
             if host.client().descriptor().epoch != old {
                 return svc;
             }
@@ -370,9 +374,13 @@ fn a_restarted_service_refuses_the_host_until_it_acknowledges_the_epoch() {
     c.cleanup_dead_nodes();
     let svc2 = ServiceProcess::start_with(prefix.clone(), K, &args);
     let deadline = Instant::now() + T;
+    // the client notices the death on its own and connects anew (without claiming: the
+    // restored claim waits for the acknowledgement)
     while c.descriptor().flags & wire::DESCRIPTOR_FLAG_AWAITING_ACK == 0 {
         assert!(Instant::now() < deadline, "no restarted descriptor");
-        let _ = c.latest_ranking();
+        if c.latest_ranking().is_err() || c.service_gone() {
+            let _ = c.reconnect();
+        }
         std::thread::sleep(Duration::from_millis(10));
     }
     assert_eq!(c.descriptor().controller, c.host_id(), "the restored controller");

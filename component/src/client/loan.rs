@@ -17,7 +17,7 @@ use covrank_ipc_types::{self as wire, GridKind, GridScope, Window};
 use iceoryx2::prelude::*;
 use iceoryx2::sample_mut::SampleMut;
 
-use super::{Client, ClientError, CoverageView};
+use super::{Client, ClientError};
 use crate::transport::ipc_err;
 
 /// A loaned grid in the grids stream's shared memory, filled by the host and sent by the client
@@ -93,16 +93,5 @@ impl Client {
         header.version = self.grid_version;
         let r = sample.send();
         self.after_send(r, sequence)
-    }
-
-    /// The host's current view of `matrix` (E or P) without receiving anything first (`None`
-    /// before the first full grid of this epoch); [`Client::executed_coverage`] and
-    /// [`Client::pending_coverage`] receive first.
-    pub fn coverage_view(&self, matrix: wire::Matrix) -> Option<CoverageView<'_>> {
-        let view = &self.views[usize::from(matrix == wire::Matrix::Pending)];
-        view.header
-            .as_ref()
-            .filter(|h| h.epoch == self.epoch)
-            .map(|header| CoverageView { header, values: &view.values })
     }
 }

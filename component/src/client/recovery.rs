@@ -154,27 +154,38 @@ impl RecoveringClient {
                 Err(e) => return Err(e),
             }
         }
-        // 2. the new epoch, flagged durable, with this host as the restored controller
+        // 2. the new epoch, flagged durable, with this host as the restored controller; a client
+        //    that found its service gone connects anew (fresh ports that follow the restarted
+        //    service's node) until the restarted service is there
         loop {
-            let _ = self.client.latest_ranking();
+            let _ = self.client.latest_ranking(); // receives, and notices a dead service
+            let gone = self.client.service_gone();
             let d = *self.client.descriptor();
-            if d.epoch != old_epoch || self.client.epoch_changed() {
-                if d.flags & wire::DESCRIPTOR_FLAG_DURABLE == 0 {
+            if !gone {
+                if d.flags & wire::DESCRIPTOR_FLAG_AWAITING_ACK != 0 && d.controller == self.client.host_id() {
+                    break;
+                }
+                if d.epoch != old_epoch && d.flags & wire::DESCRIPTOR_FLAG_DURABLE == 0 {
                     return Err(ClientError::Refused {
                         sequence: 0,
                         code: ErrorCode::Other,
                         field: "the restarted service keeps no state directory: resync instead".into(),
                     });
                 }
-                if d.flags & wire::DESCRIPTOR_FLAG_AWAITING_ACK != 0 && d.controller == self.client.host_id() {
-                    break;
-                }
             }
             if Instant::now() >= deadline {
                 return Err(ClientError::Timeout(timeout, "a restarted durable service"));
             }
             self.client.cleanup_dead_nodes();
-            std::thread::sleep(Duration::from_millis(10));
+            if gone {
+                if let Err(e) = self.client.reconnect() {
+                    // the restarted service may not be up yet: try again until the deadline
+                    tracing::debug!(error = %e, "reconnecting to the restarted service");
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            } else {
+                std::thread::sleep(Duration::from_millis(10));
+            }
         }
         out.epoch = self.client.descriptor().epoch;
         // the answers of the old epoch are done with: the acknowledgement's is the next one

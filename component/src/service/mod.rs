@@ -246,7 +246,7 @@ struct Core<E> {
     edge: EdgeContext,
     ports: Ports,
     services: Services,
-    node: Node<ipc::Service>,
+    node: transport::InstanceNode,
     /// the next message of the controlling host per stream (events, grids, requests)
     heads: [Option<Incoming>; 3],
     holder: Option<Holder>,
@@ -287,6 +287,13 @@ impl<E: RankingEngine> core::fmt::Debug for CoverageService<E> {
             .finish_non_exhaustive()
     }
 }
+
+/// Messages handled in one round of the event loop before it looks at signals and ticks again (a
+/// host that floods the service cannot keep it from stopping).
+const DRAIN_LIMIT: usize = 256;
+
+/// How often a spinning event loop looks for a termination request.
+const SIGNAL_CHECK: Duration = Duration::from_millis(10);
 
 /// A fresh service epoch: wall-clock nanoseconds mixed with the process id (never 0).
 pub fn new_epoch() -> u64 {
@@ -403,6 +410,9 @@ impl<E: RankingEngine> CoverageService<E> {
         let tick = core.config.tick;
         let mut last_tick = Instant::now();
         let mut last_activity = Instant::now();
+        let mut last_signal_check = Instant::now();
+        // messages were left for the next round: look at the WaitSet (signals) without sleeping
+        let mut backlog = false;
         let mut ticks: u64 = 0;
         loop {
             let sleep = match core.config.mode {
@@ -418,7 +428,7 @@ impl<E: RankingEngine> CoverageService<E> {
                         }
                         CallbackProgression::Continue
                     },
-                    tick,
+                    if backlog { Duration::ZERO } else { tick },
                 );
                 match result {
                     Ok(WaitSetRunResult::TerminationRequest) => return Ok(Stop::TerminationRequest),
@@ -427,6 +437,7 @@ impl<E: RankingEngine> CoverageService<E> {
                 }
             }
             let n = core.drain();
+            backlog = n >= DRAIN_LIMIT;
             if let Some(why) = core.durable_failure() {
                 return Err(ServiceError::State(why.to_owned()));
             }
@@ -441,15 +452,19 @@ impl<E: RankingEngine> CoverageService<E> {
             if resend.replace(false) {
                 core.resend();
             }
+            // a spinning loop looks for SIGINT/SIGTERM every 10 ms (a sleeping one is woken by it)
+            if !sleep && core.config.handle_signals && last_signal_check.elapsed() >= SIGNAL_CHECK {
+                last_signal_check = Instant::now();
+                if core.node.wait(Duration::ZERO).is_err() {
+                    return Ok(Stop::TerminationRequest);
+                }
+            }
             if last_tick.elapsed() >= tick {
                 last_tick = Instant::now();
                 ticks += 1;
                 core.housekeeping(ticks);
                 if !sleep {
                     drain_listener();
-                    if core.config.handle_signals && core.node.wait(Duration::ZERO).is_err() {
-                        return Ok(Stop::TerminationRequest);
-                    }
                 }
                 if stop() {
                     return Ok(Stop::Requested);
@@ -541,7 +556,8 @@ impl<E: RankingEngine> Core<E> {
         (0..3).filter_map(|i| self.heads[i].as_ref().map(|m| (m.sequence(), i))).min().map(|(_, i)| i)
     }
 
-    /// Handles every message available, the controller's in its sequence order. Returns how many.
+    /// Handles the messages available (up to [`DRAIN_LIMIT`]), the controller's in its sequence
+    /// order. Returns how many.
     fn drain(&mut self) -> usize {
         let mut n = 0;
         loop {
@@ -560,6 +576,9 @@ impl<E: RankingEngine> Core<E> {
             let Some(msg) = self.heads[i].take() else { break };
             self.handle(msg);
             n += 1;
+            if n >= DRAIN_LIMIT {
+                break; // back to the loop (signals, ticks) before the rest
+            }
         }
         if n > 0 {
             self.publish_coverage();
