@@ -13,8 +13,9 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use covrank_component::client::{Client, ClientConfig, ClientError, Observation};
+use covrank_component::client::{Client, ClientConfig, ClientError};
 use covrank_component::engine::{EngineConfig, Event, ObsState, ObservationSpec, Point2, Scenario};
+use covrank_host_example::ipc::send_event;
 use covrank_ipc_types as wire;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -89,25 +90,6 @@ fn next_event(rng: &mut ChaCha8Rng, slots: &mut [Option<ObsState>], instruments:
     event
 }
 
-fn send(c: &mut Client, e: &Event) -> Result<u64, ClientError> {
-    match e {
-        Event::Add(s) => c.add(&Observation {
-            id: s.id,
-            instrument: s.instrument,
-            x: s.position.x,
-            y: s.position.y,
-            azimuth_deg: s.azimuth_deg,
-            cost: s.cost,
-        }),
-        Event::Schedule(id) => c.schedule(*id),
-        Event::Unschedule(id) => c.unschedule(*id),
-        Event::Commit(id) => c.commit(*id),
-        Event::Rescind(id) => c.rescind(*id),
-        Event::Withdraw(id) => c.withdraw(*id),
-        other => unreachable!("the soak sends no {other:?}"),
-    }
-}
-
 /// Waits for the answer of every message sent and not yet checked: each must be an `OK` without
 /// a sequence gap (an answer lost or refused fails the soak).
 fn check_answers(
@@ -162,7 +144,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let e = next_event(&mut rng, &mut slots, instruments);
         engine.apply(&e).map_err(|err| format!("event {sent} refused in process: {err}"))?;
         let seq = loop {
-            match send(&mut c, &e) {
+            match send_event(&mut c, &e) {
                 Ok(s) => break s,
                 // the service's buffer is full: read what it answered, then send again
                 Err(ClientError::NotDelivered { sequence }) => {

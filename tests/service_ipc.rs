@@ -11,7 +11,8 @@ use covrank_component::client::{Client, ClientError, Observation, Ranking};
 use covrank_component::engine::{
     CellWindow, CoverageEngine, EngineConfig, Event, GridPatch, ObsState, ObservationSpec, Point2, Scenario,
 };
-use covrank_ipc_types::{self as wire, GridKind, GridScope, Window};
+use covrank_host_example::ipc::send_event;
+use covrank_ipc_types as wire;
 
 /// K of the tests: larger than the requested count of the session, so every entry is compared.
 const K: usize = 8;
@@ -128,36 +129,13 @@ fn ranking_view(r: &Ranking) -> RankingView {
     }
 }
 
-fn window(w: &CellWindow) -> Window {
-    let n = |v: usize| u32::try_from(v).expect("window fits u32");
-    Window { row0: n(w.row0), col0: n(w.col0), rows: n(w.rows), cols: n(w.cols) }
-}
-
 fn obs(id: u32, instrument: u16, x: f64, y: f64, azimuth_deg: f64, cost: f64) -> Observation {
     Observation { id, instrument, x, y, azimuth_deg, cost }
 }
 
-fn send(client: &mut Client, event: &Event) -> Result<u64, ClientError> {
-    let patch = |c: &mut Client, kind: GridKind, p: &GridPatch<f32>| {
-        let full = window(&p.window) == c.full_window();
-        c.send_grid(kind, if full { GridScope::Full } else { GridScope::Patch }, window(&p.window), &p.values)
-    };
-    match event {
-        Event::Add(s) => client.add(&obs(s.id, s.instrument, s.position.x, s.position.y, s.azimuth_deg, s.cost)),
-        Event::Schedule(id) => client.schedule(*id),
-        Event::Unschedule(id) => client.unschedule(*id),
-        Event::Commit(id) => client.commit(*id),
-        Event::Execute(id) => client.execute(*id),
-        Event::Rescind(id) => client.rescind(*id),
-        Event::Withdraw(id) => client.withdraw(*id),
-        Event::TerrainPatch(p) => patch(client, GridKind::Terrain, p),
-        Event::PriorityPatch(p) => patch(client, GridKind::Priority, p),
-    }
-}
-
 impl Ranker for OverIpc {
     fn apply(&mut self, event: &Event) -> View {
-        let (answer, ranking) = self.client.call(|c| send(c, event), T).expect("answered");
+        let (answer, ranking) = self.client.call(|c| send_event(c, event), T).expect("answered");
         assert_eq!(answer.flags, 0, "no sequence gap");
         View {
             code: answer.code,
@@ -557,7 +535,7 @@ fn a_controller_and_two_monitors_see_the_engine_bit_for_bit() {
             _ => Event::Schedule(id),
         };
         let want = local.apply(&event);
-        let (answer, _) = c.call(|c| send(c, &event), T).expect("answered");
+        let (answer, _) = c.call(|c| send_event(c, &event), T).expect("answered");
         assert_eq!((answer.code, answer.host), (want.code, c.host_id()), "step {step}: {event:?}");
     }
     let last = c.latest_ranking().expect("ranking").expect("some").header;

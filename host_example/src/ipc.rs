@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use covrank_component::client::{Client, ClientConfig, Observation, Ranking};
+use covrank_component::client::{Client, ClientConfig, ClientError, Observation, Ranking};
 use covrank_ipc_types::{self as wire, GridKind, GridScope, Window};
 
 use crate::contract::{Event, Grid, GridGeometry, ObsId, ObsState, RankEntry};
@@ -38,6 +38,34 @@ fn state_of(code: u8) -> ObsState {
         Ok(wire::WireState::Committed) => ObsState::Committed,
         Ok(wire::WireState::Executed) => ObsState::Executed,
         Ok(wire::WireState::Requested) | Err(_) => ObsState::Requested,
+    }
+}
+
+/// Sends an engine event through the client: an add as an [`Observation`], a lifecycle step by
+/// id, a patch as a grid written into the loan (`GridScope::Full` when it covers the working
+/// grid). Returns the sequence number.
+pub fn send_event(c: &mut Client, event: &Event) -> Result<u64, ClientError> {
+    let patch = |c: &mut Client, kind: GridKind, p: &crate::contract::GridPatch<f32>| {
+        let full = window(&p.window) == c.full_window();
+        c.send_grid(kind, if full { GridScope::Full } else { GridScope::Patch }, window(&p.window), &p.values)
+    };
+    match event {
+        Event::Add(s) => c.add(&Observation {
+            id: s.id,
+            instrument: s.instrument,
+            x: s.position.x,
+            y: s.position.y,
+            azimuth_deg: s.azimuth_deg,
+            cost: s.cost,
+        }),
+        Event::Schedule(id) => c.schedule(*id),
+        Event::Unschedule(id) => c.unschedule(*id),
+        Event::Commit(id) => c.commit(*id),
+        Event::Execute(id) => c.execute(*id),
+        Event::Rescind(id) => c.rescind(*id),
+        Event::Withdraw(id) => c.withdraw(*id),
+        Event::TerrainPatch(p) => patch(c, GridKind::Terrain, p),
+        Event::PriorityPatch(p) => patch(c, GridKind::Priority, p),
     }
 }
 
@@ -107,34 +135,7 @@ impl CoverageRanker for IpcRanker {
     }
 
     fn send(&mut self, event: &Event) -> Result<(), RankerError> {
-        let (answer, ranking) = self
-            .client
-            .call(
-                |c| match event {
-                    Event::Add(s) => c.add(&Observation {
-                        id: s.id,
-                        instrument: s.instrument,
-                        x: s.position.x,
-                        y: s.position.y,
-                        azimuth_deg: s.azimuth_deg,
-                        cost: s.cost,
-                    }),
-                    Event::Schedule(id) => c.schedule(*id),
-                    Event::Unschedule(id) => c.unschedule(*id),
-                    Event::Commit(id) => c.commit(*id),
-                    Event::Execute(id) => c.execute(*id),
-                    Event::Rescind(id) => c.rescind(*id),
-                    Event::Withdraw(id) => c.withdraw(*id),
-                    Event::TerrainPatch(p) => {
-                        c.send_grid(GridKind::Terrain, GridScope::Patch, window(&p.window), &p.values)
-                    }
-                    Event::PriorityPatch(p) => {
-                        c.send_grid(GridKind::Priority, GridScope::Patch, window(&p.window), &p.values)
-                    }
-                },
-                self.timeout,
-            )
-            .map_err(transport)?;
+        let (answer, ranking) = self.client.call(|c| send_event(c, event), self.timeout).map_err(transport)?;
         if answer.code != wire::OK {
             let name = wire::ErrorCode::try_from(answer.code).map_or("unknown", |c| c.name());
             return Err(RankerError::Rejected {
