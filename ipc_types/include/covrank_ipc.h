@@ -37,14 +37,6 @@
 #define COVRANK_SERVICE_WAKE_HOST "wake/host"
 
 
-// Version of this wire contract; bumped on any layout or meaning change.
-//
-// It is part of every message's iceoryx2 type name (`covrank::v3::…`, the `TYPE_NAME_*`
-// constants), so a host and a service built against different versions cannot attach to each
-// other's services: iceoryx2 refuses to open a service whose payload or header type name
-// differs, and the covrank client and service report that as a wire-version mismatch.
-#define COVRANK_WIRE_VERSION 3
-
 // [`ObservationEvent::kind`]: a new observation (state requested). Uses every field.
 #define COVRANK_EVENT_ADD 1
 
@@ -183,9 +175,23 @@
 // number it has not applied. Nothing changed.
 #define COVRANK_ERR_EPOCH_UNACKNOWLEDGED 111
 
-// [`Answer::flags`]: sequence numbers were skipped before this message: the host's messages
-// `expected_sequence .. sequence` never reached the service (the message itself was handled).
-#define COVRANK_ANSWER_FLAG_SEQUENCE_GAP 1
+// [`RankEntry::state`]: requested (in the requested ranking).
+#define COVRANK_STATE_REQUESTED 0
+
+// [`RankEntry::state`]: pending.
+#define COVRANK_STATE_PENDING 1
+
+// [`RankEntry::state`]: committed.
+#define COVRANK_STATE_COMMITTED 2
+
+// [`RankEntry::state`]: executed.
+#define COVRANK_STATE_EXECUTED 3
+
+// [`CoverageHeader::matrix`]: executed coverage E.
+#define COVRANK_MATRIX_EXECUTED 1
+
+// [`CoverageHeader::matrix`]: pending coverage P.
+#define COVRANK_MATRIX_PENDING 2
 
 // [`Answer::field`]: no particular field.
 #define COVRANK_FIELD_NONE 0
@@ -241,46 +247,6 @@
 // a field without its own code (see [`Answer::field_name`])
 #define COVRANK_FIELD_OTHER 99
 
-// Bytes of [`Answer::field_name`].
-#define COVRANK_FIELD_NAME_LEN 16
-
-// [`RankEntry::state`]: requested (in the requested ranking).
-#define COVRANK_STATE_REQUESTED 0
-
-// [`RankEntry::state`]: pending.
-#define COVRANK_STATE_PENDING 1
-
-// [`RankEntry::state`]: committed.
-#define COVRANK_STATE_COMMITTED 2
-
-// [`RankEntry::state`]: executed.
-#define COVRANK_STATE_EXECUTED 3
-
-// [`RankingHeader::flags`]: the slice holds every requested and pending observation.
-#define COVRANK_RANKING_FLAG_FULL 1
-
-// [`RankingHeader::flags`]: `suggested_add` holds an id.
-#define COVRANK_RANKING_FLAG_HAS_ADD 2
-
-// [`RankingHeader::flags`]: `suggested_shed` holds an id.
-#define COVRANK_RANKING_FLAG_HAS_SHED 4
-
-// The id written when there is no suggestion (check the flags, ids may take any value).
-#define COVRANK_NO_ID 4294967295
-
-// The host id that names no host (no controller).
-#define COVRANK_NO_HOST 0
-
-// [`CoverageHeader::matrix`]: executed coverage E.
-#define COVRANK_MATRIX_EXECUTED 1
-
-// [`CoverageHeader::matrix`]: pending coverage P.
-#define COVRANK_MATRIX_PENDING 2
-
-// [`CoverageHeader::flags`]: the slice is the whole grid (a keyframe; `base_version` is 0 and
-// the window is the grid).
-#define COVRANK_COVERAGE_FLAG_FULL 1
-
 // Instruments the descriptor can list; a service with more refuses to start.
 #define COVRANK_MAX_INSTRUMENTS 32
 
@@ -315,6 +281,43 @@
 
 // [`InstrumentInfo::flags`]: `max_elevation_deg` is a limit.
 #define COVRANK_INSTRUMENT_FLAG_MAX_ELEVATION 2
+
+// [`Answer::flags`]: sequence numbers were skipped before this message: the host's messages
+// `expected_sequence .. sequence` never reached the service (the message itself was handled).
+#define COVRANK_ANSWER_FLAG_SEQUENCE_GAP 1
+
+// Bytes of [`Answer::field_name`].
+#define COVRANK_FIELD_NAME_LEN 16
+
+// [`RankingHeader::flags`]: the slice holds every requested and pending observation.
+#define COVRANK_RANKING_FLAG_FULL 1
+
+// [`RankingHeader::flags`]: `suggested_add` holds an id.
+#define COVRANK_RANKING_FLAG_HAS_ADD 2
+
+// [`RankingHeader::flags`]: `suggested_shed` holds an id.
+#define COVRANK_RANKING_FLAG_HAS_SHED 4
+
+// The id written when there is no suggestion (check the flags, ids may take any value).
+#define COVRANK_NO_ID 4294967295
+
+// The host id that names no host (no controller).
+#define COVRANK_NO_HOST 0
+
+// [`CoverageHeader::flags`]: the slice is the whole grid (a keyframe; `base_version` is 0 and
+// the window is the grid).
+#define COVRANK_COVERAGE_FLAG_FULL 1
+
+// Version of this wire contract; bumped on any layout or meaning change.
+//
+// It is part of every message's iceoryx2 type name (`covrank::v3::…`, the `TYPE_NAME_*`
+// constants), so a host and a service built against different versions cannot attach to each
+// other's services: iceoryx2 refuses to open a service whose payload or header type name
+// differs, and the covrank client and service report that as a wire-version mismatch.
+#define COVRANK_WIRE_VERSION 3
+
+// Longest instance name accepted by [`ServiceNames::new`].
+#define COVRANK_MAX_INSTANCE_LEN 64
 
 // Event id a side notifies after publishing data.
 #define COVRANK_WAKE_DATA 1
@@ -387,9 +390,6 @@
 
 // Service -> host streams: `enable_safe_overflow` is on (a slow host loses the oldest sample).
 #define COVRANK_SERVICE_STREAMS_SAFE_OVERFLOW 1
-
-// Longest instance name accepted by [`ServiceNames::new`].
-#define COVRANK_MAX_INSTANCE_LEN 64
 
 // One lifecycle event of an observation, host -> service (`events` stream).
 //

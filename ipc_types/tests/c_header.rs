@@ -11,14 +11,42 @@ fn crate_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Every typed code's constants, in the order of the codes.
+const CODES: [&[CodeConstant]; 7] = [
+    EventKind::CONSTANTS,
+    GridKind::CONSTANTS,
+    GridScope::CONSTANTS,
+    RequestKind::CONSTANTS,
+    ErrorCode::CONSTANTS,
+    WireState::CONSTANTS,
+    Matrix::CONSTANTS,
+];
+
+/// The code constants as plain Rust items: `wire_code!` declares them, and cbindgen does not
+/// expand macros, so it reads them from this file.
+fn code_constants_source() -> String {
+    let mut s = String::new();
+    for c in CODES.iter().flat_map(|code| code.iter()) {
+        for line in c.doc {
+            s.push_str(&format!("///{line}\n"));
+        }
+        s.push_str(&format!("pub const {}: u32 = {};\n\n", c.name, c.code));
+    }
+    s
+}
+
 fn generate() -> String {
     let dir = crate_dir();
+    let codes = std::env::temp_dir().join(format!("covrank_codes_{}.rs", std::process::id()));
+    std::fs::write(&codes, code_constants_source()).expect("write the code constants");
     let config = cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("cbindgen.toml parses");
     let bindings = cbindgen::Builder::new()
+        .with_src(&codes)
         .with_crate(&dir)
         .with_config(config)
         .generate()
         .expect("cbindgen generates the header");
+    let _ = std::fs::remove_file(&codes);
     let mut out = Vec::new();
     bindings.write(&mut out);
     String::from_utf8(out).expect("the header is UTF-8")
