@@ -68,6 +68,17 @@ fn checked_in_header_is_current() {
     assert!(fresh.contains("DO NOT EDIT"));
 }
 
+/// `[("COVRANK_X", X), ...]`: the C names of constants (the header's prefix) with their Rust
+/// values (`as T` first: each value cast to `T`).
+macro_rules! c_names {
+    (as $t:ty: $($name:ident),* $(,)?) => {
+        [$((concat!("COVRANK_", stringify!($name)), $name as $t)),*]
+    };
+    ($($name:ident),* $(,)?) => {
+        [$((concat!("COVRANK_", stringify!($name)), $name)),*]
+    };
+}
+
 /// (C expression, Rust value) pairs the C program prints and the test compares.
 fn layout_facts() -> Vec<(String, usize)> {
     use core::mem::{align_of, offset_of, size_of};
@@ -187,30 +198,32 @@ fn layout_facts() -> Vec<(String, usize)> {
             window_cells,
             keyframe_interval_ms,
             height_frame,
+            flags,
             _pad,
             instruments
         ]
     );
-    for (name, value) in [
-        ("COVRANK_EVENT_ADD", EVENT_ADD as usize),
-        ("COVRANK_EVENT_WITHDRAW", EVENT_WITHDRAW as usize),
-        ("COVRANK_GRID_PRIORITY", GRID_PRIORITY as usize),
-        ("COVRANK_GRID_PATCH", GRID_PATCH as usize),
-        ("COVRANK_REQUEST_RESYNC", REQUEST_RESYNC as usize),
-        ("COVRANK_ERR_UNKNOWN_GROUND", ERR_UNKNOWN_GROUND as usize),
-        ("COVRANK_ERR_BAD_SLICE_LENGTH", ERR_BAD_SLICE_LENGTH as usize),
-        ("COVRANK_FIELD_CELL_SIZE", FIELD_CELL_SIZE as usize),
-        ("COVRANK_FIELD_NAME_LEN", FIELD_NAME_LEN),
-        ("COVRANK_RANKING_FLAG_HAS_SHED", RANKING_FLAG_HAS_SHED as usize),
-        ("COVRANK_NO_ID", NO_ID as usize),
-        ("COVRANK_WIRE_VERSION", WIRE_VERSION as usize),
-        ("COVRANK_REQUEST_CLAIM", REQUEST_CLAIM as usize),
-        ("COVRANK_ERR_CLAIMED", ERR_CLAIMED as usize),
-        ("COVRANK_ERR_NOT_CONTROLLER", ERR_NOT_CONTROLLER as usize),
-        ("COVRANK_COVERAGE_FLAG_FULL", COVERAGE_FLAG_FULL as usize),
-        ("COVRANK_MAX_INSTRUMENTS", MAX_INSTRUMENTS),
-        ("COVRANK_MAX_KNOTS", MAX_KNOTS),
-    ] {
+    for (name, value) in c_names!(
+        as usize:
+        EVENT_ADD,
+        EVENT_WITHDRAW,
+        GRID_PRIORITY,
+        GRID_PATCH,
+        REQUEST_RESYNC,
+        ERR_UNKNOWN_GROUND,
+        ERR_BAD_SLICE_LENGTH,
+        FIELD_CELL_SIZE,
+        FIELD_NAME_LEN,
+        RANKING_FLAG_HAS_SHED,
+        NO_ID,
+        WIRE_VERSION,
+        REQUEST_CLAIM,
+        ERR_CLAIMED,
+        ERR_NOT_CONTROLLER,
+        COVERAGE_FLAG_FULL,
+        MAX_INSTRUMENTS,
+        MAX_KNOTS
+    ) {
         v.push((name.to_owned(), value));
     }
     v
@@ -219,32 +232,32 @@ fn layout_facts() -> Vec<(String, usize)> {
 /// (C macro, Rust string) pairs: the iceoryx2 type names and the service-name parts, which
 /// cbindgen cannot export.
 fn type_names() -> [(&'static str, &'static str); 24] {
-    [
-        ("COVRANK_TYPE_NAME_OBSERVATION_EVENT", TYPE_NAME_OBSERVATION_EVENT),
-        ("COVRANK_TYPE_NAME_GRID_HEADER", TYPE_NAME_GRID_HEADER),
-        ("COVRANK_TYPE_NAME_REQUEST", TYPE_NAME_REQUEST),
-        ("COVRANK_TYPE_NAME_ANSWER", TYPE_NAME_ANSWER),
-        ("COVRANK_TYPE_NAME_RANK_ENTRY", TYPE_NAME_RANK_ENTRY),
-        ("COVRANK_TYPE_NAME_RANKING_HEADER", TYPE_NAME_RANKING_HEADER),
-        ("COVRANK_TYPE_NAME_COVERAGE_HEADER", TYPE_NAME_COVERAGE_HEADER),
-        ("COVRANK_TYPE_NAME_DESCRIPTOR", TYPE_NAME_DESCRIPTOR),
-        ("COVRANK_TYPE_NAME_F32", TYPE_NAME_F32),
-        ("COVRANK_SERVICE_ROOT", SERVICE_ROOT),
-        ("COVRANK_GLOBAL_PREFIX_HEAD", GLOBAL_PREFIX_HEAD),
-        ("COVRANK_GLOBAL_PREFIX_TAIL", GLOBAL_PREFIX_TAIL),
-        ("COVRANK_SERVICE_DESCRIPTOR", SERVICE_DESCRIPTOR),
-        ("COVRANK_SERVICE_EVENTS", SERVICE_EVENTS),
-        ("COVRANK_SERVICE_GRIDS", SERVICE_GRIDS),
-        ("COVRANK_SERVICE_REQUESTS", SERVICE_REQUESTS),
-        ("COVRANK_SERVICE_ANSWERS", SERVICE_ANSWERS),
-        ("COVRANK_SERVICE_RANKINGS", SERVICE_RANKINGS),
-        ("COVRANK_SERVICE_EXECUTED", SERVICE_EXECUTED),
-        ("COVRANK_SERVICE_PENDING", SERVICE_PENDING),
-        ("COVRANK_SERVICE_WINDOWS", SERVICE_WINDOWS),
-        ("COVRANK_SERVICE_WAKE_SERVICE", SERVICE_WAKE_SERVICE),
-        ("COVRANK_SERVICE_WAKE_HOST", SERVICE_WAKE_HOST),
-        ("COVRANK_SERVICE_ROOT", SERVICE_ROOT),
-    ]
+    c_names!(
+        TYPE_NAME_OBSERVATION_EVENT,
+        TYPE_NAME_GRID_HEADER,
+        TYPE_NAME_REQUEST,
+        TYPE_NAME_ANSWER,
+        TYPE_NAME_RANK_ENTRY,
+        TYPE_NAME_RANKING_HEADER,
+        TYPE_NAME_COVERAGE_HEADER,
+        TYPE_NAME_DESCRIPTOR,
+        TYPE_NAME_F32,
+        SERVICE_ROOT,
+        GLOBAL_PREFIX_HEAD,
+        GLOBAL_PREFIX_TAIL,
+        SERVICE_DESCRIPTOR,
+        SERVICE_EVENTS,
+        SERVICE_GRIDS,
+        SERVICE_REQUESTS,
+        SERVICE_ANSWERS,
+        SERVICE_RANKINGS,
+        SERVICE_EXECUTED,
+        SERVICE_PENDING,
+        SERVICE_WINDOWS,
+        SERVICE_WAKE_SERVICE,
+        SERVICE_WAKE_HOST,
+        SERVICE_ROOT
+    )
 }
 
 fn c_program(header_dir: &Path, facts: &[(String, usize)]) -> String {
