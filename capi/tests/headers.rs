@@ -8,6 +8,9 @@ use std::path::PathBuf;
 
 use covrank_ipc_types::*;
 
+#[path = "../../ipc_types/tests/wire_types/mod.rs"]
+mod wire_types;
+
 fn crate_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -56,126 +59,14 @@ type Layout = (&'static str, usize, usize, Vec<(&'static str, usize)>);
 /// The layout of every wire type.
 fn layouts() -> Vec<Layout> {
     use core::mem::{align_of, offset_of, size_of};
+    let mut v: Vec<Layout> = Vec::new();
     macro_rules! ty {
         ($rust:ty, $c:literal, [$($field:ident),* $(,)?]) => {
-            ($c, size_of::<$rust>(), align_of::<$rust>(), vec![$((stringify!($field), offset_of!($rust, $field))),*])
+            v.push(($c, size_of::<$rust>(), align_of::<$rust>(), vec![$((stringify!($field), offset_of!($rust, $field))),*]))
         };
     }
-    vec![
-        ty!(
-            ObservationEvent,
-            "covrank_observation_event_t",
-            [sequence, host, x, y, azimuth_deg, cost, id, kind, instrument]
-        ),
-        ty!(
-            GridHeader,
-            "covrank_grid_header_t",
-            [sequence, host, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]
-        ),
-        ty!(Request, "covrank_request_t", [sequence, host, kind, _pad]),
-        ty!(
-            Answer,
-            "covrank_answer_t",
-            [sequence, host, epoch, expected_sequence, holder, code, field, flags, _pad, field_name]
-        ),
-        ty!(RankEntry, "covrank_rank_entry_t", [contribution, cost, id, state, _pad]),
-        ty!(
-            RankingHeader,
-            "covrank_ranking_header_t",
-            [
-                epoch,
-                host,
-                last_sequence,
-                ranking_number,
-                executed_version,
-                pending_version,
-                executed_score,
-                pending_score,
-                upper_bound,
-                suggested_add,
-                suggested_shed,
-                requested,
-                pending,
-                committed,
-                executed,
-                n_requested,
-                n_pending,
-                upper_bound_k,
-                flags,
-            ]
-        ),
-        ty!(
-            CoverageHeader,
-            "covrank_coverage_header_t",
-            [
-                epoch,
-                version,
-                base_version,
-                last_sequence,
-                score,
-                cell_size,
-                origin_x,
-                origin_y,
-                rows,
-                cols,
-                row0,
-                col0,
-                win_rows,
-                win_cols,
-                matrix,
-                flags,
-                _pad,
-            ]
-        ),
-        ty!(ProfileKnot, "covrank_profile_knot_t", [distance, quality]),
-        ty!(
-            InstrumentInfo,
-            "covrank_instrument_info_t",
-            [
-                name,
-                mast_height,
-                target_height,
-                fov_deg,
-                min_elevation_deg,
-                max_elevation_deg,
-                index,
-                knot_count,
-                flags,
-                _pad,
-                knots,
-            ]
-        ),
-        ty!(
-            Descriptor,
-            "covrank_descriptor_t",
-            [
-                wire_version,
-                instrument_count,
-                crate_version,
-                epoch,
-                controller,
-                cell_size,
-                origin_x,
-                origin_y,
-                rows,
-                cols,
-                top_k,
-                max_monitors,
-                event_buffer,
-                grid_buffer,
-                request_buffer,
-                answer_buffer,
-                ranking_buffer,
-                window_buffer,
-                window_cells,
-                keyframe_interval_ms,
-                height_frame,
-                flags,
-                _pad,
-                instruments,
-            ]
-        ),
-    ]
+    wire_types::for_each_wire_type!(ty);
+    v
 }
 
 /// The fields of every `typedef struct NAME { ... } NAME;` in a cbindgen header.

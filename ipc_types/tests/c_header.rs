@@ -7,6 +7,8 @@ use std::process::Command;
 
 use covrank_ipc_types::*;
 
+mod wire_types;
+
 fn crate_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -84,125 +86,13 @@ fn layout_facts() -> Vec<(String, usize)> {
     use core::mem::{align_of, offset_of, size_of};
     let mut v: Vec<(String, usize)> = Vec::new();
     macro_rules! ty {
-        ($rust:ty, $c:literal, [$($field:ident),*]) => {
+        ($rust:ty, $c:literal, [$($field:ident),* $(,)?]) => {
             v.push((format!("sizeof({})", $c), size_of::<$rust>()));
             v.push((format!("_Alignof({})", $c), align_of::<$rust>()));
             $( v.push((format!("offsetof({}, {})", $c, stringify!($field)), offset_of!($rust, $field))); )*
         };
     }
-    ty!(
-        ObservationEvent,
-        "covrank_observation_event_t",
-        [sequence, host, x, y, azimuth_deg, cost, id, kind, instrument]
-    );
-    ty!(
-        GridHeader,
-        "covrank_grid_header_t",
-        [sequence, host, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]
-    );
-    ty!(Request, "covrank_request_t", [sequence, host, kind, _pad]);
-    ty!(
-        Answer,
-        "covrank_answer_t",
-        [sequence, host, epoch, expected_sequence, holder, code, field, flags, _pad, field_name]
-    );
-    ty!(RankEntry, "covrank_rank_entry_t", [contribution, cost, id, state, _pad]);
-    ty!(
-        RankingHeader,
-        "covrank_ranking_header_t",
-        [
-            epoch,
-            host,
-            last_sequence,
-            ranking_number,
-            executed_version,
-            pending_version,
-            executed_score,
-            pending_score,
-            upper_bound,
-            suggested_add,
-            suggested_shed,
-            requested,
-            pending,
-            committed,
-            executed,
-            n_requested,
-            n_pending,
-            upper_bound_k,
-            flags
-        ]
-    );
-    ty!(
-        CoverageHeader,
-        "covrank_coverage_header_t",
-        [
-            epoch,
-            version,
-            base_version,
-            last_sequence,
-            score,
-            cell_size,
-            origin_x,
-            origin_y,
-            rows,
-            cols,
-            row0,
-            col0,
-            win_rows,
-            win_cols,
-            matrix,
-            flags,
-            _pad
-        ]
-    );
-    ty!(ProfileKnot, "covrank_profile_knot_t", [distance, quality]);
-    ty!(
-        InstrumentInfo,
-        "covrank_instrument_info_t",
-        [
-            name,
-            mast_height,
-            target_height,
-            fov_deg,
-            min_elevation_deg,
-            max_elevation_deg,
-            index,
-            knot_count,
-            flags,
-            _pad,
-            knots
-        ]
-    );
-    ty!(
-        Descriptor,
-        "covrank_descriptor_t",
-        [
-            wire_version,
-            instrument_count,
-            crate_version,
-            epoch,
-            controller,
-            cell_size,
-            origin_x,
-            origin_y,
-            rows,
-            cols,
-            top_k,
-            max_monitors,
-            event_buffer,
-            grid_buffer,
-            request_buffer,
-            answer_buffer,
-            ranking_buffer,
-            window_buffer,
-            window_cells,
-            keyframe_interval_ms,
-            height_frame,
-            flags,
-            _pad,
-            instruments
-        ]
-    );
+    wire_types::for_each_wire_type!(ty);
     for (name, value) in c_names!(
         as usize:
         EVENT_ADD,
