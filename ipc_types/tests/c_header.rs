@@ -7,18 +7,48 @@ use std::process::Command;
 
 use covrank_ipc_types::*;
 
+mod wire_types;
+
 fn crate_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Every typed code's constants, in the order of the codes.
+const CODES: [&[CodeConstant]; 7] = [
+    EventKind::CONSTANTS,
+    GridKind::CONSTANTS,
+    GridScope::CONSTANTS,
+    RequestKind::CONSTANTS,
+    ErrorCode::CONSTANTS,
+    WireState::CONSTANTS,
+    Matrix::CONSTANTS,
+];
+
+/// The code constants as plain Rust items: `wire_code!` declares them, and cbindgen does not
+/// expand macros, so it reads them from this file.
+fn code_constants_source() -> String {
+    let mut s = String::new();
+    for c in CODES.iter().flat_map(|code| code.iter()) {
+        for line in c.doc {
+            s.push_str(&format!("///{line}\n"));
+        }
+        s.push_str(&format!("pub const {}: u32 = {};\n\n", c.name, c.code));
+    }
+    s
+}
+
 fn generate() -> String {
     let dir = crate_dir();
+    let codes = std::env::temp_dir().join(format!("covrank_codes_{}.rs", std::process::id()));
+    std::fs::write(&codes, code_constants_source()).expect("write the code constants");
     let config = cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("cbindgen.toml parses");
     let bindings = cbindgen::Builder::new()
+        .with_src(&codes)
         .with_crate(&dir)
         .with_config(config)
         .generate()
         .expect("cbindgen generates the header");
+    let _ = std::fs::remove_file(&codes);
     let mut out = Vec::new();
     bindings.write(&mut out);
     String::from_utf8(out).expect("the header is UTF-8")
@@ -40,149 +70,50 @@ fn checked_in_header_is_current() {
     assert!(fresh.contains("DO NOT EDIT"));
 }
 
+/// `[("COVRANK_X", X), ...]`: the C names of constants (the header's prefix) with their Rust
+/// values (`as T` first: each value cast to `T`).
+macro_rules! c_names {
+    (as $t:ty: $($name:ident),* $(,)?) => {
+        [$((concat!("COVRANK_", stringify!($name)), $name as $t)),*]
+    };
+    ($($name:ident),* $(,)?) => {
+        [$((concat!("COVRANK_", stringify!($name)), $name)),*]
+    };
+}
+
 /// (C expression, Rust value) pairs the C program prints and the test compares.
 fn layout_facts() -> Vec<(String, usize)> {
     use core::mem::{align_of, offset_of, size_of};
     let mut v: Vec<(String, usize)> = Vec::new();
     macro_rules! ty {
-        ($rust:ty, $c:literal, [$($field:ident),*]) => {
+        ($rust:ty, $c:literal, [$($field:ident),* $(,)?]) => {
             v.push((format!("sizeof({})", $c), size_of::<$rust>()));
             v.push((format!("_Alignof({})", $c), align_of::<$rust>()));
             $( v.push((format!("offsetof({}, {})", $c, stringify!($field)), offset_of!($rust, $field))); )*
         };
     }
-    ty!(
-        ObservationEvent,
-        "covrank_observation_event_t",
-        [sequence, host, x, y, azimuth_deg, cost, id, kind, instrument]
-    );
-    ty!(
-        GridHeader,
-        "covrank_grid_header_t",
-        [sequence, host, version, cell_size, row0, col0, rows, cols, kind, scope, _pad]
-    );
-    ty!(Request, "covrank_request_t", [sequence, host, kind, _pad]);
-    ty!(
-        Answer,
-        "covrank_answer_t",
-        [sequence, host, epoch, expected_sequence, holder, code, field, flags, _pad, field_name]
-    );
-    ty!(RankEntry, "covrank_rank_entry_t", [contribution, cost, id, state, _pad]);
-    ty!(
-        RankingHeader,
-        "covrank_ranking_header_t",
-        [
-            epoch,
-            host,
-            last_sequence,
-            ranking_number,
-            executed_version,
-            pending_version,
-            executed_score,
-            pending_score,
-            upper_bound,
-            suggested_add,
-            suggested_shed,
-            requested,
-            pending,
-            committed,
-            executed,
-            n_requested,
-            n_pending,
-            upper_bound_k,
-            flags
-        ]
-    );
-    ty!(
-        CoverageHeader,
-        "covrank_coverage_header_t",
-        [
-            epoch,
-            version,
-            base_version,
-            last_sequence,
-            score,
-            cell_size,
-            origin_x,
-            origin_y,
-            rows,
-            cols,
-            row0,
-            col0,
-            win_rows,
-            win_cols,
-            matrix,
-            flags,
-            _pad
-        ]
-    );
-    ty!(ProfileKnot, "covrank_profile_knot_t", [distance, quality]);
-    ty!(
-        InstrumentInfo,
-        "covrank_instrument_info_t",
-        [
-            name,
-            mast_height,
-            target_height,
-            fov_deg,
-            min_elevation_deg,
-            max_elevation_deg,
-            index,
-            knot_count,
-            flags,
-            _pad,
-            knots
-        ]
-    );
-    ty!(
-        Descriptor,
-        "covrank_descriptor_t",
-        [
-            wire_version,
-            instrument_count,
-            crate_version,
-            epoch,
-            controller,
-            cell_size,
-            origin_x,
-            origin_y,
-            rows,
-            cols,
-            top_k,
-            max_monitors,
-            event_buffer,
-            grid_buffer,
-            request_buffer,
-            answer_buffer,
-            ranking_buffer,
-            window_buffer,
-            window_cells,
-            keyframe_interval_ms,
-            height_frame,
-            _pad,
-            instruments
-        ]
-    );
-    for (name, value) in [
-        ("COVRANK_EVENT_ADD", EVENT_ADD as usize),
-        ("COVRANK_EVENT_WITHDRAW", EVENT_WITHDRAW as usize),
-        ("COVRANK_GRID_PRIORITY", GRID_PRIORITY as usize),
-        ("COVRANK_GRID_PATCH", GRID_PATCH as usize),
-        ("COVRANK_REQUEST_RESYNC", REQUEST_RESYNC as usize),
-        ("COVRANK_ERR_UNKNOWN_GROUND", ERR_UNKNOWN_GROUND as usize),
-        ("COVRANK_ERR_BAD_SLICE_LENGTH", ERR_BAD_SLICE_LENGTH as usize),
-        ("COVRANK_FIELD_CELL_SIZE", FIELD_CELL_SIZE as usize),
-        ("COVRANK_FIELD_NAME_LEN", FIELD_NAME_LEN),
-        ("COVRANK_RANKING_FLAG_HAS_SHED", RANKING_FLAG_HAS_SHED as usize),
-        ("COVRANK_NO_ID", NO_ID as usize),
-        ("COVRANK_WIRE_VERSION", WIRE_VERSION as usize),
-        ("COVRANK_REQUEST_CLAIM", REQUEST_CLAIM as usize),
-        ("COVRANK_ERR_CLAIMED", ERR_CLAIMED as usize),
-        ("COVRANK_ERR_NOT_CONTROLLER", ERR_NOT_CONTROLLER as usize),
-        ("COVRANK_COVERAGE_FLAG_FULL", COVERAGE_FLAG_FULL as usize),
-        ("COVRANK_MAX_INSTRUMENTS", MAX_INSTRUMENTS),
-        ("COVRANK_MAX_KNOTS", MAX_KNOTS),
-    ] {
+    wire_types::for_each_wire_type!(ty);
+    for (name, value) in c_names!(
+        as usize:
+        EVENT_ADD,
+        EVENT_WITHDRAW,
+        GRID_PRIORITY,
+        GRID_PATCH,
+        REQUEST_RESYNC,
+        ERR_UNKNOWN_GROUND,
+        ERR_BAD_SLICE_LENGTH,
+        FIELD_CELL_SIZE,
+        FIELD_NAME_LEN,
+        RANKING_FLAG_HAS_SHED,
+        NO_ID,
+        WIRE_VERSION,
+        REQUEST_CLAIM,
+        ERR_CLAIMED,
+        ERR_NOT_CONTROLLER,
+        COVERAGE_FLAG_FULL,
+        MAX_INSTRUMENTS,
+        MAX_KNOTS
+    ) {
         v.push((name.to_owned(), value));
     }
     v
@@ -191,32 +122,32 @@ fn layout_facts() -> Vec<(String, usize)> {
 /// (C macro, Rust string) pairs: the iceoryx2 type names and the service-name parts, which
 /// cbindgen cannot export.
 fn type_names() -> [(&'static str, &'static str); 24] {
-    [
-        ("COVRANK_TYPE_NAME_OBSERVATION_EVENT", TYPE_NAME_OBSERVATION_EVENT),
-        ("COVRANK_TYPE_NAME_GRID_HEADER", TYPE_NAME_GRID_HEADER),
-        ("COVRANK_TYPE_NAME_REQUEST", TYPE_NAME_REQUEST),
-        ("COVRANK_TYPE_NAME_ANSWER", TYPE_NAME_ANSWER),
-        ("COVRANK_TYPE_NAME_RANK_ENTRY", TYPE_NAME_RANK_ENTRY),
-        ("COVRANK_TYPE_NAME_RANKING_HEADER", TYPE_NAME_RANKING_HEADER),
-        ("COVRANK_TYPE_NAME_COVERAGE_HEADER", TYPE_NAME_COVERAGE_HEADER),
-        ("COVRANK_TYPE_NAME_DESCRIPTOR", TYPE_NAME_DESCRIPTOR),
-        ("COVRANK_TYPE_NAME_F32", TYPE_NAME_F32),
-        ("COVRANK_SERVICE_ROOT", SERVICE_ROOT),
-        ("COVRANK_GLOBAL_PREFIX_HEAD", GLOBAL_PREFIX_HEAD),
-        ("COVRANK_GLOBAL_PREFIX_TAIL", GLOBAL_PREFIX_TAIL),
-        ("COVRANK_SERVICE_DESCRIPTOR", SERVICE_DESCRIPTOR),
-        ("COVRANK_SERVICE_EVENTS", SERVICE_EVENTS),
-        ("COVRANK_SERVICE_GRIDS", SERVICE_GRIDS),
-        ("COVRANK_SERVICE_REQUESTS", SERVICE_REQUESTS),
-        ("COVRANK_SERVICE_ANSWERS", SERVICE_ANSWERS),
-        ("COVRANK_SERVICE_RANKINGS", SERVICE_RANKINGS),
-        ("COVRANK_SERVICE_EXECUTED", SERVICE_EXECUTED),
-        ("COVRANK_SERVICE_PENDING", SERVICE_PENDING),
-        ("COVRANK_SERVICE_WINDOWS", SERVICE_WINDOWS),
-        ("COVRANK_SERVICE_WAKE_SERVICE", SERVICE_WAKE_SERVICE),
-        ("COVRANK_SERVICE_WAKE_HOST", SERVICE_WAKE_HOST),
-        ("COVRANK_SERVICE_ROOT", SERVICE_ROOT),
-    ]
+    c_names!(
+        TYPE_NAME_OBSERVATION_EVENT,
+        TYPE_NAME_GRID_HEADER,
+        TYPE_NAME_REQUEST,
+        TYPE_NAME_ANSWER,
+        TYPE_NAME_RANK_ENTRY,
+        TYPE_NAME_RANKING_HEADER,
+        TYPE_NAME_COVERAGE_HEADER,
+        TYPE_NAME_DESCRIPTOR,
+        TYPE_NAME_F32,
+        SERVICE_ROOT,
+        GLOBAL_PREFIX_HEAD,
+        GLOBAL_PREFIX_TAIL,
+        SERVICE_DESCRIPTOR,
+        SERVICE_EVENTS,
+        SERVICE_GRIDS,
+        SERVICE_REQUESTS,
+        SERVICE_ANSWERS,
+        SERVICE_RANKINGS,
+        SERVICE_EXECUTED,
+        SERVICE_PENDING,
+        SERVICE_WINDOWS,
+        SERVICE_WAKE_SERVICE,
+        SERVICE_WAKE_HOST,
+        SERVICE_ROOT
+    )
 }
 
 fn c_program(header_dir: &Path, facts: &[(String, usize)]) -> String {
