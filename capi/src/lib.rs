@@ -30,11 +30,38 @@
 //!   of the client's copy (`covrank_coverage_acquire` / `_release`), which the client keeps
 //!   current from the changed windows the service publishes.
 //!
+//! Every function returns a [`covrank_result`] unless it is a `_free`/`_discard` (void) or a
+//! pure lookup; every body runs inside the panic boundary; pointer arguments are checked for NULL
+//! and handles against the registry before use. The exported functions are grouped by what they
+//! do: the library, connect and close, events and requests, waits and rankings, grids, coverage
+//! views; the argument and out-parameter helpers they share are in one module.
+//!
 //! `unsafe` is confined to this crate; each block says why it holds.
 
-mod client;
 mod handle;
+mod marshal;
 mod result;
+mod types;
 
-pub use client::*;
+// The exported functions, declared in the header's order (cbindgen emits them in declaration
+// order; the blank lines keep rustfmt from sorting the declarations).
+mod library;
+
+mod connect;
+
+mod events;
+
+mod wait;
+
+mod grid;
+
+mod coverage;
+
+pub use connect::*;
+pub use coverage::*;
+pub use events::*;
+pub use grid::*;
+pub use library::*;
 pub use result::covrank_result;
+pub use types::*;
+pub use wait::*;
