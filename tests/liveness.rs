@@ -87,14 +87,19 @@ fn a_service_killed_while_the_host_waits_is_noticed() {
     let (svc, killed) = killer.join().expect("killer thread");
     assert_gone("wait_ranking", r);
     eprintln!("killed while waiting: noticed after {:.0} ms", (noticed - killed).as_secs_f64() * 1e3);
-    assert_every_call_gone(&mut c);
+    gone_then_back(c, svc, &prefix);
+}
 
-    // (the dead service's ServiceProcess goes last: it removes the prefix's /dev/shm files)
-    let svc2 = reconnect_and_apply(&mut c, &prefix);
+/// After a detected death: every call says `ServiceGone`, reconnecting to a restarted service
+/// works, and nothing of the prefix is left in /dev/shm (the dead service's `ServiceProcess` goes
+/// last: it removes the prefix's files).
+fn gone_then_back(mut c: Client, svc: ServiceProcess, prefix: &str) {
+    assert_every_call_gone(&mut c);
+    let svc2 = reconnect_and_apply(&mut c, prefix);
     drop(c);
     drop(svc2);
     drop(svc);
-    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
+    assert!(common::shm_files(prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(prefix));
 }
 
 #[test]
@@ -131,13 +136,7 @@ fn a_service_killed_while_the_host_sends_is_noticed() {
         after.as_secs_f64() * 1e3
     );
     assert!(gone > killed, "noticed only after the kill");
-    assert_every_call_gone(&mut c);
-    // (the dead service's ServiceProcess goes last: it removes the prefix's /dev/shm files)
-    let svc2 = reconnect_and_apply(&mut c, &prefix);
-    drop(c);
-    drop(svc2);
-    drop(svc);
-    assert!(common::shm_files(&prefix).is_empty(), "left in /dev/shm: {:?}", common::shm_files(&prefix));
+    gone_then_back(c, svc, &prefix);
 }
 
 /// A service stopped cleanly (SIGTERM) is gone too: a monitor waiting for rankings hears so.

@@ -1,7 +1,7 @@
 //! Waiting for answers and rankings, the full ranking, resync, releasing the instance, and the
 //! entries of the kept ranking.
 
-use covrank_component::client::Client;
+use covrank_component::client::{Client, ClientError, Ranking};
 use covrank_ipc_types as wire;
 
 use crate::marshal::{client, keep, ms, put, waited};
@@ -106,14 +106,8 @@ pub unsafe extern "C" fn covrank_client_full_ranking(
     timeout_ms: u32,
     header: *mut wire::RankingHeader,
 ) -> covrank_result {
-    guard(|| {
-        // SAFETY: registry-checked.
-        let h = unsafe { self::client(client, true) }?;
-        let r = h.client.full_ranking(ms(timeout_ms)).map_err(|e| waited(h, e))?;
-        // SAFETY: the caller's guarantee.
-        unsafe { keep(h, r, header) };
-        Ok(())
-    })
+    // SAFETY: the caller's guarantee (this function's `# Safety`).
+    unsafe { keep_ranking(client, timeout_ms, header, Client::full_ranking) }
 }
 
 /// Resynchronises after a new epoch (claims the instance again, new sequence baseline, full
@@ -130,14 +124,8 @@ pub unsafe extern "C" fn covrank_client_resync(
     timeout_ms: u32,
     header: *mut wire::RankingHeader,
 ) -> covrank_result {
-    guard(|| {
-        // SAFETY: registry-checked.
-        let h = unsafe { self::client(client, true) }?;
-        let r = h.client.resync(ms(timeout_ms)).map_err(|e| waited(h, e))?;
-        // SAFETY: the caller's guarantee.
-        unsafe { keep(h, r, header) };
-        Ok(())
-    })
+    // SAFETY: the caller's guarantee (this function's `# Safety`).
+    unsafe { keep_ranking(client, timeout_ms, header, Client::resync) }
 }
 
 /// Gives up control of the instance (another host may claim it) and waits for the answer.
@@ -205,6 +193,27 @@ pub unsafe extern "C" fn covrank_client_ranking_entries(
         // SAFETY: `entries` holds `capacity >= src.len()` entries (the caller's guarantee); the
         // source is the client's own Vec, which cannot overlap caller memory.
         unsafe { core::ptr::copy_nonoverlapping(src.as_ptr(), entries, src.len()) };
+        Ok(())
+    })
+}
+
+/// Runs `wait` (a call that ends in a full ranking) on the registry-checked `client`, keeps the
+/// ranking and copies its header to `header` (if not NULL).
+///
+/// # Safety
+/// `client` as in `covrank_client_free`; `header` is NULL or valid for a write.
+unsafe fn keep_ranking(
+    client: *mut covrank_client,
+    timeout_ms: u32,
+    header: *mut wire::RankingHeader,
+    wait: fn(&mut Client, std::time::Duration) -> Result<Ranking, ClientError>,
+) -> covrank_result {
+    guard(|| {
+        // SAFETY: registry-checked.
+        let h = unsafe { self::client(client, true) }?;
+        let r = wait(&mut h.client, ms(timeout_ms)).map_err(|e| waited(h, e))?;
+        // SAFETY: the caller's guarantee.
+        unsafe { keep(h, r, header) };
         Ok(())
     })
 }
