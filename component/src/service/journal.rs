@@ -221,11 +221,17 @@ pub fn parse(bytes: &[u8]) -> (Vec<Entry>, usize) {
         if crc32fast::hash(payload) != crc {
             break;
         }
-        let Ok(entry) = postcard::from_bytes::<Entry>(payload) else { break };
+        let Some(entry) = decode_record(payload) else { break };
         entries.push(entry);
         at += 8 + len;
     }
     (entries, at)
+}
+
+/// One record's payload (what follows its length and checksum) as an entry, `None` when it does
+/// not decode.
+pub fn decode_record(payload: &[u8]) -> Option<Entry> {
+    postcard::from_bytes(payload).ok()
 }
 
 /// The path of the segment starting at record `start`.

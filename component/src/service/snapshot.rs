@@ -217,16 +217,27 @@ pub fn write(dir: &Path, snapshot: &Snapshot) -> std::io::Result<PathBuf> {
 pub fn read(path: &Path) -> std::io::Result<Option<Snapshot>> {
     let mut bytes = Vec::new();
     File::open(path)?.read_to_end(&mut bytes)?;
-    let Some((head, rest)) = bytes.split_at_checked(20) else { return Ok(None) };
+    Ok(decode(&bytes))
+}
+
+/// A snapshot file's bytes back into the snapshot; `None` when they are not whole (wrong magic,
+/// length or checksum, or a payload that does not decode).
+pub fn decode(bytes: &[u8]) -> Option<Snapshot> {
+    let (head, rest) = bytes.split_at_checked(20)?;
     if &head[..8] != MAGIC {
-        return Ok(None);
+        return None;
     }
     let len = u64::from_le_bytes(head[8..16].try_into().unwrap_or([0xFF; 8]));
     let crc = u32::from_le_bytes(head[16..20].try_into().unwrap_or([0; 4]));
     if len != rest.len() as u64 || crc32fast::hash(rest) != crc {
-        return Ok(None);
+        return None;
     }
-    Ok(postcard::from_bytes(rest).ok())
+    decode_payload(rest)
+}
+
+/// The payload of a snapshot file (what follows magic, length and checksum).
+pub fn decode_payload(payload: &[u8]) -> Option<Snapshot> {
+    postcard::from_bytes(payload).ok()
 }
 
 /// The record counts of the snapshots and journal segments in `dir`, each sorted.
