@@ -6,7 +6,8 @@
 //! the same events (ids, states and contributions bit for bit).
 //!
 //! `cargo build --release --bin covrank --example soak && target/release/examples/soak`
-//! (`--covrank PATH` if the binary is elsewhere; `--scenario`, `--seed`).
+//! (`--covrank PATH` if the binary is elsewhere; `--scenario`, `--seed`; `--plot FILE` draws the
+//! service's resident memory against the events sent, as `RELIABILITY.md` shows it).
 #![allow(clippy::print_stdout, reason = "a report: the memory samples are its output")]
 
 use std::path::PathBuf;
@@ -30,6 +31,7 @@ struct Args {
     seed: u64,
     covrank: PathBuf,
     scenario: PathBuf,
+    plot: Option<PathBuf>,
 }
 
 fn args() -> Args {
@@ -41,6 +43,7 @@ fn args() -> Args {
         seed: 1,
         covrank: default_bin.unwrap_or_else(|| PathBuf::from("covrank")),
         scenario: PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenarios/small.toml")),
+        plot: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -51,6 +54,7 @@ fn args() -> Args {
             "--seed" => a.seed = value.parse().expect("--seed N"),
             "--covrank" => a.covrank = value.into(),
             "--scenario" => a.scenario = value.into(),
+            "--plot" => a.plot = Some(value.into()),
             other => panic!("unknown argument {other}"),
         }
     }
@@ -136,7 +140,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut slots = vec![None; a.live as usize];
     let start_rss = rss_kb(pid).unwrap_or(0);
     let mut samples = vec![(0u64, start_rss)];
-    let every = (a.events / 20).max(1);
+    let every = (a.events / 100).max(1);
     let started = Instant::now();
     let mut sent = 0u64;
     let mut unchecked = std::collections::VecDeque::with_capacity(BATCH);
@@ -199,8 +203,47 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pending.len()
     );
     println!("soak: service scores and full ranking equal the in-process engine: {equal}");
+    if let Some(path) = &a.plot {
+        plot(path, &samples, a.live)?;
+        println!("plot: {}", path.display());
+    }
     if !equal {
         return Err("the service's final ranking differs from the in-process engine".into());
     }
+    Ok(())
+}
+
+/// The service's resident memory (MB) against the events sent (thousands), from 0 up: a line
+/// with a point per sample.
+fn plot(path: &std::path::Path, samples: &[(u64, u64)], live: u32) -> Result<(), Box<dyn std::error::Error>> {
+    use covrank_host_example::figure::{self, Entry, Key, Label, Ticked};
+    use covrank_host_example::raster::colors;
+    use plotters::prelude::*;
+
+    let pts: Vec<(f64, f64)> = samples.iter().map(|&(n, kb)| (n as f64 / 1e3, kb as f64 / 1024.0)).collect();
+    let x1 = pts.iter().map(|p| p.0).fold(1.0, f64::max);
+    let y1 = pts.iter().map(|p| p.1).fold(1.0, f64::max) * 1.25;
+    let (xa, ya) = (Ticked::new(0.0, x1, 8), Ticked::new(0.0, y1, 6));
+    let entries =
+        [Entry::new(Key::Line(colors::BLUE), format!("covrank serve, VmRSS (live set <= {live} observations)"))];
+    let (w, h) = (760u32, 460u32);
+    figure::save(path, w, h, |root| {
+        figure::write(root, "Service memory during the soak", Label::new(17.0), (72, 6))?;
+        let legend_y = h as i32 - figure::LEGEND_ROW as i32 - 6;
+        let area = root.clone().shrink((0, 30), (w, h - 30 - figure::LEGEND_ROW - 12));
+        let mut chart = ChartBuilder::on(&area)
+            .margin_top(8)
+            .margin_right(24)
+            .x_label_area_size(48)
+            .y_label_area_size(72)
+            .build_cartesian_2d(xa.clone(), ya.clone())?;
+        figure::axes(&area, &mut chart, Some(colors::LIGHT))?;
+        figure::label_axes(&area, &chart, Some((&xa, "events sent (thousands)")), Some((&ya, "resident memory (MB)")))?;
+        let color = figure::rgb(colors::BLUE);
+        chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?;
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
+        figure::legend(root, (72, legend_y), w - 90, None, &entries)?;
+        Ok(())
+    })?;
     Ok(())
 }
