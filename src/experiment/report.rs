@@ -73,6 +73,12 @@ pub(super) fn aggregate(site: &Site, results: &[Vec<SetResult>]) -> (Vec<RowBC>,
     (rows_bc, sets_csv)
 }
 
+/// Appends one row of a per-grid CSV table: the grid's `k` and cell size (the key columns every
+/// such table starts with), then `rest`, already comma-separated.
+fn grid_row(csv: &mut String, k: usize, rest: std::fmt::Arguments<'_>) {
+    let _ = writeln!(csv, "{k},{},{rest}", cell_m(k));
+}
+
 /// Writes `fig11a.csv`, `fig11b.csv`, `fig11c.csv` and `fig11c_sets.csv` to `dir`.
 pub(super) fn write_csvs(
     dir: &Path,
@@ -86,48 +92,32 @@ pub(super) fn write_csvs(
          exact_r3_fraction\n",
     );
     for r in rows_a {
-        let _ = writeln!(
-            csv_a,
-            "{},{},{},{:.1},{:.3},{:.4},{},{},{:.5}",
-            r.k,
-            cell_m(r.k),
-            r.instrument,
-            r.block_cells,
-            r.init_s * 1e6,
-            r.contribution_s * 1e6,
-            r.init_samples,
-            r.contribution_samples,
-            r.exact_fraction
+        let RowA { k, instrument, block_cells, init_samples, contribution_samples, exact_fraction, .. } = r;
+        let (init_us, contribution_us) = (r.init_s * 1e6, r.contribution_s * 1e6);
+        grid_row(
+            &mut csv_a,
+            *k,
+            format_args!(
+                "{instrument},{block_cells:.1},{init_us:.3},{contribution_us:.4},{init_samples},{contribution_samples},\
+                 {exact_fraction:.5}"
+            ),
         );
     }
     let mut csv_b = String::from("k,cell_m,observations,planned,sets,rank_median_us,build_median_ms\n");
     let mut csv_c = String::from(
         "k,cell_m,observations,sets,spearman_mean,spearman_min,kendall_tau_b_mean,kendall_tau_b_min,top_agreement\n",
     );
+    let Plan { observations, planned, sets, .. } = plan;
     for r in rows_bc {
-        let _ = writeln!(
-            csv_b,
-            "{},{},{},{},{},{:.4},{:.4}",
+        let (rank_us, build_ms) = (r.rank_s * 1e6, r.build_s * 1e3);
+        grid_row(&mut csv_b, r.k, format_args!("{observations},{planned},{sets},{rank_us:.4},{build_ms:.4}"));
+        let RowBC { spearman, spearman_min, kendall, kendall_min, top_agreement, .. } = r;
+        grid_row(
+            &mut csv_c,
             r.k,
-            cell_m(r.k),
-            plan.observations,
-            plan.planned,
-            plan.sets,
-            r.rank_s * 1e6,
-            r.build_s * 1e3
-        );
-        let _ = writeln!(
-            csv_c,
-            "{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6}",
-            r.k,
-            cell_m(r.k),
-            plan.observations,
-            plan.sets,
-            r.spearman,
-            r.spearman_min,
-            r.kendall,
-            r.kendall_min,
-            r.top_agreement
+            format_args!(
+                "{observations},{sets},{spearman:.6},{spearman_min:.6},{kendall:.6},{kendall_min:.6},{top_agreement:.6}"
+            ),
         );
     }
     write_file(dir, "fig11a.csv", &csv_a)?;
