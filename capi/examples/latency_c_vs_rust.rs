@@ -20,7 +20,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use covrank_component::client::{Client, ClientConfig, WaitMode};
-use covrank_component::transport::remove_shm_files;
+use covrank_component::transport::stop_service_process;
 use hdrhistogram::Histogram;
 
 fn histogram() -> Histogram<u64> {
@@ -62,17 +62,7 @@ struct Service {
 
 impl Drop for Service {
     fn drop(&mut self) {
-        let _ = Command::new("kill").arg("-TERM").arg(self.child.id().to_string()).status();
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        remove_shm_files(&self.instance);
+        stop_service_process(&mut self.child, &self.instance);
     }
 }
 

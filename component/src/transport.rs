@@ -558,3 +558,20 @@ pub fn remove_shm_files(instance: &str) {
         let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(name));
     }
 }
+
+/// Stops a service process of `instance` gracefully: SIGTERM (a clean stop removes what it made),
+/// then SIGKILL if it has not exited after 5 s, then removes the instance's /dev/shm files (a
+/// killed service leaves them behind).
+pub fn stop_service_process(child: &mut std::process::Child, instance: &str) {
+    let _ = std::process::Command::new("kill").arg("-TERM").arg(child.id().to_string()).status();
+    let start = std::time::Instant::now();
+    while start.elapsed() < std::time::Duration::from_secs(5) {
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    remove_shm_files(instance);
+}
