@@ -20,6 +20,8 @@ pub mod engine;
 
 #[cfg(feature = "client")]
 pub mod client;
+#[cfg(any(feature = "client", feature = "service"))]
+pub mod observation;
 #[cfg(feature = "service")]
 pub mod service;
 #[cfg(any(feature = "client", feature = "service"))]

@@ -50,14 +50,7 @@ pub fn send_event(c: &mut Client, event: &Event) -> Result<u64, ClientError> {
         c.send_grid(kind, if full { GridScope::Full } else { GridScope::Patch }, window(&p.window), &p.values)
     };
     match event {
-        Event::Add(s) => c.add(&Observation {
-            id: s.id,
-            instrument: s.instrument,
-            x: s.position.x,
-            y: s.position.y,
-            azimuth_deg: s.azimuth_deg,
-            cost: s.cost,
-        }),
+        Event::Add(s) => c.add(&Observation::from(s)),
         Event::Schedule(id) => c.schedule(*id),
         Event::Unschedule(id) => c.unschedule(*id),
         Event::Commit(id) => c.commit(*id),

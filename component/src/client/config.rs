@@ -135,22 +135,7 @@ impl ClientConfig {
     }
 }
 
-/// A new observation (state requested).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Observation {
-    /// observation id (unique among live observations)
-    pub id: u32,
-    /// instrument index ([`Client::instrument`](super::Client::instrument) looks it up by name)
-    pub instrument: u16,
-    /// map x (east), metres
-    pub x: f64,
-    /// map y (north), metres
-    pub y: f64,
-    /// centre of the field of view, degrees clockwise from north
-    pub azimuth_deg: f64,
-    /// cost (> 0); 0 means 1.0
-    pub cost: f64,
-}
+pub use crate::observation::Observation;
 
 /// A received ranking (copied out of shared memory; O(top-K)).
 #[derive(Debug, Clone, PartialEq)]

@@ -49,7 +49,7 @@ use serde::{Deserialize, Serialize};
 
 use super::adapter::{Event, ObservationSpec};
 use crate::engine::grid::{CellWindow, GridPatch};
-use crate::engine::math::Point2;
+use crate::observation::Observation;
 
 /// Largest payload a record may claim (a full grid of the largest working grid the engine
 /// takes, with room): a longer length field is a torn or corrupt frame.
@@ -94,21 +94,8 @@ pub enum Entry {
 /// An engine event as journaled.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum EventRecord {
-    /// a new observation
-    Add {
-        /// id
-        id: u32,
-        /// instrument index
-        instrument: u16,
-        /// map x
-        x: f64,
-        /// map y
-        y: f64,
-        /// azimuth, degrees
-        azimuth_deg: f64,
-        /// cost
-        cost: f64,
-    },
+    /// a new observation (postcard writes its fields in order, as a struct variant would)
+    Add(Observation),
     /// a lifecycle step of observation `id` (1 schedule, 2 unschedule, 3 commit, 4 execute,
     /// 5 rescind, 6 withdraw)
     Step {
@@ -147,14 +134,7 @@ impl EventRecord {
             values: p.values.clone(),
         };
         match event {
-            Event::Add(s) => EventRecord::Add {
-                id: s.id,
-                instrument: s.instrument,
-                x: s.position.x,
-                y: s.position.y,
-                azimuth_deg: s.azimuth_deg,
-                cost: s.cost,
-            },
+            Event::Add(s) => EventRecord::Add(Observation::from(s)),
             Event::Schedule(id) => step(1, *id),
             Event::Unschedule(id) => step(2, *id),
             Event::Commit(id) => step(3, *id),
@@ -169,13 +149,7 @@ impl EventRecord {
     /// The engine event again (`None` for a step code this build does not know).
     pub fn event(&self) -> Option<Event> {
         Some(match self {
-            EventRecord::Add { id, instrument, x, y, azimuth_deg, cost } => Event::Add(ObservationSpec {
-                id: *id,
-                instrument: *instrument,
-                position: Point2::new(*x, *y),
-                azimuth_deg: *azimuth_deg,
-                cost: *cost,
-            }),
+            EventRecord::Add(o) => Event::Add(ObservationSpec::from(*o)),
             EventRecord::Step { step, id } => match step {
                 1 => Event::Schedule(*id),
                 2 => Event::Unschedule(*id),
@@ -281,7 +255,14 @@ mod tests {
             Entry::Claim { host: 7, sequence: 1 },
             Entry::Applied {
                 sequence: 2,
-                event: EventRecord::Add { id: 3, instrument: 1, x: 1.5, y: -2.25, azimuth_deg: 90.0, cost: 1.0 },
+                event: EventRecord::Add(Observation {
+                    id: 3,
+                    instrument: 1,
+                    x: 1.5,
+                    y: -2.25,
+                    azimuth_deg: 90.0,
+                    cost: 1.0,
+                }),
             },
             Entry::Passed { sequence: 3 },
             Entry::Applied {
@@ -340,5 +321,25 @@ mod tests {
             assert_eq!(EventRecord::of(&e).event(), Some(e));
         }
         assert_eq!(EventRecord::Step { step: 9, id: 1 }.event(), None);
+    }
+
+    /// The bytes of a journal written before the add record shared its type with the snapshots
+    /// and the client ([`Observation`]): the encoding must not move, or old state directories
+    /// stop reading back.
+    #[test]
+    fn the_record_encoding_is_that_of_journals_already_written() {
+        let old = "25000000d2155b3f0002000301000000000000f83f00000000000002c00000000000805640000000000000f03f\
+                   050000001ae1731a0004010309";
+        let add = Observation { id: 3, instrument: 1, x: 1.5, y: -2.25, azimuth_deg: 90.0, cost: 1.0 };
+        let mut hex = String::new();
+        for e in [
+            Entry::Applied { sequence: 2, event: EventRecord::Add(add) },
+            Entry::Applied { sequence: 4, event: EventRecord::Step { step: 3, id: 9 } },
+        ] {
+            for b in frame(&e).expect("frame") {
+                hex.push_str(&format!("{b:02x}"));
+            }
+        }
+        assert_eq!(hex, old);
     }
 }

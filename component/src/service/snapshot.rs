@@ -32,24 +32,16 @@ use serde::{Deserialize, Serialize};
 use super::adapter::{CoverageEngine, Event, ObsState, ObservationSpec, RankingEngine};
 use crate::engine::grid::{CellWindow, Grid, GridPatch};
 use crate::engine::math::Point2;
+use crate::observation::Observation;
 
 const MAGIC: &[u8; 8] = b"CVRSNAP1";
 
-/// One live observation of a snapshot.
+/// One live observation of a snapshot (postcard writes the observation's fields, then the
+/// state, as one flat record).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObservationRecord {
-    /// id
-    pub id: u32,
-    /// instrument index
-    pub instrument: u16,
-    /// map x
-    pub x: f64,
-    /// map y
-    pub y: f64,
-    /// azimuth, degrees
-    pub azimuth_deg: f64,
-    /// cost
-    pub cost: f64,
+    /// the observation
+    pub observation: Observation,
     /// 0 requested, 1 pending, 2 committed, 3 executed
     pub state: u8,
 }
@@ -115,15 +107,7 @@ impl DurableEngine for CoverageEngine {
             priority: self.priority().data().to_vec(),
             observations: CoverageEngine::observations(self)
                 .into_iter()
-                .map(|(s, state)| ObservationRecord {
-                    id: s.id,
-                    instrument: s.instrument,
-                    x: s.position.x,
-                    y: s.position.y,
-                    azimuth_deg: s.azimuth_deg,
-                    cost: s.cost,
-                    state: state_code(state),
-                })
+                .map(|(s, state)| ObservationRecord { observation: Observation::from(&s), state: state_code(state) })
                 .collect(),
         }
     }
@@ -138,7 +122,7 @@ impl DurableEngine for CoverageEngine {
         let priority = Grid::from_vec(g, state.priority.clone()).map_err(|e| format!("snapshot priority: {e}"))?;
         let mut unknown_ground = Vec::new();
         for o in &state.observations {
-            if let Some((r, c)) = g.cell_of(&Point2::new(o.x, o.y))
+            if let Some((r, c)) = g.cell_of(&Point2::new(o.observation.x, o.observation.y))
                 && terrain.at(r, c).is_nan()
                 && !unknown_ground.contains(&(r, c))
             {
@@ -153,20 +137,14 @@ impl DurableEngine for CoverageEngine {
             CoverageEngine::apply(engine, &e).map_err(|err| format!("rebuilding {e:?}: {err}"))
         };
         for o in &state.observations {
-            let spec = ObservationSpec {
-                id: o.id,
-                instrument: o.instrument,
-                position: Point2::new(o.x, o.y),
-                azimuth_deg: o.azimuth_deg,
-                cost: o.cost,
-            };
+            let spec = ObservationSpec::from(o.observation);
             apply(&mut engine, Event::Add(spec))?;
         }
         type Step = fn(u32) -> Event;
         let steps: [(u8, Step); 3] = [(1, Event::Schedule), (2, Event::Commit), (3, Event::Execute)];
         for (from, step) in steps {
             for o in state.observations.iter().filter(|o| o.state >= from) {
-                apply(&mut engine, step(o.id))?;
+                apply(&mut engine, step(o.observation.id))?;
             }
         }
         for (row0, col0) in unknown_ground {
@@ -284,23 +262,28 @@ mod tests {
         (b(&s.terrain), b(&s.priority), &s.observations)
     }
 
+    /// A snapshot of `engine` with fixed bookkeeping.
+    fn snapshot(engine: EngineState) -> Snapshot {
+        Snapshot {
+            records: 42,
+            applied: 40,
+            geometry: (1, 2, 0.5),
+            instruments: vec!["navcam".into()],
+            seed: 3,
+            engine,
+            holder: 9,
+            next_expected: Some(17),
+            last_sequence: 16,
+        }
+    }
+
     #[test]
     fn snapshots_are_whole_or_refused() {
         let dir = std::env::temp_dir().join(format!("covrank-snapshot-unit-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("dir");
         let e = engine();
-        let s = Snapshot {
-            records: 42,
-            applied: 40,
-            geometry: (1, 2, 0.5),
-            instruments: vec!["navcam".into()],
-            seed: 3,
-            engine: e.capture(),
-            holder: 9,
-            next_expected: Some(17),
-            last_sequence: 16,
-        };
+        let s = snapshot(e.capture());
         let path = write(&dir, &s).expect("write");
         let back = read(&path).expect("read").expect("whole");
         assert_eq!(back.records, 42);
@@ -311,5 +294,22 @@ mod tests {
         std::fs::write(&path, &bytes).expect("truncate");
         assert_eq!(read(&path).expect("read"), None, "a truncated snapshot is refused");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The payload bytes of a snapshot written before its observation record shared its type
+    /// with the journal and the client: the encoding must not move, or old state directories
+    /// stop reading back.
+    #[test]
+    fn the_payload_encoding_is_that_of_snapshots_already_written() {
+        let old = "2a280102000000000000e03f01066e617663616d03010000803f010000003f010301000000000000f83f0000\
+                   0000000002c0000000000080564000000000000000400209011110";
+        let observation = Observation { id: 3, instrument: 1, x: 1.5, y: -2.25, azimuth_deg: 90.0, cost: 2.0 };
+        let s = snapshot(EngineState {
+            terrain: vec![1.0],
+            priority: vec![0.5],
+            observations: vec![ObservationRecord { observation, state: 2 }],
+        });
+        let hex: String = postcard::to_stdvec(&s).expect("encode").iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(hex, old);
     }
 }
