@@ -3,6 +3,7 @@
 
 mod engine_support;
 
+use covrank_component::engine::lifecycle::Transition;
 use covrank_component::engine::{
     CellWindow, CoverageEngine, EngineErrorKind, Event, EventError, Grid, GridPatch, ObservationSpec,
 };
@@ -169,26 +170,18 @@ fn priority_outside_the_unit_interval() {
 
 #[test]
 fn invalid_transitions() {
-    // requested = 1, pending = 2, committed = 3, executed = 4
-    for ev in [
-        Event::Unschedule(1),
-        Event::Commit(1),
-        Event::Execute(1),
-        Event::Rescind(1),
-        Event::Schedule(2),
-        Event::Execute(2),
-        Event::Rescind(2),
-        Event::Schedule(3),
-        Event::Unschedule(3),
-        Event::Commit(3),
-        Event::Schedule(4),
-        Event::Unschedule(4),
-        Event::Commit(4),
-        Event::Execute(4),
-        Event::Rescind(4),
-        Event::Withdraw(4),
-    ] {
-        refused(ev, EngineErrorKind::InvalidTransition, "id");
+    use Transition::*;
+    // requested = 1, pending = 2, committed = 3, executed = 4 (which allows none)
+    let not_allowed: [(u32, &[Transition]); 4] = [
+        (1, &[Unschedule, Commit, Execute, Rescind]),
+        (2, &[Schedule, Execute, Rescind]),
+        (3, &[Schedule, Unschedule, Commit]),
+        (4, &Transition::ALL),
+    ];
+    for (id, transitions) in not_allowed {
+        for t in transitions {
+            refused(t.event(id), EngineErrorKind::InvalidTransition, "id");
+        }
     }
 }
 

@@ -89,6 +89,19 @@ impl Transition {
         Transition::Withdraw,
     ];
 
+    /// The engine event that asks for this transition of observation `id`.
+    pub const fn event(self, id: super::event::ObsId) -> super::event::Event {
+        use super::event::Event;
+        match self {
+            Transition::Schedule => Event::Schedule(id),
+            Transition::Unschedule => Event::Unschedule(id),
+            Transition::Commit => Event::Commit(id),
+            Transition::Execute => Event::Execute(id),
+            Transition::Rescind => Event::Rescind(id),
+            Transition::Withdraw => Event::Withdraw(id),
+        }
+    }
+
     /// The event's name ("schedule", ...).
     pub const fn name(self) -> &'static str {
         match self {

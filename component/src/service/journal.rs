@@ -249,6 +249,7 @@ impl Writer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::lifecycle::Transition;
 
     fn entries() -> Vec<Entry> {
         vec![
@@ -306,18 +307,8 @@ mod tests {
 
     #[test]
     fn event_records_give_back_the_engine_event() {
-        for e in [
-            Event::Schedule(4),
-            Event::Unschedule(4),
-            Event::Commit(4),
-            Event::Execute(4),
-            Event::Rescind(4),
-            Event::Withdraw(4),
-            Event::PriorityPatch(GridPatch {
-                window: CellWindow { row0: 0, col0: 1, rows: 1, cols: 1 },
-                values: vec![0.5],
-            }),
-        ] {
+        let patch = GridPatch { window: CellWindow { row0: 0, col0: 1, rows: 1, cols: 1 }, values: vec![0.5] };
+        for e in Transition::ALL.map(|t| t.event(4)).into_iter().chain([Event::PriorityPatch(patch)]) {
             assert_eq!(EventRecord::of(&e).event(), Some(e));
         }
         assert_eq!(EventRecord::Step { step: 9, id: 1 }.event(), None);
