@@ -106,14 +106,15 @@ fn wire_layout_h_is_current_and_complete() {
          * core::mem::{size_of, align_of, offset_of} by capi/tests/headers.rs. DO NOT EDIT.\n \
          * Regenerate with: COVRANK_BLESS=1 cargo test -p covrank-capi --test headers\n \
          *\n \
-         * Define COVRANK_LAYOUT(type, what, c_expression, rust_value) before including it. */\n",
+         * One line per type: COVRANK_TYPE(type, rust_size, rust_align), then COVRANK_FIELD(type,\n \
+         * field, rust_offset) for each field. Define both before including it. */\n",
     );
     for (c, size, align, fields) in &layouts {
-        s.push_str(&format!("COVRANK_LAYOUT({c}, \"sizeof\", sizeof({c}), {size})\n"));
-        s.push_str(&format!("COVRANK_LAYOUT({c}, \"_Alignof\", _Alignof({c}), {align})\n"));
+        s.push_str(&format!("COVRANK_TYPE({c}, {size}, {align})"));
         for (f, off) in fields {
-            s.push_str(&format!("COVRANK_LAYOUT({c}, \"offsetof {f}\", offsetof({c}, {f}), {off})\n"));
+            s.push_str(&format!(" COVRANK_FIELD({c}, {f}, {off})"));
         }
+        s.push('\n');
     }
     check("host_example/c/wire_layout.h", &s);
 }

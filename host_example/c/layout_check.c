@@ -7,21 +7,30 @@
 
 #include "covrank.h"
 
-#define COVRANK_LAYOUT(type, what, c_expression, rust_value)                                       \
-    _Static_assert((c_expression) == (rust_value), #type " " what " differs from Rust");
+/* compile time: one assertion per fact */
+#define COVRANK_TYPE(type, size, align)                                                            \
+    _Static_assert(sizeof(type) == (size), #type " sizeof differs from Rust");                     \
+    _Static_assert(_Alignof(type) == (align), #type " _Alignof differs from Rust");
+#define COVRANK_FIELD(type, field, offset)                                                         \
+    _Static_assert(offsetof(type, field) == (offset), #type " offsetof " #field " differs from Rust");
 #include "wire_layout.h"
-#undef COVRANK_LAYOUT
+#undef COVRANK_TYPE
+#undef COVRANK_FIELD
 
+/* run time: the same facts as one table, compared by one loop */
 struct fact {
     const char *type, *what;
     size_t c, rust;
 };
 
-#define COVRANK_LAYOUT(type, what, c_expression, rust_value) {#type, what, (c_expression), (rust_value)},
+#define COVRANK_TYPE(type, size, align)                                                            \
+    {#type, "sizeof", sizeof(type), (size)}, {#type, "_Alignof", _Alignof(type), (align)},
+#define COVRANK_FIELD(type, field, offset) {#type, "offsetof " #field, offsetof(type, field), (offset)},
 static const struct fact facts[] = {
 #include "wire_layout.h"
 };
-#undef COVRANK_LAYOUT
+#undef COVRANK_TYPE
+#undef COVRANK_FIELD
 
 int main(void) {
     size_t bad = 0, n = sizeof facts / sizeof facts[0];
