@@ -36,6 +36,22 @@ static void still_serving(covrank_client *c) {
            h.pending_score);
 }
 
+/* How a case that held up ends: the service still serves the host, which then goes. */
+static int passed_and_still_serving(covrank_client *c) {
+    still_serving(c);
+    covrank_client_free(c);
+    return 0;
+}
+
+/* Fails the case (returns 1 from it) with a message unless `condition` holds. */
+#define REQUIRE(condition, ...)                                                                    \
+    do {                                                                                           \
+        if (!(condition)) {                                                                        \
+            fprintf(stderr, __VA_ARGS__);                                                          \
+            return 1;                                                                              \
+        }                                                                                          \
+    } while (0)
+
 static int case_null(const char *prefix) {
     covrank_client *c = NULL;
     EXPECT(COVRANK_ERROR_NULL_PARAMETER, covrank_client_connect(NULL, NULL, &c));
@@ -70,9 +86,7 @@ static int case_null(const char *prefix) {
            covrank_client_loan_grid(c, 77, COVRANK_GRID_PATCH, &w, &loan, &values, &len));
     EXPECT(COVRANK_ERROR_INVALID_ARGUMENT, covrank_coverage_release(c, COVRANK_MATRIX_PENDING));
     printf("unknown code message: %s\n", covrank_result_message(12345));
-    still_serving(c);
-    covrank_client_free(c);
-    return 0;
+    return passed_and_still_serving(c);
 }
 
 static int case_destroyed(const char *prefix) {
@@ -94,15 +108,10 @@ static int case_destroyed(const char *prefix) {
     EXPECT(COVRANK_ERROR_INVALID_HANDLE, covrank_client_status(c, &s)); /* use after free: refused */
     EXPECT(COVRANK_ERROR_INVALID_HANDLE, covrank_client_schedule(c, 1, NULL));
     covrank_client_free(c); /* double free: refused, no crash */
-    if (covrank_client_is_live(c)) {
-        fprintf(stderr, "a freed client is live\n");
-        return 1;
-    }
+    REQUIRE(!covrank_client_is_live(c), "a freed client is live\n");
     /* the instance was released by the free: a new host can claim it */
     c = connect_with(prefix, COVRANK_ROLE_CONTROL, TIMEOUT_MS);
-    still_serving(c);
-    covrank_client_free(c);
-    return 0;
+    return passed_and_still_serving(c);
 }
 
 struct foreign {
@@ -126,13 +135,8 @@ static int case_wrong_thread(const char *prefix) {
     if (pthread_create(&t, NULL, from_another_thread, &f) != 0 || pthread_join(t, NULL) != 0) {
         return 1;
     }
-    if (f.r != COVRANK_ERROR_WRONG_THREAD) {
-        fprintf(stderr, "expected COVRANK_ERROR_WRONG_THREAD\n");
-        return 1;
-    }
-    still_serving(c);
-    covrank_client_free(c);
-    return 0;
+    REQUIRE(f.r == COVRANK_ERROR_WRONG_THREAD, "expected COVRANK_ERROR_WRONG_THREAD\n");
+    return passed_and_still_serving(c);
 }
 
 static int case_short_buffer(const char *prefix) {
@@ -142,10 +146,7 @@ static int case_short_buffer(const char *prefix) {
     EXPECT(COVRANK_ERROR_NO_DATA, covrank_client_ranking_entries(c, COVRANK_LIST_REQUESTED, one, 1, &count));
     still_serving(c);
     EXPECT(COVRANK_ERROR_INSUFFICIENT_SIZE, covrank_client_ranking_entries(c, COVRANK_LIST_REQUESTED, one, 1, &count));
-    if (count < 2) {
-        fprintf(stderr, "expected the needed length (>= 2), got %zu\n", count);
-        return 1;
-    }
+    REQUIRE(count >= 2, "expected the needed length (>= 2), got %zu\n", count);
     printf("needed %zu entries\n", count);
     covrank_rank_entry_t *all = calloc(count, sizeof *all);
     CHECK(covrank_client_ranking_entries(c, COVRANK_LIST_REQUESTED, all, count, &count));
@@ -156,11 +157,9 @@ static int case_short_buffer(const char *prefix) {
     EXPECT(COVRANK_ERROR_INVALID_ARGUMENT, covrank_client_send_grid(c, COVRANK_GRID_TERRAIN, COVRANK_GRID_PATCH, &w, v, 3, NULL));
     char small[4] = {'x', 'x', 'x', 'x'};
     size_t needed = 0;
-    if (covrank_last_error_detail(small, sizeof small, &needed) != COVRANK_ERROR_INSUFFICIENT_SIZE ||
-        needed <= sizeof small || small[0] != 'x') {
-        fprintf(stderr, "a short detail buffer was not refused (needed %zu)\n", needed);
-        return 1;
-    }
+    covrank_result_t short_detail = covrank_last_error_detail(small, sizeof small, &needed);
+    REQUIRE(short_detail == COVRANK_ERROR_INSUFFICIENT_SIZE && needed > sizeof small && small[0] == 'x',
+            "a short detail buffer was not refused (needed %zu)\n", needed);
     char *big = malloc(needed);
     CHECK(covrank_last_error_detail(big, needed, &needed));
     printf("detail of %zu bytes: %s\n", needed, big);
@@ -173,9 +172,7 @@ static int case_short_buffer(const char *prefix) {
     float *values;
     size_t len;
     EXPECT(COVRANK_ERROR_BAD_GRID, covrank_client_loan_grid(c, COVRANK_GRID_TERRAIN, COVRANK_GRID_FULL, &huge, &loan, &values, &len));
-    still_serving(c);
-    covrank_client_free(c);
-    return 0;
+    return passed_and_still_serving(c);
 }
 
 static int case_unknown_prefix(const char *prefix) {
@@ -187,14 +184,9 @@ static int case_unknown_prefix(const char *prefix) {
     snprintf(other, sizeof other, "%s_nosuch", prefix);
     EXPECT(COVRANK_ERROR_NO_SERVICE, covrank_client_connect(other, &o, &c));
     EXPECT(COVRANK_ERROR_BAD_PREFIX, covrank_client_connect("not/a prefix", &o, &c));
-    if (c != NULL) {
-        fprintf(stderr, "a failed connect wrote a handle\n");
-        return 1;
-    }
+    REQUIRE(c == NULL, "a failed connect wrote a handle\n");
     c = connect_with(prefix, COVRANK_ROLE_CONTROL, TIMEOUT_MS);
-    still_serving(c);
-    covrank_client_free(c);
-    return 0;
+    return passed_and_still_serving(c);
 }
 
 static int case_unknown_instrument(const char *prefix) {
@@ -208,13 +200,9 @@ static int case_unknown_instrument(const char *prefix) {
     covrank_answer_t a;
     EXPECT(COVRANK_ERROR_REFUSED, covrank_client_call(c, seq, TIMEOUT_MS, &a, NULL));
     printf("answer: code %u, field %.*s\n", a.code, (int)sizeof a.field_name, (const char *)a.field_name);
-    if (a.code != COVRANK_ERR_UNKNOWN_INSTRUMENT || a.field != COVRANK_FIELD_INSTRUMENT) {
-        fprintf(stderr, "expected COVRANK_ERR_UNKNOWN_INSTRUMENT on field instrument\n");
-        return 1;
-    }
-    still_serving(c);
-    covrank_client_free(c);
-    return 0;
+    REQUIRE(a.code == COVRANK_ERR_UNKNOWN_INSTRUMENT && a.field == COVRANK_FIELD_INSTRUMENT,
+            "expected COVRANK_ERR_UNKNOWN_INSTRUMENT on field instrument\n");
+    return passed_and_still_serving(c);
 }
 
 static int case_second_controller(const char *prefix) {
