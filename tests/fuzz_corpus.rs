@@ -145,19 +145,8 @@ fn service_decoder_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     let request = wire::Request { sequence: 8, host: 0x5eed, kind: wire::REQUEST_FULL_RANKING, _pad: [0; 6] };
     let with_request = |e: wire::ObservationEvent| [e.as_bytes(), request.as_bytes()].concat();
     let grid = |kind: u16, scope: u16, (row0, col0, rows, cols): (u32, u32, u32, u32), value: f32| {
-        let h = wire::GridHeader {
-            sequence: 9,
-            host: 0x5eed,
-            version: 1,
-            cell_size: 0.5,
-            row0,
-            col0,
-            rows,
-            cols,
-            kind,
-            scope,
-            _pad: 0,
-        };
+        let mut h = wire::GridHeader { sequence: 9, host: 0x5eed, version: 1, cell_size: 0.5, ..Default::default() };
+        (h.row0, h.col0, h.rows, h.cols, h.kind, h.scope) = (row0, col0, rows, cols, kind, scope);
         let mut bytes = h.as_bytes().to_vec();
         for k in 0..rows * cols {
             bytes.extend_from_slice(&(value + k as f32 * 0.001).to_le_bytes());

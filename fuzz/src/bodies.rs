@@ -73,53 +73,17 @@ use zerocopy::FromBytes;
 /// The site the service decoders are fuzzed against: 24 x 24 cells of 0.5 m, two instruments,
 /// three observations (one of them scheduled).
 pub const FUZZ_SITE: &str = r#"
-[terrain]
-dem = "synthetic:craters?seed=3&size=24&cell=0.5"
-downsample = 1
-height_frame = "z_up"
-
-[priority]
-regions = [{ x_min = 0.0, y_min = 0.0, x_max = 6.0, y_max = 6.0, weight = 0.3 }]
-default = 0.7
-
-[[instrument]]
-name = "navcam"
-mast_height = 1.5
-fov_deg = 360.0
-r0 = 0.6
-r1 = 3.0
-q1 = 0.5
-r2 = 5.0
-q_spread = 0.2
-
-[[instrument]]
-name = "pancam"
-mast_height = 1.5
-fov_deg = 16.0
-r0 = 1.0
-r1 = 6.0
-q1 = 0.5
-r2 = 9.0
-q_spread = 0.2
-
-[[observation]]
-id = 1
-instrument = "navcam"
-x = 4.0
-y = 4.0
-
-[[observation]]
-id = 2
-instrument = "pancam"
-x = 8.0
-y = 6.0
-azimuth_deg = 45.0
-
-[[observation]]
-id = 3
-instrument = "navcam"
-x = 9.0
-y = 9.0
+terrain = { dem = "synthetic:craters?seed=3&size=24&cell=0.5", downsample = 1, height_frame = "z_up" }
+priority = { default = 0.7, regions = [{ x_min = 0.0, y_min = 0.0, x_max = 6.0, y_max = 6.0, weight = 0.3 }] }
+instrument = [
+  { name = "navcam", mast_height = 1.5, fov_deg = 360.0, r0 = 0.6, r1 = 3.0, q1 = 0.5, r2 = 5.0, q_spread = 0.2 },
+  { name = "pancam", mast_height = 1.5, fov_deg = 16.0, r0 = 1.0, r1 = 6.0, q1 = 0.5, r2 = 9.0, q_spread = 0.2 },
+]
+observation = [
+  { id = 1, instrument = "navcam", x = 4.0, y = 4.0 },
+  { id = 2, instrument = "pancam", x = 8.0, y = 6.0, azimuth_deg = 45.0 },
+  { id = 3, instrument = "navcam", x = 9.0, y = 9.0 },
+]
 "#;
 
 /// A fresh engine on [`FUZZ_SITE`] (built per input, so that an input's events cannot leak into
