@@ -138,11 +138,20 @@ impl Client {
     /// epoch.
     pub fn wait_coverage(&mut self, header: &wire::RankingHeader, timeout: Duration) -> Result<(), ClientError> {
         let deadline = Instant::now() + timeout;
+        // the service sends a message's coverage before its answer: after `call` it is usually
+        // here already, so look before receiving
+        let at = |c: &Self| {
+            let e = c.views[0].version(header.epoch);
+            let p = c.views[1].version(header.epoch);
+            (e.is_some_and(|v| v >= header.executed_version) && p.is_some_and(|v| v >= header.pending_version), e, p)
+        };
+        if at(self).0 {
+            return Ok(());
+        }
         loop {
             self.pump()?;
-            let e = self.views[0].version(header.epoch);
-            let p = self.views[1].version(header.epoch);
-            if e.is_some_and(|v| v >= header.executed_version) && p.is_some_and(|v| v >= header.pending_version) {
+            let (done, e, p) = at(self);
+            if done {
                 return Ok(());
             }
             if e.is_none() || p.is_none() {

@@ -59,11 +59,17 @@ impl Client {
                     let entries = s.payload();
                     let nr = (header.n_requested as usize).min(entries.len());
                     let np = (header.n_pending as usize).min(entries.len() - nr);
-                    self.latest_ranking = Some(Ranking {
+                    // the previous ranking's buffers are reused (the copies handed out are the host's)
+                    let r = self.latest_ranking.get_or_insert_with(|| Ranking {
                         header,
-                        requested: entries[..nr].to_vec(),
-                        pending: entries[nr..nr + np].to_vec(),
+                        requested: Vec::with_capacity(nr),
+                        pending: Vec::with_capacity(np),
                     });
+                    r.header = header;
+                    r.requested.clear();
+                    r.requested.extend_from_slice(&entries[..nr]);
+                    r.pending.clear();
+                    r.pending.extend_from_slice(&entries[nr..nr + np]);
                 }
                 Ok(None) => break,
                 Err(e) => return Err(ipc_err("rankings receive")(e).into()),
@@ -136,21 +142,30 @@ impl Client {
     /// takes any ranking of the current epoch whose `last_sequence` >= `sequence`.
     pub fn wait_ranking(&mut self, sequence: u64, full: bool, timeout: Duration) -> Result<Ranking, ClientError> {
         let deadline = Instant::now() + timeout;
-        let control = self.config.role == Role::Control;
         loop {
             self.pump()?;
-            if let Some(r) = &self.latest_ranking
-                && r.header.last_sequence >= sequence
-                && r.header.epoch == self.epoch
-                && (!control || r.header.host == self.host || sequence == 0)
-                && (!full || r.header.flags & wire::RANKING_FLAG_FULL != 0)
-            {
-                return Ok(r.clone());
+            if let Some(r) = self.ranking_for(sequence, full) {
+                return Ok(r);
             }
             if !self.wait_step(deadline)? {
                 return Err(ClientError::Timeout(timeout, "a ranking"));
             }
         }
+    }
+
+    /// The latest ranking received, when it reflects `sequence` as [`Client::wait_ranking`]
+    /// requires.
+    fn ranking_for(&self, sequence: u64, full: bool) -> Option<Ranking> {
+        let control = self.config.role == Role::Control;
+        self.latest_ranking
+            .as_ref()
+            .filter(|r| {
+                r.header.last_sequence >= sequence
+                    && r.header.epoch == self.epoch
+                    && (!control || r.header.host == self.host || sequence == 0)
+                    && (!full || r.header.flags & wire::RANKING_FLAG_FULL != 0)
+            })
+            .cloned()
     }
 
     /// Waits for a ranking newer than the one numbered `after` (or of another epoch); `None` when
@@ -192,7 +207,11 @@ impl Client {
         if answer.code != wire::OK {
             return Ok((answer, None));
         }
-        let ranking = self.wait_ranking(seq, false, timeout)?;
+        // the service publishes a message's ranking before its answer: it is usually here already
+        let ranking = match self.ranking_for(seq, false) {
+            Some(r) => r,
+            None => self.wait_ranking(seq, false, timeout)?,
+        };
         Ok((answer, Some(ranking)))
     }
 

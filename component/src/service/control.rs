@@ -56,7 +56,7 @@ impl<E: RankingEngine> Core<E> {
         self.publish_ranking(true);
         self.published = [None, None];
         let answer = self.answer_for(msg);
-        self.send_answer(&answer);
+        self.defer_answer(answer);
         self.after_message();
     }
 
@@ -90,6 +90,6 @@ impl<E: RankingEngine> Core<E> {
         self.publish_descriptor();
         self.publish_ranking(true);
         self.published = [None, None];
-        self.send_answer(&answer);
+        self.defer_answer(answer);
     }
 }

@@ -13,7 +13,9 @@
 //! blocks of the observations whose events changed it), or the full grid when the window is
 //! larger than [`ServiceConfig::window_cells`], after a patch (whose effect may reach anywhere),
 //! after a claim or a resync, on [`WAKE_RESEND`](covrank_ipc_types::WAKE_RESEND) and at
-//! [`ServiceConfig::keyframe_interval`]; then it notifies the hosts.
+//! [`ServiceConfig::keyframe_interval`]; then it sends the answer to the batch's last message
+//! (held back until then, so a host that has that answer has the ranking and the coverage of it
+//! too: it is woken once and finds everything) and notifies the hosts.
 //! The housekeeping tick runs `update_connections` (so late subscribers get the history),
 //! `try_cleanup_dead_nodes` (stale resources of a dead host) and releases the claim of a
 //! controlling host whose node is gone.
@@ -262,6 +264,8 @@ struct Core<E> {
     dirty: [Dirty; 2],
     descriptor: wire::Descriptor,
     scratch: Vec<wire::RankEntry>,
+    /// the answer to the last message handled, sent after the batch's coverage
+    deferred: Option<wire::Answer>,
     /// the changed window's values, row by row, before they go into the loan
     window_values: Vec<f32>,
     suggestion: (Option<ObsId>, Option<ObsId>),
@@ -295,6 +299,9 @@ const DRAIN_LIMIT: usize = 256;
 
 /// How often a spinning event loop looks for a termination request.
 const SIGNAL_CHECK: Duration = Duration::from_millis(10);
+
+/// How often a spinning event loop that handles messages reads the hosts' notifications.
+const LISTENER_CHECK: Duration = Duration::from_millis(1);
 
 /// A fresh service epoch: wall-clock nanoseconds mixed with the process id (never 0).
 pub fn new_epoch() -> u64 {
@@ -354,6 +361,7 @@ impl<E: RankingEngine> CoverageService<E> {
             dirty: [Dirty::Clean; 2],
             descriptor,
             scratch: Vec::with_capacity(2 * top_k),
+            deferred: None,
             window_values: Vec::with_capacity(config.window_cells),
             suggestion: (None, None),
             handled: 0,
@@ -412,6 +420,7 @@ impl<E: RankingEngine> CoverageService<E> {
         let mut last_tick = Instant::now();
         let mut last_activity = Instant::now();
         let mut last_signal_check = Instant::now();
+        let mut last_listener_check = Instant::now();
         // messages were left for the next round: look at the WaitSet (signals) without sleeping
         let mut backlog = false;
         let mut ticks: u64 = 0;
@@ -442,9 +451,14 @@ impl<E: RankingEngine> CoverageService<E> {
             if let Some(why) = core.durable_failure() {
                 return Err(ServiceError::State(why.to_owned()));
             }
+            // one clock read a round (a spinning loop's poll period is what a host waits for)
+            let now = Instant::now();
             if n > 0 {
-                last_activity = Instant::now();
-                if !sleep {
+                last_activity = now;
+                // the hosts' notifications (a resend request among them) are read at most every
+                // LISTENER_CHECK while spinning: reading them is a system call
+                if !sleep && now - last_listener_check >= LISTENER_CHECK {
+                    last_listener_check = now;
                     drain_listener();
                 }
             } else if !sleep {
@@ -454,14 +468,14 @@ impl<E: RankingEngine> CoverageService<E> {
                 core.resend();
             }
             // a spinning loop looks for SIGINT/SIGTERM every 10 ms (a sleeping one is woken by it)
-            if !sleep && core.config.handle_signals && last_signal_check.elapsed() >= SIGNAL_CHECK {
-                last_signal_check = Instant::now();
+            if !sleep && core.config.handle_signals && now - last_signal_check >= SIGNAL_CHECK {
+                last_signal_check = now;
                 if core.node.wait(Duration::ZERO).is_err() {
                     return Ok(Stop::TerminationRequest);
                 }
             }
-            if last_tick.elapsed() >= tick {
-                last_tick = Instant::now();
+            if now - last_tick >= tick {
+                last_tick = now;
                 ticks += 1;
                 core.housekeeping(ticks);
                 if !sleep {
@@ -558,20 +572,23 @@ impl<E: RankingEngine> Core<E> {
     }
 
     /// Handles the messages available (up to [`DRAIN_LIMIT`]), the controller's in its sequence
-    /// order. Returns how many.
+    /// order. Returns how many. (Kept out of line: profiles count a batch's work under its name.)
+    #[inline(never)]
     fn drain(&mut self) -> usize {
         let mut n = 0;
         loop {
             for s in 0..3 {
                 n += self.receive(s);
             }
-            if self.earliest().is_none() {
-                break;
-            }
+            let Some(first) = self.earliest() else { break };
             // The host sent every smaller sequence number before the earliest head we hold, so
-            // polling the empty streams once more now sees them: the order is exact.
-            for s in 0..3 {
-                n += self.receive(s);
+            // polling the empty streams once more now sees them: the order is exact. A head that
+            // carries the expected number needs no second look (nothing can come before it).
+            let next = self.heads[first].as_ref().map(Incoming::sequence);
+            if next.is_none() || next != self.next_expected {
+                for s in 0..3 {
+                    n += self.receive(s);
+                }
             }
             let Some(i) = self.earliest() else { break };
             let Some(msg) = self.heads[i].take() else { break };
@@ -583,6 +600,7 @@ impl<E: RankingEngine> Core<E> {
         }
         if n > 0 {
             self.publish_coverage();
+            self.flush_answer();
             self.notify();
         }
         n
@@ -662,7 +680,7 @@ impl<E: RankingEngine> Core<E> {
             }
         }
         answer.holder = self.holder_host();
-        self.send_answer(&answer);
+        self.defer_answer(answer);
         self.after_message();
     }
 
@@ -706,7 +724,26 @@ impl<E: RankingEngine> Core<E> {
         self.suggestion = (self.engine.suggest_add(), self.engine.suggest_shed());
     }
 
+    /// Sends an answer now (after the one held back, so answers keep their order).
     fn send_answer(&mut self, answer: &wire::Answer) {
+        self.flush_answer();
+        self.put_answer(answer);
+    }
+
+    /// Holds an answer back until the batch's coverage is out (or the next answer is sent).
+    fn defer_answer(&mut self, answer: wire::Answer) {
+        self.flush_answer();
+        self.deferred = Some(answer);
+    }
+
+    /// Sends the answer held back, if any.
+    fn flush_answer(&mut self) {
+        if let Some(answer) = self.deferred.take() {
+            self.put_answer(&answer);
+        }
+    }
+
+    fn put_answer(&mut self, answer: &wire::Answer) {
         if let Err(e) = self.ports.answers.send_copy(*answer) {
             tracing::warn!(error = ?e, sequence = answer.sequence, "answer not sent");
         }
