@@ -59,7 +59,9 @@
 //!
 //! The service applies the controller's messages in sequence order, answers each, reports a gap
 //! ([`ANSWER_FLAG_SEQUENCE_GAP`]), refuses a stale number ([`ERR_STALE_SEQUENCE`]) and the number
-//! `u64::MAX` ([`ERR_SEQUENCE_EXHAUSTED`], so a counter can never wrap into a replay hole).
+//! `u64::MAX` ([`ERR_SEQUENCE_EXHAUSTED`], so a counter can never wrap into a replay hole). The
+//! ranking of a message precedes its answer; the answer to the last message of a batch follows
+//! the batch's coverage.
 //!
 //! # Coverage by changed windows
 //!
