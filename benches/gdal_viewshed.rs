@@ -4,9 +4,11 @@
 //! GDAL runs in process in a Python worker (`benches/gdal_viewshed.py`, GDAL's own Python
 //! bindings; only the `ViewshedGenerate` call is timed, into GDAL's in-memory driver, cell mode
 //! Edge). covrank's `ProductionViewshed` answers the cells within range (the bounding box of the
-//! range circle, or the whole DEM when unlimited), as the engine asks it. Rounds alternate: each
-//! round times every observer once with covrank, then once with GDAL, so both see the same
-//! machine; the ratio column gives the median ratio over rounds and its spread (min - max).
+//! range circle, or the whole DEM when unlimited), as the engine asks it, on one thread (GDAL's
+//! viewshed runs on one) and on two (its sectors in parallel; the answers are checked equal to
+//! the one-thread answers). Rounds alternate: each round times every observer once with covrank
+//! on one thread, once on two, then once with GDAL, so all see the same machine; each ratio
+//! column gives the median ratio over rounds and its spread (min - max).
 //!
 //! Terrains: the real DEMs of `tests/data` (GeoTIFF, read by both tools from the same file), and
 //! a rover-scale site (`synthetic:craters?seed=7&size=1024&cell=0.25`, written as GeoTIFF).
@@ -27,6 +29,7 @@ use std::path::{Path, PathBuf};
 use std::process::{ChildStdin, ChildStdout, Command, Stdio};
 use std::time::Instant;
 
+use covrank_component::engine::Threads;
 use covrank_component::engine::grid::{CellWindow, Grid};
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::{SyntheticSite, read_geotiff, write_geotiff_f32};
@@ -147,9 +150,38 @@ struct Row {
     radius: String,
     gdal_ms: f64,
     covrank_ms: f64,
+    covrank2_ms: f64,
     ratios: Vec<f64>,
+    ratios2: Vec<f64>,
     covrank_agree: f64,
     gdal_agree: f64,
+}
+
+/// One round of covrank's viewsheds, each call's nanoseconds pushed to `ns`; returns their sum.
+fn time_covrank(
+    v: &mut ProductionViewshed,
+    t: &Grid<f32>,
+    requests: &[ViewshedRequest],
+    buffers: &mut [Vec<u8>],
+    ns: &mut Vec<f64>,
+) -> f64 {
+    let mut round = 0.0;
+    for (req, buf) in requests.iter().zip(buffers) {
+        let t0 = Instant::now();
+        v.compute(t, req, buf).expect("covrank");
+        let dt = t0.elapsed().as_nanos() as f64;
+        std::hint::black_box(&buf);
+        round += dt;
+        ns.push(dt);
+    }
+    round
+}
+
+/// "median (min - max)" of ratios.
+fn spread(ratios: &mut [f64]) -> String {
+    let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = ratios.iter().copied().fold(0.0, f64::max);
+    format!("{:.2} ({lo:.2} - {hi:.2})", median(ratios))
 }
 
 fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, scratch: &Path) -> Row {
@@ -163,6 +195,7 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
     // agreement with R3, once per observer
     let mut r3 = ReferenceR3::new();
     let mut fast = ProductionViewshed::new();
+    let mut fast2 = ProductionViewshed::with_threads(Threads::count(2));
     let (mut n, mut same_covrank, mut same_gdal) = (0, 0, 0);
     let out = scratch.join("gdal.u8");
     for (p, req) in points.iter().zip(&requests) {
@@ -170,6 +203,9 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
         r3.compute(&t, req, &mut want).expect("R3");
         let mut got = vec![0u8; req.window.len()];
         fast.compute(&t, req, &mut got).expect("covrank");
+        let mut got2 = vec![0u8; req.window.len()];
+        fast2.compute(&t, req, &mut got2).expect("covrank on two threads");
+        assert!(got == got2, "{name}: the two-thread answers differ from the one-thread answers");
         let mut full = vec![3u8; g.rows * g.cols];
         for (k, &v) in got.iter().enumerate() {
             full[(req.window.row0 + k / req.window.cols) * g.cols + req.window.col0 + k % req.window.cols] = v;
@@ -183,17 +219,11 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
 
     // timing, alternated per round
     let mut buffers: Vec<Vec<u8>> = requests.iter().map(|r| vec![0u8; r.window.len()]).collect();
-    let (mut covrank_ns, mut gdal_ns, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut covrank_ns, mut covrank2_ns, mut gdal_ns) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ratios, mut ratios2) = (Vec::new(), Vec::new());
     for _ in 0..rounds {
-        let mut c_round = 0.0;
-        for (req, buf) in requests.iter().zip(&mut buffers) {
-            let t0 = Instant::now();
-            fast.compute(&t, req, buf).expect("covrank");
-            let dt = t0.elapsed().as_nanos() as f64;
-            std::hint::black_box(&buf);
-            c_round += dt;
-            covrank_ns.push(dt);
-        }
+        let c_round = time_covrank(&mut fast, &t, &requests, &mut buffers, &mut covrank_ns);
+        let c2_round = time_covrank(&mut fast2, &t, &requests, &mut buffers, &mut covrank2_ns);
         let mut g_round = 0.0;
         for p in &points {
             let dt = gdal.run(p, max_metres, None) as f64;
@@ -201,6 +231,7 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
             gdal_ns.push(dt);
         }
         ratios.push(g_round / c_round);
+        ratios2.push(g_round / c2_round);
     }
     Row {
         name: name.to_owned(),
@@ -208,7 +239,9 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
         radius: if radius.is_finite() { format!("{radius}") } else { "unlimited".to_owned() },
         gdal_ms: median(&mut gdal_ns) / 1e6,
         covrank_ms: median(&mut covrank_ns) / 1e6,
+        covrank2_ms: median(&mut covrank2_ns) / 1e6,
         ratios,
+        ratios2,
         covrank_agree: 100.0 * same_covrank as f64 / n as f64,
         gdal_agree: 100.0 * same_gdal as f64 / n as f64,
     }
@@ -237,18 +270,25 @@ fn main() {
     println!("GDAL {version} ViewshedGenerate (in process, Python bindings) against covrank's ProductionViewshed;");
     println!("{OBSERVERS} observers per DEM, mast {MAST} m, target 0 m, {rounds} alternated rounds\n");
     println!(
-        "| DEM | cells | radius (cells) | GDAL ms / observer | covrank ms / observer | GDAL / covrank (min - max) | agreement with R3: covrank | GDAL |"
+        "| DEM | cells | radius (cells) | GDAL ms / observer | covrank ms / observer, 1 thread | 2 threads | \
+         GDAL / covrank, 1 thread (min - max) | 2 threads (min - max) | agreement with R3: covrank | GDAL |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for (name, tif) in &dems {
         for radius in [100.0, f64::INFINITY] {
             let mut row = compare(&mut gdal, name, tif, radius, rounds, &scratch);
-            let lo = row.ratios.iter().copied().fold(f64::INFINITY, f64::min);
-            let hi = row.ratios.iter().copied().fold(0.0, f64::max);
-            let mid = median(&mut row.ratios);
             println!(
-                "| {} | {} | {} | {:.3} | {:.3} | {mid:.2} ({lo:.2} - {hi:.2}) | {:.3} % | {:.3} % |",
-                row.name, row.cells, row.radius, row.gdal_ms, row.covrank_ms, row.covrank_agree, row.gdal_agree
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {:.3} % | {:.3} % |",
+                row.name,
+                row.cells,
+                row.radius,
+                row.gdal_ms,
+                row.covrank_ms,
+                row.covrank2_ms,
+                spread(&mut row.ratios),
+                spread(&mut row.ratios2),
+                row.covrank_agree,
+                row.gdal_agree
             );
         }
     }

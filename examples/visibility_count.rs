@@ -1,6 +1,7 @@
 //! One viewshed, `reps` times, for instruction counts under callgrind (load-independent):
-//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|jacksboro-rover-scale|craters> <r3|rays|sweep> <radius> <reps>`;
-//! the difference between two `reps` divided by their difference is the cost of one observer.
+//! `valgrind --tool=callgrind target/release/examples/visibility_count <jacksboro|jacksboro-rover-scale|craters|rover> <r3|rays|sweep> <radius|inf> <reps>`;
+//! the difference between two `reps` divided by their difference is the cost of one observer
+//! (`rover` is the GDAL comparison's rover-scale site, 1024 x 1024 cells of 0.25 m).
 
 use std::path::Path;
 
@@ -12,7 +13,9 @@ use covrank_component::engine::visibility::{
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() != 5 {
-        eprintln!("usage: visibility_count <jacksboro|jacksboro-rover-scale|craters> <r3|rays|sweep> <radius> <reps>");
+        eprintln!(
+            "usage: visibility_count <jacksboro|jacksboro-rover-scale|craters|rover> <r3|rays|sweep> <radius|inf> <reps>"
+        );
         std::process::exit(2);
     }
     let t = match args[1].as_str() {
@@ -27,6 +30,7 @@ fn main() {
             180.0,
         )
         .expect("rover scale"),
+        "rover" => SyntheticSite::parse("synthetic:craters?seed=7&size=1024&cell=0.25").expect("spec").generate(),
         _ => SyntheticSite::parse("synthetic:craters?seed=7&size=512&cell=0.5").expect("spec").generate(),
     };
     let radius: f64 = args[3].parse().expect("radius");
@@ -34,7 +38,8 @@ fn main() {
     let g = t.geometry();
     let p = g.cell_center(t.rows() / 2, t.cols() / 2);
     let origin = SightOrigin::standing_at(&t, &p, 1.5).expect("observer");
-    let window = g.window_within(&p, radius * g.cell_size).expect("window");
+    let window =
+        if radius.is_finite() { g.window_within(&p, radius * g.cell_size).expect("window") } else { g.full_window() };
     let req = ViewshedRequest { origin, target_height: 0.0, max_distance_cells: radius, window };
     let mut v: Box<dyn Viewshed> = match args[2].as_str() {
         "r3" => Box::new(ReferenceR3::new()),

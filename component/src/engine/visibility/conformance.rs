@@ -610,3 +610,69 @@ fn a_large_bowl_is_seen_entirely_by_the_horizon_propagation() {
         assert_eq!(hidden, 0, "{hidden} hidden cells in a bowl seen from ({r}, {c})");
     }
 }
+
+/// The production viewshed on two threads and on one.
+fn threaded_and_serial(
+    t: &Grid<f32>,
+    req: &ViewshedRequest,
+) -> (Vec<u8>, Vec<u8>, horizon::HorizonStats, horizon::HorizonStats) {
+    let mut two = ProductionViewshed::with_threads(crate::engine::Threads::count(2));
+    let mut one = ProductionViewshed::new();
+    let (a, b) = (run(&mut two, t, req), run(&mut one, t, req));
+    (a, b, two.stats(), one.stats())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+
+    /// The sectors of a threaded viewshed answer every cell as the whole box does: the same
+    /// codes to the cell, the same cells propagated.
+    #[test]
+    fn sectors_answer_as_the_whole_box(
+        rows in 100usize..220, cols in 100usize..220, seed in any::<u64>(), rough in 0.0f32..0.5,
+        fr in 0.0f64..1.0, fc in 0.0f64..1.0, mast in 0.0f64..3.0, target in 0.0f64..1.0,
+        range in prop_oneof![Just(f64::INFINITY), 40.0f64..200.0], w0 in 0.0f64..0.3, w1 in 0.7f64..1.0,
+    ) {
+        let t = random_terrain(rows, cols, seed, rough, seed % 4 == 0);
+        let p = Point2::new(fc * cols as f64, rows as f64 * (1.0 - fr));
+        let Ok(origin) = SightOrigin::standing_at(&t, &p, mast) else {
+            return Ok(());
+        };
+        let (row0, col0) = ((w0 * rows as f64) as usize, (w0 * cols as f64) as usize);
+        let (row1, col1) = (((w1 * rows as f64) as usize).min(rows - 1), ((w1 * cols as f64) as usize).min(cols - 1));
+        let window = CellWindow { row0, col0, rows: row1 - row0 + 1, cols: col1 - col0 + 1 };
+        let req = ViewshedRequest { origin, target_height: target, max_distance_cells: range, window };
+        let (a, b, sa, sb) = threaded_and_serial(&t, &req);
+        prop_assert_eq!(a, b);
+        prop_assert_eq!(sa.cells, sb.cells);
+    }
+}
+
+#[test]
+fn sectors_answer_as_the_whole_box_on_the_real_dems() {
+    let mut split = 0;
+    for name in ["bci_bei_elev_5m", "volcano_maungawhau_10m", "jacksboro_tm_90m_330x330"] {
+        let t = dem(name);
+        let g = *t.geometry();
+        for (i, p) in observers(&g, 6, 11).into_iter().enumerate() {
+            let Ok(o) = SightOrigin::standing_at(&t, &p, 1.5) else { continue };
+            let radius = if i % 2 == 0 { 100.0 } else { f64::INFINITY };
+            let window = if radius.is_finite() {
+                g.window_within(&p, radius * g.cell_size).expect("cells in range")
+            } else {
+                g.full_window()
+            };
+            let req = ViewshedRequest { origin: o, target_height: 0.0, max_distance_cells: radius, window };
+            let (a, b, sa, sb) = threaded_and_serial(&t, &req);
+            assert!(
+                a == b,
+                "{name}: observer {i} differs on {} cells",
+                a.iter().zip(&b).filter(|(x, y)| x != y).count()
+            );
+            assert_eq!(sa.cells, sb.cells, "{name}: observer {i}");
+            split += usize::from(horizon::sector_windows(&t, &req).is_some());
+        }
+    }
+    // (the volcano's 87 x 61 cells split only where the eye leaves both parts a propagating box)
+    assert!(split >= 10, "only {split} of 18 requests ran as sectors");
+}

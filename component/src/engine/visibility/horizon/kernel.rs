@@ -14,7 +14,7 @@
 //! arithmetic on the same crossings as the others wherever both apply.
 
 use super::super::numeric::{ON_POST, clamp0, split};
-use super::{NONE, code_of};
+use super::{HIDDEN, NONE, SHADOW_LINES, code_of};
 use crate::engine::math::Real;
 
 /// What a ridge crossing of one line's cells needs.
@@ -109,12 +109,16 @@ pub(super) struct LineCells<'a> {
     pub ridge0: Real,
     pub ridge_step: Real,
     pub m_last: Real,
+    /// are the line's cells far enough for the crossings around a hidden post's ridge line?
+    pub shadows: bool,
     /// the first cell's minor coordinate
     pub j_lo: usize,
 }
 
-/// The line's cells, answered in `codes`, their ridges in `cur_t`; `tie` answers a cell within
-/// rounding of the sight line (R3 itself). See the module docs for the const parameters. Kept
+/// The line's cells, answered in `codes`, their ridges in `cur_t` (with [`HIDDEN`] set for a
+/// hidden cell); `tie` answers a cell within rounding of the sight line (R3 itself);
+/// `retested` counts the cells answered visible next to a hidden post, whose segments are also
+/// crossed with the major lines around their posts' ridge lines. See the module docs for the const parameters. Kept
 /// out of line so that its register allocation does not depend on the code around it.
 #[inline(never)]
 pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUND: bool>(
@@ -123,6 +127,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
     cur_t: &mut [f32],
     codes: &mut [u8],
     tie: &mut dyn FnMut(usize) -> bool,
+    retested: &mut usize,
 ) {
     let g = p.geo;
     let (on, n_last) = (g.on, g.n_last);
@@ -131,7 +136,8 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
     let (mut pa, mut ta) = (&p.prev_h[a0..], &p.prev_t[a0..]);
     // the ridge lines of the last cells (cells in a row mostly share them), and the last b's
     // that was not a's (the next cell's a, mostly)
-    // (ridge parameters are positive, never NaN: they compare as their bits, a NaN's for none)
+    // (ridge parameters are positive, never NaN: they compare as their bits with the hidden
+    // flag, a NaN's for none)
     let (mut last_t, mut last_ridge) = (u32::MAX, Ridge::NONE);
     let (mut b_t, mut b_ridge) = (u32::MAX, Ridge::NONE);
     let t_p32 = p.t_p.to_bits();
@@ -166,7 +172,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
             last_ridge = if t_a == b_t {
                 b_ridge
             } else {
-                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_a) as Real, p.m_last));
+                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_a & !HIDDEN) as Real, p.m_last));
                 Ridge::of_line(g, ka)
             };
             (rw, rg) = last_ridge.crossed(g, dn());
@@ -190,7 +196,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         if f >= ON_POST && t_b != t_a {
             if t_b != b_t {
                 b_t = t_b;
-                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b) as Real, p.m_last));
+                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b & !HIDDEN) as Real, p.m_last));
                 b_ridge = Ridge::of_line(g, kb);
             }
             if b_ridge.line != last_ridge.line {
@@ -212,8 +218,37 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         if (zt - best).abs() <= eps {
             // within rounding of the sight line: R3's own arithmetic decides
             visible = tie(j);
+        } else if p.shadows && visible && (t_a | t_b) & HIDDEN != 0 {
+            // at the edge of a shadow: the ridge that casts it can cross this cell's segment a
+            // few major lines off the posts' ridge lines; the crossings with the lines around
+            // them (R3's crossings of this cell's own segment, so still a lower bound)
+            let ka = last_ridge.line;
+            let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b & !HIDDEN) as Real, p.m_last));
+            let dn = dn();
+            for (base, other) in [(ka, kb), (kb, ka)] {
+                for s in 1..=SHADOW_LINES {
+                    for k in [base.wrapping_sub(s), base + s] {
+                        if k == other || k > p.m_last as usize {
+                            continue;
+                        }
+                        let r = Ridge::of_line(g, k);
+                        let v = r.crossing(g, dn);
+                        if v > best {
+                            (best, best_t) = (v, r.t32.to_bits());
+                        }
+                    }
+                }
+                if kb == ka {
+                    break;
+                }
+            }
+            visible = zt > best + eps;
+            if (zt - best).abs() <= eps {
+                visible = tie(j);
+            }
+            *retested += 1;
         }
-        *t_out = f32::from_bits(best_t);
+        *t_out = f32::from_bits(if visible { best_t } else { best_t | HIDDEN });
         *code_out = code_of(visible);
     }
 }
@@ -228,12 +263,13 @@ pub(super) fn run(
     cur_t: &mut [f32],
     codes: &mut [u8],
     tie: &mut dyn FnMut(usize) -> bool,
+    retested: &mut usize,
 ) {
     match (carried, inside, on_ground) {
-        (true, true, true) => cells::<true, true, true>(p, cur_h, cur_t, codes, tie),
-        (true, true, false) => cells::<true, true, false>(p, cur_h, cur_t, codes, tie),
-        (true, false, _) => cells::<true, false, false>(p, cur_h, cur_t, codes, tie),
-        (false, true, _) => cells::<false, true, false>(p, cur_h, cur_t, codes, tie),
-        (false, false, _) => cells::<false, false, false>(p, cur_h, cur_t, codes, tie),
+        (true, true, true) => cells::<true, true, true>(p, cur_h, cur_t, codes, tie, retested),
+        (true, true, false) => cells::<true, true, false>(p, cur_h, cur_t, codes, tie, retested),
+        (true, false, _) => cells::<true, false, false>(p, cur_h, cur_t, codes, tie, retested),
+        (false, true, _) => cells::<false, true, false>(p, cur_h, cur_t, codes, tie, retested),
+        (false, false, _) => cells::<false, false, false>(p, cur_h, cur_t, codes, tie, retested),
     }
 }

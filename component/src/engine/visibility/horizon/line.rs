@@ -8,7 +8,7 @@ use super::super::r3::visible_r3;
 use super::super::{SightOrigin, ViewshedRequest};
 use super::fill::{Source, fill_line};
 use super::kernel::{self, LineCells, LineGeo};
-use super::{HorizonStats, NEAR, NONE, code_of};
+use super::{HIDDEN, HorizonStats, NEAR, NONE, SHADOW_FROM, code_of};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 
@@ -126,7 +126,8 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             } else {
                 r3((row, col))
             };
-            t_maj[k * ts + j] = tx as f32;
+            let tx = (tx as f32).to_bits();
+            t_maj[k * ts + j] = f32::from_bits(if vis { tx } else { tx | HIDDEN });
             ans_maj[j] = code_of(vis);
         }
         ctx.stats.exact += j_hi - j_lo + 1;
@@ -170,11 +171,12 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             ridge0: fam.om + 0.5,
             ridge_step: sign * u_prev,
             m_last: (mlen - 1) as Real,
+            shadows: u >= SHADOW_FROM,
             j_lo,
         };
-        let exact = &mut ctx.stats.exact;
+        let (mut exact, mut retested) = (0, 0);
         let mut tie = |j: usize| {
-            *exact += 1;
+            exact += 1;
             r3(cell(j))
         };
         let span = j_lo..=j_hi;
@@ -185,7 +187,10 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             &mut cur_t[span.clone()],
             &mut ans_maj[span],
             &mut tie,
+            &mut retested,
         );
+        ctx.stats.exact += exact;
+        ctx.stats.retested += retested;
     }
     for j in [span_lo, span_hi] {
         t_oth[j * ts_oth + k] = t_maj[k * ts + j];

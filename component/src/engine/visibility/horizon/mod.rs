@@ -59,6 +59,7 @@ use super::rays::RayViewshed;
 use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
+use crate::engine::parallel::{Threads, Workers};
 
 /// Cells this close to the eye along their major axis are answered exactly (few crossings).
 pub(super) const NEAR: Real = 3.0;
@@ -70,6 +71,15 @@ const SMALL_BOX: usize = 48 * 48;
 /// How far beyond the range (cells) the propagation reaches, for rounding: the in-range cells'
 /// answers are settled exactly by [`ViewshedRequest::is_beyond`] afterwards.
 const RANGE_SLACK: Real = 1e-6;
+/// The flag of a hidden cell in its stored ridge parameter (the sign bit: the parameters are
+/// positive), so the cells behind know their posts' answers.
+pub(super) const HIDDEN: u32 = 1 << 31;
+/// How many major lines either side of a post's ridge line a cell at a shadow's edge crosses.
+pub(super) const SHADOW_LINES: usize = 2;
+/// Cells at least this far from the eye along their major axis (cells) get those crossings:
+/// nearer, the posts' ridges miss a cell's far more rarely (the agreement with R3 within 100
+/// cells is above 99.95 % without them).
+pub(super) const SHADOW_FROM: Real = 64.0;
 /// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
 /// finite value such as -1e30 would collide with the slopes of an eye that high).
 pub(super) const NONE: Real = Real::NEG_INFINITY;
@@ -85,11 +95,25 @@ pub struct HorizonStats {
     /// cells answered from their exact horizon (near the eye) or by R3 itself (a tie within
     /// rounding), window or not
     pub exact: usize,
+    /// cells answered visible next to a hidden post, whose segments were also crossed with the
+    /// major lines around the posts' ridge lines
+    pub retested: usize,
 }
 
 /// The production viewshed (propagation of horizon ridges); see the module docs.
+///
+/// On more than one thread ([`ProductionViewshed::with_threads`]) a large viewshed runs as up to
+/// four sectors, the window's quadrants around the eye's cell, each on its own scratch box: a
+/// cell's crossings, its posts `a` and `b` and their ridges all lie in the rectangle between the
+/// eye and the cell (and the eye's row and column), so each quadrant needs only its own cells
+/// and the eye's neighbours, and answers exactly as the whole box does (tested). Sectors whose
+/// box would go to the ray sweep are not split off.
 #[derive(Debug, Clone)]
 pub struct ProductionViewshed {
+    /// where the sectors of a large viewshed run (serial: one box)
+    workers: Workers,
+    /// the sectors' scratch when they run in parallel
+    sectors: Vec<Sector>,
     /// the viewshed for small boxes
     small: RayViewshed,
     /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
@@ -115,10 +139,34 @@ impl Default for ProductionViewshed {
     }
 }
 
+/// One sector of a viewshed split for threads: its scratch, its request, its answers.
+#[derive(Debug, Clone, Default)]
+struct Sector {
+    v: ProductionViewshed,
+    req: Option<ViewshedRequest>,
+    out: Vec<u8>,
+}
+
+/// A sector's box must reach this many cells (the smallest that propagates), so that it answers
+/// as the whole box does.
+const SECTOR_MIN: usize = SMALL_BOX;
+
 impl ProductionViewshed {
-    /// A viewshed with empty scratch.
+    /// A viewshed with empty scratch, on the calling thread.
     pub fn new() -> Self {
+        Self::on(Workers::serial())
+    }
+
+    /// A viewshed whose large windows run as sectors on `threads` (the same answers as
+    /// [`ProductionViewshed::new`]; one thread is that).
+    pub fn with_threads(threads: Threads) -> Self {
+        Self::on(Workers::new(threads))
+    }
+
+    fn on(workers: Workers) -> Self {
         Self {
+            workers,
+            sectors: Vec::new(),
             small: RayViewshed::new(),
             h_rows: Vec::new(),
             h_cols: Vec::new(),
@@ -187,6 +235,93 @@ pub(super) fn code_of(visible: bool) -> u8 {
     if visible { Visibility::Visible.code() } else { Visibility::Hidden.code() }
 }
 
+/// The scratch box of a request whose in-range cells are `iw`: those cells, the eye's cell and
+/// its neighbours (a crossing next to the eye can interpolate from them).
+fn scratch_box(terrain: &Grid<f32>, req: &ViewshedRequest, iw: &CellWindow) -> CellWindow {
+    let (rows, cols) = (terrain.rows(), terrain.cols());
+    let (orc, occ) = req.eye_cell(terrain);
+    let r0 = iw.row0.min(orc.saturating_sub(1));
+    let c0 = iw.col0.min(occ.saturating_sub(1));
+    let r1 = (iw.row_end() - 1).max((orc + 1).min(rows - 1));
+    let c1 = (iw.col_end() - 1).max((occ + 1).min(cols - 1));
+    CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 }
+}
+
+/// The window `w` cut at the eye's cell (its row and column going with the parts before them)
+/// into the quadrants (or halves) whose boxes all propagate; `None` when no cut gives two.
+pub(super) fn sector_windows(terrain: &Grid<f32>, req: &ViewshedRequest) -> Option<Vec<CellWindow>> {
+    let w = req.window;
+    let (orc, occ) = req.eye_cell(terrain);
+    let row_cut = (orc >= w.row0 && orc + 1 < w.row_end()).then_some(orc + 1);
+    let col_cut = (occ >= w.col0 && occ + 1 < w.col_end()).then_some(occ + 1);
+    let rows = |cut: Option<usize>| match cut {
+        Some(k) => vec![(w.row0, k - w.row0), (k, w.row_end() - k)],
+        None => vec![(w.row0, w.rows)],
+    };
+    let cols = |cut: Option<usize>| match cut {
+        Some(k) => vec![(w.col0, k - w.col0), (k, w.col_end() - k)],
+        None => vec![(w.col0, w.cols)],
+    };
+    // a part with no cell in range is all Beyond, which any box answers
+    let propagates = |part: &CellWindow| {
+        let sub = ViewshedRequest { window: *part, ..*req };
+        sub.in_range_window().is_none_or(|iw| scratch_box(terrain, &sub, &iw).len() >= SECTOR_MIN)
+    };
+    for (rc, cc) in [(row_cut, col_cut), (row_cut, None), (None, col_cut)] {
+        if rc.is_none() && cc.is_none() {
+            continue;
+        }
+        let parts: Vec<CellWindow> = rows(rc)
+            .into_iter()
+            .flat_map(|(row0, nr)| {
+                cols(cc).into_iter().map(move |(col0, nc)| CellWindow { row0, col0, rows: nr, cols: nc })
+            })
+            .collect();
+        if parts.iter().all(propagates) {
+            return Some(parts);
+        }
+    }
+    None
+}
+
+impl ProductionViewshed {
+    /// The window as sectors, in parallel, each into its own buffer, then into `out`.
+    fn compute_sectors(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, parts: &[CellWindow], out: &mut [u8]) {
+        self.sectors.resize_with(parts.len(), Sector::default);
+        for (s, part) in self.sectors.iter_mut().zip(parts) {
+            s.req = Some(ViewshedRequest { window: *part, ..*req });
+            s.out.resize(part.len(), 0);
+        }
+        let sectors = &mut self.sectors;
+        self.workers.install(|| {
+            use rayon::prelude::*;
+            sectors.par_iter_mut().for_each(|s| {
+                if let Some(r) = &s.req {
+                    // (checked by the caller: every part lies in its window)
+                    let done = s.v.compute(terrain, r, &mut s.out);
+                    debug_assert!(done.is_ok(), "a sector of a checked request: {done:?}");
+                }
+            });
+        });
+        let w = req.window;
+        let mut stats = HorizonStats::default();
+        for s in &self.sectors {
+            let Some(r) = &s.req else { continue };
+            let p = r.window;
+            for (i, row) in s.out.chunks_exact(p.cols).enumerate() {
+                let at = (p.row0 - w.row0 + i) * w.cols + p.col0 - w.col0;
+                out[at..at + p.cols].copy_from_slice(row);
+            }
+            let st = s.v.stats;
+            stats.propagated += st.propagated;
+            stats.cells += st.cells;
+            stats.exact += st.exact;
+            stats.retested += st.retested;
+        }
+        self.stats = stats;
+    }
+}
+
 impl Viewshed for ProductionViewshed {
     fn name(&self) -> &'static str {
         "horizon"
@@ -197,20 +332,21 @@ impl Viewshed for ProductionViewshed {
             self.stats = HorizonStats::default();
             return Ok(());
         };
+        if !self.workers.is_serial()
+            && let Some(parts) = sector_windows(terrain, req)
+        {
+            self.compute_sectors(terrain, req, &parts, out);
+            return Ok(());
+        }
         let (w, o) = (req.window, req.origin);
-        let (rows, cols) = (terrain.rows(), terrain.cols());
-        // the observer's cell (inside: checked); the box: the in-range cells, the eye's cell and
-        // its neighbours (a crossing next to the eye can interpolate from them)
+        // the observer's cell (inside: checked)
         let (orc, occ) = req.eye_cell(terrain);
-        let r0 = iw.row0.min(orc.saturating_sub(1));
-        let c0 = iw.col0.min(occ.saturating_sub(1));
-        let r1 = (iw.row_end() - 1).max((orc + 1).min(rows - 1));
-        let c1 = (iw.col_end() - 1).max((occ + 1).min(cols - 1));
-        let b = CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 };
+        let b = scratch_box(terrain, req, &iw);
+        let (r0, c0) = (b.row0, b.col0);
         if b.len() < SMALL_BOX {
             self.small.compute(terrain, req, out)?;
             let st = self.small.stats();
-            self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact };
+            self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact, retested: 0 };
             return Ok(());
         }
         let (br, bc) = (b.rows, b.cols);
