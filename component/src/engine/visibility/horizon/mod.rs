@@ -28,6 +28,13 @@
 //! Cells within 3 lines of the eye get their exact horizon (and ridge) from R3's crossings.
 //! O(1) per cell: at most three crossings, no divisions, no float-to-int conversions.
 //!
+//! At a shadow's edge far from the eye the ridge that hides a cell can cross its segment a line
+//! or two off where it crosses a hidden neighbour's. Each stored ridge parameter carries its
+//! cell's answer (the sign bit); a cell at least 64 lines out that would be answered visible
+//! next to a hidden post also takes the crossings of its own segment with the 2 major lines
+//! either side of its posts' ridge lines (about 3 % of the cells of a rover site seen to its
+//! edges; still R3's crossings, so a hidden answer stays exact).
+//!
 //! Cells are visited by growing a rectangle around the observer's cell one row or column at a
 //! time, always the one nearest the eye, so every cell's `a` and `b` (strictly nearer along the
 //! major axis) come first; the box's heights and ridges are held in both layouts so a row line
