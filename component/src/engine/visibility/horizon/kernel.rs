@@ -121,7 +121,7 @@ pub(super) struct LineCells<'a> {
 /// crossed with the major lines around their posts' ridge lines. See the module docs for the const parameters. Kept
 /// out of line so that its register allocation does not depend on the code around it.
 #[inline(never)]
-pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUND: bool>(
+pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUND: bool, const SHADOWS: bool>(
     p: &LineCells<'_>,
     cur_h: &[Real],
     cur_t: &mut [f32],
@@ -136,7 +136,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
     let (mut pa, mut ta) = (&p.prev_h[a0..], &p.prev_t[a0..]);
     // the ridge lines of the last cells (cells in a row mostly share them), and the last b's
     // that was not a's (the next cell's a, mostly)
-    // (ridge parameters are positive, never NaN: they compare as their bits with the hidden
+    // (ridge parameters are positive, never NaN: they compare as their bits without the hidden
     // flag, a NaN's for none)
     let (mut last_t, mut last_ridge) = (u32::MAX, Ridge::NONE);
     let (mut b_t, mut b_ridge) = (u32::MAX, Ridge::NONE);
@@ -158,7 +158,11 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         let zt = if ON_GROUND { hq } else { hq + th };
         // the crossing at P, between posts a and a + 1 of the previous line
         let (&[ha, hb, ..], &[t_a, t_b, ..]) = (pa, ta) else { unreachable!("P lies on the previous line") };
-        let (t_a, t_b) = (t_a.to_bits(), t_b.to_bits());
+        // (the hidden flag apart: the ridge caches below compare the ridge parameters alone;
+        // only the lines with shadow crossings read a previous line that has flags)
+        let (t_a_flagged, t_b_flagged) = (t_a.to_bits(), t_b.to_bits());
+        let (t_a, t_b) =
+            if SHADOWS { (t_a_flagged & !HIDDEN, t_b_flagged & !HIDDEN) } else { (t_a_flagged, t_b_flagged) };
         let hp = if f < ON_POST { ha } else { ha + f * (hb - ha) };
         // (an unknown post never blocks: a NaN compares false)
         let yp = p_scale * hp;
@@ -172,7 +176,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
             last_ridge = if t_a == b_t {
                 b_ridge
             } else {
-                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_a & !HIDDEN) as Real, p.m_last));
+                let (ka, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_a) as Real, p.m_last));
                 Ridge::of_line(g, ka)
             };
             (rw, rg) = last_ridge.crossed(g, dn());
@@ -196,7 +200,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         if f >= ON_POST && t_b != t_a {
             if t_b != b_t {
                 b_t = t_b;
-                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b & !HIDDEN) as Real, p.m_last));
+                let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b) as Real, p.m_last));
                 b_ridge = Ridge::of_line(g, kb);
             }
             if b_ridge.line != last_ridge.line {
@@ -218,39 +222,56 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         if (zt - best).abs() <= eps {
             // within rounding of the sight line: R3's own arithmetic decides
             visible = tie(j);
-        } else if p.shadows && visible && (t_a | t_b) & HIDDEN != 0 {
+        } else if SHADOWS && visible && (t_a_flagged | t_b_flagged) & HIDDEN != 0 {
             // at the edge of a shadow: the ridge that casts it can cross this cell's segment a
             // few major lines off the posts' ridge lines; the crossings with the lines around
             // them (R3's crossings of this cell's own segment, so still a lower bound)
-            let ka = last_ridge.line;
-            let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b & !HIDDEN) as Real, p.m_last));
-            let dn = dn();
-            for (base, other) in [(ka, kb), (kb, ka)] {
-                for s in 1..=SHADOW_LINES {
-                    for k in [base.wrapping_sub(s), base + s] {
-                        if k == other || k > p.m_last as usize {
-                            continue;
-                        }
-                        let r = Ridge::of_line(g, k);
-                        let v = r.crossing(g, dn);
-                        if v > best {
-                            (best, best_t) = (v, r.t32.to_bits());
-                        }
-                    }
-                }
-                if kb == ka {
-                    break;
-                }
-            }
+            (best, best_t) = shadow_crossings(p, last_ridge.line, t_b, dn(), (best, best_t));
             visible = zt > best + eps;
             if (zt - best).abs() <= eps {
                 visible = tie(j);
             }
             *retested += 1;
         }
-        *t_out = f32::from_bits(if visible { best_t } else { best_t | HIDDEN });
+        *t_out = f32::from_bits(if SHADOWS && !visible { best_t | HIDDEN } else { best_t });
         *code_out = code_of(visible);
     }
+}
+
+/// The highest of `best` and the crossings of a cell's segment (minor offset `dn`) with the
+/// [`SHADOW_LINES`] major lines on either side of its posts' ridge lines `ka` and that of `t_b`
+/// (the cell sits at a shadow's edge, where the ridge casting it can lie a line or two off).
+/// Out of line and cold: about 3 % of the far cells take it, and it keeps the cell loop's
+/// registers to the loop.
+#[cold]
+#[inline(never)]
+fn shadow_crossings(
+    p: &LineCells<'_>,
+    ka: usize,
+    t_b: u32,
+    dn: Real,
+    (mut best, mut best_t): (Real, u32),
+) -> (Real, u32) {
+    let g = p.geo;
+    let (kb, _) = split(clamp0(p.ridge0 + p.ridge_step * f32::from_bits(t_b & !HIDDEN) as Real, p.m_last));
+    for (base, other) in [(ka, kb), (kb, ka)] {
+        for s in 1..=SHADOW_LINES {
+            for k in [base.wrapping_sub(s), base + s] {
+                if k == other || k > p.m_last as usize {
+                    continue;
+                }
+                let r = Ridge::of_line(g, k);
+                let v = r.crossing(g, dn);
+                if v > best {
+                    (best, best_t) = (v, r.t32.to_bits());
+                }
+            }
+        }
+        if kb == ka {
+            break;
+        }
+    }
+    (best, best_t)
 }
 
 /// [`cells`] with the const parameters a line's geometry allows: `carried`, no `P` needs the
@@ -265,11 +286,21 @@ pub(super) fn run(
     tie: &mut dyn FnMut(usize) -> bool,
     retested: &mut usize,
 ) {
+    // (the shadow crossings and the hidden flags they read only on the lines far enough out)
+    macro_rules! cells {
+        ($c:literal, $i:literal, $g:literal) => {
+            if p.shadows {
+                cells::<$c, $i, $g, true>(p, cur_h, cur_t, codes, tie, retested)
+            } else {
+                cells::<$c, $i, $g, false>(p, cur_h, cur_t, codes, tie, retested)
+            }
+        };
+    }
     match (carried, inside, on_ground) {
-        (true, true, true) => cells::<true, true, true>(p, cur_h, cur_t, codes, tie, retested),
-        (true, true, false) => cells::<true, true, false>(p, cur_h, cur_t, codes, tie, retested),
-        (true, false, _) => cells::<true, false, false>(p, cur_h, cur_t, codes, tie, retested),
-        (false, true, _) => cells::<false, true, false>(p, cur_h, cur_t, codes, tie, retested),
-        (false, false, _) => cells::<false, false, false>(p, cur_h, cur_t, codes, tie, retested),
+        (true, true, true) => cells!(true, true, true),
+        (true, true, false) => cells!(true, true, false),
+        (true, false, _) => cells!(true, false, false),
+        (false, true, _) => cells!(false, true, false),
+        (false, false, _) => cells!(false, false, false),
     }
 }

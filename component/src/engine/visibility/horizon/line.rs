@@ -8,7 +8,7 @@ use super::super::r3::visible_r3;
 use super::super::{SightOrigin, ViewshedRequest};
 use super::fill::{Source, fill_line};
 use super::kernel::{self, LineCells, LineGeo};
-use super::{HIDDEN, HorizonStats, NEAR, NONE, SHADOW_FROM, code_of};
+use super::{HorizonStats, NEAR, NONE, SHADOW_FROM, code_of};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 
@@ -126,8 +126,8 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             } else {
                 r3((row, col))
             };
-            let tx = (tx as f32).to_bits();
-            t_maj[k * ts + j] = f32::from_bits(if vis { tx } else { tx | HIDDEN });
+            // (no hidden flag: only the lines from SHADOW_FROM - 1 on carry them)
+            t_maj[k * ts + j] = tx as f32;
             ans_maj[j] = code_of(vis);
         }
         ctx.stats.exact += j_hi - j_lo + 1;
@@ -171,7 +171,8 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             ridge0: fam.om + 0.5,
             ridge_step: sign * u_prev,
             m_last: (mlen - 1) as Real,
-            shadows: u >= SHADOW_FROM,
+            // (one line before the first that looks: it flags the hidden cells that one reads)
+            shadows: u >= SHADOW_FROM - 1.0,
             j_lo,
         };
         let (mut exact, mut retested) = (0, 0);

@@ -29,8 +29,8 @@
 //! O(1) per cell: at most three crossings, no divisions, no float-to-int conversions.
 //!
 //! At a shadow's edge far from the eye the ridge that hides a cell can cross its segment a line
-//! or two off where it crosses a hidden neighbour's. Each stored ridge parameter carries its
-//! cell's answer (the sign bit); a cell at least 64 lines out that would be answered visible
+//! or two off where it crosses a hidden neighbour's. From 127 lines out each stored ridge
+//! parameter carries its cell's answer (the sign bit); a cell at least 128 lines out that would be answered visible
 //! next to a hidden post also takes the crossings of its own segment with the 2 major lines
 //! either side of its posts' ridge lines (about 3 % of the cells of a rover site seen to its
 //! edges; still R3's crossings, so a hidden answer stays exact).
@@ -86,7 +86,9 @@ pub(super) const SHADOW_LINES: usize = 2;
 /// Cells at least this far from the eye along their major axis (cells) get those crossings:
 /// nearer, the posts' ridges miss a cell's far more rarely (the agreement with R3 within 100
 /// cells is above 99.95 % without them).
-pub(super) const SHADOW_FROM: Real = 64.0;
+pub(super) const SHADOW_FROM: Real = 128.0;
+// the lines answered exactly near the eye carry no hidden flags: no shadow line reads them
+const _: () = assert!(SHADOW_FROM - 1.0 > NEAR + 1.0);
 /// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
 /// finite value such as -1e30 would collide with the slopes of an eye that high).
 pub(super) const NONE: Real = Real::NEG_INFINITY;
