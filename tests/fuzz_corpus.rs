@@ -203,28 +203,27 @@ fn service_decoder_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
 #[test]
 fn the_service_decoder_seeds_are_current() {
     let bless = std::env::var_os("COVRANK_BLESS").is_some();
-    for (dir, name, bytes) in service_decoder_seeds() {
+    let seeds = service_decoder_seeds();
+    for (dir, name, bytes) in &seeds {
         let path = root().join("fuzz/seeds").join(dir).join(name);
         if bless {
             std::fs::create_dir_all(path.parent().expect("a seed directory")).expect("seed directory");
-            std::fs::write(&path, &bytes).expect("seed written");
+            std::fs::write(&path, bytes).expect("seed written");
         }
         let on_disk = std::fs::read(&path).unwrap_or_default();
-        assert!(on_disk == bytes, "{} is stale: rerun with COVRANK_BLESS=1", path.display());
+        assert!(on_disk == *bytes, "{} is stale: rerun with COVRANK_BLESS=1", path.display());
     }
-    use covrank_component::service::edge::{EdgeContext, decode_event, decode_grid};
+    use covrank_component::service::edge::{decode_event, decode_grid};
     use covrank_component::service::{journal, snapshot};
     use zerocopy::FromBytes;
-    let engine = bodies::fuzz_engine();
-    let ctx = EdgeContext { geometry: *engine.geometry(), instruments: engine.instruments().len() };
-    for (dir, name, bytes) in service_decoder_seeds() {
-        if dir == "wire_event" {
-            let (ev, _) = covrank_ipc_types::ObservationEvent::read_from_prefix(&bytes).expect("an event seed");
+    let ctx = bodies::context(&bodies::fuzz_engine());
+    for (dir, name, bytes) in &seeds {
+        if *dir == "wire_event" {
+            let (ev, _) = covrank_ipc_types::ObservationEvent::read_from_prefix(bytes).expect("an event seed");
             assert!(decode_event(&ev, &ctx).is_ok(), "{name} decodes");
-        } else if dir == "wire_grid" {
-            let (h, rest) = covrank_ipc_types::GridHeader::read_from_prefix(&bytes).expect("a grid seed");
-            let values: Vec<f32> = rest.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-            assert!(decode_grid(&h, &values, &ctx).is_ok(), "{name} decodes");
+        } else if *dir == "wire_grid" {
+            let (h, rest) = covrank_ipc_types::GridHeader::read_from_prefix(bytes).expect("a grid seed");
+            assert!(decode_grid(&h, &bodies::grid_values(rest), &ctx).is_ok(), "{name} decodes");
         }
     }
     let segment = std::fs::read(root().join("fuzz/seeds/journal/segment.log")).expect("journal seed");

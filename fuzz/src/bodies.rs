@@ -124,7 +124,8 @@ pub fn fuzz_engine() -> CoverageEngine {
     engine
 }
 
-fn context(engine: &CoverageEngine) -> EdgeContext {
+/// What the service's edge knows of `engine`.
+pub fn context(engine: &CoverageEngine) -> EdgeContext {
     EdgeContext { geometry: *RankingEngine::geometry(engine), instruments: RankingEngine::instruments(engine).len() }
 }
 
@@ -155,12 +156,18 @@ pub fn wire_event(data: &[u8]) {
     }
 }
 
+/// A grid sample's values: the bytes after its header as little-endian `f32`s (a last partial
+/// value dropped).
+pub fn grid_values(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+}
+
 /// The edge's grid decoder: a `GridHeader` (56 bytes), then little-endian `f32` values.
 pub fn wire_grid(data: &[u8]) {
     let mut engine = fuzz_engine();
     let ctx = context(&engine);
     let Ok((h, rest)) = wire::GridHeader::read_from_prefix(data) else { return };
-    let values: Vec<f32> = rest.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    let values = grid_values(rest);
     let Ok(event) = decode_grid(&h, &values, &ctx) else { return };
     let g = ctx.geometry;
     match &event {

@@ -276,7 +276,8 @@ fn shadow_crossings(
 
 /// [`cells`] with the const parameters a line's geometry allows: `carried`, no `P` needs the
 /// clamp; `inside`, no ridge crossing does; `on_ground`, the target height is 0 (the common
-/// case, which alone is specialised for it).
+/// case, which alone is specialised for it); and the line's `shadows` (from `SHADOW_FROM - 1`
+/// lines out).
 pub(super) fn run(
     (carried, inside, on_ground): (bool, bool, bool),
     p: &LineCells<'_>,
