@@ -673,6 +673,6 @@ fn sectors_answer_as_the_whole_box_on_the_real_dems() {
             split += usize::from(horizon::sector_windows(&t, &req).is_some());
         }
     }
-    // (the volcano's 87 x 61 cells split only where the eye leaves both parts a propagating box)
-    assert!(split >= 10, "only {split} of 18 requests ran as sectors");
+    // (every box here propagates, and every eye lies inside its window)
+    assert_eq!(split, 18, "only {split} of 18 requests ran as sectors");
 }

@@ -66,7 +66,9 @@ use super::rays::RayViewshed;
 use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
-use crate::engine::parallel::{Threads, Workers};
+use std::sync::Arc;
+
+use crate::engine::parallel::Threads;
 
 /// Cells this close to the eye along their major axis are answered exactly (few crossings).
 pub(super) const NEAR: Real = 3.0;
@@ -115,14 +117,17 @@ pub struct HorizonStats {
 /// four sectors, the window's quadrants around the eye's cell, each on its own scratch box: a
 /// cell's crossings, its posts `a` and `b` and their ridges all lie in the rectangle between the
 /// eye and the cell (and the eye's row and column), so each quadrant needs only its own cells
-/// and the eye's neighbours, and answers exactly as the whole box does (tested). Sectors whose
-/// box would go to the ray sweep are not split off.
+/// and the eye's neighbours, and answers exactly as the whole box does (tested). A sector
+/// propagates whatever its size (the whole box chose the propagation). The sectors go to as
+/// many groups as there are threads, balanced by their cells within range (largest first, each
+/// to the lightest group); the calling thread runs the heaviest group itself while the others
+/// go to helper threads, so a call waits for at most the hand-off to its helpers.
 #[derive(Debug, Clone)]
 pub struct ProductionViewshed {
-    /// where the sectors of a large viewshed run (serial: one box)
-    workers: Workers,
-    /// the sectors' scratch when they run in parallel
-    sectors: Vec<Sector>,
+    /// the threads that help the calling thread with the sectors of a large viewshed
+    helpers: Helpers,
+    /// the sector groups' scratch and answers (the first is the calling thread's)
+    groups: Vec<Group>,
     /// the viewshed for small boxes
     small: RayViewshed,
     /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
@@ -148,34 +153,92 @@ impl Default for ProductionViewshed {
     }
 }
 
-/// One sector of a viewshed split for threads: its scratch, its request, its answers.
-#[derive(Debug, Clone, Default)]
-struct Sector {
-    v: ProductionViewshed,
-    req: Option<ViewshedRequest>,
-    out: Vec<u8>,
+/// The threads that help the calling thread.
+#[derive(Debug, Clone)]
+enum Helpers {
+    /// none: the calling thread alone
+    None,
+    /// the rayon pool the caller runs in (the global one unless installed otherwise)
+    Ambient,
+    /// a pool of its own, one thread fewer than the threads asked for (the caller is one)
+    Pool(Arc<rayon::ThreadPool>),
 }
 
-/// A sector's box must reach this many cells (the smallest that propagates), so that it answers
-/// as the whole box does.
-const SECTOR_MIN: usize = SMALL_BOX;
+impl Helpers {
+    fn new(threads: Threads) -> Self {
+        let n = match threads {
+            Threads::All => return Helpers::Ambient,
+            Threads::Count(n) => n.get(),
+        };
+        if n == 1 {
+            return Helpers::None;
+        }
+        match rayon::ThreadPoolBuilder::new()
+            .num_threads(n - 1)
+            .thread_name(|i| format!("covrank-viewshed-{i}"))
+            .build()
+        {
+            Ok(pool) => Helpers::Pool(Arc::new(pool)),
+            Err(e) => {
+                tracing::warn!(threads = n, error = %e, "no viewshed helper threads; sectors run serially");
+                Helpers::None
+            }
+        }
+    }
+
+    /// The threads a viewshed runs on, the caller's included.
+    fn threads(&self) -> usize {
+        match self {
+            Helpers::None => 1,
+            Helpers::Ambient => rayon::current_num_threads().max(1),
+            Helpers::Pool(p) => p.current_num_threads() + 1,
+        }
+    }
+}
+
+/// One group of sectors, run on one thread: the scratch it reuses, and its sectors' requests
+/// and answers (the first `used`).
+#[derive(Debug, Clone, Default)]
+struct Group {
+    v: ProductionViewshed,
+    sectors: Vec<Sector>,
+    used: usize,
+}
+
+/// One sector of a viewshed split for threads: its request, its answers and their counters.
+#[derive(Debug, Clone)]
+struct Sector {
+    req: ViewshedRequest,
+    out: Vec<u8>,
+    stats: HorizonStats,
+}
+
+impl Group {
+    /// Answers the group's sectors, one after the other on this group's scratch.
+    fn run(&mut self, terrain: &Grid<f32>) {
+        for s in &mut self.sectors[..self.used] {
+            self.v.compute_part(terrain, &s.req, &mut s.out);
+            s.stats = self.v.stats;
+        }
+    }
+}
 
 impl ProductionViewshed {
     /// A viewshed with empty scratch, on the calling thread.
     pub fn new() -> Self {
-        Self::on(Workers::serial())
+        Self::on(Helpers::None)
     }
 
     /// A viewshed whose large windows run as sectors on `threads` (the same answers as
     /// [`ProductionViewshed::new`]; one thread is that).
     pub fn with_threads(threads: Threads) -> Self {
-        Self::on(Workers::new(threads))
+        Self::on(Helpers::new(threads))
     }
 
-    fn on(workers: Workers) -> Self {
+    fn on(helpers: Helpers) -> Self {
         Self {
-            workers,
-            sectors: Vec::new(),
+            helpers,
+            groups: Vec::new(),
             small: RayViewshed::new(),
             h_rows: Vec::new(),
             h_cols: Vec::new(),
@@ -256,78 +319,116 @@ fn scratch_box(terrain: &Grid<f32>, req: &ViewshedRequest, iw: &CellWindow) -> C
     CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 }
 }
 
-/// The window `w` cut at the eye's cell (its row and column going with the parts before them)
-/// into the quadrants (or halves) whose boxes all propagate; `None` when no cut gives two.
+/// The window cut at the eye's cell (its row and column going with the parts before them) into
+/// its quadrants (or halves, where the eye's row or column is the window's last or outside it),
+/// when the whole request propagates; `None` when its box goes to the ray sweep or no cut gives
+/// two parts. Each part propagates whatever its size (its cells answer as in the whole box).
 pub(super) fn sector_windows(terrain: &Grid<f32>, req: &ViewshedRequest) -> Option<Vec<CellWindow>> {
+    let iw = req.in_range_window()?;
+    if scratch_box(terrain, req, &iw).len() < SMALL_BOX {
+        return None;
+    }
     let w = req.window;
     let (orc, occ) = req.eye_cell(terrain);
     let row_cut = (orc >= w.row0 && orc + 1 < w.row_end()).then_some(orc + 1);
     let col_cut = (occ >= w.col0 && occ + 1 < w.col_end()).then_some(occ + 1);
-    let rows = |cut: Option<usize>| match cut {
+    if row_cut.is_none() && col_cut.is_none() {
+        return None;
+    }
+    let rows = match row_cut {
         Some(k) => vec![(w.row0, k - w.row0), (k, w.row_end() - k)],
         None => vec![(w.row0, w.rows)],
     };
-    let cols = |cut: Option<usize>| match cut {
+    let cols = match col_cut {
         Some(k) => vec![(w.col0, k - w.col0), (k, w.col_end() - k)],
         None => vec![(w.col0, w.cols)],
     };
-    // a part with no cell in range is all Beyond, which any box answers
-    let propagates = |part: &CellWindow| {
-        let sub = ViewshedRequest { window: *part, ..*req };
-        sub.in_range_window().is_none_or(|iw| scratch_box(terrain, &sub, &iw).len() >= SECTOR_MIN)
-    };
-    for (rc, cc) in [(row_cut, col_cut), (row_cut, None), (None, col_cut)] {
-        if rc.is_none() && cc.is_none() {
-            continue;
-        }
-        let parts: Vec<CellWindow> = rows(rc)
-            .into_iter()
-            .flat_map(|(row0, nr)| {
-                cols(cc).into_iter().map(move |(col0, nc)| CellWindow { row0, col0, rows: nr, cols: nc })
-            })
-            .collect();
-        if parts.iter().all(propagates) {
-            return Some(parts);
-        }
+    Some(
+        rows.into_iter()
+            .flat_map(|(row0, nr)| cols.iter().map(move |&(col0, nc)| CellWindow { row0, col0, rows: nr, cols: nc }))
+            .collect(),
+    )
+}
+
+/// The calling thread's group (`first`) run here, the others spawned to the helpers.
+fn run_groups<'a>(s: &rayon::Scope<'a>, terrain: &'a Grid<f32>, first: &'a mut Group, rest: &'a mut [Group]) {
+    for g in rest {
+        s.spawn(move |_| g.run(terrain));
     }
-    None
+    first.run(terrain);
 }
 
 impl ProductionViewshed {
-    /// The window as sectors, in parallel, each into its own buffer, then into `out`.
+    /// The window as sectors (`parts`), in groups balanced over the threads, each sector into its
+    /// own buffer, then into `out`.
     fn compute_sectors(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, parts: &[CellWindow], out: &mut [u8]) {
-        self.sectors.resize_with(parts.len(), Sector::default);
-        for (s, part) in self.sectors.iter_mut().zip(parts) {
-            s.req = Some(ViewshedRequest { window: *part, ..*req });
-            s.out.resize(part.len(), 0);
+        let n = self.helpers.threads().clamp(1, parts.len());
+        if self.groups.len() < n {
+            self.groups.resize_with(n, Group::default);
         }
-        let sectors = &mut self.sectors;
-        self.workers.install(|| {
-            use rayon::prelude::*;
-            sectors.par_iter_mut().for_each(|s| {
-                if let Some(r) = &s.req {
-                    // (checked by the caller: every part lies in its window)
-                    let done = s.v.compute(terrain, r, &mut s.out);
-                    debug_assert!(done.is_ok(), "a sector of a checked request: {done:?}");
+        let groups = &mut self.groups[..n];
+        for g in groups.iter_mut() {
+            g.used = 0;
+        }
+        // the parts by their cells that can be within range, largest first, each to the group
+        // with the fewest so far
+        let weight = |p: &CellWindow| ViewshedRequest { window: *p, ..*req }.in_range_window().map_or(0, |w| w.len());
+        let mut order: Vec<(usize, CellWindow)> = parts.iter().map(|p| (weight(p), *p)).collect();
+        order.sort_by_key(|&(wt, _)| std::cmp::Reverse(wt));
+        let mut load = vec![0usize; n];
+        for (wt, part) in order {
+            let gi = (0..n).min_by_key(|&i| load[i]).unwrap_or(0);
+            load[gi] += wt;
+            let g = &mut groups[gi];
+            let sub = ViewshedRequest { window: part, ..*req };
+            if g.used == g.sectors.len() {
+                g.sectors.push(Sector { req: sub, out: Vec::new(), stats: HorizonStats::default() });
+            } else {
+                g.sectors[g.used].req = sub;
+            }
+            g.sectors[g.used].out.resize(part.len(), 0);
+            g.used += 1;
+        }
+        // the calling thread takes the heaviest group: it waits for the helpers only when they
+        // started late
+        let heaviest = (0..n).max_by_key(|&i| (load[i], std::cmp::Reverse(i))).unwrap_or(0);
+        groups.swap(0, heaviest);
+        if let Some((first, rest)) = groups.split_first_mut() {
+            match &self.helpers {
+                Helpers::None => {
+                    first.run(terrain);
+                    rest.iter_mut().for_each(|g| g.run(terrain));
                 }
-            });
-        });
+                Helpers::Ambient => rayon::in_place_scope(|s| run_groups(s, terrain, first, rest)),
+                Helpers::Pool(pool) => pool.in_place_scope(|s| run_groups(s, terrain, first, rest)),
+            }
+        }
         let w = req.window;
         let mut stats = HorizonStats::default();
-        for s in &self.sectors {
-            let Some(r) = &s.req else { continue };
-            let p = r.window;
+        for s in groups.iter().flat_map(|g| &g.sectors[..g.used]) {
+            let p = s.req.window;
             for (i, row) in s.out.chunks_exact(p.cols).enumerate() {
                 let at = (p.row0 - w.row0 + i) * w.cols + p.col0 - w.col0;
                 out[at..at + p.cols].copy_from_slice(row);
             }
-            let st = s.v.stats;
-            stats.propagated += st.propagated;
-            stats.cells += st.cells;
-            stats.exact += st.exact;
-            stats.retested += st.retested;
+            stats.propagated += s.stats.propagated;
+            stats.cells += s.stats.cells;
+            stats.exact += s.stats.exact;
+            stats.retested += s.stats.retested;
         }
         self.stats = stats;
+    }
+
+    /// A sector of a request checked as a whole: its cells in range propagated whatever the size
+    /// of its box.
+    fn compute_part(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) {
+        match req.in_range_window() {
+            Some(iw) => self.propagate(terrain, req, &iw, out),
+            None => {
+                out.fill(Visibility::Beyond.code());
+                self.stats = HorizonStats::default();
+            }
+        }
     }
 }
 
@@ -341,23 +442,31 @@ impl Viewshed for ProductionViewshed {
             self.stats = HorizonStats::default();
             return Ok(());
         };
-        if !self.workers.is_serial()
+        if !matches!(self.helpers, Helpers::None)
             && let Some(parts) = sector_windows(terrain, req)
         {
             self.compute_sectors(terrain, req, &parts, out);
             return Ok(());
         }
-        let (w, o) = (req.window, req.origin);
-        // the observer's cell (inside: checked)
-        let (orc, occ) = req.eye_cell(terrain);
-        let b = scratch_box(terrain, req, &iw);
-        let (r0, c0) = (b.row0, b.col0);
-        if b.len() < SMALL_BOX {
+        if scratch_box(terrain, req, &iw).len() < SMALL_BOX {
             self.small.compute(terrain, req, out)?;
             let st = self.small.stats();
             self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact, retested: 0 };
             return Ok(());
         }
+        self.propagate(terrain, req, &iw, out);
+        Ok(())
+    }
+}
+
+impl ProductionViewshed {
+    /// The propagation over the box of a checked request whose cells in range are `iw`.
+    fn propagate(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, iw: &CellWindow, out: &mut [u8]) {
+        let (w, o) = (req.window, req.origin);
+        // the observer's cell (inside: checked)
+        let (orc, occ) = req.eye_cell(terrain);
+        let b = scratch_box(terrain, req, iw);
+        let (r0, c0) = (b.row0, b.col0);
         let (br, bc) = (b.rows, b.cols);
         // the box's heights (over the eye) and ridges in both layouts; each line fills what is
         // read of it when it is reached, so nothing here is initialised
@@ -436,6 +545,5 @@ impl Viewshed for ProductionViewshed {
             row_out[c_hi + 1 - w.col0..].fill(beyond);
             self.stats.cells += c_hi - c_lo + 1;
         }
-        Ok(())
     }
 }
