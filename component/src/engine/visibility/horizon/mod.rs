@@ -350,6 +350,30 @@ pub(super) fn sector_windows(terrain: &Grid<f32>, req: &ViewshedRequest) -> Opti
     )
 }
 
+/// For two threads: the quadrants `(cells, window)` (in the order of [`sector_windows`]) joined
+/// into two halves, when one of the two cuts leaves the larger half at most 6 % above the best
+/// grouping of the quadrants (a half has half the lines of its two quadrants to set up, and
+/// longer ones); `None` otherwise (or when the parts are not four quadrants).
+fn balanced_halves(q: &[(usize, CellWindow)]) -> Option<[(usize, CellWindow); 2]> {
+    let &[(w0, q0), (w1, q1), (w2, q2), (w3, q3)] = q else { return None };
+    let total = w0 + w1 + w2 + w3;
+    // the best grouping of the four into two: each subset with the first quadrant against the rest
+    let best = [w0, w0 + w1, w0 + w2, w0 + w3, w0 + w1 + w2, w0 + w1 + w3, w0 + w2 + w3, total]
+        .into_iter()
+        .map(|a| a.max(total - a))
+        .min()
+        .unwrap_or(total);
+    let join = |a: CellWindow, b: CellWindow, side_by_side: bool| {
+        if side_by_side { CellWindow { cols: a.cols + b.cols, ..a } } else { CellWindow { rows: a.rows + b.rows, ..a } }
+    };
+    // the row cut (top: 0 and 1) and the column cut (left: 0 and 2)
+    let rows = [(w0 + w1, join(q0, q1, true)), (w2 + w3, join(q2, q3, true))];
+    let cols = [(w0 + w2, join(q0, q2, false)), (w1 + w3, join(q1, q3, false))];
+    let larger = |h: &[(usize, CellWindow); 2]| h[0].0.max(h[1].0);
+    let halves = if larger(&rows) <= larger(&cols) { rows } else { cols };
+    (larger(&halves) * 100 <= best * 106).then_some(halves)
+}
+
 /// The calling thread's group (`first`) run here, the others spawned to the helpers.
 fn run_groups<'a>(s: &rayon::Scope<'a>, terrain: &'a Grid<f32>, first: &'a mut Group, rest: &'a mut [Group]) {
     for g in rest {
@@ -374,6 +398,11 @@ impl ProductionViewshed {
         // with the fewest so far
         let weight = |p: &CellWindow| ViewshedRequest { window: *p, ..*req }.in_range_window().map_or(0, |w| w.len());
         let mut order: Vec<(usize, CellWindow)> = parts.iter().map(|p| (weight(p), *p)).collect();
+        if n == 2
+            && let Some(halves) = balanced_halves(&order)
+        {
+            order = halves.to_vec();
+        }
         order.sort_by_key(|&(wt, _)| std::cmp::Reverse(wt));
         let mut load = vec![0usize; n];
         for (wt, part) in order {
