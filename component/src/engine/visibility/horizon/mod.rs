@@ -66,7 +66,8 @@ use super::rays::RayViewshed;
 use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use crate::engine::parallel::Threads;
 
@@ -118,16 +119,19 @@ pub struct HorizonStats {
 /// cell's crossings, its posts `a` and `b` and their ridges all lie in the rectangle between the
 /// eye and the cell (and the eye's row and column), so each quadrant needs only its own cells
 /// and the eye's neighbours, and answers exactly as the whole box does (tested). A sector
-/// propagates whatever its size (the whole box chose the propagation). The sectors go to as
-/// many groups as there are threads, balanced by their cells within range (largest first, each
-/// to the lightest group); the calling thread runs the heaviest group itself while the others
-/// go to helper threads, so a call waits for at most the hand-off to its helpers.
+/// propagates whatever its size (the whole box chose the propagation). On two threads two
+/// quadrants that together form a half are joined when that balances about as well. The
+/// sectors are taken largest first by whichever thread is free: the calling thread starts at
+/// once with the largest while helper threads join as they wake, so a late helper costs no more
+/// than the sector it took.
 #[derive(Debug, Clone)]
 pub struct ProductionViewshed {
     /// the threads that help the calling thread with the sectors of a large viewshed
     helpers: Helpers,
-    /// the sector groups' scratch and answers (the first is the calling thread's)
-    groups: Vec<Group>,
+    /// each thread's scratch for the sectors of a large viewshed (the calling thread's first)
+    scratch: Vec<Shared<ProductionViewshed>>,
+    /// the sectors' requests and answers
+    sectors: Vec<Shared<Sector>>,
     /// the viewshed for small boxes
     small: RayViewshed,
     /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
@@ -196,31 +200,34 @@ impl Helpers {
     }
 }
 
-/// One group of sectors, run on one thread: the scratch it reuses, and its sectors' requests
-/// and answers (the first `used`).
-#[derive(Debug, Clone, Default)]
-struct Group {
-    v: ProductionViewshed,
-    sectors: Vec<Sector>,
-    used: usize,
+/// Scratch shared with the helper threads: one lock, held by one thread at a time (never
+/// contended but at a sector's hand-over).
+#[derive(Debug, Default)]
+struct Shared<T>(Mutex<T>);
+
+impl<T: Clone> Clone for Shared<T> {
+    fn clone(&self) -> Self {
+        Shared(Mutex::new(self.lock().clone()))
+    }
+}
+
+impl<T> Shared<T> {
+    /// (a panic elsewhere while holding it leaves scratch, which every call overwrites)
+    fn lock(&self) -> MutexGuard<'_, T> {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn get_mut(&mut self) -> &mut T {
+        self.0.get_mut().unwrap_or_else(PoisonError::into_inner)
+    }
 }
 
 /// One sector of a viewshed split for threads: its request, its answers and their counters.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 struct Sector {
-    req: ViewshedRequest,
+    req: Option<ViewshedRequest>,
     out: Vec<u8>,
     stats: HorizonStats,
-}
-
-impl Group {
-    /// Answers the group's sectors, one after the other on this group's scratch.
-    fn run(&mut self, terrain: &Grid<f32>) {
-        for s in &mut self.sectors[..self.used] {
-            self.v.compute_part(terrain, &s.req, &mut s.out);
-            s.stats = self.v.stats;
-        }
-    }
 }
 
 impl ProductionViewshed {
@@ -238,7 +245,8 @@ impl ProductionViewshed {
     fn on(helpers: Helpers) -> Self {
         Self {
             helpers,
-            groups: Vec::new(),
+            scratch: Vec::new(),
+            sectors: Vec::new(),
             small: RayViewshed::new(),
             h_rows: Vec::new(),
             h_cols: Vec::new(),
@@ -374,68 +382,80 @@ fn balanced_halves(q: &[(usize, CellWindow)]) -> Option<[(usize, CellWindow); 2]
     (larger(&halves) * 100 <= best * 106).then_some(halves)
 }
 
-/// The calling thread's group (`first`) run here, the others spawned to the helpers.
-fn run_groups<'a>(s: &rayon::Scope<'a>, terrain: &'a Grid<f32>, first: &'a mut Group, rest: &'a mut [Group]) {
-    for g in rest {
-        s.spawn(move |_| g.run(terrain));
+/// The sectors, largest first, each taken by the first thread free: helpers spawned with their
+/// scratch (`scratch[1..]`), the calling thread at once with `scratch[0]`.
+fn run_sectors<'a>(
+    s: &rayon::Scope<'a>,
+    terrain: &'a Grid<f32>,
+    scratch: &'a [Shared<ProductionViewshed>],
+    sectors: &'a [Shared<Sector>],
+    next: &'a AtomicUsize,
+) {
+    let work = move |v: &Shared<ProductionViewshed>| {
+        let mut v = v.lock();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(sector) = sectors.get(i) else { break };
+            let mut sector = sector.lock();
+            let Sector { req, out, stats } = &mut *sector;
+            if let Some(req) = req {
+                v.compute_part(terrain, req, out);
+                *stats = v.stats;
+            }
+        }
+    };
+    for v in scratch.iter().skip(1) {
+        s.spawn(move |_| work(v));
     }
-    first.run(terrain);
+    if let Some(v) = scratch.first() {
+        work(v);
+    }
 }
 
 impl ProductionViewshed {
-    /// The window as sectors (`parts`), in groups balanced over the threads, each sector into its
-    /// own buffer, then into `out`.
+    /// The window as sectors (`parts`, at most four), largest first on the threads as they come
+    /// free, each into its own buffer, then into `out`.
     fn compute_sectors(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, parts: &[CellWindow], out: &mut [u8]) {
         let n = self.helpers.threads().clamp(1, parts.len());
-        if self.groups.len() < n {
-            self.groups.resize_with(n, Group::default);
-        }
-        let groups = &mut self.groups[..n];
-        for g in groups.iter_mut() {
-            g.used = 0;
-        }
-        // the parts by their cells that can be within range, largest first, each to the group
-        // with the fewest so far
+        // the parts by their cells that can be within range
         let weight = |p: &CellWindow| ViewshedRequest { window: *p, ..*req }.in_range_window().map_or(0, |w| w.len());
-        let mut order: Vec<(usize, CellWindow)> = parts.iter().map(|p| (weight(p), *p)).collect();
-        if n == 2
-            && let Some(halves) = balanced_halves(&order)
-        {
-            order = halves.to_vec();
+        let mut order = [(0, CellWindow { row0: 0, col0: 0, rows: 0, cols: 0 }); 4];
+        let m = parts.len().min(4);
+        for (o, p) in order.iter_mut().zip(parts) {
+            *o = (weight(p), *p);
         }
+        let m = match (n, balanced_halves(&order[..m])) {
+            (2, Some(halves)) => {
+                order[..2].copy_from_slice(&halves);
+                2
+            }
+            _ => m,
+        };
+        let order = &mut order[..m];
         order.sort_by_key(|&(wt, _)| std::cmp::Reverse(wt));
-        let mut load = vec![0usize; n];
-        for (wt, part) in order {
-            let gi = (0..n).min_by_key(|&i| load[i]).unwrap_or(0);
-            load[gi] += wt;
-            let g = &mut groups[gi];
-            let sub = ViewshedRequest { window: part, ..*req };
-            if g.used == g.sectors.len() {
-                g.sectors.push(Sector { req: sub, out: Vec::new(), stats: HorizonStats::default() });
-            } else {
-                g.sectors[g.used].req = sub;
-            }
-            g.sectors[g.used].out.resize(part.len(), 0);
-            g.used += 1;
+        if self.scratch.len() < n {
+            self.scratch.resize_with(n, Shared::default);
         }
-        // the calling thread takes the heaviest group: it waits for the helpers only when they
-        // started late
-        let heaviest = (0..n).max_by_key(|&i| (load[i], std::cmp::Reverse(i))).unwrap_or(0);
-        groups.swap(0, heaviest);
-        if let Some((first, rest)) = groups.split_first_mut() {
-            match &self.helpers {
-                Helpers::None => {
-                    first.run(terrain);
-                    rest.iter_mut().for_each(|g| g.run(terrain));
-                }
-                Helpers::Ambient => rayon::in_place_scope(|s| run_groups(s, terrain, first, rest)),
-                Helpers::Pool(pool) => pool.in_place_scope(|s| run_groups(s, terrain, first, rest)),
-            }
+        if self.sectors.len() < m {
+            self.sectors.resize_with(m, Shared::default);
+        }
+        for (s, &(_, part)) in self.sectors.iter_mut().zip(order.iter()) {
+            let s = s.get_mut();
+            s.req = Some(ViewshedRequest { window: part, ..*req });
+            s.out.resize(part.len(), 0);
+        }
+        let (scratch, sectors, next) = (&self.scratch[..n], &self.sectors[..m], AtomicUsize::new(0));
+        match &self.helpers {
+            Helpers::None => rayon::in_place_scope(|s| run_sectors(s, terrain, &scratch[..1], sectors, &next)),
+            Helpers::Ambient => rayon::in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
+            Helpers::Pool(pool) => pool.in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
         }
         let w = req.window;
         let mut stats = HorizonStats::default();
-        for s in groups.iter().flat_map(|g| &g.sectors[..g.used]) {
-            let p = s.req.window;
+        for s in &mut self.sectors[..m] {
+            let s = s.get_mut();
+            let Some(r) = &s.req else { continue };
+            let p = r.window;
             for (i, row) in s.out.chunks_exact(p.cols).enumerate() {
                 let at = (p.row0 - w.row0 + i) * w.cols + p.col0 - w.col0;
                 out[at..at + p.cols].copy_from_slice(row);
