@@ -193,9 +193,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         if let &[h0, h1, ..] = rw {
             let h = if rg < ON_POST { h0 } else { h0 + rg * (h1 - h0) };
             let v = h * last_ridge.scale;
-            if v > best {
-                (best, best_t) = (v, last_ridge.t32.to_bits());
-            }
+            (best, best_t) = higher((best, best_t), (v, last_ridge.t32.to_bits()));
         }
         if f >= ON_POST && t_b != t_a {
             if t_b != b_t {
@@ -205,9 +203,7 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
             }
             if b_ridge.line != last_ridge.line {
                 let v = b_ridge.crossing(g, dn());
-                if v > best {
-                    (best, best_t) = (v, b_ridge.t32.to_bits());
-                }
+                (best, best_t) = higher((best, best_t), (v, b_ridge.t32.to_bits()));
             }
         }
         if CARRY_P {
@@ -236,6 +232,14 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
         *t_out = f32::from_bits(if SHADOWS && !visible { best_t | HIDDEN } else { best_t });
         *code_out = code_of(visible);
     }
+}
+
+/// `new` if its slope is above `best`'s (a NaN's is not), else `best`: two selects, not a branch
+/// (which crossing is higher is as irregular as the terrain).
+#[inline(always)]
+fn higher(best: (Real, u32), new: (Real, u32)) -> (Real, u32) {
+    let above = new.0 > best.0;
+    (if above { new.0 } else { best.0 }, if above { new.1 } else { best.1 })
 }
 
 /// The highest of `best` and the crossings of a cell's segment (minor offset `dn`) with the
