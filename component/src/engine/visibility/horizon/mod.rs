@@ -66,7 +66,10 @@ use super::rays::RayViewshed;
 use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
-use crate::engine::parallel::{Threads, Workers};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+
+use crate::engine::parallel::Threads;
 
 /// Cells this close to the eye along their major axis are answered exactly (few crossings).
 pub(super) const NEAR: Real = 3.0;
@@ -115,14 +118,20 @@ pub struct HorizonStats {
 /// four sectors, the window's quadrants around the eye's cell, each on its own scratch box: a
 /// cell's crossings, its posts `a` and `b` and their ridges all lie in the rectangle between the
 /// eye and the cell (and the eye's row and column), so each quadrant needs only its own cells
-/// and the eye's neighbours, and answers exactly as the whole box does (tested). Sectors whose
-/// box would go to the ray sweep are not split off.
+/// and the eye's neighbours, and answers exactly as the whole box does (tested). A sector
+/// propagates whatever its size (the whole box chose the propagation). On two threads two
+/// quadrants that together form a half are joined when that balances about as well. The
+/// sectors are taken largest first by whichever thread is free: the calling thread starts at
+/// once with the largest while helper threads join as they wake, so a late helper costs no more
+/// than the sector it took.
 #[derive(Debug, Clone)]
 pub struct ProductionViewshed {
-    /// where the sectors of a large viewshed run (serial: one box)
-    workers: Workers,
-    /// the sectors' scratch when they run in parallel
-    sectors: Vec<Sector>,
+    /// the threads that help the calling thread with the sectors of a large viewshed
+    helpers: Helpers,
+    /// each thread's scratch for the sectors of a large viewshed (the calling thread's first)
+    scratch: Vec<Shared<ProductionViewshed>>,
+    /// the sectors' requests and answers
+    sectors: Vec<Shared<Sector>>,
     /// the viewshed for small boxes
     small: RayViewshed,
     /// the scratch box's heights over the eye (`h - z`, widened once: the loop neither converts
@@ -148,33 +157,95 @@ impl Default for ProductionViewshed {
     }
 }
 
-/// One sector of a viewshed split for threads: its scratch, its request, its answers.
-#[derive(Debug, Clone, Default)]
-struct Sector {
-    v: ProductionViewshed,
-    req: Option<ViewshedRequest>,
-    out: Vec<u8>,
+/// The threads that help the calling thread.
+#[derive(Debug, Clone)]
+enum Helpers {
+    /// none: the calling thread alone
+    None,
+    /// the rayon pool the caller runs in (the global one unless installed otherwise)
+    Ambient,
+    /// a pool of its own, one thread fewer than the threads asked for (the caller is one)
+    Pool(Arc<rayon::ThreadPool>),
 }
 
-/// A sector's box must reach this many cells (the smallest that propagates), so that it answers
-/// as the whole box does.
-const SECTOR_MIN: usize = SMALL_BOX;
+impl Helpers {
+    fn new(threads: Threads) -> Self {
+        let n = match threads {
+            Threads::All => return Helpers::Ambient,
+            Threads::Count(n) => n.get(),
+        };
+        if n == 1 {
+            return Helpers::None;
+        }
+        match rayon::ThreadPoolBuilder::new()
+            .num_threads(n - 1)
+            .thread_name(|i| format!("covrank-viewshed-{i}"))
+            .build()
+        {
+            Ok(pool) => Helpers::Pool(Arc::new(pool)),
+            Err(e) => {
+                tracing::warn!(threads = n, error = %e, "no viewshed helper threads; sectors run serially");
+                Helpers::None
+            }
+        }
+    }
+
+    /// The threads a viewshed runs on, the caller's included.
+    fn threads(&self) -> usize {
+        match self {
+            Helpers::None => 1,
+            Helpers::Ambient => rayon::current_num_threads().max(1),
+            Helpers::Pool(p) => p.current_num_threads() + 1,
+        }
+    }
+}
+
+/// Scratch shared with the helper threads: one lock, held by one thread at a time (never
+/// contended but at a sector's hand-over).
+#[derive(Debug, Default)]
+struct Shared<T>(Mutex<T>);
+
+impl<T: Clone> Clone for Shared<T> {
+    fn clone(&self) -> Self {
+        Shared(Mutex::new(self.lock().clone()))
+    }
+}
+
+impl<T> Shared<T> {
+    /// (a panic elsewhere while holding it leaves scratch, which every call overwrites)
+    fn lock(&self) -> MutexGuard<'_, T> {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn get_mut(&mut self) -> &mut T {
+        self.0.get_mut().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// One sector of a viewshed split for threads: its request, its answers and their counters.
+#[derive(Debug, Clone, Default)]
+struct Sector {
+    req: Option<ViewshedRequest>,
+    out: Vec<u8>,
+    stats: HorizonStats,
+}
 
 impl ProductionViewshed {
     /// A viewshed with empty scratch, on the calling thread.
     pub fn new() -> Self {
-        Self::on(Workers::serial())
+        Self::on(Helpers::None)
     }
 
     /// A viewshed whose large windows run as sectors on `threads` (the same answers as
     /// [`ProductionViewshed::new`]; one thread is that).
     pub fn with_threads(threads: Threads) -> Self {
-        Self::on(Workers::new(threads))
+        Self::on(Helpers::new(threads))
     }
 
-    fn on(workers: Workers) -> Self {
+    fn on(helpers: Helpers) -> Self {
         Self {
-            workers,
+            helpers,
+            scratch: Vec::new(),
             sectors: Vec::new(),
             small: RayViewshed::new(),
             h_rows: Vec::new(),
@@ -256,78 +327,157 @@ fn scratch_box(terrain: &Grid<f32>, req: &ViewshedRequest, iw: &CellWindow) -> C
     CellWindow { row0: r0, col0: c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 }
 }
 
-/// The window `w` cut at the eye's cell (its row and column going with the parts before them)
-/// into the quadrants (or halves) whose boxes all propagate; `None` when no cut gives two.
+/// The window cut at the eye's cell (its row and column going with the parts before them) into
+/// its quadrants (or halves, where the eye's row or column is the window's last or outside it),
+/// when the whole request propagates; `None` when its box goes to the ray sweep or no cut gives
+/// two parts. Each part propagates whatever its size (its cells answer as in the whole box).
 pub(super) fn sector_windows(terrain: &Grid<f32>, req: &ViewshedRequest) -> Option<Vec<CellWindow>> {
+    let iw = req.in_range_window()?;
+    if scratch_box(terrain, req, &iw).len() < SMALL_BOX {
+        return None;
+    }
     let w = req.window;
     let (orc, occ) = req.eye_cell(terrain);
     let row_cut = (orc >= w.row0 && orc + 1 < w.row_end()).then_some(orc + 1);
     let col_cut = (occ >= w.col0 && occ + 1 < w.col_end()).then_some(occ + 1);
-    let rows = |cut: Option<usize>| match cut {
+    if row_cut.is_none() && col_cut.is_none() {
+        return None;
+    }
+    let rows = match row_cut {
         Some(k) => vec![(w.row0, k - w.row0), (k, w.row_end() - k)],
         None => vec![(w.row0, w.rows)],
     };
-    let cols = |cut: Option<usize>| match cut {
+    let cols = match col_cut {
         Some(k) => vec![(w.col0, k - w.col0), (k, w.col_end() - k)],
         None => vec![(w.col0, w.cols)],
     };
-    // a part with no cell in range is all Beyond, which any box answers
-    let propagates = |part: &CellWindow| {
-        let sub = ViewshedRequest { window: *part, ..*req };
-        sub.in_range_window().is_none_or(|iw| scratch_box(terrain, &sub, &iw).len() >= SECTOR_MIN)
+    Some(
+        rows.into_iter()
+            .flat_map(|(row0, nr)| cols.iter().map(move |&(col0, nc)| CellWindow { row0, col0, rows: nr, cols: nc }))
+            .collect(),
+    )
+}
+
+/// For two threads: the quadrants `(cells, window)` (in the order of [`sector_windows`]) joined
+/// into two halves, when one of the two cuts leaves the larger half at most 6 % above the best
+/// grouping of the quadrants (a half has half the lines of its two quadrants to set up, and
+/// longer ones); `None` otherwise (or when the parts are not four quadrants).
+fn balanced_halves(q: &[(usize, CellWindow)]) -> Option<[(usize, CellWindow); 2]> {
+    let &[(w0, q0), (w1, q1), (w2, q2), (w3, q3)] = q else { return None };
+    let total = w0 + w1 + w2 + w3;
+    // the best grouping of the four into two: each subset with the first quadrant against the rest
+    let best = [w0, w0 + w1, w0 + w2, w0 + w3, w0 + w1 + w2, w0 + w1 + w3, w0 + w2 + w3, total]
+        .into_iter()
+        .map(|a| a.max(total - a))
+        .min()
+        .unwrap_or(total);
+    let join = |a: CellWindow, b: CellWindow, side_by_side: bool| {
+        if side_by_side { CellWindow { cols: a.cols + b.cols, ..a } } else { CellWindow { rows: a.rows + b.rows, ..a } }
     };
-    for (rc, cc) in [(row_cut, col_cut), (row_cut, None), (None, col_cut)] {
-        if rc.is_none() && cc.is_none() {
-            continue;
+    // the row cut (top: 0 and 1) and the column cut (left: 0 and 2)
+    let rows = [(w0 + w1, join(q0, q1, true)), (w2 + w3, join(q2, q3, true))];
+    let cols = [(w0 + w2, join(q0, q2, false)), (w1 + w3, join(q1, q3, false))];
+    let larger = |h: &[(usize, CellWindow); 2]| h[0].0.max(h[1].0);
+    let halves = if larger(&rows) <= larger(&cols) { rows } else { cols };
+    (larger(&halves) * 100 <= best * 106).then_some(halves)
+}
+
+/// The sectors, largest first, each taken by the first thread free: helpers spawned with their
+/// scratch (`scratch[1..]`), the calling thread at once with `scratch[0]`.
+fn run_sectors<'a>(
+    s: &rayon::Scope<'a>,
+    terrain: &'a Grid<f32>,
+    scratch: &'a [Shared<ProductionViewshed>],
+    sectors: &'a [Shared<Sector>],
+    next: &'a AtomicUsize,
+) {
+    let work = move |v: &Shared<ProductionViewshed>| {
+        let mut v = v.lock();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(sector) = sectors.get(i) else { break };
+            let mut sector = sector.lock();
+            let Sector { req, out, stats } = &mut *sector;
+            if let Some(req) = req {
+                v.compute_part(terrain, req, out);
+                *stats = v.stats;
+            }
         }
-        let parts: Vec<CellWindow> = rows(rc)
-            .into_iter()
-            .flat_map(|(row0, nr)| {
-                cols(cc).into_iter().map(move |(col0, nc)| CellWindow { row0, col0, rows: nr, cols: nc })
-            })
-            .collect();
-        if parts.iter().all(propagates) {
-            return Some(parts);
-        }
+    };
+    for v in scratch.iter().skip(1) {
+        s.spawn(move |_| work(v));
     }
-    None
+    if let Some(v) = scratch.first() {
+        work(v);
+    }
 }
 
 impl ProductionViewshed {
-    /// The window as sectors, in parallel, each into its own buffer, then into `out`.
+    /// The window as sectors (`parts`, at most four), largest first on the threads as they come
+    /// free, each into its own buffer, then into `out`.
     fn compute_sectors(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, parts: &[CellWindow], out: &mut [u8]) {
-        self.sectors.resize_with(parts.len(), Sector::default);
-        for (s, part) in self.sectors.iter_mut().zip(parts) {
-            s.req = Some(ViewshedRequest { window: *part, ..*req });
+        let n = self.helpers.threads().clamp(1, parts.len());
+        // the parts by their cells that can be within range
+        let weight = |p: &CellWindow| ViewshedRequest { window: *p, ..*req }.in_range_window().map_or(0, |w| w.len());
+        let mut order = [(0, CellWindow { row0: 0, col0: 0, rows: 0, cols: 0 }); 4];
+        let m = parts.len().min(4);
+        for (o, p) in order.iter_mut().zip(parts) {
+            *o = (weight(p), *p);
+        }
+        let m = match (n, balanced_halves(&order[..m])) {
+            (2, Some(halves)) => {
+                order[..2].copy_from_slice(&halves);
+                2
+            }
+            _ => m,
+        };
+        let order = &mut order[..m];
+        order.sort_by_key(|&(wt, _)| std::cmp::Reverse(wt));
+        if self.scratch.len() < n {
+            self.scratch.resize_with(n, Shared::default);
+        }
+        if self.sectors.len() < m {
+            self.sectors.resize_with(m, Shared::default);
+        }
+        for (s, &(_, part)) in self.sectors.iter_mut().zip(order.iter()) {
+            let s = s.get_mut();
+            s.req = Some(ViewshedRequest { window: part, ..*req });
             s.out.resize(part.len(), 0);
         }
-        let sectors = &mut self.sectors;
-        self.workers.install(|| {
-            use rayon::prelude::*;
-            sectors.par_iter_mut().for_each(|s| {
-                if let Some(r) = &s.req {
-                    // (checked by the caller: every part lies in its window)
-                    let done = s.v.compute(terrain, r, &mut s.out);
-                    debug_assert!(done.is_ok(), "a sector of a checked request: {done:?}");
-                }
-            });
-        });
+        let (scratch, sectors, next) = (&self.scratch[..n], &self.sectors[..m], AtomicUsize::new(0));
+        match &self.helpers {
+            Helpers::None => rayon::in_place_scope(|s| run_sectors(s, terrain, &scratch[..1], sectors, &next)),
+            Helpers::Ambient => rayon::in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
+            Helpers::Pool(pool) => pool.in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
+        }
         let w = req.window;
         let mut stats = HorizonStats::default();
-        for s in &self.sectors {
+        for s in &mut self.sectors[..m] {
+            let s = s.get_mut();
             let Some(r) = &s.req else { continue };
             let p = r.window;
             for (i, row) in s.out.chunks_exact(p.cols).enumerate() {
                 let at = (p.row0 - w.row0 + i) * w.cols + p.col0 - w.col0;
                 out[at..at + p.cols].copy_from_slice(row);
             }
-            let st = s.v.stats;
-            stats.propagated += st.propagated;
-            stats.cells += st.cells;
-            stats.exact += st.exact;
-            stats.retested += st.retested;
+            stats.propagated += s.stats.propagated;
+            stats.cells += s.stats.cells;
+            stats.exact += s.stats.exact;
+            stats.retested += s.stats.retested;
         }
         self.stats = stats;
+    }
+
+    /// A sector of a request checked as a whole: its cells in range propagated whatever the size
+    /// of its box.
+    fn compute_part(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, out: &mut [u8]) {
+        match req.in_range_window() {
+            Some(iw) => self.propagate(terrain, req, &iw, out),
+            None => {
+                out.fill(Visibility::Beyond.code());
+                self.stats = HorizonStats::default();
+            }
+        }
     }
 }
 
@@ -341,23 +491,31 @@ impl Viewshed for ProductionViewshed {
             self.stats = HorizonStats::default();
             return Ok(());
         };
-        if !self.workers.is_serial()
+        if !matches!(self.helpers, Helpers::None)
             && let Some(parts) = sector_windows(terrain, req)
         {
             self.compute_sectors(terrain, req, &parts, out);
             return Ok(());
         }
-        let (w, o) = (req.window, req.origin);
-        // the observer's cell (inside: checked)
-        let (orc, occ) = req.eye_cell(terrain);
-        let b = scratch_box(terrain, req, &iw);
-        let (r0, c0) = (b.row0, b.col0);
-        if b.len() < SMALL_BOX {
+        if scratch_box(terrain, req, &iw).len() < SMALL_BOX {
             self.small.compute(terrain, req, out)?;
             let st = self.small.stats();
             self.stats = HorizonStats { propagated: 0, cells: st.cells, exact: st.exact, retested: 0 };
             return Ok(());
         }
+        self.propagate(terrain, req, &iw, out);
+        Ok(())
+    }
+}
+
+impl ProductionViewshed {
+    /// The propagation over the box of a checked request whose cells in range are `iw`.
+    fn propagate(&mut self, terrain: &Grid<f32>, req: &ViewshedRequest, iw: &CellWindow, out: &mut [u8]) {
+        let (w, o) = (req.window, req.origin);
+        // the observer's cell (inside: checked)
+        let (orc, occ) = req.eye_cell(terrain);
+        let b = scratch_box(terrain, req, iw);
+        let (r0, c0) = (b.row0, b.col0);
         let (br, bc) = (b.rows, b.cols);
         // the box's heights (over the eye) and ridges in both layouts; each line fills what is
         // read of it when it is reached, so nothing here is initialised
@@ -436,6 +594,5 @@ impl Viewshed for ProductionViewshed {
             row_out[c_hi + 1 - w.col0..].fill(beyond);
             self.stats.cells += c_hi - c_lo + 1;
         }
-        Ok(())
     }
 }
