@@ -298,6 +298,13 @@
 // [`RankingHeader::flags`]: `suggested_shed` holds an id.
 #define COVRANK_RANKING_FLAG_HAS_SHED 4
 
+// [`RankingHeader::flags`]: this ranking is also the answer [`OK`] (no flags, `expected_sequence`
+// = `sequence`, `holder` = `host`) to message `last_sequence` of host `host`, an applied event
+// or grid; no [`Answer`] for that message follows on `answers`. It also answers every earlier
+// message of `host` that got no [`Answer`]: those were applied too (the service answers in
+// sequence order, and a refused, gapped or request message is answered on `answers`).
+#define COVRANK_RANKING_FLAG_ANSWER 8
+
 // The id written when there is no suggestion (check the flags, ids may take any value).
 #define COVRANK_NO_ID 4294967295
 

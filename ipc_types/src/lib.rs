@@ -59,9 +59,14 @@
 //!
 //! The service applies the controller's messages in sequence order, answers each, reports a gap
 //! ([`ANSWER_FLAG_SEQUENCE_GAP`]), refuses a stale number ([`ERR_STALE_SEQUENCE`]) and the number
-//! `u64::MAX` ([`ERR_SEQUENCE_EXHAUSTED`], so a counter can never wrap into a replay hole). The
-//! ranking of a message precedes its answer; the answer to the last message of a batch follows
-//! the batch's coverage.
+//! `u64::MAX` ([`ERR_SEQUENCE_EXHAUSTED`], so a counter can never wrap into a replay hole). An
+//! applied event or grid is answered by its ranking: flag [`RANKING_FLAG_ANSWER`] makes that
+//! ranking the answer [`OK`] to its `last_sequence`, and no [`Answer`] follows (one send fewer per
+//! event); refusals, gaps and requests are answered on `answers`, after the ranking of the
+//! message before. A host that reads `answers` after `rankings` finds every [`Answer`] sent
+//! before a ranking it holds. The ranking (or answer) of the last message of a batch follows the
+//! batch's coverage. An `answers` buffer that a host let fill ([`ANSWER_BUFFER`] unread) may have
+//! lost refusals: the host can then no longer take earlier messages as applied from a ranking.
 //!
 //! # Coverage by changed windows
 //!

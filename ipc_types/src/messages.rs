@@ -195,6 +195,12 @@ pub const RANKING_FLAG_FULL: u32 = 1;
 pub const RANKING_FLAG_HAS_ADD: u32 = 2;
 /// [`RankingHeader::flags`]: `suggested_shed` holds an id.
 pub const RANKING_FLAG_HAS_SHED: u32 = 4;
+/// [`RankingHeader::flags`]: this ranking is also the answer [`OK`] (no flags, `expected_sequence`
+/// = `sequence`, `holder` = `host`) to message `last_sequence` of host `host`, an applied event
+/// or grid; no [`Answer`] for that message follows on `answers`. It also answers every earlier
+/// message of `host` that got no [`Answer`]: those were applied too (the service answers in
+/// sequence order, and a refused, gapped or request message is answered on `answers`).
+pub const RANKING_FLAG_ANSWER: u32 = 8;
 /// The id written when there is no suggestion (check the flags, ids may take any value).
 pub const NO_ID: u32 = 0xFFFF_FFFF;
 /// The host id that names no host (no controller).

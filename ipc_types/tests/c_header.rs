@@ -105,6 +105,7 @@ fn layout_facts() -> Vec<(String, usize)> {
         FIELD_CELL_SIZE,
         FIELD_NAME_LEN,
         RANKING_FLAG_HAS_SHED,
+        RANKING_FLAG_ANSWER,
         NO_ID,
         WIRE_VERSION,
         REQUEST_CLAIM,

@@ -5,8 +5,9 @@
 //! A [`Client`] connects in one of two [`Role`]s. A controlling host ([`Role::Control`]) claims
 //! the instance (a second one is refused with [`ClientError::Claimed`], naming the prefix and the
 //! holder), sends observation events, grids and requests (each with the next sequence number of
-//! one counter, and its host id), and receives its own answers (never another host's), rankings
-//! and the coverage grids. A monitor ([`Role::Monitor`]) only receives. Both read the service's
+//! one counter, and its host id), and receives its own answers (never another host's: an
+//! applied event's is its ranking, flagged [`RANKING_FLAG_ANSWER`](wire::RANKING_FLAG_ANSWER);
+//! the rest come on `answers`), rankings and the coverage grids. A monitor ([`Role::Monitor`]) only receives. Both read the service's
 //! [`Descriptor`](wire::Descriptor) (versions, geometry, instrument catalogue by name).
 //!
 //! The client keeps the host's view of E and P current from the full grids and changed windows
@@ -29,6 +30,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::sample_mut::SampleMut;
 
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
 use coverage::MatrixView;
@@ -48,6 +50,9 @@ pub use coverage::CoverageView;
 
 /// The ports of a host. Controlling hosts hold the publishers and the answers subscriber.
 struct HostPorts {
+    /// an event sample loaned after the last send, for the next one (first: it drops before
+    /// its publisher)
+    spare_event: Option<SampleMut<ipc::Service, wire::ObservationEvent, ()>>,
     descriptor: Subscriber<ipc::Service, wire::Descriptor, ()>,
     rankings: Subscriber<ipc::Service, [wire::RankEntry], wire::RankingHeader>,
     keyframes: [Subscriber<ipc::Service, [f32], wire::CoverageHeader>; 2],
@@ -71,6 +76,12 @@ pub struct Client {
     descriptor: wire::Descriptor,
     grid_version: u64,
     answers_buffer: VecDeque<wire::Answer>,
+    /// (epoch, sequence) of the latest ranking that answered this host ([`wire::RANKING_FLAG_ANSWER`])
+    answered_by_ranking: Option<(u64, u64)>,
+    /// messages below this number are not taken as applied from a ranking (their answer was
+    /// consumed, or a gap skipped them, or they precede the claim or the acknowledged epoch, or
+    /// their refusal may have been lost in a full `answers` buffer)
+    ranking_answer_floor: u64,
     latest_ranking: Option<Ranking>,
     rankings_missed: u64,
     views: [MatrixView; 2],
@@ -125,6 +136,7 @@ impl Client {
         let sub = "subscriber";
         let control = config.role == Role::Control;
         let ports = HostPorts {
+            spare_event: None,
             descriptor: s.descriptor.subscriber_builder().create().map_err(ipc_err(sub))?,
             rankings: s.rankings.subscriber_builder().create().map_err(ipc_err(sub))?,
             keyframes: [
@@ -168,6 +180,8 @@ impl Client {
             descriptor,
             grid_version: 0,
             answers_buffer: VecDeque::new(),
+            answered_by_ranking: None,
+            ranking_answer_floor: 0,
             latest_ranking: None,
             rankings_missed: 0,
             views: [MatrixView::default(), MatrixView::default()],
@@ -204,6 +218,9 @@ impl Client {
         }
         Self::accepted(&answer)?;
         self.epoch_changed = false;
+        // a ranking answers for the messages from the claim on only: what the host sent before
+        // (to a service that has since restarted) may never have been applied
+        self.ranking_answer_floor = self.ranking_answer_floor.max(seq);
         Ok(seq)
     }
 

@@ -229,6 +229,8 @@ impl RecoveringClient {
             match self.client.wait_answer(0, left.max(Duration::from_millis(1))) {
                 Ok(a) => {
                     Client::accepted(&a)?;
+                    // what the restarted service had not applied is answered in its epoch
+                    self.client.ranking_answer_floor = self.client.ranking_answer_floor.max(a.expected_sequence);
                     return Ok(a);
                 }
                 Err(ClientError::Timeout(..) | ClientError::ServiceGone | ClientError::AnswerLost(_)) => {}

@@ -48,7 +48,16 @@ impl Client {
         event.sequence = self.take_sequence()?;
         event.host = self.host;
         let publisher = self.ports.events.as_ref().ok_or(ClientError::ReadOnly)?;
-        let r = publisher.send_copy(event);
+        let r = match self.ports.spare_event.take() {
+            Some(mut sample) => {
+                *sample.payload_mut() = event;
+                sample.send()
+            }
+            None => publisher.send_copy(event),
+        };
+        // the next event's sample is loaned while the service works on this one (the loan
+        // reclaims the samples the service returned: off the path from an event to its answer)
+        self.ports.spare_event = publisher.loan().ok();
         self.after_send(r, event.sequence)
     }
 

@@ -31,20 +31,8 @@ impl Client {
                 Err(e) => return Err(ipc_err("descriptor receive")(e).into()),
             }
         }
-        while let Some(answers) = &self.ports.answers {
-            match answers.receive() {
-                Ok(Some(s)) => {
-                    let a = *s.payload();
-                    drop(s);
-                    if a.host == self.host {
-                        self.note_epoch(a.epoch);
-                        self.answers_buffer.push_back(a);
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => return Err(ipc_err("answers receive")(e).into()),
-            }
-        }
+        self.pump_answers()?;
+        let mut answered = false;
         loop {
             match self.ports.rankings.receive() {
                 Ok(Some(s)) => {
@@ -70,12 +58,71 @@ impl Client {
                     r.requested.extend_from_slice(&entries[..nr]);
                     r.pending.clear();
                     r.pending.extend_from_slice(&entries[nr..nr + np]);
+                    if header.flags & wire::RANKING_FLAG_ANSWER != 0
+                        && header.host == self.host
+                        && self.config.role == Role::Control
+                    {
+                        answered = true;
+                        self.answered_by_ranking = Some((header.epoch, header.last_sequence));
+                    }
                 }
                 Ok(None) => break,
                 Err(e) => return Err(ipc_err("rankings receive")(e).into()),
             }
         }
+        if answered {
+            // every Answer the service sent before that ranking is visible now
+            self.pump_answers()?;
+        }
         self.pump_coverage()
+    }
+
+    /// Drains `answers`, keeping this host's in sequence order.
+    fn pump_answers(&mut self) -> Result<(), ClientError> {
+        let mut taken = 0;
+        loop {
+            let Some(answers) = &self.ports.answers else { return Ok(()) };
+            match answers.receive() {
+                Ok(Some(s)) => {
+                    taken += 1;
+                    let a = *s.payload();
+                    drop(s);
+                    if a.host == self.host {
+                        self.note_epoch(a.epoch);
+                        if a.flags & wire::ANSWER_FLAG_SEQUENCE_GAP != 0 {
+                            // the messages skipped before it were never applied
+                            self.ranking_answer_floor = self.ranking_answer_floor.max(a.sequence);
+                        }
+                        let at = self.answers_buffer.partition_point(|b| b.sequence <= a.sequence);
+                        self.answers_buffer.insert(at, a);
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => return Err(ipc_err("answers receive")(e).into()),
+            }
+        }
+        if taken >= wire::ANSWER_BUFFER {
+            // the buffer was full: older answers may have been overwritten
+            self.ranking_answer_floor = self.ranking_answer_floor.max(self.next_sequence);
+        }
+        Ok(())
+    }
+
+    /// The answer [`OK`](wire::OK) to message `sequence` that a ranking gave (see
+    /// [`wire::RANKING_FLAG_ANSWER`]), when no [`wire::Answer`] for it is held.
+    fn ranking_answer(&self, sequence: u64) -> Option<wire::Answer> {
+        let (epoch, through) = self.answered_by_ranking?;
+        // (sequence 0 is the epoch acknowledgement, a request)
+        let covered = sequence != 0 && sequence <= through && sequence >= self.ranking_answer_floor;
+        (epoch == self.epoch && covered).then_some(wire::Answer {
+            sequence,
+            host: self.host,
+            epoch,
+            expected_sequence: sequence,
+            holder: self.host,
+            code: wire::OK,
+            ..Default::default()
+        })
     }
 
     /// Asks the service for the descriptor and both full grids (at most every 50 ms).
@@ -119,17 +166,32 @@ impl Client {
     /// Waits for this host's answer to message `sequence`.
     pub fn wait_answer(&mut self, sequence: u64, timeout: Duration) -> Result<wire::Answer, ClientError> {
         let deadline = Instant::now() + timeout;
+        // an Answer to a later message may be seen before the ranking that answered this one
+        // (sent before it): look at the rankings once more before calling this answer lost
+        let mut looked_again = false;
         loop {
             self.pump()?;
-            while let Some(a) = self.answers_buffer.front().copied() {
-                if a.sequence < sequence {
+            while self.answers_buffer.front().is_some_and(|a| a.sequence < sequence) {
+                self.answers_buffer.pop_front();
+            }
+            let held = self.answers_buffer.front().copied();
+            let found = match held {
+                Some(a) if a.sequence == sequence => {
                     self.answers_buffer.pop_front();
-                } else if a.sequence == sequence {
-                    self.answers_buffer.pop_front();
-                    return Ok(a);
-                } else {
+                    Some(a)
+                }
+                _ => self.ranking_answer(sequence),
+            };
+            if let Some(a) = found {
+                self.ranking_answer_floor = self.ranking_answer_floor.max(sequence.saturating_add(1));
+                return Ok(a);
+            }
+            if held.is_some() {
+                if looked_again {
                     return Err(ClientError::AnswerLost(sequence));
                 }
+                looked_again = true;
+                continue;
             }
             if !self.wait_step(deadline)? {
                 return Err(ClientError::Timeout(timeout, "an answer"));

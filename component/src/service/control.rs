@@ -15,6 +15,7 @@ impl<E: RankingEngine> Core<E> {
     /// A claim: granted when nobody controls the instance, the claimant already does, or the
     /// controller's node is gone; the claim's number becomes the claimant's baseline.
     pub(super) fn claim(&mut self, msg: &Incoming, r: wire::Request, publisher: UniquePublisherId) {
+        self.flush_answer(); // before the holder changes and a full ranking goes out
         self.handled += 1;
         if r.host == wire::NO_HOST {
             return self.refuse(msg, ErrorCode::BadHost, "host");
@@ -75,6 +76,7 @@ impl<E: RankingEngine> Core<E> {
     /// answer's `expected_sequence` is the first number not applied; then the full ranking and
     /// grids go out again.
     pub(super) fn ack(&mut self, msg: &Incoming, publisher: UniquePublisherId) {
+        self.flush_answer(); // before the holder changes and a full ranking goes out
         self.handled += 1;
         let host = msg.host();
         if !self.acknowledge(host) {

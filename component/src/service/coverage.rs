@@ -154,23 +154,30 @@ impl<E: RankingEngine> Core<E> {
         header.flags = 0;
         (header.row0, header.col0, header.win_rows, header.win_cols) =
             (c32(w.row0), c32(w.col0), c32(w.rows), c32(w.cols));
-        // the window's rows gathered by memcpy, then one copy into the loan (a per-cell
-        // `write_from_fn` is several times slower)
         let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
-        self.window_values.clear();
-        for row in grid.window_rows(&w) {
-            self.window_values.extend_from_slice(row);
-        }
-        let mut sample = match self.ports.windows.loan_slice_uninit(w.len()) {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!(error = ?e, "coverage window not published");
-                self.published[i] = None;
-                return;
+        let mut sample = if let Some(mut s) = self.spares.window(w.len()) {
+            // a sample loaned ahead: the rows go straight in
+            for (dst, row) in s.payload_mut().chunks_exact_mut(w.cols.max(1)).zip(grid.window_rows(&w)) {
+                dst.copy_from_slice(row);
+            }
+            s
+        } else {
+            // the window's rows gathered by memcpy, then one copy into the loan (a per-cell
+            // `write_from_fn` is several times slower)
+            self.window_values.clear();
+            for row in grid.window_rows(&w) {
+                self.window_values.extend_from_slice(row);
+            }
+            match self.ports.windows.loan_slice_uninit(w.len()) {
+                Ok(s) => s.write_from_slice(&self.window_values),
+                Err(e) => {
+                    tracing::warn!(error = ?e, "coverage window not published");
+                    self.published[i] = None;
+                    return;
+                }
             }
         };
         *sample.user_header_mut() = header;
-        let sample = sample.write_from_slice(&self.window_values);
         match sample.send() {
             Ok(_) => self.published[i] = Some(version),
             Err(e) => {

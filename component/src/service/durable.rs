@@ -255,6 +255,11 @@ impl<E: RankingEngine> Core<E> {
 
     /// After a message: the canonical rebuild and snapshot when `snapshot_every` applied events
     /// have passed.
+    /// Will [`Core::after_message`] replace the engine by its canonical rebuild?
+    pub(super) fn rebuild_due(&self) -> bool {
+        self.durable.as_ref().is_some_and(|d| d.due)
+    }
+
     pub(super) fn after_message(&mut self) {
         self.rebuild_if_due(true);
     }

@@ -6,16 +6,19 @@
 //! (with a housekeeping tick), or spins, or spins for a while then sleeps ([`Mode`]). Each wake it
 //! drains the `events`, `grids` and `requests` streams: messages of the controlling host in its
 //! sequence order, everything else (claims, messages of hosts not in control) at once. Every
-//! message is validated at the edge ([`edge`]) into engine types, applied, and answered
-//! ([`Answer`], addressed to its host); after each applied message it publishes a ranking (top K
-//! requested, bottom K pending, scores, upper bound, suggested add and shed, the epoch). At the
-//! end of a batch it publishes, per matrix that changed, the changed window (the union of the
+//! message is validated at the edge ([`edge`]) into engine types, applied, and answered,
+//! addressed to its host: each applied event or grid by its ranking (top K requested, bottom K
+//! pending, scores, upper bound, suggested add and shed, the epoch; flagged
+//! [`RANKING_FLAG_ANSWER`](covrank_ipc_types::RANKING_FLAG_ANSWER), one send instead of two),
+//! everything else by an [`Answer`]. Each answer (and ranking) is held back until the next
+//! message is handled or the batch ends. At the end of a batch it publishes, per matrix that changed, the changed window (the union of the
 //! blocks of the observations whose events changed it), or the full grid when the window is
 //! larger than [`ServiceConfig::window_cells`], after a patch (whose effect may reach anywhere),
 //! after a claim or a resync, on [`WAKE_RESEND`](covrank_ipc_types::WAKE_RESEND) and at
-//! [`ServiceConfig::keyframe_interval`]; then it sends the answer to the batch's last message
-//! (held back until then, so a host that has that answer has the ranking and the coverage of it
-//! too: it is woken once and finds everything) and notifies the hosts.
+//! [`ServiceConfig::keyframe_interval`]; then it sends the answer to the batch's last message, or
+//! fills in and sends its ranking (so a host that has that answer has the ranking and the
+//! coverage of it too: it is woken once and finds everything, and it copies the coverage while
+//! the service fills in the ranking) and notifies the hosts.
 //! The housekeeping tick runs `update_connections` (so late subscribers get the history),
 //! `try_cleanup_dead_nodes` (stale resources of a dead host) and releases the claim of a
 //! controlling host whose node is gone.
@@ -53,6 +56,7 @@ pub mod edge;
 pub mod journal;
 pub mod limits;
 pub mod snapshot;
+mod spare;
 
 use std::cell::Cell;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -66,6 +70,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
@@ -77,6 +82,7 @@ use edge::EdgeContext;
 use journal::{Entry, EventRecord};
 use limits::Limits;
 use snapshot::DurableEngine;
+use spare::Spares;
 
 /// Errors that stop the service (start-up or transport failures; host data never does).
 #[derive(Debug, thiserror::Error)]
@@ -241,8 +247,35 @@ impl Ports {
     }
 }
 
+/// A loaned ranking, filled in and ready to send.
+type RankingSample = SampleMut<ipc::Service, [wire::RankEntry], wire::RankingHeader>;
+
+/// The answer held back until the batch's coverage is out, with the ranking of an applied
+/// message (which then carries the answer when it is [`OK`](wire::OK) without flags).
+struct Deferred {
+    answer: wire::Answer,
+    ranking: DueRanking,
+}
+
+/// The ranking of the message a [`Deferred`] answers.
+enum DueRanking {
+    /// none (a refused message or a request)
+    No,
+    /// of the state as it is: filled in when sent (after the batch's coverage, which the host
+    /// then copies while the service fills in the ranking)
+    Later,
+    /// filled in already (the state changes before it is sent: a canonical rebuild is due)
+    Filled(RankingSample),
+}
+
 /// Everything but the listener (which the WaitSet borrows while the core is mutated).
 struct Core<E> {
+    // (loaned samples first: fields drop in order, before the publishers they came from)
+    /// the answer to the last message handled (and, for an applied event or grid, its ranking),
+    /// sent after the batch's coverage
+    deferred: Option<Deferred>,
+    /// a ranking and a window sample loaned ahead
+    spares: Spares,
     engine: E,
     config: ServiceConfig,
     epoch: u64,
@@ -264,9 +297,7 @@ struct Core<E> {
     dirty: [Dirty; 2],
     descriptor: wire::Descriptor,
     scratch: Vec<wire::RankEntry>,
-    /// the answer to the last message handled, sent after the batch's coverage
-    deferred: Option<wire::Answer>,
-    /// the changed window's values, row by row, before they go into the loan
+    /// the changed window's values, row by row, before they go into a fresh loan
     window_values: Vec<f32>,
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
@@ -363,6 +394,7 @@ impl<E: RankingEngine> CoverageService<E> {
             scratch: Vec::with_capacity(2 * top_k),
             deferred: None,
             window_values: Vec::with_capacity(config.window_cells),
+            spares: Spares::default(),
             suggestion: (None, None),
             handled: 0,
             version_offset: [0, 0],
@@ -379,6 +411,7 @@ impl<E: RankingEngine> CoverageService<E> {
         service.core.publish_ranking(false);
         service.core.publish_coverage();
         service.core.notify();
+        service.core.spares.refill(&service.core.ports);
         tracing::info!(instance = %service.core.config.instance, epoch, cells, "covrank service up");
         Ok(service)
     }
@@ -577,8 +610,17 @@ impl<E: RankingEngine> Core<E> {
     fn drain(&mut self) -> usize {
         let mut n = 0;
         loop {
-            for s in 0..3 {
-                n += self.receive(s);
+            let first_look = n == 0;
+            n += self.receive(0);
+            // the controller's next event, first of a batch, needs no look at the other streams
+            // first (nothing can come before it); they are read after it
+            let next_event = first_look
+                && self.heads[0].is_some()
+                && self.heads[0].as_ref().map(Incoming::sequence) == self.next_expected;
+            if !next_event {
+                for s in 1..3 {
+                    n += self.receive(s);
+                }
             }
             let Some(first) = self.earliest() else { break };
             // The host sent every smaller sequence number before the earliest head we hold, so
@@ -602,12 +644,15 @@ impl<E: RankingEngine> Core<E> {
             self.publish_coverage();
             self.flush_answer();
             self.notify();
+            self.spares.refill(&self.ports);
         }
         n
     }
 
     /// A message of the controlling host, in its sequence order.
     fn handle(&mut self, msg: Incoming) {
+        // what is held back goes first: rankings leave in the order of their numbers
+        self.flush_answer();
         let sequence = msg.sequence();
         let is_resync = matches!(&msg, Incoming::Request(r, _) if r.kind == wire::REQUEST_RESYNC);
         let mut answer = self.answer_for(&msg);
@@ -667,10 +712,15 @@ impl<E: RankingEngine> Core<E> {
         if !self.journal(entry) {
             return; // the service stops; a restart recovers what was journaled
         }
+        let mut ranking = DueRanking::No;
         match result {
             Ok(Some(_)) => {
                 self.refresh_suggestions();
-                self.publish_ranking(false);
+                ranking = if self.rebuild_due() {
+                    self.ranking_sample(false).map_or(DueRanking::No, DueRanking::Filled)
+                } else {
+                    DueRanking::Later
+                };
             }
             Ok(None) => {}
             Err(Rejection { code, field, message }) => {
@@ -680,7 +730,7 @@ impl<E: RankingEngine> Core<E> {
             }
         }
         answer.holder = self.holder_host();
-        self.defer_answer(answer);
+        self.deferred = Some(Deferred { answer, ranking });
         self.after_message();
     }
 
@@ -733,12 +783,31 @@ impl<E: RankingEngine> Core<E> {
     /// Holds an answer back until the batch's coverage is out (or the next answer is sent).
     fn defer_answer(&mut self, answer: wire::Answer) {
         self.flush_answer();
-        self.deferred = Some(answer);
+        self.deferred = Some(Deferred { answer, ranking: DueRanking::No });
     }
 
-    /// Sends the answer held back, if any.
+    /// Sends the answer held back, if any: an applied message's ranking carries its answer
+    /// ([`wire::RANKING_FLAG_ANSWER`]) when that is a plain [`OK`](wire::OK); any other answer,
+    /// or one whose ranking was not sent, goes on `answers` after the ranking.
     fn flush_answer(&mut self) {
-        if let Some(answer) = self.deferred.take() {
+        let Some(Deferred { answer, ranking }) = self.deferred.take() else { return };
+        let ranking = match ranking {
+            DueRanking::No => None,
+            DueRanking::Later => self.ranking_sample(false),
+            DueRanking::Filled(sample) => Some(sample),
+        };
+        let mut folded = false;
+        if let Some(mut sample) = ranking {
+            let fold = answer.code == wire::OK && answer.flags == 0 && answer.host == sample.user_header().host;
+            if fold {
+                sample.user_header_mut().flags |= wire::RANKING_FLAG_ANSWER;
+            }
+            match sample.send() {
+                Ok(_) => folded = fold,
+                Err(e) => tracing::warn!(error = ?e, "ranking not sent"),
+            }
+        }
+        if !folded {
             self.put_answer(&answer);
         }
     }
@@ -808,6 +877,15 @@ impl<E: RankingEngine> Core<E> {
 
     /// Publishes a ranking: top K requested and bottom K pending, or everything when `full`.
     fn publish_ranking(&mut self, full: bool) {
+        if let Some(sample) = self.ranking_sample(full)
+            && let Err(e) = sample.send()
+        {
+            tracing::warn!(error = ?e, "ranking not sent");
+        }
+    }
+
+    /// The next ranking, loaned and filled in (`None` when the loan failed).
+    fn ranking_sample(&mut self, full: bool) -> Option<RankingSample> {
         self.ranking_number += 1;
         let k = if full { usize::MAX } else { self.config.top_k };
         let mut header = self.ranking_header(full);
@@ -817,17 +895,27 @@ impl<E: RankingEngine> Core<E> {
         self.scratch.extend(self.engine.pending_ranking().take(k).map(|e| edge::wire_entry(&e)));
         header.n_requested = c32(n_req);
         header.n_pending = c32(self.scratch.len() - n_req);
-        let mut sample = match self.ports.rankings.loan_slice_uninit(self.scratch.len()) {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!(error = ?e, "ranking not published");
-                return;
+        let spare = if full {
+            self.spares.release_ranking();
+            None
+        } else {
+            self.spares.ranking(self.scratch.len())
+        };
+        let mut sample = match spare {
+            Some(mut s) => {
+                s.payload_mut().copy_from_slice(&self.scratch);
+                s
             }
+            None => match self.ports.rankings.loan_slice_uninit(self.scratch.len()) {
+                Ok(s) => s.write_from_slice(&self.scratch),
+                Err(e) => {
+                    tracing::warn!(error = ?e, "ranking not published");
+                    return None;
+                }
+            },
         };
         *sample.user_header_mut() = header;
-        if let Err(e) = sample.write_from_slice(&self.scratch).send() {
-            tracing::warn!(error = ?e, "ranking not sent");
-        }
+        Some(sample)
     }
 
     fn housekeeping(&mut self, ticks: u64) {

@@ -290,6 +290,71 @@ fn events_are_answered_and_ranked_in_order() -> Result<(), Box<dyn std::error::E
 }
 
 #[test]
+fn an_applied_event_is_answered_by_its_ranking_and_refusals_on_answers() -> Result<(), Box<dyn std::error::Error>> {
+    let svc = Running::start("fold");
+    let mut c = svc.client();
+    // a raw subscriber of both streams beside the client
+    let names = wire::ServiceNames::new(&svc.instance)?;
+    let node = crate::transport::node(&names, "raw-observer", false)?;
+    let services = Services::new(&node, &names, Side::Host)?;
+    let answers = services.answers.subscriber_builder().create()?;
+    let rankings = services.rankings.subscriber_builder().create()?;
+    // a burst far longer than the rankings buffer, refusals among the applied events
+    let mut sent = Vec::new();
+    for id in 1..=40u32 {
+        let s = if id % 7 == 0 { c.schedule(1000 + id)? } else { c.add(&obs(id, f64::from(id % 8) + 0.5))? };
+        sent.push((s, id % 7 != 0));
+    }
+    let last_applied = sent.iter().rev().find(|(_, ok)| *ok).map(|(s, _)| *s).ok_or("none applied")?;
+    for (s, ok) in &sent {
+        let a = c.wait_answer(*s, T)?;
+        assert_eq!((a.sequence, a.host, a.epoch), (*s, c.host_id(), c.epoch()));
+        if *ok {
+            assert_eq!((a.code, a.flags, a.expected_sequence, a.holder), (wire::OK, 0, *s, c.host_id()));
+        } else {
+            assert_eq!((a.code, a.field_name_str()), (wire::ERR_UNKNOWN_ID, "id"));
+        }
+    }
+    // on the wire: an Answer for each refusal only, the rankings flagged as answers
+    let deadline = std::time::Instant::now() + T;
+    let (mut refusals, mut flagged_last) = (Vec::new(), false);
+    while !flagged_last || refusals.len() < 5 {
+        while let Some(a) = answers.receive()? {
+            assert_eq!(a.code, wire::ERR_UNKNOWN_ID, "an Answer for an applied event: {:?}", a.payload());
+            refusals.push(a.sequence);
+        }
+        while let Some(r) = rankings.receive()? {
+            let h = r.user_header();
+            flagged_last |= h.last_sequence == last_applied && h.flags & wire::RANKING_FLAG_ANSWER != 0;
+        }
+        assert!(std::time::Instant::now() < deadline, "refusals {refusals:?}, last flagged {flagged_last}");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let expected: Vec<u64> = sent.iter().filter(|(_, ok)| !ok).map(|(s, _)| *s).collect();
+    assert_eq!(refusals, expected);
+    Ok(())
+}
+
+#[test]
+fn a_skipped_sequence_number_is_never_taken_as_applied() -> Result<(), Box<dyn std::error::Error>> {
+    let svc = Running::start("skip");
+    let mut c = svc.client();
+    let s1 = c.add(&obs(1, 0.5))?;
+    c.set_next_sequence(s1 + 3);
+    let s = c.add(&obs(2, 1.5))?;
+    let s2 = c.add(&obs(3, 2.5))?;
+    // the message after the gap is answered (gap flagged), the one after it by its ranking
+    assert!(matches!(c.wait_answer(s1 + 1, T), Err(ClientError::AnswerLost(n)) if n == s1 + 1));
+    let a = c.wait_answer(s, T)?;
+    assert_eq!((a.code, a.flags), (wire::OK, wire::ANSWER_FLAG_SEQUENCE_GAP));
+    assert_eq!(c.wait_answer(s2, T)?.flags, 0);
+    // an answer already taken is not given again
+    let again = c.wait_answer(s2, Duration::from_millis(50));
+    assert!(matches!(again, Err(ClientError::AnswerLost(_)) | Err(ClientError::Timeout(..))), "{again:?}");
+    Ok(())
+}
+
+#[test]
 fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("addcov");
     let mut c = svc.client();
