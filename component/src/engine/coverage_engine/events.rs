@@ -19,6 +19,8 @@
 //! makes an observation's own ground unknown the patch is still accepted; that overlay is all
 //! zeros until the ground is known again (no eye height, nothing predictable).
 
+use std::sync::Arc;
+
 use super::super::coverage::{contribution_of, max_into_of};
 use super::super::event::{ObsId, ObservationSpec};
 use super::super::grid::{CellWindow, GridError, GridGeometry, GridPatch};
@@ -231,7 +233,7 @@ impl CoverageEngine {
         if let Some(v) = patch.values.iter().find(|v| v.is_infinite()) {
             return Err(EventError::NonFinite { field: "values", value: *v as Real });
         }
-        self.terrain.write_patch(patch).map_err(|e| patch_error(e, &g))?;
+        Arc::make_mut(&mut self.terrain).write_patch(patch).map_err(|e| patch_error(e, &g))?;
         let pw = patch.window;
         // Every dependency window lies within `dep_reach` cells of its (indexed) block.
         let m = self.dep_reach;
@@ -283,7 +285,7 @@ impl CoverageEngine {
         if let Some((index, value)) = first_bad_weight(&patch.values) {
             return Err(EventError::PriorityOutOfRange { index, value });
         }
-        self.priority.write_patch(patch).map_err(|e| patch_error(e, &g))?;
+        Arc::make_mut(&mut self.priority).write_patch(patch).map_err(|e| patch_error(e, &g))?;
         let pw = patch.window;
         let mut slots = std::mem::take(&mut self.scratch.slots);
         slots.clear();

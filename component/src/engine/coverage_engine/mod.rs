@@ -45,6 +45,8 @@
 //!   patch), bit-identical to the serial path on any thread count;
 //! * `prefetch_pass`: the passes that start fetching what a schedule or a rebuild reads.
 
+use std::sync::Arc;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -124,9 +126,11 @@ struct Scratch {
 /// The coverage engine.
 #[derive(Debug)]
 pub struct CoverageEngine {
-    terrain: Grid<f32>,
-    priority: Grid<f32>,
-    instruments: Vec<Instrument>,
+    /// shared (not copied) with the workers computing a batch's overlays while the calling
+    /// thread applies the events before them; a patch writes it when no batch holds it
+    terrain: Arc<Grid<f32>>,
+    priority: Arc<Grid<f32>>,
+    instruments: Arc<[Instrument]>,
     config: EngineConfig,
     executed: Grid<f32>,
     pending: Grid<f32>,
@@ -159,6 +163,9 @@ pub struct CoverageEngine {
     /// calling thread (`batch::PARALLEL_OVERLAYS_FROM`, `rescore::PARALLEL_RESCORE_CELLS`;
     /// tests set 0 to run every bulk path on the workers)
     parallel_from: (usize, usize),
+    /// adds per segment of a pipelined batch (`batch::SEGMENT_ADDS`; tests set small ones to
+    /// put segment boundaries everywhere)
+    segment_adds: usize,
 }
 
 /// Arena size (bytes of overlay values) from which a schedule first prefetches what it will
@@ -254,9 +261,10 @@ impl CoverageEngine {
             dep_reach: 0,
             workers: Workers::default(),
             parallel_from: (batch::PARALLEL_OVERLAYS_FROM, rescore::PARALLEL_RESCORE_CELLS),
-            terrain,
-            priority,
-            instruments,
+            segment_adds: batch::SEGMENT_ADDS,
+            terrain: Arc::new(terrain),
+            priority: Arc::new(priority),
+            instruments: instruments.into(),
             config,
         })
     }
@@ -443,8 +451,8 @@ impl CoverageEngine {
             self.store.live().map(|(h, c)| (c.spec.clone(), h.state, h.contribution, c.overlay().clone())).collect();
         observations.sort_by_key(|(s, ..)| s.id);
         EngineSnapshot {
-            terrain: self.terrain.clone(),
-            priority: self.priority.clone(),
+            terrain: Grid::clone(&self.terrain),
+            priority: Grid::clone(&self.priority),
             executed: self.executed.clone(),
             pending: self.pending.clone(),
             executed_score: self.executed_score,

@@ -20,16 +20,19 @@ fn instruments() -> Vec<Instrument> {
 }
 
 /// The engines compared: one event at a time, batches on the serial path, batches on 2 and 3
-/// threads with every bulk path on the workers (no minimum amount of work).
+/// threads with every bulk path on the workers (no minimum amount of work), in segments of the
+/// default size and in segments of 1 and 3 adds (boundaries everywhere in a short batch).
 fn engines(terrain: &Grid<f32>, priority: &Grid<f32>, config: EngineConfig) -> Vec<CoverageEngine> {
-    let make = |threads: usize| {
+    let make = |threads: usize, segment: usize| {
         let mut e = CoverageEngine::new(terrain.clone(), priority.clone(), instruments(), config)
             .expect("engine")
             .with_threads(Threads::count(threads));
         e.parallel_from = (0, 0);
+        e.segment_adds = segment;
         e
     };
-    vec![make(1), make(1), make(2), make(3)]
+    let default = batch::SEGMENT_ADDS;
+    vec![make(1, default), make(1, default), make(2, default), make(3, default), make(2, 1), make(3, 3)]
 }
 
 /// A random window of the grid, at most `max` cells a side.
@@ -255,4 +258,88 @@ fn a_scenario_builds_the_same_engine_on_any_thread_count() {
         serial.counts().requested + serial.counts().pending + serial.counts().committed + serial.counts().executed,
         300
     );
+}
+
+#[test]
+fn pipelined_builds_agree_for_any_segment_size_and_thread_count() {
+    // A build as a scenario's or the scale bench's (adds, a share of them scheduled right
+    // after), with a patch of each kind and withdrawals inside, cut into segments of many
+    // sizes (a segment of one add, boundaries between an add and its schedule, one segment for
+    // all) on 2 to 4 threads, against the events applied one by one.
+    let terrain = SyntheticSite::parse("synthetic:craters?seed=9&size=120&cell=0.5").expect("spec").generate();
+    let g = *terrain.geometry();
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let priority = Grid::from_vec(g, (0..g.len()).map(|_| rng.random::<f32>()).collect()).expect("sized");
+    let mut events = Vec::new();
+    for id in 0..700u32 {
+        let position = Point2::new(rng.random::<f64>() * 60.0, rng.random::<f64>() * 60.0);
+        let instrument = rng.random_range(0..instruments().len() as u16);
+        let azimuth_deg = rng.random_range(0.0..360.0);
+        events.push(Event::Add(ObservationSpec { id, instrument, position, azimuth_deg, cost: 1.0 }));
+        if rng.random::<f64>() < 0.3 {
+            events.push(Event::Schedule(id));
+        }
+        if id == 300 {
+            let window = CellWindow { row0: 20, col0: 30, rows: 40, cols: 25 };
+            events.push(Event::TerrainPatch(GridPatch { window, values: vec![0.75; window.len()] }));
+        }
+        if id == 450 {
+            events.extend((0..300).step_by(11).map(Event::Withdraw));
+            let window = CellWindow { row0: 50, col0: 10, rows: 30, cols: 60 };
+            events.push(Event::PriorityPatch(GridPatch { window, values: vec![0.5; window.len()] }));
+        }
+    }
+    let one_by_one = {
+        let mut e = CoverageEngine::new(terrain.clone(), priority.clone(), instruments(), EngineConfig::default())
+            .expect("engine")
+            .with_threads(Threads::SERIAL);
+        for ev in &events {
+            e.apply(ev).expect("applies");
+        }
+        e
+    };
+    for threads in [2, 3, 4] {
+        for segment in [1, 2, 7, 100, batch::SEGMENT_ADDS, 10_000] {
+            let mut e = CoverageEngine::new(terrain.clone(), priority.clone(), instruments(), EngineConfig::default())
+                .expect("engine")
+                .with_threads(Threads::count(threads));
+            e.segment_adds = segment;
+            e.apply_batch(&events).expect("applies");
+            same(&one_by_one, &e).unwrap_or_else(|m| panic!("{threads} threads, segments of {segment}: {m}"));
+        }
+    }
+}
+
+#[test]
+fn a_refusal_in_a_later_segment_stops_there() {
+    // The refused event lies in the third segment of four: the events before it stay applied
+    // (those of the segments before and of its own), it and the ones after change nothing,
+    // though the next segment's overlays were computed already.
+    let terrain = SyntheticSite::parse("synthetic:craters?seed=4&size=64&cell=0.5").expect("spec").generate();
+    let g = *terrain.geometry();
+    let priority = Grid::filled(g, 1.0f32);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut events: Vec<Event> = (0..40u32)
+        .map(|id| {
+            let position = Point2::new(rng.random::<f64>() * 32.0, rng.random::<f64>() * 32.0);
+            Event::Add(ObservationSpec { id, instrument: 0, position, azimuth_deg: 0.0, cost: 1.0 })
+        })
+        .collect();
+    // a duplicate id among the adds of the third segment of 10
+    events.insert(25, events[3].clone());
+    let mut serial =
+        CoverageEngine::new(terrain.clone(), priority.clone(), instruments(), EngineConfig::default()).expect("engine");
+    for e in &events[..25] {
+        serial.apply(e).expect("applies");
+    }
+    for threads in [2, 3] {
+        let mut e = CoverageEngine::new(terrain.clone(), priority.clone(), instruments(), EngineConfig::default())
+            .expect("engine")
+            .with_threads(Threads::count(threads));
+        e.segment_adds = 10;
+        let refused = e.apply_batch(&events).expect_err("a duplicate id");
+        assert_eq!(refused.index, 25);
+        assert!(matches!(refused.reason, EventError::DuplicateId { id: 3 }), "{:?}", refused.reason);
+        same(&serial, &e).unwrap_or_else(|m| panic!("{threads} threads: {m}"));
+    }
 }
