@@ -7,7 +7,9 @@
 //!   speedup the threads' CPU times imply for an idle machine (from `/proc/self/task/*/stat`,
 //!   10 ms ticks): the serial run's CPU time over the calling thread's CPU time plus the
 //!   workers' shared evenly ("balanced"), or plus the busiest worker's (a lower bound: on a
-//!   loaded machine a worker the others' load delays leaves work to the other). On a machine
+//!   loaded machine a worker the others' load delays leaves work to the other; the engine's
+//!   ordered application of the events runs on a worker too, beside the computation of the
+//!   next overlays, so the calling thread only waits). On a machine
 //!   shared with other work the wall ratio mixes in the others' load, the CPU-time ones do
 //!   not; the ratio of total CPU time (2 threads / 1) shows what the parallel path adds;
 //! * peak RSS (VmHWM) and the memory per observation ((VmRSS after the build - before the first

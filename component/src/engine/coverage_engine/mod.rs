@@ -41,8 +41,9 @@
 //! * `rankings`: the requested and pending rankings over the hot records;
 //! * `events`: validation and the path of each event;
 //! * `rescore`: delta re-scoring, full re-scores and the rebuilds of E and P;
-//! * `batch`: the bulk work on the engine's workers (batched adds, the overlays of a terrain
-//!   patch), bit-identical to the serial path on any thread count;
+//! * `batch`: the bulk work on the engine's workers (batched adds, pipelined: a segment's
+//!   overlays computed while the segment before it is applied; the overlays of a terrain
+//!   patch), bit-identical to the serial path on any thread count and segment size;
 //! * `prefetch_pass`: the passes that start fetching what a schedule or a rebuild reads.
 
 use std::sync::Arc;
