@@ -265,7 +265,7 @@ fn pipelined_builds_agree_for_any_segment_size_and_thread_count() {
     // A build as a scenario's or the scale bench's (adds, a share of them scheduled right
     // after), with a patch of each kind and withdrawals inside, cut into segments of many
     // sizes (a segment of one add, boundaries between an add and its schedule, one segment for
-    // all) on 2 to 4 threads, against the events applied one by one.
+    // all) on 2 to 4 threads and on the global pool, against the events applied one by one.
     let terrain = SyntheticSite::parse("synthetic:craters?seed=9&size=120&cell=0.5").expect("spec").generate();
     let g = *terrain.geometry();
     let mut rng = ChaCha8Rng::seed_from_u64(17);
@@ -298,7 +298,8 @@ fn pipelined_builds_agree_for_any_segment_size_and_thread_count() {
         }
         e
     };
-    for threads in [2, 3, 4] {
+    // 0: every core, in rayon's global pool (the calling thread is not one of its workers)
+    for threads in [0, 2, 3, 4] {
         for segment in [1, 2, 7, 100, batch::SEGMENT_ADDS, 10_000] {
             let mut e = CoverageEngine::new(terrain.clone(), priority.clone(), instruments(), EngineConfig::default())
                 .expect("engine")
