@@ -14,8 +14,14 @@
 //!   (both sides busy-poll, no notifications; every size), spin-sleep and sleep (the smallest
 //!   site only).
 //!
-//! The table's last column is the service overhead in units of the floor: (service p50 -
-//! engine p50) / floor p50.
+//! The last two columns are the service overhead in units of the floor p50. The first is per
+//! event: both runs apply the same events in the same order from the same state, so event k
+//! costs the engine the same work in both; the column is the median over events of (service
+//! round trip of event k - engine time of event k). The second is (service p50 - engine p50).
+//! The runs alternate schedules and unschedules, whose costs differ, so at many observations
+//! the distributions have two modes and a p50 falls between them wherever the run's noise puts
+//! it: the difference of p50s then moves by several floors from run to run while the per-event
+//! median stays.
 //!
 //! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
@@ -32,7 +38,9 @@ use iceoryx2::prelude::*;
 
 #[path = "common/round_trip.rs"]
 mod round_trip;
-use round_trip::{client_round_trips, histogram, nth_event, pin, requested_ids, start_service, us, write_scenario};
+use round_trip::{
+    client_round_trip_times, histogram, nth_event, pin, requested_ids, start_service, to_histogram, us, write_scenario,
+};
 
 use covrank_component::transport::remove_shm_files;
 
@@ -128,19 +136,20 @@ fn service(
     mode: &str,
     iters: usize,
     warmup: usize,
-) -> Histogram<u64> {
+) -> Vec<u64> {
     let spin_host = mode != "sleep";
     let _svc = start_service(scenario, instance, mode, if spin_host { &["--no-notify"] } else { &[] });
     let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
-    client_round_trips(instance, wait, mode != "spin", ids, iters, warmup)
+    client_round_trip_times(instance, wait, mode != "spin", ids, iters, warmup)
 }
 
 /// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the
-/// service does per event, minus transport and coverage publication).
-fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: usize) -> Histogram<u64> {
+/// service does per event, minus transport and coverage publication), each event's nanoseconds
+/// in event order.
+fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: usize) -> Vec<u64> {
     let mut engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
     pin(1);
-    let mut h = histogram();
+    let mut times = Vec::with_capacity(iters);
     let mut sink = 0.0;
     for i in 0..iters + warmup {
         let e = nth_event(ids, i);
@@ -152,22 +161,31 @@ fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: us
         sink += engine.upper_bound(32) + engine.executed_score() + engine.pending_score();
         let dt = t0.elapsed();
         if i >= warmup {
-            let _ = h.record(dt.as_nanos() as u64);
+            times.push(dt.as_nanos() as u64);
         }
     }
     assert!(sink.is_finite());
-    h
+    times
 }
 
-fn row(name: &str, h: &Histogram<u64>, overhead: Option<f64>) {
+/// The median over events of `service[k] - engine[k]`, microseconds (the events both runs
+/// recorded).
+fn per_event_overhead(service: &[u64], engine: &[u64]) -> f64 {
+    let mut d: Vec<i64> = service.iter().zip(engine).map(|(&s, &e)| s as i64 - e as i64).collect();
+    d.sort_unstable();
+    d.get(d.len() / 2).map_or(f64::NAN, |&x| x as f64 / 1000.0)
+}
+
+fn row(name: &str, h: &Histogram<u64>, overheads: Option<(f64, f64)>) {
+    let (per_event, of_p50s) =
+        overheads.map_or((String::new(), String::new()), |(a, b)| (format!("{a:.2}"), format!("{b:.2}")));
     println!(
-        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
+        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {per_event} | {of_p50s} |",
         h.len(),
         us(h, 0.5),
         us(h, 0.99),
         us(h, 0.999),
         h.max() as f64 / 1000.0,
-        overhead.map_or(String::new(), |x| format!("{x:.2}"))
     );
 }
 
@@ -187,8 +205,10 @@ fn main() {
     let f = floor(&floor_instance, 100_000 * scale, 10_000);
     remove_shm_files(&floor_instance);
     let floor_p50 = us(&f, 0.5);
-    println!("| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | (service - engine) / floor at p50 |");
-    println!("|---|---|---|---|---|---|---|");
+    println!(
+        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | overhead / floor: per event (median of service - engine) | (service p50 - engine p50) / floor |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
     row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, None);
     for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
         for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
@@ -197,19 +217,30 @@ fn main() {
             if ids.is_empty() {
                 continue;
             }
-            let e = engine_only(&scenario, &ids, 5_000 * scale, 500);
-            row(&format!("{size}^2, {n} obs: engine in process"), &e, None);
             let modes: &[(&str, usize)] = if size == 96 && n == 8 {
                 &[("spin", 20_000), ("spin-sleep", 20_000), ("sleep", 3_000)]
             } else {
                 &[("spin", 5_000)]
             };
+            // (as many engine events as the longest service run and one warm-up for all, so
+            // service sample k and engine sample k are the same event from the same state)
+            let longest = modes.iter().map(|&(_, iters)| iters).max().unwrap_or(5_000);
+            let warmup = longest / 10;
+            let engine = engine_only(&scenario, &ids, longest * scale, warmup);
+            let e = to_histogram(&engine);
+            row(&format!("{size}^2, {n} obs: engine in process"), &e, None);
             for (mode, iters) in modes {
                 let instance = format!("bench-{mode}-{size}-{n}-{pid}");
-                let h = service(&scenario, &ids, &instance, mode, iters * scale, iters / 10);
+                let times = service(&scenario, &ids, &instance, mode, iters * scale, warmup);
                 remove_shm_files(&instance);
-                let overhead = (us(&h, 0.5) - us(&e, 0.5)) / floor_p50;
-                row(&format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"), &h, Some(overhead));
+                let h = to_histogram(&times);
+                let per_event = per_event_overhead(&times, &engine) / floor_p50;
+                let of_p50s = (us(&h, 0.5) - us(&e, 0.5)) / floor_p50;
+                row(
+                    &format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"),
+                    &h,
+                    Some((per_event, of_p50s)),
+                );
             }
         }
     }

@@ -47,6 +47,28 @@ pub fn client_round_trips(
     iters: usize,
     warmup: usize,
 ) -> Histogram<u64> {
+    to_histogram(&client_round_trip_times(instance, wait, notify_service, ids, iters, warmup))
+}
+
+/// A histogram of `samples` (nanoseconds).
+pub fn to_histogram(samples: &[u64]) -> Histogram<u64> {
+    let mut h = histogram();
+    for &ns in samples {
+        let _ = h.record(ns.max(1));
+    }
+    h
+}
+
+/// [`client_round_trips`] as the nanoseconds of each recorded round trip, in event order
+/// (event `warmup + k` of [`nth_event`] is sample `k`).
+pub fn client_round_trip_times(
+    instance: &str,
+    wait: WaitMode,
+    notify_service: bool,
+    ids: &[u32],
+    iters: usize,
+    warmup: usize,
+) -> Vec<u64> {
     pin(1);
     let mut cfg = ClientConfig::new(instance);
     cfg.connect_timeout = Duration::from_secs(600);
@@ -56,7 +78,7 @@ pub fn client_round_trips(
     let t = Duration::from_secs(30);
     let first = client.full_ranking(t).expect("first ranking");
     client.wait_coverage(&first.header, t).expect("first coverage");
-    let mut h = histogram();
+    let mut times = Vec::with_capacity(iters);
     for i in 0..iters + warmup {
         let event = nth_event(ids, i);
         let t0 = Instant::now();
@@ -75,10 +97,10 @@ pub fn client_round_trips(
         let dt = t0.elapsed();
         assert_eq!(answer.code, wire::OK, "{answer:?}");
         if i >= warmup {
-            let _ = h.record(dt.as_nanos() as u64);
+            times.push(dt.as_nanos() as u64);
         }
     }
-    h
+    times
 }
 
 /// A `covrank serve` child; dropping it stops it (SIGTERM, then SIGKILL after 5 s) and removes
