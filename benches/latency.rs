@@ -14,6 +14,10 @@
 //!   (both sides busy-poll, no notifications; every size), spin-sleep and sleep (the smallest
 //!   site only).
 //!
+//! The engine runs on one thread in both: the service is pinned to core 0 and the host spins on
+//! core 1, so the service has one core (`serve --threads 1`); an in-process engine left free to
+//! put its large re-scores on the idle second core would do work the service cannot.
+//!
 //! The last two columns are the service overhead in units of the floor p50. The first is per
 //! event: both runs apply the same events in the same order from the same state, so event k
 //! costs the engine the same work in both; the column is the median over events of (service
@@ -31,7 +35,7 @@ use std::sync::{Arc, Barrier};
 use std::time::Instant;
 
 use covrank_component::client::WaitMode;
-use covrank_component::engine::{EngineConfig, Scenario};
+use covrank_component::engine::{EngineConfig, Scenario, Threads};
 use covrank_ipc_types::{self as wire, ServiceNames};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -138,7 +142,9 @@ fn service(
     warmup: usize,
 ) -> Vec<u64> {
     let spin_host = mode != "sleep";
-    let _svc = start_service(scenario, instance, mode, if spin_host { &["--no-notify"] } else { &[] });
+    // (one thread: the service has core 0, the host spins on core 1)
+    let extra: &[&str] = if spin_host { &["--threads", "1", "--no-notify"] } else { &["--threads", "1"] };
+    let _svc = start_service(scenario, instance, mode, extra);
     let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
     client_round_trip_times(instance, wait, mode != "spin", ids, iters, warmup)
 }
@@ -147,7 +153,10 @@ fn service(
 /// service does per event, minus transport and coverage publication), each event's nanoseconds
 /// in event order.
 fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: usize) -> Vec<u64> {
-    let mut engine = Scenario::load(scenario).expect("scenario").build(&EngineConfig::default()).expect("engine");
+    let mut engine = Scenario::load(scenario)
+        .expect("scenario")
+        .build_with(&EngineConfig::default(), Threads::count(1))
+        .expect("engine");
     pin(1);
     let mut times = Vec::with_capacity(iters);
     let mut sink = 0.0;
