@@ -35,21 +35,6 @@ pub fn nth_event(ids: &[u32], k: usize) -> Event {
     if k.is_multiple_of(2) { Event::Schedule(id) } else { Event::Unschedule(id) }
 }
 
-/// Event -> ranking -> coverage round trips of a host pinned to core 1 against the running
-/// instance `instance`: the host waits in `wait` mode (notifying the service after each send
-/// when `notify_service`) for the answer, the ranking that reflects it and its view of E and P
-/// at the ranking's versions. The first `warmup` are not recorded.
-pub fn client_round_trips(
-    instance: &str,
-    wait: WaitMode,
-    notify_service: bool,
-    ids: &[u32],
-    iters: usize,
-    warmup: usize,
-) -> Histogram<u64> {
-    to_histogram(&client_round_trip_times(instance, wait, notify_service, ids, iters, warmup))
-}
-
 /// A histogram of `samples` (nanoseconds).
 pub fn to_histogram(samples: &[u64]) -> Histogram<u64> {
     let mut h = histogram();
@@ -59,8 +44,11 @@ pub fn to_histogram(samples: &[u64]) -> Histogram<u64> {
     h
 }
 
-/// [`client_round_trips`] as the nanoseconds of each recorded round trip, in event order
-/// (event `warmup + k` of [`nth_event`] is sample `k`).
+/// Event -> ranking -> coverage round trips of a host pinned to core 1 against the running
+/// instance `instance`: the host waits in `wait` mode (notifying the service after each send
+/// when `notify_service`) for the answer, the ranking that reflects it and its view of E and P
+/// at the ranking's versions. The nanoseconds of each round trip after the first `warmup`, in
+/// event order (event `warmup + k` of [`nth_event`] is sample `k`).
 pub fn client_round_trip_times(
     instance: &str,
     wait: WaitMode,
