@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
+use covrank_component::engine::Threads;
 use covrank_component::engine::grid::{CellWindow, Grid};
 use covrank_component::engine::math::Point2;
 use covrank_component::engine::terrain::geotiff::{WriteOptions, write_geotiff_u8_opts};
@@ -274,13 +275,14 @@ fn compute(terrain: &Grid<f32>, req: &ViewshedRequest, reference: bool) -> anyho
         }
         bar.finish_and_clear();
     } else {
-        // one sweep over the whole DEM: a spinner while it runs
+        // one sweep over the whole DEM on every core (its sectors; the same answers as one
+        // thread): a spinner while it runs
         let work = 2.0 * (rows + cols) * reach;
         let bar = progress(work, 0, "sweep");
         if !bar.is_hidden() {
             bar.enable_steady_tick(Duration::from_millis(120));
         }
-        ProductionViewshed::new().compute(terrain, req, &mut codes)?;
+        ProductionViewshed::with_threads(Threads::All).compute(terrain, req, &mut codes)?;
         bar.finish_and_clear();
     }
     Ok(codes)
