@@ -18,14 +18,23 @@
 //! core 1, so the service has one core (`serve --threads 1`); an in-process engine left free to
 //! put its large re-scores on the idle second core would do work the service cannot.
 //!
-//! The last two columns are the service overhead in units of the floor p50. The first is per
-//! event: both runs apply the same events in the same order from the same state, so event k
-//! costs the engine the same work in both; the column is the median over events of (service
-//! round trip of event k - engine time of event k). The second is (service p50 - engine p50).
-//! The runs alternate schedules and unschedules, whose costs differ, so at many observations
-//! the distributions have two modes and a p50 falls between them wherever the run's noise puts
-//! it: the difference of p50s then moves by several floors from run to run while the per-event
-//! median stays.
+//! The last columns are the service overhead in units of the floor p50. The first is per
+//! event against the in-process engine: both runs apply the same events in the same order from
+//! the same state, so event k costs the engine the same work in both; the column is the median
+//! over events of (service round trip of event k - in-process engine time of event k). The
+//! second is per event against the service's own engine: each ranking carries the service's
+//! time on the event it answers and the engine's part of it
+//! ([`service_ns`](covrank_ipc_types::RankingHeader::service_ns),
+//! [`engine_ns`](covrank_ipc_types::RankingHeader::engine_ns)), so the column is the median over
+//! events of (round trip - the service's engine time on that event): no difference between two
+//! processes' engines (heap layout, caches) enters it. The next two split that overhead (medians
+//! over events): the service's time beyond its engine (validation, journal, coverage windows,
+//! filling in the ranking) and the time outside the service (the transport both ways and the
+//! host's own work: taking the ranking, applying the windows to its view). The last is (service
+//! p50 - in-process engine p50). The runs alternate schedules and unschedules, whose costs
+//! differ, so at many observations the distributions have two modes and a p50 falls between
+//! them wherever the run's noise puts it: the difference of p50s then moves by several floors
+//! from run to run while the per-event medians stay.
 //!
 //! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
@@ -43,7 +52,8 @@ use iceoryx2::prelude::*;
 #[path = "common/round_trip.rs"]
 mod round_trip;
 use round_trip::{
-    client_round_trip_times, histogram, nth_event, pin, requested_ids, start_service, to_histogram, us, write_scenario,
+    RoundTrip, client_round_trips, histogram, nth_event, pin, requested_ids, start_service, to_histogram, us,
+    write_scenario,
 };
 
 use covrank_component::transport::remove_shm_files;
@@ -140,13 +150,13 @@ fn service(
     mode: &str,
     iters: usize,
     warmup: usize,
-) -> Vec<u64> {
+) -> Vec<RoundTrip> {
     let spin_host = mode != "sleep";
     // (one thread: the service has core 0, the host spins on core 1)
     let extra: &[&str] = if spin_host { &["--threads", "1", "--no-notify"] } else { &["--threads", "1"] };
     let _svc = start_service(scenario, instance, mode, extra);
     let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
-    client_round_trip_times(instance, wait, mode != "spin", ids, iters, warmup)
+    client_round_trips(instance, wait, mode != "spin", ids, iters, warmup)
 }
 
 /// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the
@@ -180,16 +190,24 @@ fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: us
 /// The median over events of `service[k] - engine[k]`, microseconds (the events both runs
 /// recorded).
 fn per_event_overhead(service: &[u64], engine: &[u64]) -> f64 {
-    let mut d: Vec<i64> = service.iter().zip(engine).map(|(&s, &e)| s as i64 - e as i64).collect();
+    median_us(service.iter().zip(engine).map(|(&s, &e)| s as i64 - e as i64))
+}
+
+/// The median of nanosecond differences, microseconds.
+fn median_us(d: impl Iterator<Item = i64>) -> f64 {
+    let mut d: Vec<i64> = d.collect();
     d.sort_unstable();
     d.get(d.len() / 2).map_or(f64::NAN, |&x| x as f64 / 1000.0)
 }
 
-fn row(name: &str, h: &Histogram<u64>, overheads: Option<(f64, f64)>) {
-    let (per_event, of_p50s) =
-        overheads.map_or((String::new(), String::new()), |(a, b)| (format!("{a:.2}"), format!("{b:.2}")));
+fn row(name: &str, h: &Histogram<u64>, overheads: &[f64]) {
+    let mut cells = [const { String::new() }; 5];
+    for (cell, x) in cells.iter_mut().zip(overheads) {
+        *cell = format!("{x:.2}");
+    }
+    let [a, b, c, d, e] = cells;
     println!(
-        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {per_event} | {of_p50s} |",
+        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {a} | {b} | {c} | {d} | {e} |",
         h.len(),
         us(h, 0.5),
         us(h, 0.99),
@@ -215,10 +233,10 @@ fn main() {
     remove_shm_files(&floor_instance);
     let floor_p50 = us(&f, 0.5);
     println!(
-        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | overhead / floor: per event (median of service - engine) | (service p50 - engine p50) / floor |"
+        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | overhead / floor: per event (median of service - in-process engine) | per event (median of service - the service's engine) | of which in the service beyond its engine | of which outside the service | (service p50 - in-process engine p50) / floor |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
-    row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, None);
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, &[]);
     for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
         for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
             let scenario = write_scenario(&dir, size, n);
@@ -237,18 +255,22 @@ fn main() {
             let warmup = longest / 10;
             let engine = engine_only(&scenario, &ids, longest * scale, warmup);
             let e = to_histogram(&engine);
-            row(&format!("{size}^2, {n} obs: engine in process"), &e, None);
+            row(&format!("{size}^2, {n} obs: engine in process"), &e, &[]);
             for (mode, iters) in modes {
                 let instance = format!("bench-{mode}-{size}-{n}-{pid}");
-                let times = service(&scenario, &ids, &instance, mode, iters * scale, warmup);
+                let trips = service(&scenario, &ids, &instance, mode, iters * scale, warmup);
                 remove_shm_files(&instance);
+                let times: Vec<u64> = trips.iter().map(|t| t.total).collect();
                 let h = to_histogram(&times);
                 let per_event = per_event_overhead(&times, &engine) / floor_p50;
+                let own = median_us(trips.iter().map(|t| t.total as i64 - t.engine as i64)) / floor_p50;
+                let inside = median_us(trips.iter().map(|t| t.service as i64 - t.engine as i64)) / floor_p50;
+                let outside = median_us(trips.iter().map(|t| t.total as i64 - t.service as i64)) / floor_p50;
                 let of_p50s = (us(&h, 0.5) - us(&e, 0.5)) / floor_p50;
                 row(
                     &format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"),
                     &h,
-                    Some((per_event, of_p50s)),
+                    &[per_event, own, inside, outside, of_p50s],
                 );
             }
         }

@@ -44,6 +44,18 @@ pub fn to_histogram(samples: &[u64]) -> Histogram<u64> {
     h
 }
 
+/// One event -> ranking -> coverage round trip as the host saw it, with the service's own
+/// account of it from the ranking header (nanoseconds).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RoundTrip {
+    /// the host's round trip: send, answer, ranking, its view of E and P at the ranking
+    pub total: u64,
+    /// [`wire::RankingHeader::service_ns`]: message taken off its stream -> ranking ready
+    pub service: u64,
+    /// [`wire::RankingHeader::engine_ns`]: the engine's part of `service`
+    pub engine: u64,
+}
+
 /// Event -> ranking -> coverage round trips of a host pinned to core 1 against the running
 /// instance `instance`: the host waits in `wait` mode (notifying the service after each send
 /// when `notify_service`) for the answer, the ranking that reflects it and its view of E and P
@@ -57,6 +69,18 @@ pub fn client_round_trip_times(
     iters: usize,
     warmup: usize,
 ) -> Vec<u64> {
+    client_round_trips(instance, wait, notify_service, ids, iters, warmup).iter().map(|r| r.total).collect()
+}
+
+/// [`client_round_trip_times`] with the service's times of each event from its ranking.
+pub fn client_round_trips(
+    instance: &str,
+    wait: WaitMode,
+    notify_service: bool,
+    ids: &[u32],
+    iters: usize,
+    warmup: usize,
+) -> Vec<RoundTrip> {
     pin(1);
     let mut cfg = ClientConfig::new(instance);
     cfg.connect_timeout = Duration::from_secs(600);
@@ -85,7 +109,8 @@ pub fn client_round_trip_times(
         let dt = t0.elapsed();
         assert_eq!(answer.code, wire::OK, "{answer:?}");
         if i >= warmup {
-            times.push(dt.as_nanos() as u64);
+            let h = &ranking.header;
+            times.push(RoundTrip { total: dt.as_nanos() as u64, service: h.service_ns, engine: h.engine_ns });
         }
     }
     times

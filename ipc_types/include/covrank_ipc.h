@@ -8,14 +8,14 @@
 // iceoryx2 type names of the messages (pass them, with sizeof and _Alignof, when opening the
 // services through iceoryx2's C API); they carry the wire version, so mismatched builds cannot
 // attach to each other's services. Grid and coverage slices have the element type name "f32".
-#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v3::ObservationEvent"
-#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v3::GridHeader"
-#define COVRANK_TYPE_NAME_REQUEST "covrank::v3::Request"
-#define COVRANK_TYPE_NAME_ANSWER "covrank::v3::Answer"
-#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v3::RankEntry"
-#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v3::RankingHeader"
-#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v3::CoverageHeader"
-#define COVRANK_TYPE_NAME_DESCRIPTOR "covrank::v3::Descriptor"
+#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v4::ObservationEvent"
+#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v4::GridHeader"
+#define COVRANK_TYPE_NAME_REQUEST "covrank::v4::Request"
+#define COVRANK_TYPE_NAME_ANSWER "covrank::v4::Answer"
+#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v4::RankEntry"
+#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v4::RankingHeader"
+#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v4::CoverageHeader"
+#define COVRANK_TYPE_NAME_DESCRIPTOR "covrank::v4::Descriptor"
 #define COVRANK_TYPE_NAME_F32 "f32"
 
 // The prefix rule: for instance P, iceoryx2's config.global.prefix is
@@ -317,11 +317,11 @@
 
 // Version of this wire contract; bumped on any layout or meaning change.
 //
-// It is part of every message's iceoryx2 type name (`covrank::v3::…`, the `TYPE_NAME_*`
+// It is part of every message's iceoryx2 type name (`covrank::v4::…`, the `TYPE_NAME_*`
 // constants), so a host and a service built against different versions cannot attach to each
 // other's services: iceoryx2 refuses to open a service whose payload or header type name
 // differs, and the covrank client and service report that as a wire-version mismatch.
-#define COVRANK_WIRE_VERSION 3
+#define COVRANK_WIRE_VERSION 4
 
 // Longest instance name accepted by [`ServiceNames::new`].
 #define COVRANK_MAX_INSTANCE_LEN 64
@@ -550,6 +550,17 @@ typedef struct {
   uint32_t upper_bound_k;
   // `RANKING_FLAG_*` bits
   uint32_t flags;
+  // Diagnostic for hosts: nanoseconds (the service's monotonic clock) from taking the message
+  // `last_sequence` off its stream to this ranking being ready to send, when this ranking is
+  // the one that message's applied event or grid is answered by; 0 on every other ranking.
+  // It covers validation, the engine's work, the journal, the batch's coverage publication
+  // and filling in this ranking; a host's round trip minus it is the transport's and the
+  // host's own part.
+  uint64_t service_ns;
+  // Diagnostic for hosts: the engine's part of [`Self::service_ns`] (applying the event or
+  // grid, the suggestions, reading the ranked entries, scores and upper bound), nanoseconds;
+  // 0 when `service_ns` is.
+  uint64_t engine_ns;
 } covrank_ranking_header_t;
 
 // User header of a coverage sample, service -> hosts: a full matrix (`coverage/executed`,

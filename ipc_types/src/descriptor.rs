@@ -39,7 +39,7 @@ pub const INSTRUMENT_FLAG_MAX_ELEVATION: u16 = 2;
 /// A point of a piecewise-linear quality profile.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::ProfileKnot")]
+#[type_name("covrank::v4::ProfileKnot")]
 pub struct ProfileKnot {
     /// horizontal distance from the observer, metres
     pub distance: f64,
@@ -54,7 +54,7 @@ pub struct ProfileKnot {
 /// are the knots (r0, 1), (r1, q1), (r1, q_spread), (r2, 0)).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::InstrumentInfo")]
+#[type_name("covrank::v4::InstrumentInfo")]
 pub struct InstrumentInfo {
     /// name, UTF-8, NUL-padded
     pub name: [u8; INSTRUMENT_NAME_LEN],
@@ -106,7 +106,7 @@ impl InstrumentInfo {
 /// control changes, on [`REQUEST_DESCRIPTOR`] and on [`WAKE_RESEND`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::Descriptor")]
+#[type_name("covrank::v4::Descriptor")]
 pub struct Descriptor {
     /// [`WIRE_VERSION`] of the service
     pub wire_version: u32,

@@ -10,7 +10,7 @@ use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 /// cost and instrument are ignored (send zeros).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::ObservationEvent")]
+#[type_name("covrank::v4::ObservationEvent")]
 pub struct ObservationEvent {
     /// host sequence number (one counter over events, grids and requests)
     pub sequence: u64,
@@ -63,7 +63,7 @@ impl Window {
 /// columns `col0 .. col0 + cols`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::GridHeader")]
+#[type_name("covrank::v4::GridHeader")]
 pub struct GridHeader {
     /// host sequence number
     pub sequence: u64,
@@ -92,7 +92,7 @@ pub struct GridHeader {
 /// A request, host -> service (`requests` stream). Sequenced like events.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::Request")]
+#[type_name("covrank::v4::Request")]
 pub struct Request {
     /// host sequence number
     pub sequence: u64,
@@ -114,7 +114,7 @@ pub const FIELD_NAME_LEN: usize = 16;
 /// The answer to one host message, service -> hosts (`answers` stream).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::Answer")]
+#[type_name("covrank::v4::Answer")]
 pub struct Answer {
     /// the host sequence number of the message answered
     pub sequence: u64,
@@ -175,7 +175,7 @@ impl Answer {
 /// One ranked observation.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::RankEntry")]
+#[type_name("covrank::v4::RankEntry")]
 pub struct RankEntry {
     /// c(o, P) for a requested observation, c(o, E) (or the removal loss) for a pending one
     pub contribution: f64,
@@ -211,7 +211,7 @@ pub const NO_HOST: u64 = 0;
 /// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::RankingHeader")]
+#[type_name("covrank::v4::RankingHeader")]
 pub struct RankingHeader {
     /// service epoch: new for every service start (time and process id); a host that sees it change
     /// resynchronises
@@ -258,6 +258,17 @@ pub struct RankingHeader {
     pub upper_bound_k: u32,
     /// `RANKING_FLAG_*` bits
     pub flags: u32,
+    /// Diagnostic for hosts: nanoseconds (the service's monotonic clock) from taking the message
+    /// `last_sequence` off its stream to this ranking being ready to send, when this ranking is
+    /// the one that message's applied event or grid is answered by; 0 on every other ranking.
+    /// It covers validation, the engine's work, the journal, the batch's coverage publication
+    /// and filling in this ranking; a host's round trip minus it is the transport's and the
+    /// host's own part.
+    pub service_ns: u64,
+    /// Diagnostic for hosts: the engine's part of [`Self::service_ns`] (applying the event or
+    /// grid, the suggestions, reading the ranked entries, scores and upper bound), nanoseconds;
+    /// 0 when `service_ns` is.
+    pub engine_ns: u64,
 }
 
 /// [`CoverageHeader::flags`]: the slice is the whole grid (a keyframe; `base_version` is 0 and
@@ -270,7 +281,7 @@ pub const COVERAGE_FLAG_FULL: u16 = 1;
 /// `row0 .. row0 + win_rows` and columns `col0 .. col0 + win_cols`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v3::CoverageHeader")]
+#[type_name("covrank::v4::CoverageHeader")]
 pub struct CoverageHeader {
     /// service epoch
     pub epoch: u64,
@@ -332,7 +343,7 @@ const _: () = {
     assert!(size_of::<Request>() == 24 && align_of::<Request>() == 8);
     assert!(size_of::<Answer>() == 64 && align_of::<Answer>() == 8);
     assert!(size_of::<RankEntry>() == 24 && align_of::<RankEntry>() == 8);
-    assert!(size_of::<RankingHeader>() == 112 && align_of::<RankingHeader>() == 8);
+    assert!(size_of::<RankingHeader>() == 128 && align_of::<RankingHeader>() == 8);
     assert!(size_of::<CoverageHeader>() == 96 && align_of::<CoverageHeader>() == 8);
     assert!(size_of::<ProfileKnot>() == 16 && align_of::<ProfileKnot>() == 8);
     assert!(size_of::<InstrumentInfo>() == 208 && align_of::<InstrumentInfo>() == 8);

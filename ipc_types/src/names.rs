@@ -5,29 +5,29 @@ use crate::*;
 
 /// Version of this wire contract; bumped on any layout or meaning change.
 ///
-/// It is part of every message's iceoryx2 type name (`covrank::v3::…`, the `TYPE_NAME_*`
+/// It is part of every message's iceoryx2 type name (`covrank::v4::…`, the `TYPE_NAME_*`
 /// constants), so a host and a service built against different versions cannot attach to each
 /// other's services: iceoryx2 refuses to open a service whose payload or header type name
 /// differs, and the covrank client and service report that as a wire-version mismatch.
-pub const WIRE_VERSION: u32 = 3;
+pub const WIRE_VERSION: u32 = 4;
 
 /// iceoryx2 type name of [`ObservationEvent`] (C hosts pass it with the type's size and
 /// alignment when they open the `events` service).
-pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v3::ObservationEvent";
+pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v4::ObservationEvent";
 /// iceoryx2 type name of [`GridHeader`] (the `grids` service's user header).
-pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v3::GridHeader";
+pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v4::GridHeader";
 /// iceoryx2 type name of [`Request`].
-pub const TYPE_NAME_REQUEST: &str = "covrank::v3::Request";
+pub const TYPE_NAME_REQUEST: &str = "covrank::v4::Request";
 /// iceoryx2 type name of [`Answer`].
-pub const TYPE_NAME_ANSWER: &str = "covrank::v3::Answer";
+pub const TYPE_NAME_ANSWER: &str = "covrank::v4::Answer";
 /// iceoryx2 type name of [`RankEntry`] (the `rankings` service's payload element).
-pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v3::RankEntry";
+pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v4::RankEntry";
 /// iceoryx2 type name of [`RankingHeader`] (the `rankings` service's user header).
-pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v3::RankingHeader";
+pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v4::RankingHeader";
 /// iceoryx2 type name of [`CoverageHeader`] (the coverage services' user header).
-pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v3::CoverageHeader";
+pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v4::CoverageHeader";
 /// iceoryx2 type name of [`Descriptor`].
-pub const TYPE_NAME_DESCRIPTOR: &str = "covrank::v3::Descriptor";
+pub const TYPE_NAME_DESCRIPTOR: &str = "covrank::v4::Descriptor";
 /// iceoryx2 type name of the `f32` element of grid and coverage slices.
 pub const TYPE_NAME_F32: &str = "f32";
 

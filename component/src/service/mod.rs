@@ -255,6 +255,10 @@ type RankingSample = SampleMut<ipc::Service, [wire::RankEntry], wire::RankingHea
 struct Deferred {
     answer: wire::Answer,
     ranking: DueRanking,
+    /// when the message was taken off its stream, and the engine's nanoseconds on it so far
+    /// (the ranking's [`service_ns`](wire::RankingHeader::service_ns) and
+    /// [`engine_ns`](wire::RankingHeader::engine_ns))
+    timing: Option<(Instant, u64)>,
 }
 
 /// The ranking of the message a [`Deferred`] answers.
@@ -285,6 +289,10 @@ struct Core<E> {
     node: transport::InstanceNode,
     /// the next message of the controlling host per stream (events, grids, requests)
     heads: [Option<Incoming>; 3],
+    /// when each head was taken off its stream
+    head_taken: [Instant; 3],
+    /// the engine's nanoseconds on the message being handled (apply, suggestions, ranking)
+    engine_clock: u64,
     holder: Option<Holder>,
     next_expected: Option<u64>,
     last_sequence: u64,
@@ -340,6 +348,11 @@ pub fn new_epoch() -> u64 {
     (nanos ^ u64::from(std::process::id()).rotate_left(48)).max(1)
 }
 
+/// Nanoseconds since `t` (saturating).
+fn elapsed_ns(t: Instant) -> u64 {
+    u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX)
+}
+
 fn c32(n: usize) -> u32 {
     u32::try_from(n).unwrap_or(u32::MAX)
 }
@@ -382,6 +395,8 @@ impl<E: RankingEngine> CoverageService<E> {
             services,
             node,
             heads: [None, None, None],
+            head_taken: [Instant::now(); 3],
+            engine_clock: 0,
             holder: None,
             next_expected: None,
             last_sequence: 0,
@@ -594,6 +609,7 @@ impl<E: RankingEngine> Core<E> {
                 handled += 1;
             } else {
                 self.heads[stream] = Some(msg);
+                self.head_taken[stream] = Instant::now();
             }
         }
         handled
@@ -634,7 +650,7 @@ impl<E: RankingEngine> Core<E> {
             }
             let Some(i) = self.earliest() else { break };
             let Some(msg) = self.heads[i].take() else { break };
-            self.handle(msg);
+            self.handle(msg, self.head_taken[i]);
             n += 1;
             if n >= DRAIN_LIMIT {
                 break; // back to the loop (signals, ticks) before the rest
@@ -649,10 +665,11 @@ impl<E: RankingEngine> Core<E> {
         n
     }
 
-    /// A message of the controlling host, in its sequence order.
-    fn handle(&mut self, msg: Incoming) {
+    /// A message of the controlling host, in its sequence order, taken off its stream at `taken`.
+    fn handle(&mut self, msg: Incoming, taken: Instant) {
         // what is held back goes first: rankings leave in the order of their numbers
         self.flush_answer();
+        self.engine_clock = 0;
         let sequence = msg.sequence();
         let is_resync = matches!(&msg, Incoming::Request(r, _) if r.kind == wire::REQUEST_RESYNC);
         let mut answer = self.answer_for(&msg);
@@ -713,6 +730,7 @@ impl<E: RankingEngine> Core<E> {
             return; // the service stops; a restart recovers what was journaled
         }
         let mut ranking = DueRanking::No;
+        let mut timing = None;
         match result {
             Ok(Some(_)) => {
                 self.refresh_suggestions();
@@ -721,6 +739,7 @@ impl<E: RankingEngine> Core<E> {
                 } else {
                     DueRanking::Later
                 };
+                timing = Some((taken, self.engine_clock));
             }
             Ok(None) => {}
             Err(Rejection { code, field, message }) => {
@@ -730,7 +749,7 @@ impl<E: RankingEngine> Core<E> {
             }
         }
         answer.holder = self.holder_host();
-        self.deferred = Some(Deferred { answer, ranking });
+        self.deferred = Some(Deferred { answer, ranking, timing });
         self.after_message();
     }
 
@@ -757,7 +776,10 @@ impl<E: RankingEngine> Core<E> {
         };
         let before = id.and_then(|i| self.engine.block(i));
         let versions = self.versions();
-        self.engine.apply(event)?;
+        let started = Instant::now();
+        let applied = self.engine.apply(event);
+        self.engine_clock += elapsed_ns(started);
+        applied?;
         let window = before.or_else(|| id.and_then(|i| self.engine.block(i)));
         let window = if id.is_some() { window } else { None };
         let after = self.versions();
@@ -771,7 +793,9 @@ impl<E: RankingEngine> Core<E> {
     }
 
     fn refresh_suggestions(&mut self) {
+        let started = Instant::now();
         self.suggestion = (self.engine.suggest_add(), self.engine.suggest_shed());
+        self.engine_clock += elapsed_ns(started);
     }
 
     /// Sends an answer now (after the one held back, so answers keep their order).
@@ -783,24 +807,32 @@ impl<E: RankingEngine> Core<E> {
     /// Holds an answer back until the batch's coverage is out (or the next answer is sent).
     fn defer_answer(&mut self, answer: wire::Answer) {
         self.flush_answer();
-        self.deferred = Some(Deferred { answer, ranking: DueRanking::No });
+        self.deferred = Some(Deferred { answer, ranking: DueRanking::No, timing: None });
     }
 
     /// Sends the answer held back, if any: an applied message's ranking carries its answer
     /// ([`wire::RANKING_FLAG_ANSWER`]) when that is a plain [`OK`](wire::OK); any other answer,
     /// or one whose ranking was not sent, goes on `answers` after the ranking.
     fn flush_answer(&mut self) {
-        let Some(Deferred { answer, ranking }) = self.deferred.take() else { return };
+        let Some(Deferred { answer, ranking, timing }) = self.deferred.take() else { return };
+        let clock = self.engine_clock;
         let ranking = match ranking {
             DueRanking::No => None,
             DueRanking::Later => self.ranking_sample(false),
             DueRanking::Filled(sample) => Some(sample),
         };
+        // (the engine's part of filling in a ranking just now)
+        let filling = self.engine_clock.saturating_sub(clock);
         let mut folded = false;
         if let Some(mut sample) = ranking {
             let fold = answer.code == wire::OK && answer.flags == 0 && answer.host == sample.user_header().host;
+            let header = sample.user_header_mut();
             if fold {
-                sample.user_header_mut().flags |= wire::RANKING_FLAG_ANSWER;
+                header.flags |= wire::RANKING_FLAG_ANSWER;
+            }
+            if let Some((taken, engine_ns)) = timing {
+                header.engine_ns = engine_ns + filling;
+                header.service_ns = elapsed_ns(taken).max(header.engine_ns);
             }
             match sample.send() {
                 Ok(_) => folded = fold,
@@ -872,6 +904,8 @@ impl<E: RankingEngine> Core<E> {
             n_pending: 0,
             upper_bound_k: c32(self.config.top_k),
             flags,
+            service_ns: 0,
+            engine_ns: 0,
         }
     }
 
@@ -888,11 +922,13 @@ impl<E: RankingEngine> Core<E> {
     fn ranking_sample(&mut self, full: bool) -> Option<RankingSample> {
         self.ranking_number += 1;
         let k = if full { usize::MAX } else { self.config.top_k };
+        let started = Instant::now();
         let mut header = self.ranking_header(full);
         self.scratch.clear();
         self.scratch.extend(self.engine.requested_ranking().take(k).map(|e| edge::wire_entry(&e)));
         let n_req = self.scratch.len();
         self.scratch.extend(self.engine.pending_ranking().take(k).map(|e| edge::wire_entry(&e)));
+        self.engine_clock += elapsed_ns(started);
         header.n_requested = c32(n_req);
         header.n_pending = c32(self.scratch.len() - n_req);
         let spare = if full {

@@ -336,6 +336,28 @@ fn an_applied_event_is_answered_by_its_ranking_and_refusals_on_answers() -> Resu
 }
 
 #[test]
+fn an_answering_ranking_carries_the_service_time_of_its_event() -> Result<(), Box<dyn std::error::Error>> {
+    let svc = Running::start("timing");
+    let mut c = svc.client();
+    let first = c.full_ranking(T)?;
+    assert_eq!((first.header.service_ns, first.header.engine_ns), (0, 0), "a requested ranking answers no event");
+    for id in 1..=4u32 {
+        let (a, r) = c.call(|c| c.add(&obs(id, f64::from(id) + 0.5)), T)?;
+        assert_eq!(a.code, wire::OK);
+        let h = r.ok_or("no ranking")?.header;
+        assert_ne!(h.flags & wire::RANKING_FLAG_ANSWER, 0);
+        // (times are never compared with a bound: only their order)
+        assert!(h.engine_ns > 0 && h.service_ns >= h.engine_ns, "{h:?}");
+    }
+    // a refused event is answered on `answers`; the next ranking, of a request, carries no time
+    let (a, _) = c.call(|c| c.schedule(99), T)?;
+    assert_eq!(a.code, wire::ERR_UNKNOWN_ID);
+    let full = c.full_ranking(T)?;
+    assert_eq!((full.header.service_ns, full.header.engine_ns), (0, 0));
+    Ok(())
+}
+
+#[test]
 fn a_skipped_sequence_number_is_never_taken_as_applied() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("skip");
     let mut c = svc.client();

@@ -43,7 +43,9 @@ macro_rules! for_each_wire_type {
                 n_requested,
                 n_pending,
                 upper_bound_k,
-                flags
+                flags,
+                service_ns,
+                engine_ns
             ]
         );
         $m!(
