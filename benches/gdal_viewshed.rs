@@ -21,7 +21,9 @@
 //!
 //! `cargo bench --bench gdal_viewshed` prints a markdown table; it prints a message and stops
 //! when GDAL's Python bindings (`python3-gdal`) are not installed. `COVRANK_GDAL_ROUNDS` (15)
-//! sets the rounds.
+//! sets the rounds; `COVRANK_GDAL_ONLY` (for profiling) keeps the rows whose DEM name or radius
+//! (`100`, `unlimited`) contains each of its comma-separated words, and `COVRANK_GDAL_AGREEMENT=0`
+//! skips the agreement (R3 over every cell: the longest part of a run).
 #![allow(clippy::print_stdout)]
 
 use std::io::{BufRead, BufReader, Write};
@@ -198,7 +200,8 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
     let mut fast2 = ProductionViewshed::with_threads(Threads::count(2));
     let (mut n, mut same_covrank, mut same_gdal) = (0, 0, 0);
     let out = scratch.join("gdal.u8");
-    for (p, req) in points.iter().zip(&requests) {
+    let check = std::env::var("COVRANK_GDAL_AGREEMENT").map_or(true, |v| v != "0");
+    for (p, req) in points.iter().zip(&requests).filter(|_| check) {
         let mut want = vec![0u8; req.window.len()];
         r3.compute(&t, req, &mut want).expect("R3");
         let mut got = vec![0u8; req.window.len()];
@@ -274,8 +277,13 @@ fn main() {
          GDAL / covrank, 1 thread (min - max) | 2 threads (min - max) | agreement with R3: covrank | GDAL |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
+    let only = std::env::var("COVRANK_GDAL_ONLY").unwrap_or_default();
     for (name, tif) in &dems {
         for radius in [100.0, f64::INFINITY] {
+            let label = if radius.is_finite() { format!("{name} {radius}") } else { format!("{name} unlimited") };
+            if !only.split(',').filter(|w| !w.is_empty()).all(|w| label.contains(w)) {
+                continue;
+            }
             let mut row = compare(&mut gdal, name, tif, radius, rounds, &scratch);
             println!(
                 "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {:.3} % | {:.3} % |",

@@ -20,45 +20,75 @@ pub(super) struct Source<'a> {
     pub max_d2: Real,
 }
 
-/// Copies into `dst` (box line `k` of family `fam`, in its layout) the heights over the eye that
-/// any crossing can read on that line: a target's segment crosses a line at major distance `e`
-/// within `e` of the eye's minor coordinate (the cells a line spans lie within its own distance
-/// along the minor axis: the rectangle grows nearest first), and within the range's chord there
-/// (the segment lies in the disc); one post more for the interpolation, one for rounding.
-/// The rest of the line is never read, so it is not copied.
-pub(super) fn fill_line(src: &Source<'_>, fam: &Family, k: usize, dst: &mut [Real]) {
-    let Source { terrain, r0, c0, z, max_d2 } = *src;
+/// The posts of box line `k` of family `fam` that any crossing can read, as an inclusive run
+/// (`None`: none): a target's segment crosses a line at major distance `e` within `e` of the
+/// eye's minor coordinate (the cells a line spans lie within its own distance along the minor
+/// axis: the rectangle grows nearest first), and within the range's chord there (the segment
+/// lies in the disc); one post more for the interpolation, one for rounding.
+fn read_run(src: &Source<'_>, fam: &Family, k: usize) -> Option<(usize, usize)> {
     let e = (k as Real - fam.om).abs();
-    let half = (max_d2 - e * e).sqrt();
+    let half = (src.max_d2 - e * e).sqrt();
     // (beyond the range nothing reads the line but its eye-most posts)
     let reach = if half.is_nan() { 0.0 } else { half.min(e) };
     let lo = (fam.on - reach - 2.0).max(0.0) as usize;
     let hi = ((fam.on + reach + 3.0).max(0.0) as usize).min(fam.nlen - 1);
-    if lo > hi {
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// Copies into `dst` (box row line `k`, row-major) the heights over the eye that any crossing
+/// can read on that line ([`read_run`]). The rest of the line is never read, so it is not
+/// copied.
+pub(super) fn fill_row(src: &Source<'_>, fam: &Family, k: usize, dst: &mut [Real]) {
+    let Some((lo, hi)) = read_run(src, fam, k) else { return };
+    let row = &src.terrain.row(src.r0 + k)[src.c0 + lo..=src.c0 + hi];
+    for (d, &v) in dst[lo..=hi].iter_mut().zip(row) {
+        *d = v as Real - src.z;
+    }
+}
+
+/// How many box columns one pass over the terrain's rows fills (the columns a side of the
+/// rectangle reaches next): each terrain row is read once for all of them, not once a column
+/// (a column alone reads one post of every row it crosses, each from its own cache line).
+const COLUMN_BATCH: usize = 8;
+
+/// The box columns already filled: `lo..=hi` (empty when `lo > hi`).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Filled {
+    lo: usize,
+    hi: usize,
+}
+
+impl Filled {
+    pub(super) const NONE: Filled = Filled { lo: usize::MAX, hi: 0 };
+}
+
+/// Makes sure box column line `k` (family `fam`, the transposed layout `h_cols`, lines `fam.nlen`
+/// apart) holds the heights over the eye that any crossing can read ([`read_run`]): columns come
+/// in the rectangle's order (outwards on either side of the eye's), so a column not yet filled
+/// is filled together with the next [`COLUMN_BATCH`] - 1 its side reaches, in one pass over the
+/// terrain's rows. The rest of the box is never read, so it is not copied.
+pub(super) fn fill_column(src: &Source<'_>, fam: &Family, k: usize, h_cols: &mut [Real], filled: &mut Filled) {
+    if filled.lo <= k && k <= filled.hi {
         return;
     }
-    let dst = &mut dst[lo..=hi];
-    if fam.rows {
-        let src = &terrain.row(r0 + k)[c0 + lo..=c0 + hi];
-        for (d, &v) in dst.iter_mut().zip(src) {
-            *d = v as Real - z;
-        }
+    let (a, b) = if filled.lo > filled.hi {
+        // the first: the eye's column alone
+        (k, k)
+    } else if k < filled.lo {
+        (k.saturating_sub(COLUMN_BATCH - 1), k)
     } else {
-        // one box column: every cols-th post of the terrain, from row r0 + lo
-        let cols = terrain.cols();
-        let mut src = &terrain.data()[(r0 + lo) * cols + c0 + k..];
-        // four posts at a time (one bounds check), then the rest
-        let mut quads = dst.chunks_exact_mut(4);
-        for d in &mut quads {
-            let s = &src[..3 * cols + 1];
-            d[0] = s[0] as Real - z;
-            d[1] = s[cols] as Real - z;
-            d[2] = s[2 * cols] as Real - z;
-            d[3] = s[3 * cols] as Real - z;
-            src = &src[(4 * cols).min(src.len())..];
-        }
-        for (d, col) in quads.into_remainder().iter_mut().zip(src.chunks(cols)) {
-            *d = col[0] as Real - z;
+        (k, (k + COLUMN_BATCH - 1).min(fam.mlen - 1))
+    };
+    *filled = Filled { lo: filled.lo.min(a), hi: if filled.lo > filled.hi { b } else { filled.hi.max(b) } };
+    // the rows any of them reads (their union: a post more is never read)
+    let runs = (a..=b).filter_map(|c| read_run(src, fam, c));
+    let Some((lo, hi)) = runs.reduce(|(l0, h0), (l1, h1)| (l0.min(l1), h0.max(h1))) else { return };
+    let nlen = fam.nlen;
+    let (z, c0) = (src.z, src.c0);
+    for r in lo..=hi {
+        let posts = &src.terrain.row(src.r0 + r)[c0 + a..=c0 + b];
+        for (c, &v) in (a..).zip(posts) {
+            h_cols[c * nlen + r] = v as Real - z;
         }
     }
 }

@@ -6,7 +6,7 @@ use super::super::grid_lines::crossings;
 use super::super::numeric::{ceil_fast, clamp0, floor_fast, sight_line_margin, split};
 use super::super::r3::visible_r3;
 use super::super::{SightOrigin, ViewshedRequest};
-use super::fill::{Source, fill_line};
+use super::fill::{Filled, Source, fill_column, fill_row};
 use super::kernel::{self, LineCells, LineGeo};
 use super::{HorizonStats, NEAR, NONE, SHADOW_FROM, code_of};
 use crate::engine::grid::{CellWindow, Grid};
@@ -37,6 +37,8 @@ pub(super) struct Ctx<'a> {
     pub target_height: Real,
     pub max_d2: Real,
     pub src: Source<'a>,
+    /// the box columns whose heights are filled
+    pub filled: Filled,
     pub h_rows: &'a mut [Real],
     pub h_cols: &'a mut [Real],
     pub t_rows: &'a mut [f32],
@@ -79,12 +81,16 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     // the ridges' line strides in this family's layout and in the other's (one slot after each
     // line's posts, so the post after any `P` has a ridge to read)
     let (ts, ts_oth) = (nlen + 1, mlen + 1);
+    if fam.rows {
+        fill_row(&ctx.src, fam, k, &mut ctx.h_rows[k * nlen..(k + 1) * nlen]);
+    } else {
+        fill_column(&ctx.src, fam, k, ctx.h_cols, &mut ctx.filled);
+    }
     let (h_maj, t_maj, t_oth) = if fam.rows {
         (&mut *ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
     } else {
         (&mut *ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
     };
-    fill_line(&ctx.src, fam, k, &mut h_maj[k * nlen..(k + 1) * nlen]);
     let h_maj = &*h_maj;
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);

@@ -58,7 +58,7 @@ mod line;
 #[cfg(test)]
 mod tests;
 
-use self::fill::{Source, fill_line};
+use self::fill::{Filled, Source, fill_row};
 use self::growth::Growth;
 use self::line::{Ctx, Family, beyond, line};
 use super::numeric::{ceil_fast, floor_fast};
@@ -556,6 +556,7 @@ impl ProductionViewshed {
                 target_height: req.target_height,
                 max_d2,
                 src: Source { terrain, r0, c0, z: o.z, max_d2 },
+                filled: Filled::NONE,
                 h_rows: &mut self.h_rows[..b.len() + 1],
                 h_cols: &mut self.h_cols[..b.len() + 1],
                 t_rows: &mut self.t_rows[..t_len],
@@ -570,7 +571,7 @@ impl ProductionViewshed {
             let (orc, occ) = (orc - r0, occ - c0);
             // the eye's row is no row line (the rectangle starts with it), but row lines' ridges
             // can lie on it
-            fill_line(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
+            fill_row(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
             line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
             for g in Growth::new((orow, ocol), (orc, occ), (br, bc), max_d) {
                 if g.rows {
