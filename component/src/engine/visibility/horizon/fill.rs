@@ -62,7 +62,7 @@ impl Filled {
     pub(super) const NONE: Filled = Filled { lo: usize::MAX, hi: 0 };
 }
 
-/// Makes sure box column line `k` (family `fam`, the transposed layout `h_cols`, lines `fam.nlen`
+/// Makes sure box column line `k` (family `fam`, the transposed layout `h_cols`, lines `fam.hs`
 /// apart) holds the heights over the eye that any crossing can read ([`read_run`]): columns come
 /// in the rectangle's order (outwards on either side of the eye's), so a column not yet filled
 /// is filled together with the next [`COLUMN_BATCH`] - 1 its side reaches, in one pass over the
@@ -83,12 +83,11 @@ pub(super) fn fill_column(src: &Source<'_>, fam: &Family, k: usize, h_cols: &mut
     // the rows any of them reads (their union: a post more is never read)
     let runs = (a..=b).filter_map(|c| read_run(src, fam, c));
     let Some((lo, hi)) = runs.reduce(|(l0, h0), (l1, h1)| (l0.min(l1), h0.max(h1))) else { return };
-    let nlen = fam.nlen;
     let (z, c0) = (src.z, src.c0);
     for r in lo..=hi {
         let posts = &src.terrain.row(src.r0 + r)[c0 + a..=c0 + b];
         for (c, &v) in (a..).zip(posts) {
-            h_cols[c * nlen + r] = v as Real - z;
+            h_cols[c * fam.hs + r] = v as Real - z;
         }
     }
 }

@@ -21,9 +21,10 @@ use crate::engine::math::Real;
 pub(super) struct LineGeo<'a> {
     /// the family's heights, lines of constant major coordinate (one post of padding at the end)
     pub h_maj: &'a [Real],
+    /// the distance between two lines of heights in `h_maj`
+    pub stride: usize,
     /// 1 / major distance from the eye of every major line
     pub inv_m: &'a [Real],
-    pub nlen: usize,
     /// the eye's major and minor coordinates
     pub om: Real,
     pub on: Real,
@@ -69,7 +70,7 @@ impl Ridge {
     #[inline(always)]
     fn crossed<'a>(&self, g: &LineGeo<'a>, dn: Real) -> (&'a [Real], Real) {
         let (r, f) = split(clamp0(g.on + self.t * dn, g.n_last));
-        (if self.between { &g.h_maj[self.line * g.nlen + r..] } else { &[] }, f)
+        (if self.between { &g.h_maj[self.line * g.stride + r..] } else { &[] }, f)
     }
 
     /// The crossing of a cell's own segment (minor offset `dn` from the eye) with this line: its
@@ -81,7 +82,7 @@ impl Ridge {
             return NONE;
         }
         let (r, f) = split(clamp0(g.on + self.t * dn, g.n_last));
-        let i = self.line * g.nlen + r;
+        let i = self.line * g.stride + r;
         let h0 = g.h_maj[i];
         let h = if f == 0.0 { h0 } else { h0 + f * (g.h_maj[i + 1] - h0) };
         h * self.scale

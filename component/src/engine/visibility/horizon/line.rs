@@ -22,6 +22,9 @@ pub(super) struct Family {
     /// box lengths along the major and the minor axis
     pub mlen: usize,
     pub nlen: usize,
+    /// the distance between two lines of heights in the family's layout (a few posts more than
+    /// `nlen`: see [`super::H_PAD`])
+    pub hs: usize,
     /// are the lines rows (major axis = row axis)?
     pub rows: bool,
 }
@@ -77,12 +80,12 @@ pub(super) fn beyond(req: &ViewshedRequest, row: usize, col: usize) -> bool {
 /// the span's two ends (a row added later lies beyond the rows every earlier column spans), so
 /// only those two are copied into the other layout.
 pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, j_hi: usize) {
-    let (mlen, nlen) = (fam.mlen, fam.nlen);
+    let (mlen, nlen, hs) = (fam.mlen, fam.nlen, fam.hs);
     // the ridges' line strides in this family's layout and in the other's (one slot after each
     // line's posts, so the post after any `P` has a ridge to read)
     let (ts, ts_oth) = (nlen + 1, mlen + 1);
     if fam.rows {
-        fill_row(&ctx.src, fam, k, &mut ctx.h_rows[k * nlen..(k + 1) * nlen]);
+        fill_row(&ctx.src, fam, k, &mut ctx.h_rows[k * hs..k * hs + nlen]);
     } else {
         fill_column(&ctx.src, fam, k, ctx.h_cols, &mut ctx.filled);
     }
@@ -113,7 +116,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     t_maj[k * ts + span_lo..k * ts + j_lo].fill(0.5);
     t_maj[k * ts + j_hi + 1..=k * ts + span_hi].fill(0.5);
     ctx.stats.propagated += j_hi - j_lo + 1;
-    let cur_h = &h_maj[k * nlen..(k + 1) * nlen];
+    let cur_h = &h_maj[k * hs..k * hs + nlen];
     let eps = sight_line_margin(z);
     let (terrain, o, r0, c0, th) = (ctx.terrain, ctx.o, ctx.r0, ctx.c0, ctx.target_height);
     // the cell j of this line in the grid, and R3's own answer for it
@@ -153,7 +156,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
         };
         let n_last = (nlen - 1) as Real;
         let sign = dm.signum();
-        let geo = LineGeo { h_maj, inv_m, nlen, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
+        let geo = LineGeo { h_maj, stride: hs, inv_m, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u; it steps by
         // np_step < 1 from cell to cell, so its post and fraction can be carried along unless
         // the clamp at the box's edge is in play
@@ -165,7 +168,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
         let (a, f) = split(clamp0(np_first, n_last));
         let cells = LineCells {
             geo: &geo,
-            prev_h: &h_maj[kp * nlen..],
+            prev_h: &h_maj[kp * hs..],
             prev_t,
             p_first: (a, f),
             p_minor: (np_step, np0),

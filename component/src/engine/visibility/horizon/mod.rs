@@ -40,7 +40,10 @@
 //! major axis) come first; the box's heights and ridges are held in both layouts so a row line
 //! and a column line each read contiguous memory, each line copying into its layout, when it is
 //! reached, only the heights its crossings can read (the disc's cells about once in all; no
-//! copy or transpose of the whole box). The box holds heights over the eye as f64, so a
+//! copy or transpose of the whole box; a column line is filled with the next 7 of its side, in
+//! one pass over the terrain's rows, and the lines of heights lie a cache line more than their
+//! length apart, so that a box of a power-of-two side does not map many lines' same post to one
+//! cache set). The box holds heights over the eye as f64, so a
 //! crossing neither converts nor subtracts. Lines that need no clamp at the box's edge (the
 //! common case) carry `P` and the ridge crossings from cell to cell; one cell kernel serves them
 //! and the lines at the box's edge (`kernel.rs`). Boxes under 48 x 48 cells go to the ray sweep
@@ -78,6 +81,11 @@ pub(super) const NEAR: Real = 3.0;
 /// there but not exact (`BENCHMARKS.md` has both); small boxes (most overlays) keep the exact
 /// answer.
 const SMALL_BOX: usize = 48 * 48;
+/// The posts of padding after each line of heights in the box's two layouts (one cache line): on
+/// a box of a power-of-two side the lines would otherwise lie a multiple of 4 KiB apart, so the
+/// same post of many lines (the column lines filled together, the ridge lines a line's cells
+/// cross) would compete for one set of the caches.
+pub(super) const H_PAD: usize = 8;
 /// How far beyond the range (cells) the propagation reaches, for rounding: the in-range cells'
 /// answers are settled exactly by [`ViewshedRequest::is_beyond`] afterwards.
 const RANGE_SLACK: Real = 1e-6;
@@ -520,9 +528,10 @@ impl ProductionViewshed {
         // the box's heights (over the eye) and ridges in both layouts; each line fills what is
         // read of it when it is reached, so nothing here is initialised
         // (one post of padding: a crossing's post pair can start at the last post)
+        let h_len = b.len() + H_PAD * br.max(bc) + 1;
         for v in [&mut self.h_rows, &mut self.h_cols] {
-            if v.len() < b.len() + 1 {
-                v.resize(b.len() + 1, 0.0);
+            if v.len() < h_len {
+                v.resize(h_len, 0.0);
             }
         }
         // (one slot after each line: a line of ridges is `len + 1` apart in either layout)
@@ -545,8 +554,8 @@ impl ProductionViewshed {
         let max_d = if md.is_finite() { md + RANGE_SLACK } else { Real::INFINITY };
         let max_d2 = max_d * max_d;
 
-        let col_lines = Family { om: ocol, on: orow, mlen: bc, nlen: br, rows: false };
-        let row_lines = Family { om: orow, on: ocol, mlen: br, nlen: bc, rows: true };
+        let col_lines = Family { om: ocol, on: orow, mlen: bc, nlen: br, hs: br + H_PAD, rows: false };
+        let row_lines = Family { om: orow, on: ocol, mlen: br, nlen: bc, hs: bc + H_PAD, rows: true };
         {
             let mut ctx = Ctx {
                 terrain,
@@ -557,8 +566,8 @@ impl ProductionViewshed {
                 max_d2,
                 src: Source { terrain, r0, c0, z: o.z, max_d2 },
                 filled: Filled::NONE,
-                h_rows: &mut self.h_rows[..b.len() + 1],
-                h_cols: &mut self.h_cols[..b.len() + 1],
+                h_rows: &mut self.h_rows[..h_len],
+                h_cols: &mut self.h_cols[..h_len],
                 t_rows: &mut self.t_rows[..t_len],
                 t_cols: &mut self.t_cols[..t_len],
                 codes: &mut self.codes,
@@ -571,7 +580,7 @@ impl ProductionViewshed {
             let (orc, occ) = (orc - r0, occ - c0);
             // the eye's row is no row line (the rectangle starts with it), but row lines' ridges
             // can lie on it
-            fill_row(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * bc..(orc + 1) * bc]);
+            fill_row(&ctx.src, &row_lines, orc, &mut ctx.h_rows[orc * row_lines.hs..orc * row_lines.hs + bc]);
             line(&mut ctx, &col_lines, inv_col, occ, orc, orc);
             for g in Growth::new((orow, ocol), (orc, occ), (br, bc), max_d) {
                 if g.rows {
