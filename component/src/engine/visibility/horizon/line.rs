@@ -6,7 +6,7 @@ use super::super::grid_lines::crossings;
 use super::super::numeric::{ceil_fast, clamp0, floor_fast, sight_line_margin, split};
 use super::super::r3::visible_r3;
 use super::super::{SightOrigin, ViewshedRequest};
-use super::fill::{Source, fill_line};
+use super::fill::{Filled, Source, fill_column, fill_row};
 use super::kernel::{self, LineCells, LineGeo};
 use super::{HorizonStats, NEAR, NONE, SHADOW_FROM, code_of};
 use crate::engine::grid::{CellWindow, Grid};
@@ -22,6 +22,9 @@ pub(super) struct Family {
     /// box lengths along the major and the minor axis
     pub mlen: usize,
     pub nlen: usize,
+    /// the distance between two lines of heights in the family's layout (a few posts more than
+    /// `nlen`: see [`super::H_PAD`])
+    pub hs: usize,
     /// are the lines rows (major axis = row axis)?
     pub rows: bool,
 }
@@ -37,6 +40,8 @@ pub(super) struct Ctx<'a> {
     pub target_height: Real,
     pub max_d2: Real,
     pub src: Source<'a>,
+    /// the box columns whose heights are filled
+    pub filled: Filled,
     pub h_rows: &'a mut [Real],
     pub h_cols: &'a mut [Real],
     pub t_rows: &'a mut [f32],
@@ -75,16 +80,20 @@ pub(super) fn beyond(req: &ViewshedRequest, row: usize, col: usize) -> bool {
 /// the span's two ends (a row added later lies beyond the rows every earlier column spans), so
 /// only those two are copied into the other layout.
 pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_lo: usize, j_hi: usize) {
-    let (mlen, nlen) = (fam.mlen, fam.nlen);
+    let (mlen, nlen, hs) = (fam.mlen, fam.nlen, fam.hs);
     // the ridges' line strides in this family's layout and in the other's (one slot after each
     // line's posts, so the post after any `P` has a ridge to read)
     let (ts, ts_oth) = (nlen + 1, mlen + 1);
+    if fam.rows {
+        fill_row(&ctx.src, fam, k, &mut ctx.h_rows[k * hs..k * hs + nlen]);
+    } else {
+        fill_column(&ctx.src, fam, k, ctx.h_cols, &mut ctx.filled);
+    }
     let (h_maj, t_maj, t_oth) = if fam.rows {
         (&mut *ctx.h_rows, &mut *ctx.t_rows, &mut *ctx.t_cols)
     } else {
         (&mut *ctx.h_cols, &mut *ctx.t_cols, &mut *ctx.t_rows)
     };
-    fill_line(&ctx.src, fam, k, &mut h_maj[k * nlen..(k + 1) * nlen]);
     let h_maj = &*h_maj;
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
@@ -107,7 +116,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     t_maj[k * ts + span_lo..k * ts + j_lo].fill(0.5);
     t_maj[k * ts + j_hi + 1..=k * ts + span_hi].fill(0.5);
     ctx.stats.propagated += j_hi - j_lo + 1;
-    let cur_h = &h_maj[k * nlen..(k + 1) * nlen];
+    let cur_h = &h_maj[k * hs..k * hs + nlen];
     let eps = sight_line_margin(z);
     let (terrain, o, r0, c0, th) = (ctx.terrain, ctx.o, ctx.r0, ctx.c0, ctx.target_height);
     // the cell j of this line in the grid, and R3's own answer for it
@@ -147,7 +156,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
         };
         let n_last = (nlen - 1) as Real;
         let sign = dm.signum();
-        let geo = LineGeo { h_maj, inv_m, nlen, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
+        let geo = LineGeo { h_maj, stride: hs, inv_m, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u; it steps by
         // np_step < 1 from cell to cell, so its post and fraction can be carried along unless
         // the clamp at the box's edge is in play
@@ -159,7 +168,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
         let (a, f) = split(clamp0(np_first, n_last));
         let cells = LineCells {
             geo: &geo,
-            prev_h: &h_maj[kp * nlen..],
+            prev_h: &h_maj[kp * hs..],
             prev_t,
             p_first: (a, f),
             p_minor: (np_step, np0),
