@@ -30,11 +30,13 @@
 //! processes' engines (heap layout, caches) enters it. The next two split that overhead (medians
 //! over events): the service's time beyond its engine (validation, journal, coverage windows,
 //! filling in the ranking) and the time outside the service (the transport both ways and the
-//! host's own work: taking the ranking, applying the windows to its view). The last is (service
-//! p50 - in-process engine p50). The runs alternate schedules and unschedules, whose costs
-//! differ, so at many observations the distributions have two modes and a p50 falls between
-//! them wherever the run's noise puts it: the difference of p50s then moves by several floors
-//! from run to run while the per-event medians stay.
+//! host's own work: taking the ranking, applying the windows to its view). Then (service p50 -
+//! in-process engine p50). The runs alternate schedules and unschedules, whose costs differ, so
+//! at many observations the distributions have two modes and a p50 falls between them wherever
+//! the run's noise puts it: the difference of p50s then moves by several floors from run to run
+//! while the per-event medians stay. The last three: the floor measured again just before the
+//! row's service run (a guest's vCPU placement, and the floor with it, can move within a run),
+//! the overhead against the service's own engine in µs, and that over the row's own floor.
 //!
 //! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
@@ -201,18 +203,18 @@ fn median_us(d: impl Iterator<Item = i64>) -> f64 {
 }
 
 fn row(name: &str, h: &Histogram<u64>, overheads: &[f64]) {
-    let mut cells = [const { String::new() }; 5];
+    let mut cells = [const { String::new() }; 8];
     for (cell, x) in cells.iter_mut().zip(overheads) {
         *cell = format!("{x:.2}");
     }
-    let [a, b, c, d, e] = cells;
     println!(
-        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {a} | {b} | {c} | {d} | {e} |",
+        "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
         h.len(),
         us(h, 0.5),
         us(h, 0.99),
         us(h, 0.999),
         h.max() as f64 / 1000.0,
+        cells.join(" | "),
     );
 }
 
@@ -233,9 +235,9 @@ fn main() {
     remove_shm_files(&floor_instance);
     let floor_p50 = us(&f, 0.5);
     println!(
-        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | overhead / floor: per event (median of service - in-process engine) | per event (median of service - the service's engine) | of which in the service beyond its engine | of which outside the service | (service p50 - in-process engine p50) / floor |"
+        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | overhead / floor: per event (median of service - in-process engine) | per event (median of service - the service's engine) | of which in the service beyond its engine | of which outside the service | (service p50 - in-process engine p50) / floor | floor p50 µs just before this row | overhead µs (service - the service's engine) | the same / the floor just before |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, &[]);
     for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
         for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
@@ -257,20 +259,25 @@ fn main() {
             let e = to_histogram(&engine);
             row(&format!("{size}^2, {n} obs: engine in process"), &e, &[]);
             for (mode, iters) in modes {
+                // the floor again just before this run: the guest's vCPU placement, and the
+                // floor with it, can move within a run
+                let row_floor_instance = format!("bench-floor-{mode}-{size}-{n}-{pid}");
+                let row_floor = us(&floor(&row_floor_instance, 20_000 * scale, 2_000), 0.5);
+                remove_shm_files(&row_floor_instance);
                 let instance = format!("bench-{mode}-{size}-{n}-{pid}");
                 let trips = service(&scenario, &ids, &instance, mode, iters * scale, warmup);
                 remove_shm_files(&instance);
                 let times: Vec<u64> = trips.iter().map(|t| t.total).collect();
                 let h = to_histogram(&times);
                 let per_event = per_event_overhead(&times, &engine) / floor_p50;
-                let own = median_us(trips.iter().map(|t| t.total as i64 - t.engine as i64)) / floor_p50;
+                let own_us = median_us(trips.iter().map(|t| t.total as i64 - t.engine as i64));
                 let inside = median_us(trips.iter().map(|t| t.service as i64 - t.engine as i64)) / floor_p50;
                 let outside = median_us(trips.iter().map(|t| t.total as i64 - t.service as i64)) / floor_p50;
                 let of_p50s = (us(&h, 0.5) - us(&e, 0.5)) / floor_p50;
                 row(
                     &format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"),
                     &h,
-                    &[per_event, own, inside, outside, of_p50s],
+                    &[per_event, own_us / floor_p50, inside, outside, of_p50s, row_floor, own_us, own_us / row_floor],
                 );
             }
         }
