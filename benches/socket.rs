@@ -47,7 +47,7 @@ use serde::{Deserialize, Serialize};
 
 #[path = "common/round_trip.rs"]
 mod round_trip;
-use round_trip::{client_round_trip_times, histogram, nth_event, pin, to_histogram, us};
+use round_trip::{client_round_trips, histogram, nth_event, pin, to_histogram, us};
 
 // ----- the engine both paths serve -----
 
@@ -91,7 +91,8 @@ fn covrank_round_trips(instance: &str, spin: bool, iters: usize, warmup: usize) 
         svc.run(|| s.load(Ordering::Relaxed)).expect("service loop");
     });
     let wait = if spin { WaitMode::Spin } else { WaitMode::Sleep };
-    let h = to_histogram(&client_round_trip_times(instance, wait, !spin, &ids, iters, warmup));
+    let trips = client_round_trips(instance, wait, !spin, &ids, iters, warmup);
+    let h = to_histogram(&trips.iter().map(|t| t.total).collect::<Vec<_>>());
     stop.store(true, Ordering::Relaxed);
     let _ = service.join();
     h

@@ -59,20 +59,9 @@ pub struct RoundTrip {
 /// Event -> ranking -> coverage round trips of a host pinned to core 1 against the running
 /// instance `instance`: the host waits in `wait` mode (notifying the service after each send
 /// when `notify_service`) for the answer, the ranking that reflects it and its view of E and P
-/// at the ranking's versions. The nanoseconds of each round trip after the first `warmup`, in
-/// event order (event `warmup + k` of [`nth_event`] is sample `k`).
-pub fn client_round_trip_times(
-    instance: &str,
-    wait: WaitMode,
-    notify_service: bool,
-    ids: &[u32],
-    iters: usize,
-    warmup: usize,
-) -> Vec<u64> {
-    client_round_trips(instance, wait, notify_service, ids, iters, warmup).iter().map(|r| r.total).collect()
-}
-
-/// [`client_round_trip_times`] with the service's times of each event from its ranking.
+/// at the ranking's versions. Each round trip after the first `warmup`, in event order (event
+/// `warmup + k` of [`nth_event`] is sample `k`): its nanoseconds and the service's times of the
+/// event from its ranking.
 pub fn client_round_trips(
     instance: &str,
     wait: WaitMode,
