@@ -41,8 +41,8 @@ impl<E: RankingEngine> Core<E> {
         let _ = self.acknowledge(r.host);
         // messages a previous controller left queued are not the new one's
         for i in 0..3 {
-            if let Some(m) = self.heads[i].take_if(|m| m.host() != r.host) {
-                self.refuse(&m, ErrorCode::NotController, "host");
+            if let Some(h) = self.heads[i].take_if(|h| h.msg.host() != r.host) {
+                self.refuse(&h.msg, ErrorCode::NotController, "host");
             }
         }
         self.next_expected = Some(r.sequence + 1);

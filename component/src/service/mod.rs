@@ -252,6 +252,12 @@ type RankingSample = SampleMut<ipc::Service, [wire::RankEntry], wire::RankingHea
 
 /// The answer held back until the batch's coverage is out, with the ranking of an applied
 /// message (which then carries the answer when it is [`OK`](wire::OK) without flags).
+/// The controlling host's next message on a stream, and when it was taken off the stream.
+struct Head {
+    msg: Incoming,
+    taken: Instant,
+}
+
 struct Deferred {
     answer: wire::Answer,
     ranking: DueRanking,
@@ -288,9 +294,7 @@ struct Core<E> {
     services: Services,
     node: transport::InstanceNode,
     /// the next message of the controlling host per stream (events, grids, requests)
-    heads: [Option<Incoming>; 3],
-    /// when each head was taken off its stream
-    head_taken: [Instant; 3],
+    heads: [Option<Head>; 3],
     /// the engine's nanoseconds on the message being handled (apply, suggestions, ranking)
     engine_clock: u64,
     holder: Option<Holder>,
@@ -353,6 +357,14 @@ fn elapsed_ns(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX)
 }
 
+/// `f()`, its nanoseconds added to `clock`.
+fn timed<R>(clock: &mut u64, f: impl FnOnce() -> R) -> R {
+    let started = Instant::now();
+    let r = f();
+    *clock += elapsed_ns(started);
+    r
+}
+
 fn c32(n: usize) -> u32 {
     u32::try_from(n).unwrap_or(u32::MAX)
 }
@@ -395,7 +407,6 @@ impl<E: RankingEngine> CoverageService<E> {
             services,
             node,
             heads: [None, None, None],
-            head_taken: [Instant::now(); 3],
             engine_clock: 0,
             holder: None,
             next_expected: None,
@@ -608,8 +619,7 @@ impl<E: RankingEngine> Core<E> {
                 self.refuse(&msg, code, "host");
                 handled += 1;
             } else {
-                self.heads[stream] = Some(msg);
-                self.head_taken[stream] = Instant::now();
+                self.heads[stream] = Some(Head { msg, taken: Instant::now() });
             }
         }
         handled
@@ -617,7 +627,7 @@ impl<E: RankingEngine> Core<E> {
 
     /// The stream whose head has the smallest sequence number.
     fn earliest(&self) -> Option<usize> {
-        (0..3).filter_map(|i| self.heads[i].as_ref().map(|m| (m.sequence(), i))).min().map(|(_, i)| i)
+        (0..3).filter_map(|i| self.heads[i].as_ref().map(|h| (h.msg.sequence(), i))).min().map(|(_, i)| i)
     }
 
     /// Handles the messages available (up to [`DRAIN_LIMIT`]), the controller's in its sequence
@@ -632,7 +642,7 @@ impl<E: RankingEngine> Core<E> {
             // first (nothing can come before it); they are read after it
             let next_event = first_look
                 && self.heads[0].is_some()
-                && self.heads[0].as_ref().map(Incoming::sequence) == self.next_expected;
+                && self.heads[0].as_ref().map(|h| h.msg.sequence()) == self.next_expected;
             if !next_event {
                 for s in 1..3 {
                     n += self.receive(s);
@@ -642,15 +652,15 @@ impl<E: RankingEngine> Core<E> {
             // The host sent every smaller sequence number before the earliest head we hold, so
             // polling the empty streams once more now sees them: the order is exact. A head that
             // carries the expected number needs no second look (nothing can come before it).
-            let next = self.heads[first].as_ref().map(Incoming::sequence);
+            let next = self.heads[first].as_ref().map(|h| h.msg.sequence());
             if next.is_none() || next != self.next_expected {
                 for s in 0..3 {
                     n += self.receive(s);
                 }
             }
             let Some(i) = self.earliest() else { break };
-            let Some(msg) = self.heads[i].take() else { break };
-            self.handle(msg, self.head_taken[i]);
+            let Some(Head { msg, taken }) = self.heads[i].take() else { break };
+            self.handle(msg, taken);
             n += 1;
             if n >= DRAIN_LIMIT {
                 break; // back to the loop (signals, ticks) before the rest
@@ -776,10 +786,7 @@ impl<E: RankingEngine> Core<E> {
         };
         let before = id.and_then(|i| self.engine.block(i));
         let versions = self.versions();
-        let started = Instant::now();
-        let applied = self.engine.apply(event);
-        self.engine_clock += elapsed_ns(started);
-        applied?;
+        timed(&mut self.engine_clock, || self.engine.apply(event))?;
         let window = before.or_else(|| id.and_then(|i| self.engine.block(i)));
         let window = if id.is_some() { window } else { None };
         let after = self.versions();
@@ -793,9 +800,7 @@ impl<E: RankingEngine> Core<E> {
     }
 
     fn refresh_suggestions(&mut self) {
-        let started = Instant::now();
-        self.suggestion = (self.engine.suggest_add(), self.engine.suggest_shed());
-        self.engine_clock += elapsed_ns(started);
+        self.suggestion = timed(&mut self.engine_clock, || (self.engine.suggest_add(), self.engine.suggest_shed()));
     }
 
     /// Sends an answer now (after the one held back, so answers keep their order).
