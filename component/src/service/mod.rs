@@ -643,6 +643,12 @@ impl<E: RankingEngine> Core<E> {
             let next_event = first_look
                 && self.heads[0].is_some()
                 && self.heads[0].as_ref().map(|h| h.msg.sequence()) == self.next_expected;
+            // after a message, no next event ends the batch: its ranking and coverage go out now,
+            // and the other streams are read in the next round (what they hold comes later in
+            // the order, or from other hosts)
+            if !first_look && self.heads.iter().all(Option::is_none) {
+                break;
+            }
             if !next_event {
                 for s in 1..3 {
                     n += self.receive(s);
