@@ -3,8 +3,8 @@
 //! measured in the same run, on 96^2, 512^2 and 2048^2 grids with 8, 1 000 and 10 000
 //! observations.
 //!
-//! * floor: two threads pinned to cores 0 and 1, busy-spinning, a 56-byte event out and a
-//!   64-byte answer back over plain iceoryx2 publish-subscribe (no covrank code).
+//! * floor: a thread pinned to core 1 and a partner pinned to core 0, busy-spinning, a 56-byte
+//!   event out and a 64-byte answer back over plain iceoryx2 publish-subscribe (no covrank code).
 //! * engine: the same scenario built in process; per event what the service does besides the
 //!   transport: apply, suggestions, top-K rankings, upper bound.
 //! * service: `covrank serve` on that scenario as a child pinned to core 0, the host pinned to
@@ -18,25 +18,24 @@
 //! core 1, so the service has one core (`serve --threads 1`); an in-process engine left free to
 //! put its large re-scores on the idle second core would do work the service cannot.
 //!
-//! The last columns are the service overhead in units of the floor p50. The first is per
-//! event against the in-process engine: both runs apply the same events in the same order from
-//! the same state, so event k costs the engine the same work in both; the column is the median
-//! over events of (service round trip of event k - in-process engine time of event k). The
-//! second is per event against the service's own engine: each ranking carries the service's
-//! time on the event it answers and the engine's part of it
+//! A guest's vCPU placement, and the floor with it, moves by up to 3x within a run, so each
+//! service row is measured in 10 blocks, each right after a block of 2 000 floor round trips
+//! taken with the service paused (SIGSTOP: core 0 is the floor partner's) and a few untimed
+//! events after it resumes. The service's overhead is taken against its own engine: each
+//! ranking carries the service's time on the event it answers and the engine's part of it
 //! ([`service_ns`](covrank_ipc_types::RankingHeader::service_ns),
-//! [`engine_ns`](covrank_ipc_types::RankingHeader::engine_ns)), so the column is the median over
-//! events of (round trip - the service's engine time on that event): no difference between two
-//! processes' engines (heap layout, caches) enters it. The next two split that overhead (medians
-//! over events): the service's time beyond its engine (validation, journal, coverage windows,
-//! filling in the ranking) and the time outside the service (the transport both ways and the
-//! host's own work: taking the ranking, applying the windows to its view). Then (service p50 -
-//! in-process engine p50). The runs alternate schedules and unschedules, whose costs differ, so
-//! at many observations the distributions have two modes and a p50 falls between them wherever
-//! the run's noise puts it: the difference of p50s then moves by several floors from run to run
-//! while the per-event medians stay. The last three: the floor measured again just before the
-//! row's service run (a guest's vCPU placement, and the floor with it, can move within a run),
-//! the overhead against the service's own engine in µs, and that over the row's own floor.
+//! [`engine_ns`](covrank_ipc_types::RankingHeader::engine_ns)), so the overhead of an event is
+//! (round trip - the service's engine time on it): no difference between two processes' engines
+//! (heap layout, caches) enters it. Columns after the percentiles: the service's engine time
+//! (median); the overhead (median over events, µs); its split into the service's time beyond
+//! its engine (validation, journal, coverage windows, filling in the ranking) and the time
+//! outside the service (the transport both ways and the host's own work: taking the ranking,
+//! applying the windows to its view); the floor of the row's blocks (median); overhead / floor,
+//! the median over blocks of (the block's median overhead / its floor block's median) with the
+//! lowest and highest block; and, against the in-process engine, the median over events of
+//! (round trip of event k - in-process time of event k) over the row's floor (both runs apply the
+//! same events in the same order from the same state, but two processes' engines differ by more
+//! than the overhead at many observations).
 //!
 //! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
@@ -53,10 +52,7 @@ use iceoryx2::prelude::*;
 
 #[path = "common/round_trip.rs"]
 mod round_trip;
-use round_trip::{
-    RoundTrip, client_round_trips, histogram, nth_event, pin, requested_ids, start_service, to_histogram, us,
-    write_scenario,
-};
+use round_trip::{HostLoop, RoundTrip, nth_event, pin, requested_ids, start_service, to_histogram, us, write_scenario};
 
 use covrank_component::transport::remove_shm_files;
 
@@ -88,63 +84,119 @@ fn floor_services(node: &Node<ipc::Service>) -> (FloorService<wire::ObservationE
     (ping, pong)
 }
 
-/// Raw iceoryx2 pub-sub ping-pong, busy-spin, two pinned threads.
-fn floor(instance: &str, iters: usize, warmup: usize) -> Histogram<u64> {
-    let barrier = Arc::new(Barrier::new(2));
-    let total = iters + warmup;
-    let b2 = barrier.clone();
-    let inst = instance.to_owned();
-    let pong_thread = std::thread::spawn(move || {
-        pin(0);
-        let node = node(&inst);
-        let (ping, pong) = floor_services(&node);
-        let sub = ping.subscriber_builder().create().expect("subscriber");
-        let publisher = pong.publisher_builder().create().expect("publisher");
-        b2.wait();
-        b2.wait();
-        let mut n = 0;
-        while n < total {
-            if let Ok(Some(s)) = sub.receive() {
-                let seq = s.payload().sequence;
-                drop(s);
-                let _ = publisher.send_copy(wire::Answer { sequence: seq, ..Default::default() });
-                n += 1;
-            } else {
-                core::hint::spin_loop();
-            }
-        }
-    });
-    pin(1);
-    let node = node(instance);
-    let (ping, pong) = floor_services(&node);
-    let publisher = ping.publisher_builder().create().expect("publisher");
-    let sub = pong.subscriber_builder().create().expect("subscriber");
-    barrier.wait();
-    barrier.wait();
-    let mut h = histogram();
-    for i in 0..total {
-        let ev = wire::ObservationEvent { sequence: i as u64, kind: wire::EVENT_SCHEDULE, ..Default::default() };
-        let t0 = Instant::now();
-        while publisher.send_copy(ev).unwrap_or(0) == 0 {
-            core::hint::spin_loop();
-        }
-        loop {
-            if let Ok(Some(s)) = sub.receive()
-                && s.payload().sequence == i as u64
-            {
-                break;
-            }
-            core::hint::spin_loop();
-        }
-        if i >= warmup {
-            let _ = h.record(t0.elapsed().as_nanos() as u64);
-        }
-    }
-    let _ = pong_thread.join();
-    h
+/// Raw iceoryx2 pub-sub ping-pong, busy-spin: the host side on the calling thread (core 1) and
+/// a partner thread pinned to core 0 that answers a block of pings when asked and sleeps in
+/// between (leaving core 0 to the service, which is paused while the floor runs).
+struct Floor {
+    blocks: std::sync::mpsc::Sender<usize>,
+    done: std::sync::mpsc::Receiver<()>,
+    partner: Option<std::thread::JoinHandle<()>>,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, wire::ObservationEvent, ()>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, wire::Answer, ()>,
+    _node: Node<ipc::Service>,
+    sequence: u64,
 }
 
-/// event -> ranking -> coverage round trips through the service.
+impl Floor {
+    fn new(instance: &str) -> Self {
+        let (blocks, block_rx) = std::sync::mpsc::channel::<usize>();
+        let (done_tx, done) = std::sync::mpsc::channel();
+        let ready = Arc::new(Barrier::new(2));
+        let partner_ready = ready.clone();
+        let inst = instance.to_owned();
+        let partner = std::thread::spawn(move || {
+            pin(0);
+            let node = node(&inst);
+            let (ping, pong) = floor_services(&node);
+            let sub = ping.subscriber_builder().create().expect("subscriber");
+            let publisher = pong.publisher_builder().create().expect("publisher");
+            partner_ready.wait();
+            while let Ok(n) = block_rx.recv() {
+                if n == 0 {
+                    break;
+                }
+                let mut answered = 0;
+                while answered < n {
+                    if let Ok(Some(s)) = sub.receive() {
+                        let sequence = s.payload().sequence;
+                        drop(s);
+                        let _ = publisher.send_copy(wire::Answer { sequence, ..Default::default() });
+                        answered += 1;
+                    } else {
+                        core::hint::spin_loop();
+                    }
+                }
+                let _ = done_tx.send(());
+            }
+        });
+        let node = node(instance);
+        let (ping, pong) = floor_services(&node);
+        let publisher = ping.publisher_builder().create().expect("publisher");
+        let subscriber = pong.subscriber_builder().create().expect("subscriber");
+        ready.wait();
+        // both sides connected before the first ping
+        std::thread::sleep(std::time::Duration::from_millis(10));
+        Self { blocks, done, partner: Some(partner), publisher, subscriber, _node: node, sequence: 0 }
+    }
+
+    /// `warmup` untimed round trips, then `n` timed ones (nanoseconds).
+    fn block(&mut self, n: usize, warmup: usize) -> Vec<u64> {
+        pin(1);
+        self.blocks.send(n + warmup).expect("the floor's partner runs");
+        let mut times = Vec::with_capacity(n);
+        for i in 0..n + warmup {
+            self.sequence += 1;
+            let ev =
+                wire::ObservationEvent { sequence: self.sequence, kind: wire::EVENT_SCHEDULE, ..Default::default() };
+            let t0 = Instant::now();
+            while self.publisher.send_copy(ev).unwrap_or(0) == 0 {
+                core::hint::spin_loop();
+            }
+            loop {
+                if let Ok(Some(s)) = self.subscriber.receive()
+                    && s.payload().sequence == self.sequence
+                {
+                    break;
+                }
+                core::hint::spin_loop();
+            }
+            if i >= warmup {
+                times.push(t0.elapsed().as_nanos() as u64);
+            }
+        }
+        self.done.recv().expect("the floor's partner finished the block");
+        times
+    }
+}
+
+impl Drop for Floor {
+    fn drop(&mut self) {
+        let _ = self.blocks.send(0);
+        if let Some(p) = self.partner.take() {
+            let _ = p.join();
+        }
+    }
+}
+
+/// Blocks of round trips a row alternates with blocks of the floor.
+const BLOCKS: usize = 10;
+/// Round trips per floor block (after a tenth as many untimed).
+const FLOOR_BLOCK: usize = 2_000;
+
+/// A service row: round trips in [`BLOCKS`] blocks, each after a block of the floor taken with
+/// the service paused (so both see the machine of the same moment) and a few untimed events
+/// (the pause leaves caches as the floor left them).
+struct Alternated {
+    /// every timed round trip, with its event's number in [`nth_event`]'s order
+    trips: Vec<(usize, RoundTrip)>,
+    /// every floor round trip of the row's blocks (nanoseconds)
+    floor: Vec<u64>,
+    /// per block: median of (round trip - the service's engine) / median of its floor block
+    ratios: Vec<f64>,
+}
+
+/// event -> ranking -> coverage round trips through `covrank serve` in `mode`, alternated with the
+/// floor: `warmup` untimed events first, then `iters` timed in [`BLOCKS`] blocks.
 fn service(
     scenario: &std::path::Path,
     ids: &[u32],
@@ -152,27 +204,52 @@ fn service(
     mode: &str,
     iters: usize,
     warmup: usize,
-) -> Vec<RoundTrip> {
+    floor: &mut Floor,
+) -> Alternated {
     let spin_host = mode != "sleep";
     // (one thread: the service has core 0, the host spins on core 1)
     let extra: &[&str] = if spin_host { &["--threads", "1", "--no-notify"] } else { &["--threads", "1"] };
-    let _svc = start_service(scenario, instance, mode, extra);
+    let svc = start_service(scenario, instance, mode, extra);
     let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
-    client_round_trips(instance, wait, mode != "spin", ids, iters, warmup)
+    let mut host = HostLoop::connect(instance, wait, mode != "spin", ids);
+    host.run(warmup);
+    let per_block = iters.div_ceil(BLOCKS);
+    let rewarm = (per_block / 10).min(50);
+    let mut out = Alternated { trips: Vec::new(), floor: Vec::new(), ratios: Vec::new() };
+    for _ in 0..BLOCKS {
+        svc.pause();
+        let mut f = floor.block(FLOOR_BLOCK, FLOOR_BLOCK / 10);
+        svc.resume();
+        host.run(rewarm);
+        let first = host.next_event();
+        let trips = host.run(per_block);
+        let overhead = median(trips.iter().map(|t| t.total as i64 - t.engine as i64));
+        f.sort_unstable();
+        out.ratios.push(overhead / f[f.len() / 2] as f64);
+        out.floor.extend(f);
+        out.trips.extend(trips.into_iter().enumerate().map(|(k, t)| (first + k, t)));
+    }
+    out
+}
+
+/// Events a row's service run goes through (warm-up, and the untimed ones after each pause).
+fn events_of_run(iters: usize, warmup: usize) -> usize {
+    let per_block = iters.div_ceil(BLOCKS);
+    warmup + BLOCKS * (per_block + (per_block / 10).min(50))
 }
 
 /// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the
-/// service does per event, minus transport and coverage publication), each event's nanoseconds
-/// in event order.
-fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: usize) -> Vec<u64> {
+/// service does per event, minus transport and coverage publication): the nanoseconds of each
+/// of the first `n` events of [`nth_event`]'s order.
+fn engine_only(scenario: &std::path::Path, ids: &[u32], n: usize) -> Vec<u64> {
     let mut engine = Scenario::load(scenario)
         .expect("scenario")
         .build_with(&EngineConfig::default(), Threads::count(1))
         .expect("engine");
     pin(1);
-    let mut times = Vec::with_capacity(iters);
+    let mut times = Vec::with_capacity(n);
     let mut sink = 0.0;
-    for i in 0..iters + warmup {
+    for i in 0..n {
         let e = nth_event(ids, i);
         let t0 = Instant::now();
         engine.apply(&e).expect("applies");
@@ -180,32 +257,24 @@ fn engine_only(scenario: &std::path::Path, ids: &[u32], iters: usize, warmup: us
         sink += engine.requested_ranking().take(32).map(|e| e.contribution).sum::<f64>();
         sink += engine.pending_ranking().take(32).map(|e| e.contribution).sum::<f64>();
         sink += engine.upper_bound(32) + engine.executed_score() + engine.pending_score();
-        let dt = t0.elapsed();
-        if i >= warmup {
-            times.push(dt.as_nanos() as u64);
-        }
+        times.push(t0.elapsed().as_nanos() as u64);
     }
     assert!(sink.is_finite());
     times
 }
 
-/// The median over events of `service[k] - engine[k]`, microseconds (the events both runs
-/// recorded).
-fn per_event_overhead(service: &[u64], engine: &[u64]) -> f64 {
-    median_us(service.iter().zip(engine).map(|(&s, &e)| s as i64 - e as i64))
-}
-
-/// The median of nanosecond differences, microseconds.
-fn median_us(d: impl Iterator<Item = i64>) -> f64 {
+/// The median of nanosecond values (NaN when there are none).
+fn median(d: impl Iterator<Item = i64>) -> f64 {
     let mut d: Vec<i64> = d.collect();
     d.sort_unstable();
-    d.get(d.len() / 2).map_or(f64::NAN, |&x| x as f64 / 1000.0)
+    d.get(d.len() / 2).map_or(f64::NAN, |&x| x as f64)
 }
 
-fn row(name: &str, h: &Histogram<u64>, overheads: &[f64]) {
-    let mut cells = [const { String::new() }; 8];
-    for (cell, x) in cells.iter_mut().zip(overheads) {
-        *cell = format!("{x:.2}");
+/// A table row: the round trip's percentiles (µs), then `cells` as they are.
+fn row(name: &str, h: &Histogram<u64>, cells: &[String]) {
+    let mut all = [const { String::new() }; 7];
+    for (cell, x) in all.iter_mut().zip(cells) {
+        cell.clone_from(x);
     }
     println!(
         "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
@@ -214,7 +283,7 @@ fn row(name: &str, h: &Histogram<u64>, overheads: &[f64]) {
         us(h, 0.99),
         us(h, 0.999),
         h.max() as f64 / 1000.0,
-        cells.join(" | "),
+        all.join(" | "),
     );
 }
 
@@ -231,13 +300,15 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("covrank-latency-{pid}"));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let floor_instance = format!("bench-floor-{pid}");
-    let f = floor(&floor_instance, 100_000 * scale, 10_000);
-    remove_shm_files(&floor_instance);
-    let floor_p50 = us(&f, 0.5);
+    let mut floor = Floor::new(&floor_instance);
+    let f = to_histogram(&floor.block(100_000 * scale, 10_000));
     println!(
-        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | overhead / floor: per event (median of service - in-process engine) | per event (median of service - the service's engine) | of which in the service beyond its engine | of which outside the service | (service p50 - in-process engine p50) / floor | floor p50 µs just before this row | overhead µs (service - the service's engine) | the same / the floor just before |"
+        "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | the service's engine, median µs | \
+         overhead µs: median of (round trip - the service's engine) | of which in the service beyond its engine | \
+         of which outside the service | floor p50 µs (blocks alternated with the row's) | \
+         overhead / floor: median over blocks (min - max) | (round trip - in-process engine) / floor, median |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, &[]);
     for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
         for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
@@ -251,36 +322,50 @@ fn main() {
             } else {
                 &[("spin", 5_000)]
             };
-            // (as many engine events as the longest service run and one warm-up for all, so
-            // service sample k and engine sample k are the same event from the same state)
-            let longest = modes.iter().map(|&(_, iters)| iters).max().unwrap_or(5_000);
+            // (the in-process engine goes through the events of the longest service run, so each
+            // service round trip has the in-process time of the same event from the same state)
+            let longest = modes.iter().map(|&(_, iters)| iters).max().unwrap_or(5_000) * scale;
             let warmup = longest / 10;
-            let engine = engine_only(&scenario, &ids, longest * scale, warmup);
-            let e = to_histogram(&engine);
+            let engine = engine_only(&scenario, &ids, events_of_run(longest, warmup));
+            let e = to_histogram(&engine[warmup..]);
             row(&format!("{size}^2, {n} obs: engine in process"), &e, &[]);
-            for (mode, iters) in modes {
-                // the floor again just before this run: the guest's vCPU placement, and the
-                // floor with it, can move within a run
-                let row_floor_instance = format!("bench-floor-{mode}-{size}-{n}-{pid}");
-                let row_floor = us(&floor(&row_floor_instance, 20_000 * scale, 2_000), 0.5);
-                remove_shm_files(&row_floor_instance);
+            for &(mode, iters) in modes {
                 let instance = format!("bench-{mode}-{size}-{n}-{pid}");
-                let trips = service(&scenario, &ids, &instance, mode, iters * scale, warmup);
+                let mut run = service(&scenario, &ids, &instance, mode, iters * scale, warmup, &mut floor);
                 remove_shm_files(&instance);
-                let times: Vec<u64> = trips.iter().map(|t| t.total).collect();
+                let times: Vec<u64> = run.trips.iter().map(|(_, t)| t.total).collect();
                 let h = to_histogram(&times);
-                let per_event = per_event_overhead(&times, &engine) / floor_p50;
-                let own_us = median_us(trips.iter().map(|t| t.total as i64 - t.engine as i64));
-                let inside = median_us(trips.iter().map(|t| t.service as i64 - t.engine as i64)) / floor_p50;
-                let outside = median_us(trips.iter().map(|t| t.total as i64 - t.service as i64)) / floor_p50;
-                let of_p50s = (us(&h, 0.5) - us(&e, 0.5)) / floor_p50;
+                let trips = || run.trips.iter().map(|(_, t)| t);
+                let engine_us = median(trips().map(|t| t.engine as i64)) / 1e3;
+                let own = median(trips().map(|t| t.total as i64 - t.engine as i64)) / 1e3;
+                let inside = median(trips().map(|t| t.service as i64 - t.engine as i64)) / 1e3;
+                let outside = median(trips().map(|t| t.total as i64 - t.service as i64)) / 1e3;
+                let row_floor = median(run.floor.iter().map(|&x| x as i64)) / 1e3;
+                let vs_in_process = median(run.trips.iter().map(|(k, t)| t.total as i64 - engine[*k] as i64)) / 1e3;
+                run.ratios.sort_by(f64::total_cmp);
+                let ratio = format!(
+                    "{:.2} ({:.2} - {:.2})",
+                    run.ratios[run.ratios.len() / 2],
+                    run.ratios[0],
+                    run.ratios[run.ratios.len() - 1]
+                );
                 row(
                     &format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"),
                     &h,
-                    &[per_event, own_us / floor_p50, inside, outside, of_p50s, row_floor, own_us, own_us / row_floor],
+                    &[
+                        format!("{engine_us:.1}"),
+                        format!("{own:.2}"),
+                        format!("{inside:.2}"),
+                        format!("{outside:.2}"),
+                        format!("{row_floor:.2}"),
+                        ratio,
+                        format!("{:.2}", vs_in_process / row_floor),
+                    ],
                 );
             }
         }
     }
+    drop(floor);
+    remove_shm_files(&floor_instance);
     let _ = std::fs::remove_dir_all(&dir);
 }

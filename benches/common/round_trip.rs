@@ -56,12 +56,69 @@ pub struct RoundTrip {
     pub engine: u64,
 }
 
-/// Event -> ranking -> coverage round trips of a host pinned to core 1 against the running
-/// instance `instance`: the host waits in `wait` mode (notifying the service after each send
-/// when `notify_service`) for the answer, the ranking that reflects it and its view of E and P
-/// at the ranking's versions. Each round trip after the first `warmup`, in event order (event
-/// `warmup + k` of [`nth_event`] is sample `k`): its nanoseconds and the service's times of the
-/// event from its ranking.
+/// A host pinned to core 1, connected to a running instance, that sends the events of
+/// [`nth_event`] in turn and takes each one's event -> ranking -> coverage round trip: it waits
+/// in its wait mode (notifying the service after each send when asked to) for the answer, the
+/// ranking that reflects it and its view of E and P at the ranking's versions.
+pub struct HostLoop {
+    client: Client,
+    ids: Vec<u32>,
+    next: usize,
+}
+
+impl HostLoop {
+    /// Connects to `instance` and waits for its first full ranking and coverage.
+    pub fn connect(instance: &str, wait: WaitMode, notify_service: bool, ids: &[u32]) -> Self {
+        pin(1);
+        let mut cfg = ClientConfig::new(instance);
+        cfg.connect_timeout = Duration::from_secs(600);
+        cfg.wait = wait;
+        cfg.notify_service = notify_service;
+        let mut client = Client::connect(cfg).expect("connect");
+        let t = Duration::from_secs(30);
+        let first = client.full_ranking(t).expect("first ranking");
+        client.wait_coverage(&first.header, t).expect("first coverage");
+        Self { client, ids: ids.to_vec(), next: 0 }
+    }
+
+    /// The number in [`nth_event`]'s order of the event the next round trip sends.
+    pub fn next_event(&self) -> usize {
+        self.next
+    }
+
+    /// The next `n` round trips, in event order: each one's nanoseconds and the service's times
+    /// of the event from its ranking.
+    pub fn run(&mut self, n: usize) -> Vec<RoundTrip> {
+        let t = Duration::from_secs(30);
+        let mut times = Vec::with_capacity(n);
+        for _ in 0..n {
+            let event = nth_event(&self.ids, self.next);
+            self.next += 1;
+            let client = &mut self.client;
+            let t0 = Instant::now();
+            let (answer, ranking) = client
+                .call(
+                    |c| match &event {
+                        Event::Unschedule(id) => c.unschedule(*id),
+                        Event::Schedule(id) => c.schedule(*id),
+                        _ => unreachable!("the runs schedule and unschedule only"),
+                    },
+                    t,
+                )
+                .expect("round trip");
+            let ranking = ranking.expect("a ranking");
+            client.wait_coverage(&ranking.header, t).expect("coverage");
+            let dt = t0.elapsed();
+            assert_eq!(answer.code, wire::OK, "{answer:?}");
+            let h = &ranking.header;
+            times.push(RoundTrip { total: dt.as_nanos() as u64, service: h.service_ns, engine: h.engine_ns });
+        }
+        times
+    }
+}
+
+/// Round trips of a [`HostLoop`] against the running instance `instance`: `warmup` untimed, then
+/// `iters` (event `warmup + k` of [`nth_event`] is sample `k`).
 pub fn client_round_trips(
     instance: &str,
     wait: WaitMode,
@@ -70,39 +127,9 @@ pub fn client_round_trips(
     iters: usize,
     warmup: usize,
 ) -> Vec<RoundTrip> {
-    pin(1);
-    let mut cfg = ClientConfig::new(instance);
-    cfg.connect_timeout = Duration::from_secs(600);
-    cfg.wait = wait;
-    cfg.notify_service = notify_service;
-    let mut client = Client::connect(cfg).expect("connect");
-    let t = Duration::from_secs(30);
-    let first = client.full_ranking(t).expect("first ranking");
-    client.wait_coverage(&first.header, t).expect("first coverage");
-    let mut times = Vec::with_capacity(iters);
-    for i in 0..iters + warmup {
-        let event = nth_event(ids, i);
-        let t0 = Instant::now();
-        let (answer, ranking) = client
-            .call(
-                |c| match &event {
-                    Event::Unschedule(id) => c.unschedule(*id),
-                    Event::Schedule(id) => c.schedule(*id),
-                    _ => unreachable!("the runs schedule and unschedule only"),
-                },
-                t,
-            )
-            .expect("round trip");
-        let ranking = ranking.expect("a ranking");
-        client.wait_coverage(&ranking.header, t).expect("coverage");
-        let dt = t0.elapsed();
-        assert_eq!(answer.code, wire::OK, "{answer:?}");
-        if i >= warmup {
-            let h = &ranking.header;
-            times.push(RoundTrip { total: dt.as_nanos() as u64, service: h.service_ns, engine: h.engine_ns });
-        }
-    }
-    times
+    let mut host = HostLoop::connect(instance, wait, notify_service, ids);
+    host.run(warmup);
+    host.run(iters)
 }
 
 /// A `covrank serve` child; dropping it stops it (SIGTERM, then SIGKILL after 5 s) and removes
@@ -112,6 +139,34 @@ pub struct Service {
     pub child: Child,
     /// its instance prefix
     pub instance: String,
+}
+
+impl Service {
+    /// Stops the process (SIGSTOP) and waits until it no longer runs: its core is free.
+    pub fn pause(&self) {
+        self.signal("-STOP");
+        let stat = format!("/proc/{}/stat", self.child.id());
+        let start = Instant::now();
+        // the state follows the command name, in parentheses: "T" once stopped
+        while std::fs::read_to_string(&stat)
+            .ok()
+            .and_then(|s| s.rsplit_once(") ").map(|(_, rest)| !rest.starts_with('T')))
+            .unwrap_or(false)
+            && start.elapsed() < Duration::from_secs(5)
+        {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+
+    /// Lets a paused process run again (SIGCONT).
+    pub fn resume(&self) {
+        self.signal("-CONT");
+    }
+
+    fn signal(&self, sig: &str) {
+        let ok = Command::new("kill").arg(sig).arg(self.child.id().to_string()).status().is_ok_and(|s| s.success());
+        assert!(ok, "kill {sig} {}", self.child.id());
+    }
 }
 
 impl Drop for Service {
