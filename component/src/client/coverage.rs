@@ -137,9 +137,8 @@ impl Client {
     /// at least at its `executed_version` and P at least at its `pending_version`, both of its
     /// epoch.
     pub fn wait_coverage(&mut self, header: &wire::RankingHeader, timeout: Duration) -> Result<(), ClientError> {
-        let deadline = Instant::now() + timeout;
         // the service sends a message's coverage before its answer: after `call` it is usually
-        // here already, so look before receiving
+        // here already, so look before receiving (or reading the clock)
         let at = |c: &Self| {
             let e = c.views[0].version(header.epoch);
             let p = c.views[1].version(header.epoch);
@@ -148,6 +147,7 @@ impl Client {
         if at(self).0 {
             return Ok(());
         }
+        let deadline = Instant::now() + timeout;
         loop {
             self.pump()?;
             let (done, e, p) = at(self);
