@@ -34,8 +34,9 @@ pub(super) fn split(x: Real) -> (usize, Real) {
 #[inline(always)]
 pub(super) fn floor_fast(x: Real) -> Real {
     if x.abs() >= 2_251_799_813_685_248.0 || x.is_nan() {
-        // (|x| >= 2^51, infinite or NaN)
-        return x.floor();
+        // (|x| >= 2^51, infinite or NaN; an infinity or a NaN is its own floor, without the
+        // library call: an unlimited range's chords are infinite)
+        return if x.is_finite() { x.floor() } else { x };
     }
     let r = (x + ROUND) - ROUND;
     if r > x { r - 1.0 } else { r }

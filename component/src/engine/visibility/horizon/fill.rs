@@ -84,6 +84,25 @@ pub(super) fn fill_column(src: &Source<'_>, fam: &Family, k: usize, h_cols: &mut
     let runs = (a..=b).filter_map(|c| read_run(src, fam, c));
     let Some((lo, hi)) = runs.reduce(|(l0, h0), (l1, h1)| (l0.min(l1), h0.max(h1))) else { return };
     let (z, c0) = (src.z, src.c0);
+    // a whole batch: each column's line cut to the rows filled, so the loop over the rows writes
+    // a fixed eight posts without a bounds check each
+    let mut lines = h_cols[a * fam.hs..].chunks_mut(fam.hs).map(|l| l.get_mut(lo..=hi));
+    let batch: [Option<&mut [Real]>; COLUMN_BATCH] = std::array::from_fn(|_| lines.next().flatten());
+    if let (true, [Some(l0), Some(l1), Some(l2), Some(l3), Some(l4), Some(l5), Some(l6), Some(l7)]) =
+        (b + 1 - a == COLUMN_BATCH, batch)
+    {
+        let n = hi - lo + 1;
+        let (l0, l1, l2, l3) = (&mut l0[..n], &mut l1[..n], &mut l2[..n], &mut l3[..n]);
+        let (l4, l5, l6, l7) = (&mut l4[..n], &mut l5[..n], &mut l6[..n], &mut l7[..n]);
+        for (i, r) in (lo..=hi).enumerate() {
+            let &[p0, p1, p2, p3, p4, p5, p6, p7] = &src.terrain.row(src.r0 + r)[c0 + a..c0 + a + COLUMN_BATCH] else {
+                unreachable!("a batch is {COLUMN_BATCH} columns")
+            };
+            (l0[i], l1[i], l2[i], l3[i]) = (p0 as Real - z, p1 as Real - z, p2 as Real - z, p3 as Real - z);
+            (l4[i], l5[i], l6[i], l7[i]) = (p4 as Real - z, p5 as Real - z, p6 as Real - z, p7 as Real - z);
+        }
+        return;
+    }
     for r in lo..=hi {
         let posts = &src.terrain.row(src.r0 + r)[c0 + a..=c0 + b];
         for (c, &v) in (a..).zip(posts) {

@@ -102,8 +102,12 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     let u = dm.abs();
     // the cells of this line within range
     let half = (ctx.max_d2 - dm * dm).sqrt();
-    let j_lo = j_lo.max(ceil_fast(fam.on - half).max(0.0) as usize);
-    let j_hi = j_hi.min(floor_fast(fam.on + half) as usize);
+    // (no range: the whole span)
+    let (j_lo, j_hi) = if half == Real::INFINITY {
+        (j_lo, j_hi)
+    } else {
+        (j_lo.max(ceil_fast(fam.on - half).max(0.0) as usize), j_hi.min(floor_fast(fam.on + half) as usize))
+    };
     // the span's cells out of range keep the neutral ridge parameter 0.5 (a later line can read
     // them as posts; nothing is left from an earlier call)
     if half.is_nan() || j_lo > j_hi {

@@ -593,15 +593,22 @@ impl ProductionViewshed {
         // the propagation wrote every in-range cell of the window; Beyond around each row's
         // in-range run (its ends settled by `is_beyond` itself, so they match every other
         // viewshed to the cell)
-        let beyond = Visibility::Beyond.code();
+        let far = Visibility::Beyond.code();
+        let (first, last) = (w.col0, w.col_end() - 1);
         for (wi, r) in (w.row0..w.row_end()).enumerate() {
+            // (a row whose two ends are within range is within range throughout: `is_beyond`
+            // grows with the distance from the eye's column)
+            if !beyond(req, r, first) && !beyond(req, r, last) {
+                self.stats.cells += w.cols;
+                continue;
+            }
             let row_out = &mut out[wi * w.cols..(wi + 1) * w.cols];
             let Some((c_lo, c_hi)) = in_range_run(req, r) else {
-                row_out.fill(beyond);
+                row_out.fill(far);
                 continue;
             };
-            row_out[..c_lo - w.col0].fill(beyond);
-            row_out[c_hi + 1 - w.col0..].fill(beyond);
+            row_out[..c_lo - w.col0].fill(far);
+            row_out[c_hi + 1 - w.col0..].fill(far);
             self.stats.cells += c_hi - c_lo + 1;
         }
     }
