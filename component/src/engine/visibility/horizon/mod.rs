@@ -71,6 +71,7 @@ use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::{Duration, Instant};
 
 use crate::engine::parallel::Threads;
 
@@ -100,6 +101,9 @@ pub(super) const SHADOW_LINES: usize = 2;
 pub(super) const SHADOW_FROM: Real = 128.0;
 // the lines answered exactly near the eye carry no hidden flags: no shadow line reads them
 const _: () = assert!(SHADOW_FROM - 1.0 > NEAR + 1.0);
+/// The least the calling thread spins for the helpers' sectors before it sleeps in the scope's
+/// wait (beyond twice its own working time).
+const SPIN_MIN: Duration = Duration::from_micros(20);
 /// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
 /// finite value such as -1e30 would collide with the slopes of an eye that high).
 pub(super) const NONE: Real = Real::NEG_INFINITY;
@@ -391,32 +395,52 @@ fn balanced_halves(q: &[(usize, CellWindow)]) -> Option<[(usize, CellWindow); 2]
 }
 
 /// The sectors, largest first, each taken by the first thread free: helpers spawned with their
-/// scratch (`scratch[1..]`), the calling thread at once with `scratch[0]`.
+/// scratch (`scratch[1..]`), the calling thread at once with `scratch[0]`. Out of sectors, the
+/// calling thread spins until the helpers have finished the ones they took (at most about as
+/// long as it worked itself), so that the scope's wait finds them done instead of putting it to
+/// sleep (a wake-up costs tens of microseconds on a virtual machine, a good part of a small
+/// viewshed).
 fn run_sectors<'a>(
     s: &rayon::Scope<'a>,
     terrain: &'a Grid<f32>,
     scratch: &'a [Shared<ProductionViewshed>],
     sectors: &'a [Shared<Sector>],
     next: &'a AtomicUsize,
+    finished: &'a AtomicUsize,
 ) {
     let work = move |v: &Shared<ProductionViewshed>| {
         let mut v = v.lock();
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
             let Some(sector) = sectors.get(i) else { break };
-            let mut sector = sector.lock();
-            let Sector { req, out, stats } = &mut *sector;
-            if let Some(req) = req {
-                v.compute_part(terrain, req, out);
-                *stats = v.stats;
+            {
+                let mut sector = sector.lock();
+                let Sector { req, out, stats } = &mut *sector;
+                if let Some(req) = req {
+                    v.compute_part(terrain, req, out);
+                    *stats = v.stats;
+                }
             }
+            finished.fetch_add(1, Ordering::Release);
         }
     };
     for v in scratch.iter().skip(1) {
         s.spawn(move |_| work(v));
     }
     if let Some(v) = scratch.first() {
+        let start = Instant::now();
         work(v);
+        // every sector is taken; those still running are on helpers
+        let worked = start.elapsed();
+        let mut spins = 0u32;
+        while finished.load(Ordering::Acquire) < sectors.len() {
+            std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(64) && start.elapsed() > worked * 2 + SPIN_MIN {
+                // (a helper descheduled: the scope's wait sleeps instead)
+                break;
+            }
+        }
     }
 }
 
@@ -452,11 +476,13 @@ impl ProductionViewshed {
             s.req = Some(ViewshedRequest { window: part, ..*req });
             s.out.resize(part.len(), 0);
         }
-        let (scratch, sectors, next) = (&self.scratch[..n], &self.sectors[..m], AtomicUsize::new(0));
+        let (scratch, sectors) = (&self.scratch[..n], &self.sectors[..m]);
+        let (next, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let (next, finished) = (&next, &finished);
         match &self.helpers {
-            Helpers::None => rayon::in_place_scope(|s| run_sectors(s, terrain, &scratch[..1], sectors, &next)),
-            Helpers::Ambient => rayon::in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
-            Helpers::Pool(pool) => pool.in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
+            Helpers::None => rayon::in_place_scope(|s| run_sectors(s, terrain, &scratch[..1], sectors, next, finished)),
+            Helpers::Ambient => rayon::in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, next, finished)),
+            Helpers::Pool(pool) => pool.in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, next, finished)),
         }
         let w = req.window;
         let mut stats = HorizonStats::default();
