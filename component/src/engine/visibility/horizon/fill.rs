@@ -26,7 +26,7 @@ pub(super) struct Source<'a> {
 /// axis: the rectangle grows nearest first), and within the range's chord there (the segment
 /// lies in the disc); one post more for the interpolation, one for rounding.
 fn read_run(src: &Source<'_>, fam: &Family, k: usize) -> Option<(usize, usize)> {
-    let e = (k as Real - fam.om).abs();
+    let e = (Real::from(k as u32) - fam.om).abs();
     let half = (src.max_d2 - e * e).sqrt();
     // (beyond the range nothing reads the line but its eye-most posts)
     let reach = if half.is_nan() { 0.0 } else { half.min(e) };

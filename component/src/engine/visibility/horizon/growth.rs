@@ -46,7 +46,7 @@ impl Iterator for Growth {
     type Item = Grown;
 
     fn next(&mut self) -> Option<Grown> {
-        let dist = |v: usize, ov: Real| (v as Real - ov).abs();
+        let dist = |v: usize, ov: Real| (Real::from(v as u32) - ov).abs();
         let mut best = (Real::INFINITY, 4u8);
         if self.rlo > 0 {
             best = (dist(self.rlo - 1, self.orow), 0);

@@ -56,7 +56,7 @@ impl Ridge {
     /// Major line `line` for the cells of the line described by `g`.
     #[inline(always)]
     fn of_line(g: &LineGeo<'_>, line: usize) -> Ridge {
-        let e = (line as Real - g.om) * g.sign;
+        let e = (Real::from(line as u32) - g.om) * g.sign;
         if e > 0.0 && e < g.u {
             let t = e * g.inv_u;
             Ridge { line, between: true, t, scale: g.u * g.inv_m[line], t32: t as f32 }

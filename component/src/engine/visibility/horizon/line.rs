@@ -98,7 +98,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
-    let dm = k as Real - fam.om;
+    let dm = Real::from(k as u32) - fam.om;
     let u = dm.abs();
     // the cells of this line within range
     let half = (ctx.max_d2 - dm * dm).sqrt();
@@ -158,14 +158,14 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             let (lo, hi) = t_maj.split_at_mut(kp * ts);
             (&hi[..ts], &mut lo[k * ts..k * ts + nlen])
         };
-        let n_last = (nlen - 1) as Real;
+        let n_last = Real::from((nlen - 1) as u32);
         let sign = dm.signum();
         let geo = LineGeo { h_maj, stride: hs, inv_m, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u; it steps by
         // np_step < 1 from cell to cell, so its post and fraction can be carried along unless
         // the clamp at the box's edge is in play
         let (np_step, np0) = (1.0 - inv_u, fam.on * inv_u);
-        let (np_first, np_last) = (j_lo as Real * np_step + np0, j_hi as Real * np_step + np0);
+        let (np_first, np_last) = (Real::from(j_lo as u32) * np_step + np0, Real::from(j_hi as u32) * np_step + np0);
         let carried = np_first >= 0.0 && np_last <= n_last;
         // the ridge crossings can be carried while the eye's minor coordinate lies over the box
         let inside = fam.on >= 0.0 && fam.on <= n_last;
@@ -183,7 +183,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             // the major coordinate of a ridge at parameter t* of a post of the previous line
             ridge0: fam.om + 0.5,
             ridge_step: sign * u_prev,
-            m_last: (mlen - 1) as Real,
+            m_last: Real::from((mlen - 1) as u32),
             // (one line before the first that looks: it flags the hidden cells that one reads)
             shadows: u >= SHADOW_FROM - 1.0,
             j_lo,

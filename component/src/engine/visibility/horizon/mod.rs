@@ -571,9 +571,9 @@ impl ProductionViewshed {
         // the eye in box-local coordinates
         let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
         self.inv_col.clear();
-        self.inv_col.extend((0..bc).map(|c| 1.0 / (c as Real - ocol).abs()));
+        self.inv_col.extend((0..bc).map(|c| 1.0 / (Real::from(c as u32) - ocol).abs()));
         self.inv_row.clear();
-        self.inv_row.extend((0..br).map(|r| 1.0 / (r as Real - orow).abs()));
+        self.inv_row.extend((0..br).map(|r| 1.0 / (Real::from(r as u32) - orow).abs()));
         self.stats = HorizonStats::default();
         // a little beyond the range, for rounding
         let md = req.max_distance_cells;
