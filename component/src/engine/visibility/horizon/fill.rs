@@ -30,8 +30,9 @@ fn read_run(src: &Source<'_>, fam: &Family, k: usize) -> Option<(usize, usize)> 
     let half = (src.max_d2 - e * e).sqrt();
     // (beyond the range nothing reads the line but its eye-most posts)
     let reach = if half.is_nan() { 0.0 } else { half.min(e) };
-    let lo = (fam.on - reach - 2.0).max(0.0) as usize;
-    let hi = ((fam.on + reach + 3.0).max(0.0) as usize).min(fam.nlen - 1);
+    // (`as u32`: cheaper than `as usize`, and the same within a box, whose indices are below 2^31)
+    let lo = (fam.on - reach - 2.0).max(0.0) as u32 as usize;
+    let hi = ((fam.on + reach + 3.0).max(0.0) as u32 as usize).min(fam.nlen - 1);
     (lo <= hi).then_some((lo, hi))
 }
 

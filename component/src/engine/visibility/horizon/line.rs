@@ -102,11 +102,15 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     let u = dm.abs();
     // the cells of this line within range
     let half = (ctx.max_d2 - dm * dm).sqrt();
-    // (no range: the whole span)
+    // (no range: the whole span; `as u32`, cheaper than `as usize` and the same min with a box
+    // index, every one below 2^31)
     let (j_lo, j_hi) = if half == Real::INFINITY {
         (j_lo, j_hi)
     } else {
-        (j_lo.max(ceil_fast(fam.on - half).max(0.0) as usize), j_hi.min(floor_fast(fam.on + half) as usize))
+        (
+            j_lo.max(ceil_fast(fam.on - half).max(0.0) as u32 as usize),
+            j_hi.min(floor_fast(fam.on + half) as u32 as usize),
+        )
     };
     // the span's cells out of range keep the neutral ridge parameter 0.5 (a later line can read
     // them as posts; nothing is left from an earlier call)
