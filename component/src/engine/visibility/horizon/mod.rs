@@ -135,7 +135,8 @@ pub struct HorizonStats {
 /// quadrants that together form a half are joined when that balances about as well. The
 /// sectors are taken largest first by whichever thread is free: the calling thread starts at
 /// once with the largest while helper threads join as they wake, so a late helper costs no more
-/// than the sector it took.
+/// than the sector it took; out of sectors, the calling thread spins for those the helpers are
+/// still on instead of sleeping until they end.
 #[derive(Debug, Clone)]
 pub struct ProductionViewshed {
     /// the threads that help the calling thread with the sectors of a large viewshed
