@@ -71,6 +71,7 @@ use crate::engine::grid::{CellWindow, Grid};
 use crate::engine::math::Real;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::{Duration, Instant};
 
 use crate::engine::parallel::Threads;
 
@@ -100,6 +101,9 @@ pub(super) const SHADOW_LINES: usize = 2;
 pub(super) const SHADOW_FROM: Real = 128.0;
 // the lines answered exactly near the eye carry no hidden flags: no shadow line reads them
 const _: () = assert!(SHADOW_FROM - 1.0 > NEAR + 1.0);
+/// The least the calling thread spins for the helpers' sectors before it sleeps in the scope's
+/// wait (beyond twice its own working time).
+const SPIN_MIN: Duration = Duration::from_micros(20);
 /// "No crossing" as a slope: below every real one, which is finite whatever the heights (a
 /// finite value such as -1e30 would collide with the slopes of an eye that high).
 pub(super) const NONE: Real = Real::NEG_INFINITY;
@@ -131,7 +135,8 @@ pub struct HorizonStats {
 /// quadrants that together form a half are joined when that balances about as well. The
 /// sectors are taken largest first by whichever thread is free: the calling thread starts at
 /// once with the largest while helper threads join as they wake, so a late helper costs no more
-/// than the sector it took.
+/// than the sector it took; out of sectors, the calling thread spins for those the helpers are
+/// still on instead of sleeping until they end.
 #[derive(Debug, Clone)]
 pub struct ProductionViewshed {
     /// the threads that help the calling thread with the sectors of a large viewshed
@@ -391,32 +396,52 @@ fn balanced_halves(q: &[(usize, CellWindow)]) -> Option<[(usize, CellWindow); 2]
 }
 
 /// The sectors, largest first, each taken by the first thread free: helpers spawned with their
-/// scratch (`scratch[1..]`), the calling thread at once with `scratch[0]`.
+/// scratch (`scratch[1..]`), the calling thread at once with `scratch[0]`. Out of sectors, the
+/// calling thread spins until the helpers have finished the ones they took (at most about as
+/// long as it worked itself), so that the scope's wait finds them done instead of putting it to
+/// sleep (a wake-up costs tens of microseconds on a virtual machine, a good part of a small
+/// viewshed).
 fn run_sectors<'a>(
     s: &rayon::Scope<'a>,
     terrain: &'a Grid<f32>,
     scratch: &'a [Shared<ProductionViewshed>],
     sectors: &'a [Shared<Sector>],
     next: &'a AtomicUsize,
+    finished: &'a AtomicUsize,
 ) {
     let work = move |v: &Shared<ProductionViewshed>| {
         let mut v = v.lock();
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
             let Some(sector) = sectors.get(i) else { break };
-            let mut sector = sector.lock();
-            let Sector { req, out, stats } = &mut *sector;
-            if let Some(req) = req {
-                v.compute_part(terrain, req, out);
-                *stats = v.stats;
+            {
+                let mut sector = sector.lock();
+                let Sector { req, out, stats } = &mut *sector;
+                if let Some(req) = req {
+                    v.compute_part(terrain, req, out);
+                    *stats = v.stats;
+                }
             }
+            finished.fetch_add(1, Ordering::Release);
         }
     };
     for v in scratch.iter().skip(1) {
         s.spawn(move |_| work(v));
     }
     if let Some(v) = scratch.first() {
+        let start = Instant::now();
         work(v);
+        // every sector is taken; those still running are on helpers
+        let worked = start.elapsed();
+        let mut spins = 0u32;
+        while finished.load(Ordering::Acquire) < sectors.len() {
+            std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(64) && start.elapsed() > worked * 2 + SPIN_MIN {
+                // (a helper descheduled: the scope's wait sleeps instead)
+                break;
+            }
+        }
     }
 }
 
@@ -452,11 +477,13 @@ impl ProductionViewshed {
             s.req = Some(ViewshedRequest { window: part, ..*req });
             s.out.resize(part.len(), 0);
         }
-        let (scratch, sectors, next) = (&self.scratch[..n], &self.sectors[..m], AtomicUsize::new(0));
+        let (scratch, sectors) = (&self.scratch[..n], &self.sectors[..m]);
+        let (next, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let (next, finished) = (&next, &finished);
         match &self.helpers {
-            Helpers::None => rayon::in_place_scope(|s| run_sectors(s, terrain, &scratch[..1], sectors, &next)),
-            Helpers::Ambient => rayon::in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
-            Helpers::Pool(pool) => pool.in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, &next)),
+            Helpers::None => rayon::in_place_scope(|s| run_sectors(s, terrain, &scratch[..1], sectors, next, finished)),
+            Helpers::Ambient => rayon::in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, next, finished)),
+            Helpers::Pool(pool) => pool.in_place_scope(|s| run_sectors(s, terrain, scratch, sectors, next, finished)),
         }
         let w = req.window;
         let mut stats = HorizonStats::default();
@@ -545,9 +572,9 @@ impl ProductionViewshed {
         // the eye in box-local coordinates
         let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
         self.inv_col.clear();
-        self.inv_col.extend((0..bc).map(|c| 1.0 / (c as Real - ocol).abs()));
+        self.inv_col.extend((0..bc).map(|c| 1.0 / (Real::from(c as u32) - ocol).abs()));
         self.inv_row.clear();
-        self.inv_row.extend((0..br).map(|r| 1.0 / (r as Real - orow).abs()));
+        self.inv_row.extend((0..br).map(|r| 1.0 / (Real::from(r as u32) - orow).abs()));
         self.stats = HorizonStats::default();
         // a little beyond the range, for rounding
         let md = req.max_distance_cells;
@@ -593,15 +620,22 @@ impl ProductionViewshed {
         // the propagation wrote every in-range cell of the window; Beyond around each row's
         // in-range run (its ends settled by `is_beyond` itself, so they match every other
         // viewshed to the cell)
-        let beyond = Visibility::Beyond.code();
+        let far = Visibility::Beyond.code();
+        let (first, last) = (w.col0, w.col_end() - 1);
         for (wi, r) in (w.row0..w.row_end()).enumerate() {
+            // (a row whose two ends are within range is within range throughout: `is_beyond`
+            // grows with the distance from the eye's column)
+            if !beyond(req, r, first) && !beyond(req, r, last) {
+                self.stats.cells += w.cols;
+                continue;
+            }
             let row_out = &mut out[wi * w.cols..(wi + 1) * w.cols];
             let Some((c_lo, c_hi)) = in_range_run(req, r) else {
-                row_out.fill(beyond);
+                row_out.fill(far);
                 continue;
             };
-            row_out[..c_lo - w.col0].fill(beyond);
-            row_out[c_hi + 1 - w.col0..].fill(beyond);
+            row_out[..c_lo - w.col0].fill(far);
+            row_out[c_hi + 1 - w.col0..].fill(far);
             self.stats.cells += c_hi - c_lo + 1;
         }
     }
