@@ -8,10 +8,6 @@ use covrank_ipc_types::{self as wire, RequestKind};
 use super::{Client, ClientError, Ranking, Role, WaitMode};
 use crate::transport::{self, ipc_err};
 
-/// Rounds a spinning wait polls the rankings and answers alone before its caller receives from
-/// every stream again.
-const SPIN_ROUNDS: usize = 64;
-
 impl Client {
     pub(super) fn note_epoch(&mut self, epoch: u64) {
         if epoch != self.epoch {
@@ -139,8 +135,8 @@ impl Client {
     }
 
     /// One round of a wait: `false` once `deadline` has passed; otherwise sleeps until a
-    /// notification or the liveness interval ([`WaitMode::Sleep`]), or spins until a ranking or
-    /// an answer is there, [`SPIN_ROUNDS`] rounds at most ([`WaitMode::Spin`]).
+    /// notification or the liveness interval ([`WaitMode::Sleep`]), or spins once
+    /// ([`WaitMode::Spin`]).
     pub(super) fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
         self.check_alive()?;
         let now = Instant::now();
@@ -148,18 +144,7 @@ impl Client {
             return Ok(false);
         }
         match self.config.wait {
-            WaitMode::Spin => {
-                // spin on the two streams that answer (a full pump reads seven); the caller
-                // pumps everything at least every SPIN_ROUNDS rounds
-                for _ in 0..SPIN_ROUNDS {
-                    if self.ports.rankings.has_samples().unwrap_or(true)
-                        || self.ports.answers.as_ref().is_some_and(|a| a.has_samples().unwrap_or(true))
-                    {
-                        break;
-                    }
-                    core::hint::spin_loop();
-                }
-            }
+            WaitMode::Spin => core::hint::spin_loop(),
             WaitMode::Sleep => {
                 let mut dead = false;
                 let _ = self.ports.listener.timed_wait(
