@@ -8,7 +8,9 @@
 //! viewshed runs on one) and on two (its sectors in parallel; the answers are checked equal to
 //! the one-thread answers). Rounds alternate: each round times every observer once with covrank
 //! on one thread, once on two, then once with GDAL, so all see the same machine; each ratio
-//! column gives the median ratio over rounds and its spread (min - max).
+//! column gives the median ratio over rounds and its spread (p10 - p90; min - max). A row runs at
+//! least `COVRANK_GDAL_ROUNDS` (15) rounds and for at least `COVRANK_GDAL_SECONDS` (2) seconds:
+//! a small DEM's round takes a few milliseconds, less than the VM's slow spells.
 //!
 //! Terrains: the real DEMs of `tests/data` (GeoTIFF, read by both tools from the same file), and
 //! a rover-scale site (`synthetic:craters?seed=7&size=1024&cell=0.25`, written as GeoTIFF).
@@ -20,10 +22,10 @@
 //! grid lines).
 //!
 //! `cargo bench --bench gdal_viewshed` prints a markdown table; it prints a message and stops
-//! when GDAL's Python bindings (`python3-gdal`) are not installed. `COVRANK_GDAL_ROUNDS` (15)
-//! sets the rounds; `COVRANK_GDAL_ONLY` (for profiling) keeps the rows whose DEM name or radius
-//! (`100`, `unlimited`) contains each of its comma-separated words, and `COVRANK_GDAL_AGREEMENT=0`
-//! skips the agreement (R3 over every cell: the longest part of a run).
+//! when GDAL's Python bindings (`python3-gdal`) are not installed. `COVRANK_GDAL_ONLY` (for
+//! profiling) keeps the rows whose DEM name or radius (`100`, `unlimited`) contains each of its
+//! comma-separated words, and `COVRANK_GDAL_AGREEMENT=0` skips the agreement (R3 over every cell:
+//! the longest part of a run).
 #![allow(clippy::print_stdout)]
 
 use std::io::{BufRead, BufReader, Write};
@@ -179,14 +181,21 @@ fn time_covrank(
     round
 }
 
-/// "median (min - max)" of ratios.
+/// "median (p10 - p90; min - max)" of ratios.
 fn spread(ratios: &mut [f64]) -> String {
-    let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = ratios.iter().copied().fold(0.0, f64::max);
-    format!("{:.2} ({lo:.2} - {hi:.2})", median(ratios))
+    let m = median(ratios); // (sorts)
+    let at = |q: f64| ratios[((ratios.len() - 1) as f64 * q).round() as usize];
+    format!("{m:.2} ({:.2} - {:.2}; {:.2} - {:.2})", at(0.1), at(0.9), at(0.0), at(1.0))
 }
 
-fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, scratch: &Path) -> Row {
+fn compare(
+    gdal: &mut Gdal,
+    name: &str,
+    tif: &Path,
+    radius: f64,
+    (rounds, min_time): (usize, std::time::Duration),
+    scratch: &Path,
+) -> Row {
     let t = read_geotiff(tif).expect("DEM reads");
     let g = *t.geometry();
     let points = observers(&t, 17);
@@ -224,7 +233,8 @@ fn compare(gdal: &mut Gdal, name: &str, tif: &Path, radius: f64, rounds: usize, 
     let mut buffers: Vec<Vec<u8>> = requests.iter().map(|r| vec![0u8; r.window.len()]).collect();
     let (mut covrank_ns, mut covrank2_ns, mut gdal_ns) = (Vec::new(), Vec::new(), Vec::new());
     let (mut ratios, mut ratios2) = (Vec::new(), Vec::new());
-    for _ in 0..rounds {
+    let started = Instant::now();
+    while ratios.len() < rounds || started.elapsed() < min_time {
         let c_round = time_covrank(&mut fast, &t, &requests, &mut buffers, &mut covrank_ns);
         let c2_round = time_covrank(&mut fast2, &t, &requests, &mut buffers, &mut covrank2_ns);
         let mut g_round = 0.0;
@@ -256,6 +266,8 @@ fn main() {
         return;
     };
     let rounds: usize = std::env::var("COVRANK_GDAL_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(15);
+    let seconds: f64 = std::env::var("COVRANK_GDAL_SECONDS").ok().and_then(|v| v.parse().ok()).unwrap_or(2.0);
+    let min_time = std::time::Duration::from_secs_f64(seconds.max(0.0));
     let scratch = std::env::temp_dir().join(format!("covrank-gdal-viewshed-{}", std::process::id()));
     std::fs::create_dir_all(&scratch).expect("scratch dir");
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
@@ -271,12 +283,15 @@ fn main() {
 
     let version = gdal.load(&dems[0].1);
     println!("GDAL {version} ViewshedGenerate (in process, Python bindings) against covrank's ProductionViewshed;");
-    println!("{OBSERVERS} observers per DEM, mast {MAST} m, target 0 m, {rounds} alternated rounds\n");
+    println!(
+        "{OBSERVERS} observers per DEM, mast {MAST} m, target 0 m; alternated rounds per row: at least {rounds} and \
+         {seconds} s\n"
+    );
     println!(
         "| DEM | cells | radius (cells) | GDAL ms / observer | covrank ms / observer, 1 thread | 2 threads | \
-         GDAL / covrank, 1 thread (min - max) | 2 threads (min - max) | agreement with R3: covrank | GDAL |"
+         GDAL / covrank, 1 thread: median over rounds (p10 - p90; min - max) | 2 threads | rounds | agreement with R3: covrank | GDAL |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let only = std::env::var("COVRANK_GDAL_ONLY").unwrap_or_default();
     for (name, tif) in &dems {
         for radius in [100.0, f64::INFINITY] {
@@ -284,9 +299,9 @@ fn main() {
             if !only.split(',').filter(|w| !w.is_empty()).all(|w| label.contains(w)) {
                 continue;
             }
-            let mut row = compare(&mut gdal, name, tif, radius, rounds, &scratch);
+            let mut row = compare(&mut gdal, name, tif, radius, (rounds, min_time), &scratch);
             println!(
-                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {:.3} % | {:.3} % |",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {:.3} % | {:.3} % |",
                 row.name,
                 row.cells,
                 row.radius,
@@ -295,6 +310,7 @@ fn main() {
                 row.covrank2_ms,
                 spread(&mut row.ratios),
                 spread(&mut row.ratios2),
+                row.ratios.len(),
                 row.covrank_agree,
                 row.gdal_agree
             );
