@@ -42,6 +42,20 @@ pub(super) fn floor_fast(x: Real) -> Real {
     if r > x { r - 1.0 } else { r }
 }
 
+/// A cell index (of a grid or a box) as a coordinate. (Through `u32`: cheaper than from
+/// `usize`, and the same value, every index being below 2^31.)
+#[inline(always)]
+pub(super) fn coord(i: usize) -> Real {
+    Real::from(i as u32)
+}
+
+/// A non-negative coordinate below 2^31 as a cell index, truncated (through `u32`, as
+/// [`coord`]).
+#[inline(always)]
+pub(super) fn index(x: Real) -> usize {
+    x as u32 as usize
+}
+
 /// `x.ceil()` without the library call.
 #[inline(always)]
 pub(super) fn ceil_fast(x: Real) -> Real {

@@ -3,6 +3,7 @@
 //! column lines, so each reads contiguous memory); the rest of the box is never read, so it is
 //! never written.
 
+use super::super::numeric::{coord, index};
 use super::line::Family;
 use crate::engine::grid::Grid;
 use crate::engine::math::Real;
@@ -26,13 +27,12 @@ pub(super) struct Source<'a> {
 /// axis: the rectangle grows nearest first), and within the range's chord there (the segment
 /// lies in the disc); one post more for the interpolation, one for rounding.
 fn read_run(src: &Source<'_>, fam: &Family, k: usize) -> Option<(usize, usize)> {
-    let e = (Real::from(k as u32) - fam.om).abs();
+    let e = (coord(k) - fam.om).abs();
     let half = (src.max_d2 - e * e).sqrt();
     // (beyond the range nothing reads the line but its eye-most posts)
     let reach = if half.is_nan() { 0.0 } else { half.min(e) };
-    // (`as u32`: cheaper than `as usize`, and the same within a box, whose indices are below 2^31)
-    let lo = (fam.on - reach - 2.0).max(0.0) as u32 as usize;
-    let hi = ((fam.on + reach + 3.0).max(0.0) as u32 as usize).min(fam.nlen - 1);
+    let lo = index((fam.on - reach - 2.0).max(0.0));
+    let hi = index((fam.on + reach + 3.0).max(0.0)).min(fam.nlen - 1);
     (lo <= hi).then_some((lo, hi))
 }
 

@@ -2,6 +2,7 @@
 //! at a time, always the one nearest the eye, so every cell's posts `a` and `b` on the previous
 //! major line (strictly nearer the eye along the major axis) are answered before it.
 
+use super::super::numeric::coord;
 use crate::engine::math::Real;
 
 /// The next line of the rectangle: a row (`rows`) or a column at box-local `k`, spanning the
@@ -46,7 +47,7 @@ impl Iterator for Growth {
     type Item = Grown;
 
     fn next(&mut self) -> Option<Grown> {
-        let dist = |v: usize, ov: Real| (Real::from(v as u32) - ov).abs();
+        let dist = |v: usize, ov: Real| (coord(v) - ov).abs();
         let mut best = (Real::INFINITY, 4u8);
         if self.rlo > 0 {
             best = (dist(self.rlo - 1, self.orow), 0);

@@ -13,7 +13,7 @@
 //! and `ON_GROUND` drops the addition of a zero target height. Every choice does the same
 //! arithmetic on the same crossings as the others wherever both apply.
 
-use super::super::numeric::{ON_POST, clamp0, split};
+use super::super::numeric::{ON_POST, clamp0, coord, split};
 use super::{HIDDEN, NONE, SHADOW_LINES, code_of};
 use crate::engine::math::Real;
 
@@ -56,7 +56,7 @@ impl Ridge {
     /// Major line `line` for the cells of the line described by `g`.
     #[inline(always)]
     fn of_line(g: &LineGeo<'_>, line: usize) -> Ridge {
-        let e = (Real::from(line as u32) - g.om) * g.sign;
+        let e = (coord(line) - g.om) * g.sign;
         if e > 0.0 && e < g.u {
             let t = e * g.inv_u;
             Ridge { line, between: true, t, scale: g.u * g.inv_m[line], t32: t as f32 }
@@ -149,10 +149,10 @@ pub(super) fn cells<const CARRY_P: bool, const CARRY_RIDGE: bool, const ON_GROUN
     let cells = cur_h.iter().zip(cur_t.iter_mut()).zip(codes.iter_mut());
     for (j, ((&hq, t_out), code_out)) in (p.j_lo..).zip(cells) {
         // the cell's minor offset from the eye
-        let dn = || Real::from(j as u32) - on;
+        let dn = || coord(j) - on;
         if !CARRY_P {
             let a;
-            (a, f) = split(clamp0(Real::from(j as u32) * np_step + np0, n_last));
+            (a, f) = split(clamp0(coord(j) * np_step + np0, n_last));
             (pa, ta) = (&p.prev_h[a..], &p.prev_t[a..]);
         }
         // (a target height of 0 adds nothing: the same comparisons)

@@ -3,7 +3,7 @@
 //! into the requested window.
 
 use super::super::grid_lines::crossings;
-use super::super::numeric::{ceil_fast, clamp0, floor_fast, sight_line_margin, split};
+use super::super::numeric::{ceil_fast, clamp0, coord, floor_fast, index, sight_line_margin, split};
 use super::super::r3::visible_r3;
 use super::super::{SightOrigin, ViewshedRequest};
 use super::fill::{Filled, Source, fill_column, fill_row};
@@ -68,8 +68,8 @@ pub(super) fn exact_horizon(terrain: &Grid<f32>, o: &SightOrigin, row: usize, co
 /// [`ViewshedRequest::is_beyond`], the same arithmetic, with cheaper integer conversions.
 #[inline(always)]
 pub(super) fn beyond(req: &ViewshedRequest, row: usize, col: usize) -> bool {
-    let dr = Real::from(row as u32) - req.origin.row;
-    let dc = Real::from(col as u32) - req.origin.col;
+    let dr = coord(row) - req.origin.row;
+    let dc = coord(col) - req.origin.col;
     dr * dr + dc * dc > req.max_distance_cells * req.max_distance_cells
 }
 
@@ -98,19 +98,15 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
     let ans_maj = &mut ctx.codes[..nlen];
     let (span_lo, span_hi) = (j_lo, j_hi);
     let z = ctx.o.z;
-    let dm = Real::from(k as u32) - fam.om;
+    let dm = coord(k) - fam.om;
     let u = dm.abs();
     // the cells of this line within range
     let half = (ctx.max_d2 - dm * dm).sqrt();
-    // (no range: the whole span; `as u32`, cheaper than `as usize` and the same min with a box
-    // index, every one below 2^31)
+    // (no range: the whole span)
     let (j_lo, j_hi) = if half == Real::INFINITY {
         (j_lo, j_hi)
     } else {
-        (
-            j_lo.max(ceil_fast(fam.on - half).max(0.0) as u32 as usize),
-            j_hi.min(floor_fast(fam.on + half) as u32 as usize),
-        )
+        (j_lo.max(index(ceil_fast(fam.on - half).max(0.0))), j_hi.min(index(floor_fast(fam.on + half))))
     };
     // the span's cells out of range keep the neutral ridge parameter 0.5 (a later line can read
     // them as posts; nothing is left from an earlier call)
@@ -162,14 +158,14 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             let (lo, hi) = t_maj.split_at_mut(kp * ts);
             (&hi[..ts], &mut lo[k * ts..k * ts + nlen])
         };
-        let n_last = Real::from((nlen - 1) as u32);
+        let n_last = coord(nlen - 1);
         let sign = dm.signum();
         let geo = LineGeo { h_maj, stride: hs, inv_m, om: fam.om, on: fam.on, sign, u, inv_u, n_last };
         // P's minor coordinate, affine in the cell's: np = j - (j - on) / u; it steps by
         // np_step < 1 from cell to cell, so its post and fraction can be carried along unless
         // the clamp at the box's edge is in play
         let (np_step, np0) = (1.0 - inv_u, fam.on * inv_u);
-        let (np_first, np_last) = (Real::from(j_lo as u32) * np_step + np0, Real::from(j_hi as u32) * np_step + np0);
+        let (np_first, np_last) = (coord(j_lo) * np_step + np0, coord(j_hi) * np_step + np0);
         let carried = np_first >= 0.0 && np_last <= n_last;
         // the ridge crossings can be carried while the eye's minor coordinate lies over the box
         let inside = fam.on >= 0.0 && fam.on <= n_last;
@@ -187,7 +183,7 @@ pub(super) fn line(ctx: &mut Ctx<'_>, fam: &Family, inv_m: &[Real], k: usize, j_
             // the major coordinate of a ridge at parameter t* of a post of the previous line
             ridge0: fam.om + 0.5,
             ridge_step: sign * u_prev,
-            m_last: Real::from((mlen - 1) as u32),
+            m_last: coord(mlen - 1),
             // (one line before the first that looks: it flags the hidden cells that one reads)
             shadows: u >= SHADOW_FROM - 1.0,
             j_lo,

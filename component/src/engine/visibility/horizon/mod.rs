@@ -64,7 +64,7 @@ mod tests;
 use self::fill::{Filled, Source, fill_row};
 use self::growth::Growth;
 use self::line::{Ctx, Family, beyond, line};
-use super::numeric::{ceil_fast, floor_fast};
+use super::numeric::{ceil_fast, coord, floor_fast};
 use super::rays::RayViewshed;
 use super::{Viewshed, ViewshedRequest, Visibility, VisibilityError};
 use crate::engine::grid::{CellWindow, Grid};
@@ -284,7 +284,7 @@ fn in_range_run(req: &ViewshedRequest, r: usize) -> Option<(usize, usize)> {
     let w = req.window;
     let (first, last) = (w.col0, w.col_end() - 1);
     let (lo, hi) = if req.max_distance_cells.is_finite() {
-        let dr = Real::from(r as u32) - req.origin.row;
+        let dr = coord(r) - req.origin.row;
         let half2 = req.max_distance_cells * req.max_distance_cells - dr * dr;
         if half2 < 0.0 {
             return None;
@@ -572,9 +572,9 @@ impl ProductionViewshed {
         // the eye in box-local coordinates
         let (orow, ocol) = (o.row - r0 as Real, o.col - c0 as Real);
         self.inv_col.clear();
-        self.inv_col.extend((0..bc).map(|c| 1.0 / (Real::from(c as u32) - ocol).abs()));
+        self.inv_col.extend((0..bc).map(|c| 1.0 / (coord(c) - ocol).abs()));
         self.inv_row.clear();
-        self.inv_row.extend((0..br).map(|r| 1.0 / (Real::from(r as u32) - orow).abs()));
+        self.inv_row.extend((0..br).map(|r| 1.0 / (coord(r) - orow).abs()));
         self.stats = HorizonStats::default();
         // a little beyond the range, for rounding
         let md = req.max_distance_cells;
