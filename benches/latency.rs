@@ -213,29 +213,34 @@ fn service(
     let wait = if spin_host { WaitMode::Spin } else { WaitMode::Sleep };
     let mut host = HostLoop::connect(instance, wait, mode != "spin", ids);
     host.run(warmup);
-    let per_block = iters.div_ceil(BLOCKS);
-    let rewarm = (per_block / 10).min(50);
+    let (per_block, rewarm) = block_plan(iters);
     let mut out = Alternated { trips: Vec::new(), floor: Vec::new(), ratios: Vec::new() };
     for _ in 0..BLOCKS {
         svc.pause();
-        let mut f = floor.block(FLOOR_BLOCK, FLOOR_BLOCK / 10);
+        let f = floor.block(FLOOR_BLOCK, FLOOR_BLOCK / 10);
         svc.resume();
         host.run(rewarm);
         let first = host.next_event();
         let trips = host.run(per_block);
         let overhead = median(trips.iter().map(|t| t.total as i64 - t.engine as i64));
-        f.sort_unstable();
-        out.ratios.push(overhead / f[f.len() / 2] as f64);
+        out.ratios.push(overhead / median(f.iter().map(|&x| x as i64)));
         out.floor.extend(f);
         out.trips.extend(trips.into_iter().enumerate().map(|(k, t)| (first + k, t)));
     }
     out
 }
 
+/// A row of `iters` round trips in [`BLOCKS`] blocks: the timed round trips per block and the
+/// untimed ones before each (after the pause).
+fn block_plan(iters: usize) -> (usize, usize) {
+    let per_block = iters.div_ceil(BLOCKS);
+    (per_block, (per_block / 10).min(50))
+}
+
 /// Events a row's service run goes through (warm-up, and the untimed ones after each pause).
 fn events_of_run(iters: usize, warmup: usize) -> usize {
-    let per_block = iters.div_ceil(BLOCKS);
-    warmup + BLOCKS * (per_block + (per_block / 10).min(50))
+    let (per_block, rewarm) = block_plan(iters);
+    warmup + BLOCKS * (per_block + rewarm)
 }
 
 /// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the

@@ -56,6 +56,9 @@ pub struct RoundTrip {
     pub engine: u64,
 }
 
+/// How long a bench host waits for any one answer, ranking or view before it fails.
+const WAIT: Duration = Duration::from_secs(30);
+
 /// A host pinned to core 1, connected to a running instance, that sends the events of
 /// [`nth_event`] in turn and takes each one's event -> ranking -> coverage round trip: it waits
 /// in its wait mode (notifying the service after each send when asked to) for the answer, the
@@ -75,7 +78,7 @@ impl HostLoop {
         cfg.wait = wait;
         cfg.notify_service = notify_service;
         let mut client = Client::connect(cfg).expect("connect");
-        let t = Duration::from_secs(30);
+        let t = WAIT;
         let first = client.full_ranking(t).expect("first ranking");
         client.wait_coverage(&first.header, t).expect("first coverage");
         Self { client, ids: ids.to_vec(), next: 0 }
@@ -89,7 +92,7 @@ impl HostLoop {
     /// The next `n` round trips, in event order: each one's nanoseconds and the service's times
     /// of the event from its ranking.
     pub fn run(&mut self, n: usize) -> Vec<RoundTrip> {
-        let t = Duration::from_secs(30);
+        let t = WAIT;
         let mut times = Vec::with_capacity(n);
         for _ in 0..n {
             let event = nth_event(&self.ids, self.next);
