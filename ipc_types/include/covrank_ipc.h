@@ -8,14 +8,14 @@
 // iceoryx2 type names of the messages (pass them, with sizeof and _Alignof, when opening the
 // services through iceoryx2's C API); they carry the wire version, so mismatched builds cannot
 // attach to each other's services. Grid and coverage slices have the element type name "f32".
-#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v4::ObservationEvent"
-#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v4::GridHeader"
-#define COVRANK_TYPE_NAME_REQUEST "covrank::v4::Request"
-#define COVRANK_TYPE_NAME_ANSWER "covrank::v4::Answer"
-#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v4::RankEntry"
-#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v4::RankingHeader"
-#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v4::CoverageHeader"
-#define COVRANK_TYPE_NAME_DESCRIPTOR "covrank::v4::Descriptor"
+#define COVRANK_TYPE_NAME_OBSERVATION_EVENT "covrank::v5::ObservationEvent"
+#define COVRANK_TYPE_NAME_GRID_HEADER "covrank::v5::GridHeader"
+#define COVRANK_TYPE_NAME_REQUEST "covrank::v5::Request"
+#define COVRANK_TYPE_NAME_ANSWER "covrank::v5::Answer"
+#define COVRANK_TYPE_NAME_RANK_ENTRY "covrank::v5::RankEntry"
+#define COVRANK_TYPE_NAME_RANKING_HEADER "covrank::v5::RankingHeader"
+#define COVRANK_TYPE_NAME_COVERAGE_HEADER "covrank::v5::CoverageHeader"
+#define COVRANK_TYPE_NAME_DESCRIPTOR "covrank::v5::Descriptor"
 #define COVRANK_TYPE_NAME_F32 "f32"
 
 // The prefix rule: for instance P, iceoryx2's config.global.prefix is
@@ -32,7 +32,6 @@
 #define COVRANK_SERVICE_RANKINGS "rankings"
 #define COVRANK_SERVICE_EXECUTED "coverage/executed"
 #define COVRANK_SERVICE_PENDING "coverage/pending"
-#define COVRANK_SERVICE_WINDOWS "coverage/windows"
 #define COVRANK_SERVICE_WAKE_SERVICE "wake/service"
 #define COVRANK_SERVICE_WAKE_HOST "wake/host"
 
@@ -305,11 +304,21 @@
 // sequence order, and a refused, gapped or request message is answered on `answers`).
 #define COVRANK_RANKING_FLAG_ANSWER 8
 
+// [`RankingHeader::flags`]: the ranking carries a changed window of E (`windows[0]`).
+#define COVRANK_RANKING_FLAG_WINDOW_EXECUTED 16
+
+// [`RankingHeader::flags`]: the ranking carries a changed window of P (`windows[1]`).
+#define COVRANK_RANKING_FLAG_WINDOW_PENDING 32
+
 // The id written when there is no suggestion (check the flags, ids may take any value).
 #define COVRANK_NO_ID 4294967295
 
 // The host id that names no host (no controller).
 #define COVRANK_NO_HOST 0
+
+// `f32` coverage values one [`RankEntry`] of a ranking's slice holds after the ranked entries.
+// (`sizeof(RankEntry) / sizeof(float)`; its values start at the element's first byte).
+#define COVRANK_VALUES_PER_ENTRY 6
 
 // [`CoverageHeader::flags`]: the slice is the whole grid (a keyframe; `base_version` is 0 and
 // the window is the grid).
@@ -317,11 +326,11 @@
 
 // Version of this wire contract; bumped on any layout or meaning change.
 //
-// It is part of every message's iceoryx2 type name (`covrank::v4::…`, the `TYPE_NAME_*`
+// It is part of every message's iceoryx2 type name (`covrank::v5::…`, the `TYPE_NAME_*`
 // constants), so a host and a service built against different versions cannot attach to each
 // other's services: iceoryx2 refuses to open a service whose payload or header type name
 // differs, and the covrank client and service report that as a wire-version mismatch.
-#define COVRANK_WIRE_VERSION 4
+#define COVRANK_WIRE_VERSION 5
 
 // Longest instance name accepted by [`ServiceNames::new`].
 #define COVRANK_MAX_INSTANCE_LEN 64
@@ -356,10 +365,6 @@
 
 // Subscriber buffer of `coverage/executed` and `coverage/pending`, safe overflow.
 #define COVRANK_KEYFRAME_BUFFER 1
-
-// Subscriber buffer of `coverage/windows`, safe overflow (a host that misses one asks for a
-// full grid).
-#define COVRANK_WINDOW_BUFFER 16
 
 // Subscriber buffer of `descriptor`, safe overflow.
 #define COVRANK_DESCRIPTOR_BUFFER 1
@@ -501,9 +506,38 @@ typedef struct {
   uint8_t _pad[3];
 } covrank_rank_entry_t;
 
+// A changed window of a coverage matrix, carried by a ranking ([`RankingHeader::windows`]):
+// rows `row0 .. row0 + rows` and columns `col0 .. col0 + cols` of the working grid changed from
+// `base_version` to `version`; every other cell is unchanged. Its `rows * cols` row-major `f32`
+// values lie in the ranking's slice after the ranked entries (see [`window_values`]).
+typedef struct {
+  // the matrix's version the window applies to: a view at exactly this version takes it
+  uint64_t base_version;
+  // the matrix's version after the window
+  uint64_t version;
+  // score of the matrix at `version` (sum of all its values)
+  double score;
+  // first row
+  uint32_t row0;
+  // first column
+  uint32_t col0;
+  // number of rows
+  uint32_t rows;
+  // number of columns
+  uint32_t cols;
+  // index of the window's first value among the `f32` values that follow the ranked entries
+  // (the slice's elements from `n_requested + n_pending` on, read as `f32`)
+  uint32_t value_offset;
+  // explicit padding
+  uint32_t _pad;
+} covrank_coverage_window_t;
+
 // User header of a ranking, service -> hosts (`rankings` stream). The `[RankEntry]` slice holds
 // first `n_requested` requested entries (highest contribution first), then `n_pending` pending
-// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`].
+// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`]. After
+// them, when the flags say so, come the values of the changed coverage windows it carries
+// ([`Self::windows`], [`window_values`]), as `f32` in the slice's remaining elements
+// ([`VALUES_PER_ENTRY`] to an element).
 typedef struct {
   // service epoch: new for every service start (time and process id); a host that sees it change
   // resynchronises
@@ -561,20 +595,24 @@ typedef struct {
   // grid, the suggestions, reading the ranked entries, scores and upper bound), nanoseconds;
   // 0 when `service_ns` is.
   uint64_t engine_ns;
+  // The changed windows of E (`[0]`, flag [`RANKING_FLAG_WINDOW_EXECUTED`]) and P (`[1]`,
+  // flag [`RANKING_FLAG_WINDOW_PENDING`]) since the coverage published before; all zero
+  // when the flag is not set.
+  covrank_coverage_window_t windows[2];
 } covrank_ranking_header_t;
 
-// User header of a coverage sample, service -> hosts: a full matrix (`coverage/executed`,
-// `coverage/pending`, history 1) or a changed window of one (`coverage/windows`). The `[f32]`
-// slice holds `win_rows * win_cols` row-major values of working-grid rows
-// `row0 .. row0 + win_rows` and columns `col0 .. col0 + win_cols`.
+// User header of a full coverage matrix, service -> hosts (`coverage/executed`,
+// `coverage/pending`, history 1; changed windows travel inside rankings, [`CoverageWindow`]).
+// The `[f32]` slice holds `win_rows * win_cols` row-major values of working-grid rows
+// `row0 .. row0 + win_rows` and columns `col0 .. col0 + win_cols` (today always the whole grid,
+// flag [`COVERAGE_FLAG_FULL`]).
 typedef struct {
   // service epoch
   uint64_t epoch;
   // the matrix's version after this sample ([`RankingHeader::executed_version`] or
   // [`RankingHeader::pending_version`])
   uint64_t version;
-  // a window applies to a view at exactly this version (0 for a full grid); every cell outside
-  // the window is unchanged between `base_version` and `version`
+  // 0 for a full grid (a host's view keeps here the version its window came from)
   uint64_t base_version;
   // the controlling host's last sequence number applied before this sample
   uint64_t last_sequence;
@@ -682,9 +720,8 @@ typedef struct {
   uint32_t answer_buffer;
   // [`RANKING_BUFFER`]
   uint32_t ranking_buffer;
-  // [`WINDOW_BUFFER`]
-  uint32_t window_buffer;
-  // largest window (cells) sent on `coverage/windows`; larger changes go as full grids
+  // largest changed window (cells) a ranking carries, per matrix; a larger change goes as a
+  // full grid
   uint32_t window_cells;
   // a changed matrix is published in full at least this often, milliseconds (0: never)
   uint32_t keyframe_interval_ms;
@@ -692,8 +729,6 @@ typedef struct {
   uint16_t height_frame;
   // `DESCRIPTOR_FLAG_*` bits
   uint16_t flags;
-  // explicit padding
-  uint8_t _pad[4];
   // the instrument catalogue, `instrument_count` entries by index
   covrank_instrument_info_t instruments[COVRANK_MAX_INSTRUMENTS];
 } covrank_descriptor_t;

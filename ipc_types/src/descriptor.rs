@@ -39,7 +39,7 @@ pub const INSTRUMENT_FLAG_MAX_ELEVATION: u16 = 2;
 /// A point of a piecewise-linear quality profile.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::ProfileKnot")]
+#[type_name("covrank::v5::ProfileKnot")]
 pub struct ProfileKnot {
     /// horizontal distance from the observer, metres
     pub distance: f64,
@@ -54,7 +54,7 @@ pub struct ProfileKnot {
 /// are the knots (r0, 1), (r1, q1), (r1, q_spread), (r2, 0)).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::InstrumentInfo")]
+#[type_name("covrank::v5::InstrumentInfo")]
 pub struct InstrumentInfo {
     /// name, UTF-8, NUL-padded
     pub name: [u8; INSTRUMENT_NAME_LEN],
@@ -106,7 +106,7 @@ impl InstrumentInfo {
 /// control changes, on [`REQUEST_DESCRIPTOR`] and on [`WAKE_RESEND`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::Descriptor")]
+#[type_name("covrank::v5::Descriptor")]
 pub struct Descriptor {
     /// [`WIRE_VERSION`] of the service
     pub wire_version: u32,
@@ -142,9 +142,8 @@ pub struct Descriptor {
     pub answer_buffer: u32,
     /// [`RANKING_BUFFER`]
     pub ranking_buffer: u32,
-    /// [`WINDOW_BUFFER`]
-    pub window_buffer: u32,
-    /// largest window (cells) sent on `coverage/windows`; larger changes go as full grids
+    /// largest changed window (cells) a ranking carries, per matrix; a larger change goes as a
+    /// full grid
     pub window_cells: u32,
     /// a changed matrix is published in full at least this often, milliseconds (0: never)
     pub keyframe_interval_ms: u32,
@@ -152,8 +151,6 @@ pub struct Descriptor {
     pub height_frame: u16,
     /// `DESCRIPTOR_FLAG_*` bits
     pub flags: u16,
-    /// explicit padding
-    pub _pad: [u8; 4],
     /// the instrument catalogue, `instrument_count` entries by index
     pub instruments: [InstrumentInfo; MAX_INSTRUMENTS],
 }

@@ -10,7 +10,7 @@ use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 /// cost and instrument are ignored (send zeros).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::ObservationEvent")]
+#[type_name("covrank::v5::ObservationEvent")]
 pub struct ObservationEvent {
     /// host sequence number (one counter over events, grids and requests)
     pub sequence: u64,
@@ -63,7 +63,7 @@ impl Window {
 /// columns `col0 .. col0 + cols`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::GridHeader")]
+#[type_name("covrank::v5::GridHeader")]
 pub struct GridHeader {
     /// host sequence number
     pub sequence: u64,
@@ -92,7 +92,7 @@ pub struct GridHeader {
 /// A request, host -> service (`requests` stream). Sequenced like events.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::Request")]
+#[type_name("covrank::v5::Request")]
 pub struct Request {
     /// host sequence number
     pub sequence: u64,
@@ -114,7 +114,7 @@ pub const FIELD_NAME_LEN: usize = 16;
 /// The answer to one host message, service -> hosts (`answers` stream).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::Answer")]
+#[type_name("covrank::v5::Answer")]
 pub struct Answer {
     /// the host sequence number of the message answered
     pub sequence: u64,
@@ -175,7 +175,7 @@ impl Answer {
 /// One ranked observation.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::RankEntry")]
+#[type_name("covrank::v5::RankEntry")]
 pub struct RankEntry {
     /// c(o, P) for a requested observation, c(o, E) (or the removal loss) for a pending one
     pub contribution: f64,
@@ -201,17 +201,69 @@ pub const RANKING_FLAG_HAS_SHED: u32 = 4;
 /// message of `host` that got no [`Answer`]: those were applied too (the service answers in
 /// sequence order, and a refused, gapped or request message is answered on `answers`).
 pub const RANKING_FLAG_ANSWER: u32 = 8;
+/// [`RankingHeader::flags`]: the ranking carries a changed window of E (`windows[0]`).
+pub const RANKING_FLAG_WINDOW_EXECUTED: u32 = 16;
+/// [`RankingHeader::flags`]: the ranking carries a changed window of P (`windows[1]`).
+pub const RANKING_FLAG_WINDOW_PENDING: u32 = 32;
 /// The id written when there is no suggestion (check the flags, ids may take any value).
 pub const NO_ID: u32 = 0xFFFF_FFFF;
 /// The host id that names no host (no controller).
 pub const NO_HOST: u64 = 0;
 
-/// User header of a ranking, service -> hosts (`rankings` stream). The `[RankEntry]` slice holds
-/// first `n_requested` requested entries (highest contribution first), then `n_pending` pending
-/// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`].
+/// `f32` coverage values one [`RankEntry`] of a ranking's slice holds after the ranked entries.
+/// (`sizeof(RankEntry) / sizeof(float)`; its values start at the element's first byte).
+pub const VALUES_PER_ENTRY: usize = 6;
+
+/// Slice elements after the ranked entries that hold `cells` coverage values.
+pub const fn window_entries(cells: usize) -> usize {
+    cells.div_ceil(VALUES_PER_ENTRY)
+}
+
+/// A changed window of a coverage matrix, carried by a ranking ([`RankingHeader::windows`]):
+/// rows `row0 .. row0 + rows` and columns `col0 .. col0 + cols` of the working grid changed from
+/// `base_version` to `version`; every other cell is unchanged. Its `rows * cols` row-major `f32`
+/// values lie in the ranking's slice after the ranked entries (see [`window_values`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::RankingHeader")]
+#[type_name("covrank::v5::CoverageWindow")]
+pub struct CoverageWindow {
+    /// the matrix's version the window applies to: a view at exactly this version takes it
+    pub base_version: u64,
+    /// the matrix's version after the window
+    pub version: u64,
+    /// score of the matrix at `version` (sum of all its values)
+    pub score: f64,
+    /// first row
+    pub row0: u32,
+    /// first column
+    pub col0: u32,
+    /// number of rows
+    pub rows: u32,
+    /// number of columns
+    pub cols: u32,
+    /// index of the window's first value among the `f32` values that follow the ranked entries
+    /// (the slice's elements from `n_requested + n_pending` on, read as `f32`)
+    pub value_offset: u32,
+    /// explicit padding
+    pub _pad: u32,
+}
+
+impl CoverageWindow {
+    /// The window's rectangle.
+    pub const fn window(&self) -> Window {
+        Window { row0: self.row0, col0: self.col0, rows: self.rows, cols: self.cols }
+    }
+}
+
+/// User header of a ranking, service -> hosts (`rankings` stream). The `[RankEntry]` slice holds
+/// first `n_requested` requested entries (highest contribution first), then `n_pending` pending
+/// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`]. After
+/// them, when the flags say so, come the values of the changed coverage windows it carries
+/// ([`Self::windows`], [`window_values`]), as `f32` in the slice's remaining elements
+/// ([`VALUES_PER_ENTRY`] to an element).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
+#[type_name("covrank::v5::RankingHeader")]
 pub struct RankingHeader {
     /// service epoch: new for every service start (time and process id); a host that sees it change
     /// resynchronises
@@ -269,27 +321,67 @@ pub struct RankingHeader {
     /// grid, the suggestions, reading the ranked entries, scores and upper bound), nanoseconds;
     /// 0 when `service_ns` is.
     pub engine_ns: u64,
+    /// The changed windows of E (`[0]`, flag [`RANKING_FLAG_WINDOW_EXECUTED`]) and P (`[1]`,
+    /// flag [`RANKING_FLAG_WINDOW_PENDING`]) since the coverage published before; all zero
+    /// when the flag is not set.
+    pub windows: [CoverageWindow; 2],
+}
+
+impl RankingHeader {
+    /// Ranked entries at the start of the slice (`n_requested + n_pending`).
+    pub const fn entry_count(&self) -> usize {
+        self.n_requested as usize + self.n_pending as usize
+    }
+
+    /// The changed window of `matrix` this ranking carries, if any.
+    pub fn window(&self, matrix: Matrix) -> Option<&CoverageWindow> {
+        let (flag, i) = match matrix {
+            Matrix::Executed => (RANKING_FLAG_WINDOW_EXECUTED, 0),
+            Matrix::Pending => (RANKING_FLAG_WINDOW_PENDING, 1),
+        };
+        (self.flags & flag != 0).then_some(&self.windows[i])
+    }
+}
+
+/// The values (`rows * cols`, row-major) of the changed window of `matrix` that the ranking
+/// `header` with slice `slice` carries; `None` when it carries none or the slice is too short.
+pub fn window_values<'a>(header: &RankingHeader, slice: &'a [RankEntry], matrix: Matrix) -> Option<&'a [f32]> {
+    let w = header.window(matrix)?;
+    let bytes = slice.get(header.entry_count()..)?.as_bytes();
+    let start = (w.value_offset as usize).checked_mul(4)?;
+    let end = w.window().cells().checked_mul(4)?.checked_add(start)?;
+    <[f32]>::ref_from_bytes(bytes.get(start..end)?).ok()
+}
+
+/// The values of a window in a ranking's slice, to be written (the service's side of
+/// [`window_values`]; `None` when the slice is too short).
+pub fn window_values_mut<'a>(header: &RankingHeader, slice: &'a mut [RankEntry], matrix: Matrix) -> Option<&'a mut [f32]> {
+    let w = *header.window(matrix)?;
+    let bytes = slice.get_mut(header.entry_count()..)?.as_mut_bytes();
+    let start = (w.value_offset as usize).checked_mul(4)?;
+    let end = w.window().cells().checked_mul(4)?.checked_add(start)?;
+    <[f32]>::mut_from_bytes(bytes.get_mut(start..end)?).ok()
 }
 
 /// [`CoverageHeader::flags`]: the slice is the whole grid (a keyframe; `base_version` is 0 and
 /// the window is the grid).
 pub const COVERAGE_FLAG_FULL: u16 = 1;
 
-/// User header of a coverage sample, service -> hosts: a full matrix (`coverage/executed`,
-/// `coverage/pending`, history 1) or a changed window of one (`coverage/windows`). The `[f32]`
-/// slice holds `win_rows * win_cols` row-major values of working-grid rows
-/// `row0 .. row0 + win_rows` and columns `col0 .. col0 + win_cols`.
+/// User header of a full coverage matrix, service -> hosts (`coverage/executed`,
+/// `coverage/pending`, history 1; changed windows travel inside rankings, [`CoverageWindow`]).
+/// The `[f32]` slice holds `win_rows * win_cols` row-major values of working-grid rows
+/// `row0 .. row0 + win_rows` and columns `col0 .. col0 + win_cols` (today always the whole grid,
+/// flag [`COVERAGE_FLAG_FULL`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
-#[type_name("covrank::v4::CoverageHeader")]
+#[type_name("covrank::v5::CoverageHeader")]
 pub struct CoverageHeader {
     /// service epoch
     pub epoch: u64,
     /// the matrix's version after this sample ([`RankingHeader::executed_version`] or
     /// [`RankingHeader::pending_version`])
     pub version: u64,
-    /// a window applies to a view at exactly this version (0 for a full grid); every cell outside
-    /// the window is unchanged between `base_version` and `version`
+    /// 0 for a full grid (a host's view keeps here the version its window came from)
     pub base_version: u64,
     /// the controlling host's last sequence number applied before this sample
     pub last_sequence: u64,
@@ -343,9 +435,11 @@ const _: () = {
     assert!(size_of::<Request>() == 24 && align_of::<Request>() == 8);
     assert!(size_of::<Answer>() == 64 && align_of::<Answer>() == 8);
     assert!(size_of::<RankEntry>() == 24 && align_of::<RankEntry>() == 8);
-    assert!(size_of::<RankingHeader>() == 128 && align_of::<RankingHeader>() == 8);
+    assert!(VALUES_PER_ENTRY * size_of::<f32>() == size_of::<RankEntry>());
+    assert!(size_of::<CoverageWindow>() == 48 && align_of::<CoverageWindow>() == 8);
+    assert!(size_of::<RankingHeader>() == 224 && align_of::<RankingHeader>() == 8);
     assert!(size_of::<CoverageHeader>() == 96 && align_of::<CoverageHeader>() == 8);
     assert!(size_of::<ProfileKnot>() == 16 && align_of::<ProfileKnot>() == 8);
     assert!(size_of::<InstrumentInfo>() == 208 && align_of::<InstrumentInfo>() == 8);
-    assert!(size_of::<Descriptor>() == 120 + 208 * MAX_INSTRUMENTS && align_of::<Descriptor>() == 8);
+    assert!(size_of::<Descriptor>() == 112 + 208 * MAX_INSTRUMENTS && align_of::<Descriptor>() == 8);
 };

@@ -5,29 +5,29 @@ use crate::*;
 
 /// Version of this wire contract; bumped on any layout or meaning change.
 ///
-/// It is part of every message's iceoryx2 type name (`covrank::v4::…`, the `TYPE_NAME_*`
+/// It is part of every message's iceoryx2 type name (`covrank::v5::…`, the `TYPE_NAME_*`
 /// constants), so a host and a service built against different versions cannot attach to each
 /// other's services: iceoryx2 refuses to open a service whose payload or header type name
 /// differs, and the covrank client and service report that as a wire-version mismatch.
-pub const WIRE_VERSION: u32 = 4;
+pub const WIRE_VERSION: u32 = 5;
 
 /// iceoryx2 type name of [`ObservationEvent`] (C hosts pass it with the type's size and
 /// alignment when they open the `events` service).
-pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v4::ObservationEvent";
+pub const TYPE_NAME_OBSERVATION_EVENT: &str = "covrank::v5::ObservationEvent";
 /// iceoryx2 type name of [`GridHeader`] (the `grids` service's user header).
-pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v4::GridHeader";
+pub const TYPE_NAME_GRID_HEADER: &str = "covrank::v5::GridHeader";
 /// iceoryx2 type name of [`Request`].
-pub const TYPE_NAME_REQUEST: &str = "covrank::v4::Request";
+pub const TYPE_NAME_REQUEST: &str = "covrank::v5::Request";
 /// iceoryx2 type name of [`Answer`].
-pub const TYPE_NAME_ANSWER: &str = "covrank::v4::Answer";
+pub const TYPE_NAME_ANSWER: &str = "covrank::v5::Answer";
 /// iceoryx2 type name of [`RankEntry`] (the `rankings` service's payload element).
-pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v4::RankEntry";
+pub const TYPE_NAME_RANK_ENTRY: &str = "covrank::v5::RankEntry";
 /// iceoryx2 type name of [`RankingHeader`] (the `rankings` service's user header).
-pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v4::RankingHeader";
+pub const TYPE_NAME_RANKING_HEADER: &str = "covrank::v5::RankingHeader";
 /// iceoryx2 type name of [`CoverageHeader`] (the coverage services' user header).
-pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v4::CoverageHeader";
+pub const TYPE_NAME_COVERAGE_HEADER: &str = "covrank::v5::CoverageHeader";
 /// iceoryx2 type name of [`Descriptor`].
-pub const TYPE_NAME_DESCRIPTOR: &str = "covrank::v4::Descriptor";
+pub const TYPE_NAME_DESCRIPTOR: &str = "covrank::v5::Descriptor";
 /// iceoryx2 type name of the `f32` element of grid and coverage slices.
 pub const TYPE_NAME_F32: &str = "f32";
 
@@ -68,8 +68,6 @@ pub const SERVICE_RANKINGS: &str = "rankings";
 pub const SERVICE_EXECUTED: &str = "coverage/executed";
 /// Stream suffix of [`ServiceNames::pending`].
 pub const SERVICE_PENDING: &str = "coverage/pending";
-/// Stream suffix of [`ServiceNames::windows`].
-pub const SERVICE_WINDOWS: &str = "coverage/windows";
 /// Stream suffix of [`ServiceNames::wake_service`].
 pub const SERVICE_WAKE_SERVICE: &str = "wake/service";
 /// Stream suffix of [`ServiceNames::wake_host`].
@@ -124,8 +122,6 @@ pub struct ServiceNames {
     pub executed: String,
     /// `covrank/<instance>/coverage/pending`
     pub pending: String,
-    /// `covrank/<instance>/coverage/windows`
-    pub windows: String,
     /// `covrank/<instance>/wake/service`: event service the hosts notify
     pub wake_service: String,
     /// `covrank/<instance>/wake/host`: event service the service notifies
@@ -153,7 +149,6 @@ impl ServiceNames {
             rankings: name(SERVICE_RANKINGS),
             executed: name(SERVICE_EXECUTED),
             pending: name(SERVICE_PENDING),
-            windows: name(SERVICE_WINDOWS),
             wake_service: name(SERVICE_WAKE_SERVICE),
             wake_host: name(SERVICE_WAKE_HOST),
         })

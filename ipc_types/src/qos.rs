@@ -22,9 +22,6 @@ pub const ANSWER_BUFFER: usize = 256;
 pub const RANKING_BUFFER: usize = 4;
 /// Subscriber buffer of `coverage/executed` and `coverage/pending`, safe overflow.
 pub const KEYFRAME_BUFFER: usize = 1;
-/// Subscriber buffer of `coverage/windows`, safe overflow (a host that misses one asks for a
-/// full grid).
-pub const WINDOW_BUFFER: usize = 16;
 /// Subscriber buffer of `descriptor`, safe overflow.
 pub const DESCRIPTOR_BUFFER: usize = 1;
 /// History of `rankings`, `coverage/executed`, `coverage/pending` and `descriptor` (the other

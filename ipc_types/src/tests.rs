@@ -57,7 +57,6 @@ fn typed_codes_round_trip_and_refuse_unknown_integers() {
 fn instance_names_are_checked() {
     let n = ServiceNames::new("rover-1_a").expect("valid");
     assert_eq!(n.events, "covrank/rover-1_a/events");
-    assert_eq!(n.windows, "covrank/rover-1_a/coverage/windows");
     assert_eq!(n.global_prefix, "covrank_rover-1_a_");
     assert_eq!(ServiceNames::new(""), Err(InstanceNameError::BadLength(0)));
     assert_eq!(ServiceNames::new("a/b"), Err(InstanceNameError::BadCharacter('/')));
@@ -121,4 +120,30 @@ fn bytes_round_trip() {
     assert_eq!(bytes.len(), 56);
     let back = ObservationEvent::read_from_bytes(bytes).expect("56 bytes");
     assert_eq!(back, e);
+}
+
+#[test]
+fn a_ranking_carries_its_windows_after_the_entries() {
+    // 2 entries, then E's 2 x 3 window (6 values, one element) and P's 1 x 7 (7 values, two)
+    let mut header = RankingHeader { n_requested: 1, n_pending: 1, ..Default::default() };
+    header.flags = RANKING_FLAG_WINDOW_EXECUTED | RANKING_FLAG_WINDOW_PENDING;
+    header.windows[0] = CoverageWindow { base_version: 4, version: 5, rows: 2, cols: 3, ..Default::default() };
+    header.windows[1] = CoverageWindow { rows: 1, cols: 7, value_offset: 6, ..Default::default() };
+    assert_eq!(window_entries(6) + window_entries(7), 3);
+    let mut slice = vec![RankEntry::default(); 2 + window_entries(13)];
+    slice[0].id = 17;
+    window_values_mut(&header, &mut slice, Matrix::Executed).expect("room").copy_from_slice(&[1.0; 6]);
+    let p = window_values_mut(&header, &mut slice, Matrix::Pending).expect("room");
+    for (k, v) in p.iter_mut().enumerate() {
+        *v = k as f32;
+    }
+    assert_eq!(slice[0].id, 17, "the entries stay");
+    assert_eq!(window_values(&header, &slice, Matrix::Executed), Some(&[1.0f32; 6][..]));
+    assert_eq!(window_values(&header, &slice, Matrix::Pending), Some(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0][..]));
+    assert_eq!(header.window(Matrix::Executed).map(|w| (w.base_version, w.version)), Some((4, 5)));
+    // a slice too short, or no flag: no values
+    assert_eq!(window_values(&header, &slice[..4], Matrix::Pending), None);
+    header.flags = RANKING_FLAG_WINDOW_PENDING;
+    assert_eq!(window_values(&header, &slice, Matrix::Executed), None);
+    assert!(header.window(Matrix::Executed).is_none());
 }

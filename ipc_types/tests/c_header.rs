@@ -106,6 +106,9 @@ fn layout_facts() -> Vec<(String, usize)> {
         FIELD_NAME_LEN,
         RANKING_FLAG_HAS_SHED,
         RANKING_FLAG_ANSWER,
+        RANKING_FLAG_WINDOW_EXECUTED,
+        RANKING_FLAG_WINDOW_PENDING,
+        VALUES_PER_ENTRY,
         NO_ID,
         WIRE_VERSION,
         REQUEST_CLAIM,
@@ -122,7 +125,7 @@ fn layout_facts() -> Vec<(String, usize)> {
 
 /// (C macro, Rust string) pairs: the iceoryx2 type names and the service-name parts, which
 /// cbindgen cannot export.
-fn type_names() -> [(&'static str, &'static str); 24] {
+fn type_names() -> [(&'static str, &'static str); 23] {
     c_names!(
         TYPE_NAME_OBSERVATION_EVENT,
         TYPE_NAME_GRID_HEADER,
@@ -144,7 +147,6 @@ fn type_names() -> [(&'static str, &'static str); 24] {
         SERVICE_RANKINGS,
         SERVICE_EXECUTED,
         SERVICE_PENDING,
-        SERVICE_WINDOWS,
         SERVICE_WAKE_SERVICE,
         SERVICE_WAKE_HOST,
         SERVICE_ROOT

@@ -45,8 +45,14 @@ macro_rules! for_each_wire_type {
                 upper_bound_k,
                 flags,
                 service_ns,
-                engine_ns
+                engine_ns,
+                windows
             ]
+        );
+        $m!(
+            CoverageWindow,
+            "covrank_coverage_window_t",
+            [base_version, version, score, row0, col0, rows, cols, value_offset, _pad]
         );
         $m!(
             CoverageHeader,
@@ -110,12 +116,10 @@ macro_rules! for_each_wire_type {
                 request_buffer,
                 answer_buffer,
                 ranking_buffer,
-                window_buffer,
                 window_cells,
                 keyframe_interval_ms,
                 height_frame,
                 flags,
-                _pad,
                 instruments
             ]
         );
