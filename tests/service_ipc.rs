@@ -729,7 +729,6 @@ fn a_host_attaches_from_the_c_header_alone() {
     let _rankings = open!("SERVICE_RANKINGS", [wire::RankEntry], wire::RankingHeader, "RANKING_BUFFER", history, false);
     let _e = open!("SERVICE_EXECUTED", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
     let _p = open!("SERVICE_PENDING", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
-    let _w = open!("SERVICE_WINDOWS", [f32], wire::CoverageHeader, "WINDOW_BUFFER", 0, false);
     for stream in ["SERVICE_WAKE_SERVICE", "SERVICE_WAKE_HOST"] {
         node.service_builder(&name(stream))
             .event()

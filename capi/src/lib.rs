@@ -28,7 +28,7 @@
 //! - **Zero copy**: grids are written by the host straight into loaned shared memory
 //!   (`covrank_client_loan_grid`, fill, `covrank_grid_loan_send`); coverage is read through views
 //!   of the client's copy (`covrank_coverage_acquire` / `_release`), which the client keeps
-//!   current from the changed windows the service publishes.
+//!   current from the changed windows the rankings carry.
 //!
 //! Every function returns a [`covrank_result`] unless it is a `_free`/`_discard` (void) or a
 //! pure lookup; every body runs inside the panic boundary; pointer arguments are checked for NULL

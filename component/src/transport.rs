@@ -373,8 +373,6 @@ pub struct Services {
     pub executed: Stream<[f32], wire::CoverageHeader>,
     /// service -> hosts full pending coverage
     pub pending: Stream<[f32], wire::CoverageHeader>,
-    /// service -> hosts changed windows of both matrices
-    pub windows: Stream<[f32], wire::CoverageHeader>,
     /// hosts notify the service
     pub wake_service: ev_factory::PortFactory<ipc::Service>,
     /// the service notifies the hosts
@@ -476,16 +474,6 @@ impl Services {
                 to_hosts(wire::KEYFRAME_BUFFER, 1),
                 side,
                 "pending coverage"
-            )?,
-            windows: pubsub!(
-                node,
-                n,
-                &n.windows,
-                [f32],
-                wire::CoverageHeader,
-                to_hosts(wire::WINDOW_BUFFER, 0),
-                side,
-                "coverage windows"
             )?,
             wake_service: wake(node, n, &n.wake_service, side, "service wake event")?,
             wake_host: wake(node, n, &n.wake_host, side, "host wake event")?,

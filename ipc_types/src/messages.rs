@@ -355,7 +355,11 @@ pub fn window_values<'a>(header: &RankingHeader, slice: &'a [RankEntry], matrix:
 
 /// The values of a window in a ranking's slice, to be written (the service's side of
 /// [`window_values`]; `None` when the slice is too short).
-pub fn window_values_mut<'a>(header: &RankingHeader, slice: &'a mut [RankEntry], matrix: Matrix) -> Option<&'a mut [f32]> {
+pub fn window_values_mut<'a>(
+    header: &RankingHeader,
+    slice: &'a mut [RankEntry],
+    matrix: Matrix,
+) -> Option<&'a mut [f32]> {
     let w = *header.window(matrix)?;
     let bytes = slice.get_mut(header.entry_count()..)?.as_mut_bytes();
     let start = (w.value_offset as usize).checked_mul(4)?;

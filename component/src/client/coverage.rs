@@ -1,5 +1,5 @@
 //! The host's view of the coverage matrices E and P, kept current from the full grids and the
-//! changed windows the service publishes, and the read-only views of it.
+//! changed windows the rankings carry, and the read-only views of it.
 
 use std::time::{Duration, Instant};
 
@@ -26,7 +26,9 @@ impl MatrixView {
 pub(super) const MAX_HELD_WINDOWS: usize = 64;
 
 impl Client {
-    pub(super) fn pump_coverage(&mut self) -> Result<(), ClientError> {
+    /// Takes the full grids that arrived (before the rankings: a ranking's windows may build on
+    /// them).
+    pub(super) fn pump_keyframes(&mut self) -> Result<(), ClientError> {
         for i in 0..2 {
             loop {
                 let sample = match self.ports.keyframes[i].receive() {
@@ -48,35 +50,61 @@ impl Client {
                 }
             }
         }
-        loop {
-            let sample = match self.ports.windows.receive() {
-                Ok(Some(s)) => s,
-                Ok(None) => break,
-                Err(e) => return Err(ipc_err("coverage window receive")(e).into()),
+        Ok(())
+    }
+
+    /// Applies the changed windows a ranking carries (of the current epoch; the ranking's epoch
+    /// was noted), or holds those whose base the view has not reached.
+    pub(super) fn take_windows(&mut self, ranking: &wire::RankingHeader, slice: &[wire::RankEntry]) {
+        if ranking.epoch != self.epoch {
+            return;
+        }
+        for (i, matrix) in [wire::Matrix::Executed, wire::Matrix::Pending].into_iter().enumerate() {
+            let (Some(w), Some(values)) = (ranking.window(matrix), wire::window_values(ranking, slice, matrix)) else {
+                continue;
             };
-            let h = *sample.user_header();
-            self.note_epoch(h.epoch);
-            let Ok(m) = wire::Matrix::try_from(h.matrix) else { continue };
-            let i = usize::from(m == wire::Matrix::Pending);
-            let w = h.window();
-            let fits = w.cells() == sample.payload().len()
-                && (w.row0 as usize + w.rows as usize) <= h.rows as usize
-                && (w.col0 as usize + w.cols as usize) <= h.cols as usize;
-            if h.epoch != self.epoch || !fits {
+            let (rows, cols) = (self.descriptor.rows, self.descriptor.cols);
+            if w.row0 as usize + w.rows as usize > rows as usize || w.col0 as usize + w.cols as usize > cols as usize {
                 continue;
             }
+            let h = wire::CoverageHeader {
+                epoch: ranking.epoch,
+                version: w.version,
+                base_version: w.base_version,
+                last_sequence: ranking.last_sequence,
+                score: w.score,
+                cell_size: self.descriptor.cell_size,
+                origin_x: self.descriptor.origin_x,
+                origin_y: self.descriptor.origin_y,
+                rows,
+                cols,
+                row0: w.row0,
+                col0: w.col0,
+                win_rows: w.rows,
+                win_cols: w.cols,
+                matrix: matrix.code(),
+                flags: 0,
+                _pad: 0,
+            };
             match self.views[i].version(self.epoch) {
-                Some(v) if v == h.base_version => apply_window(&mut self.views[i], &h, sample.payload()),
+                Some(v) if v == h.base_version => apply_window(&mut self.views[i], &h, values),
                 Some(v) if v >= h.version => {}
                 _ => {
                     if self.held.len() == MAX_HELD_WINDOWS {
                         self.held.remove(0);
                     }
-                    self.held.push((h, sample.payload().to_vec()));
+                    self.held.push((h, values.to_vec()));
                 }
             }
         }
-        // windows that arrived before the sample they build on
+    }
+
+    /// Applies the held windows whose base the views reached (after the full grids and rankings
+    /// of a pump); asks for full grids while some still wait.
+    pub(super) fn apply_held_windows(&mut self) {
+        if self.held.is_empty() {
+            return;
+        }
         loop {
             let epoch = self.epoch;
             let views = &self.views;
@@ -99,7 +127,6 @@ impl Client {
         if !self.held.is_empty() {
             self.ask_resend();
         }
-        Ok(())
     }
 
     /// The host's view of the executed coverage E (read-only, kept current by [`Client`]'s waits

@@ -10,8 +10,8 @@
 //! the rest come on `answers`), rankings and the coverage grids. A monitor ([`Role::Monitor`]) only receives. Both read the service's
 //! [`Descriptor`](wire::Descriptor) (versions, geometry, instrument catalogue by name).
 //!
-//! The client keeps the host's view of E and P current from the full grids and changed windows
-//! the service publishes, and hands out read-only views of it ([`Client::executed_coverage`]). A
+//! The client keeps the host's view of E and P current from the full grids and the changed
+//! windows the rankings carry, and hands out read-only views of it ([`Client::executed_coverage`]). A
 //! view that missed a window asks the service for the full grids again.
 //!
 //! Waiting is blocking with a timeout on the `wake/host` listener ([`WaitMode::Sleep`]) or busy
@@ -56,7 +56,6 @@ struct HostPorts {
     descriptor: Subscriber<ipc::Service, wire::Descriptor, ()>,
     rankings: Subscriber<ipc::Service, [wire::RankEntry], wire::RankingHeader>,
     keyframes: [Subscriber<ipc::Service, [f32], wire::CoverageHeader>; 2],
-    windows: Subscriber<ipc::Service, [f32], wire::CoverageHeader>,
     answers: Option<Subscriber<ipc::Service, wire::Answer, ()>>,
     requests: Option<Publisher<ipc::Service, wire::Request, ()>>,
     events: Option<Publisher<ipc::Service, wire::ObservationEvent, ()>>,
@@ -143,7 +142,6 @@ impl Client {
                 s.executed.subscriber_builder().create().map_err(ipc_err(sub))?,
                 s.pending.subscriber_builder().create().map_err(ipc_err(sub))?,
             ],
-            windows: s.windows.subscriber_builder().create().map_err(ipc_err(sub))?,
             answers: control.then(|| s.answers.subscriber_builder().create().map_err(ipc_err(sub))).transpose()?,
             requests: control.then(|| transport::publisher(&s.requests, "requests publisher")).transpose()?,
             events: None,

@@ -32,6 +32,7 @@ impl Client {
             }
         }
         self.pump_answers()?;
+        self.pump_keyframes()?;
         let mut answered = false;
         loop {
             match self.ports.rankings.receive() {
@@ -58,6 +59,7 @@ impl Client {
                     r.requested.extend_from_slice(&entries[..nr]);
                     r.pending.clear();
                     r.pending.extend_from_slice(&entries[nr..nr + np]);
+                    self.take_windows(&header, entries);
                     if header.flags & wire::RANKING_FLAG_ANSWER != 0
                         && header.host == self.host
                         && self.config.role == Role::Control
@@ -74,7 +76,8 @@ impl Client {
             // every Answer the service sent before that ranking is visible now
             self.pump_answers()?;
         }
-        self.pump_coverage()
+        self.apply_held_windows();
+        Ok(())
     }
 
     /// Drains `answers`, keeping this host's in sequence order.

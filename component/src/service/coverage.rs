@@ -1,5 +1,6 @@
-//! Publishing the coverage matrices: the changed window of each matrix after a batch, or the
-//! full grid (a keyframe) when it is due; what changed is tracked as a [`Dirty`] per matrix.
+//! Publishing the coverage matrices: the changed window of each matrix after a batch (carried by
+//! the batch's last ranking), or the full grid (a keyframe) when it is due; what changed is
+//! tracked as a [`Dirty`] per matrix.
 //!
 //! Published versions are the engine's versions plus an offset that keeps them increasing when
 //! the engine is replaced by one rebuilt from a snapshot (see `snapshot`).
@@ -28,6 +29,14 @@ impl Dirty {
             (Dirty::Window(a), Some(b)) => Dirty::Window(union(&a, &b)),
         };
     }
+}
+
+/// A changed window to go out in the next ranking: from the published `base` to `version`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct DueWindow {
+    pub(super) base: u64,
+    pub(super) version: u64,
+    pub(super) window: CellWindow,
 }
 
 /// The bounding window of two windows (an empty one adds nothing).
@@ -99,9 +108,10 @@ impl<E: RankingEngine> Core<E> {
         }
     }
 
-    /// Publishes what changed in E and P since their last publication: the changed window, or
-    /// the full grid when it is due (start, claim, resync, resend, interval), when the change may
-    /// lie anywhere (a patch) or when the window is larger than `window_cells`.
+    /// Publishes what changed in E and P since their last publication: the full grid when it is
+    /// due (start, claim, resync, resend, interval), when the change may lie anywhere (a patch) or
+    /// when the window is larger than `window_cells`; otherwise the changed window is noted in
+    /// `due_windows` for the next ranking to carry (see [`Core::attach_windows`]).
     pub(super) fn publish_coverage(&mut self) {
         for i in 0..2 {
             let version = self.versions()[i];
@@ -115,14 +125,78 @@ impl<E: RankingEngine> Core<E> {
             }
             match dirty {
                 Dirty::Window(w) if !w.is_empty() && w.len() <= self.config.window_cells => {
-                    self.publish_window(i, base, version, w)
+                    self.due_windows[i] = Some(DueWindow { base, version, window: w });
                 }
                 _ => self.publish_full(i, version),
             }
         }
     }
 
+    /// Is a changed window waiting for a ranking to carry it?
+    pub(super) fn windows_due(&self) -> bool {
+        self.due_windows.iter().any(Option::is_some)
+    }
+
+    /// Slice elements the due windows' values take after the ranked entries.
+    pub(super) fn due_window_entries(&self) -> usize {
+        wire::window_entries(self.due_windows.iter().flatten().map(|d| d.window.len()).sum())
+    }
+
+    /// Describes the due windows in `header` (flags, [`wire::CoverageWindow`]s) and writes their
+    /// values into `slice` after the ranked entries; the windows count as published from here
+    /// (a ranking that is then not sent undoes that: [`Core::ranking_not_sent`]).
+    pub(super) fn attach_windows(&mut self, header: &mut wire::RankingHeader, slice: &mut [wire::RankEntry]) {
+        let mut offset = 0;
+        for i in 0..2 {
+            let Some(due) = self.due_windows[i].take() else { continue };
+            let w = due.window;
+            let (flag, score, matrix) = if i == 0 {
+                (wire::RANKING_FLAG_WINDOW_EXECUTED, self.engine.executed_score(), wire::Matrix::Executed)
+            } else {
+                (wire::RANKING_FLAG_WINDOW_PENDING, self.engine.pending_score(), wire::Matrix::Pending)
+            };
+            header.flags |= flag;
+            header.windows[i] = wire::CoverageWindow {
+                base_version: due.base,
+                version: due.version,
+                score,
+                row0: c32(w.row0),
+                col0: c32(w.col0),
+                rows: c32(w.rows),
+                cols: c32(w.cols),
+                value_offset: c32(offset),
+                _pad: 0,
+            };
+            offset += w.len();
+            let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
+            match wire::window_values_mut(header, slice, matrix) {
+                Some(dst) => {
+                    for (dst, row) in dst.chunks_exact_mut(w.cols.max(1)).zip(grid.window_rows(&w)) {
+                        dst.copy_from_slice(row);
+                    }
+                    self.published[i] = Some(due.version);
+                }
+                None => {
+                    // (the slice was loaned for these windows: not reached)
+                    header.flags &= !flag;
+                    self.published[i] = None;
+                }
+            }
+        }
+    }
+
+    /// A ranking carrying windows was not sent: those matrices go out in full next.
+    pub(super) fn ranking_not_sent(&mut self, header: &wire::RankingHeader) {
+        for (i, flag) in [wire::RANKING_FLAG_WINDOW_EXECUTED, wire::RANKING_FLAG_WINDOW_PENDING].into_iter().enumerate()
+        {
+            if header.flags & flag != 0 {
+                self.published[i] = None;
+            }
+        }
+    }
+
     fn publish_full(&mut self, i: usize, version: u64) {
+        self.due_windows[i] = None;
         let header = self.coverage_header(i, version);
         let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
         let sample = match self.ports.keyframes[i].loan_slice_uninit(grid.data().len()) {
@@ -143,45 +217,6 @@ impl<E: RankingEngine> Core<E> {
             }
             Err(e) => {
                 tracing::warn!(error = ?e, matrix = header.matrix, "coverage not sent");
-                self.published[i] = None;
-            }
-        }
-    }
-
-    fn publish_window(&mut self, i: usize, base: u64, version: u64, w: CellWindow) {
-        let mut header = self.coverage_header(i, version);
-        header.base_version = base;
-        header.flags = 0;
-        (header.row0, header.col0, header.win_rows, header.win_cols) =
-            (c32(w.row0), c32(w.col0), c32(w.rows), c32(w.cols));
-        let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
-        let mut sample = if let Some(mut s) = self.spares.window(w.len()) {
-            // a sample loaned ahead: the rows go straight in
-            for (dst, row) in s.payload_mut().chunks_exact_mut(w.cols.max(1)).zip(grid.window_rows(&w)) {
-                dst.copy_from_slice(row);
-            }
-            s
-        } else {
-            // the window's rows gathered by memcpy, then one copy into the loan (a per-cell
-            // `write_from_fn` is several times slower)
-            self.window_values.clear();
-            for row in grid.window_rows(&w) {
-                self.window_values.extend_from_slice(row);
-            }
-            match self.ports.windows.loan_slice_uninit(w.len()) {
-                Ok(s) => s.write_from_slice(&self.window_values),
-                Err(e) => {
-                    tracing::warn!(error = ?e, "coverage window not published");
-                    self.published[i] = None;
-                    return;
-                }
-            }
-        };
-        *sample.user_header_mut() = header;
-        match sample.send() {
-            Ok(_) => self.published[i] = Some(version),
-            Err(e) => {
-                tracing::warn!(error = ?e, "coverage window not sent");
                 self.published[i] = None;
             }
         }

@@ -220,7 +220,6 @@ pub fn descriptor<E: RankingEngine>(
         request_buffer: c32(wire::REQUEST_BUFFER),
         answer_buffer: c32(wire::ANSWER_BUFFER),
         ranking_buffer: c32(wire::RANKING_BUFFER),
-        window_buffer: c32(wire::WINDOW_BUFFER),
         window_cells: c32(config.window_cells),
         keyframe_interval_ms: u32::try_from(config.keyframe_interval.as_millis()).unwrap_or(u32::MAX),
         height_frame: wire::HEIGHT_FRAME_Z_UP,

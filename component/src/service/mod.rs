@@ -11,14 +11,14 @@
 //! pending, scores, upper bound, suggested add and shed, the epoch; flagged
 //! [`RANKING_FLAG_ANSWER`](covrank_ipc_types::RANKING_FLAG_ANSWER), one send instead of two),
 //! everything else by an [`Answer`]. Each answer (and ranking) is held back until the next
-//! message is handled or the batch ends. At the end of a batch it publishes, per matrix that changed, the changed window (the union of the
-//! blocks of the observations whose events changed it), or the full grid when the window is
-//! larger than [`ServiceConfig::window_cells`], after a patch (whose effect may reach anywhere),
-//! after a claim or a resync, on [`WAKE_RESEND`](covrank_ipc_types::WAKE_RESEND) and at
-//! [`ServiceConfig::keyframe_interval`]; then it sends the answer to the batch's last message, or
-//! fills in and sends its ranking (so a host that has that answer has the ranking and the
-//! coverage of it too: it is woken once and finds everything, and it copies the coverage while
-//! the service fills in the ranking) and notifies the hosts.
+//! message is handled or the batch ends. At the end of a batch it publishes, per matrix that
+//! changed, the full grid when it is due (the change larger than [`ServiceConfig::window_cells`],
+//! after a patch, whose effect may reach anywhere, after a claim or a resync, on
+//! [`WAKE_RESEND`](covrank_ipc_types::WAKE_RESEND) and at [`ServiceConfig::keyframe_interval`]);
+//! then it fills in and sends the ranking of the batch's last message carrying the changed windows
+//! (the union of the blocks of the observations whose events changed a matrix), or a ranking
+//! that answers nothing and carries them followed by the answer, and notifies the hosts. So a
+//! host that has a message's answer has its ranking and coverage too, in one sample.
 //! The housekeeping tick runs `update_connections` (so late subscribers get the history),
 //! `try_cleanup_dead_nodes` (stale resources of a dead host) and releases the claim of a
 //! controlling host whose node is gone.
@@ -37,12 +37,11 @@
 //! |---|---|---|
 //! | `grids` (controlling host's publisher) | 1 x (2 + 1) + 1 loaned | 16 x cells |
 //! | `coverage/executed`, `coverage/pending` | s x (1 + 1) + 1 history + 1 loaned, each | 2 x 4 x (2 s + 2) x cells |
-//! | `coverage/windows` | s x (16 + 1) + 1 loaned | 4 x (17 s + 1) x w |
-//! | `rankings` | s x (4 + 1) + 1 + 2, of (2 K or all observations) x 24 B | < 1 MB for K = 32 |
+//! | `rankings` | s x (4 + 1) + 1 + 2, each (2 K or all observations) x 24 B + 2 x 4 x w | 8 x (5 s + 3) x w + < 1 MB for K = 32 |
 //! | `descriptor`, `events`, `answers`, `requests` | fixed messages | < 1 MB |
 //!
-//! About 96 x cells + 4.4 MB by default: 29 MB for a 512 x 512 working grid, 400 MB for
-//! 2048 x 2048 (iceoryx2 maps it all; pages are touched as samples are used). A container's
+//! About 96 x cells + 184 x w + 2 MB by default (w = min(65 536, cells)): 39 MB for a 512 x 512
+//! working grid, 417 MB for 2048 x 2048 (iceoryx2 maps it all; pages are touched as samples are used). A container's
 //! default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails with SIGBUS on first
 //! touch): give it room (`--shm-size`), fewer monitors, or downsample the DEM.
 //!
@@ -75,7 +74,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::transport::{self, Services, Side, TransportError, ipc_err};
 use adapter::{Event, ObsId, RankingEngine, Rejection};
-use coverage::Dirty;
+use coverage::{Dirty, DueWindow};
 use durable::Durable;
 pub use durable::{Restored, StateConfig};
 use edge::EdgeContext;
@@ -218,7 +217,6 @@ struct Ports {
     rankings: Publisher<ipc::Service, [wire::RankEntry], wire::RankingHeader>,
     /// full E, full P
     keyframes: [Publisher<ipc::Service, [f32], wire::CoverageHeader>; 2],
-    windows: Publisher<ipc::Service, [f32], wire::CoverageHeader>,
     notifier: Notifier<ipc::Service>,
 }
 
@@ -231,12 +229,18 @@ impl Ports {
             requests: s.requests.subscriber_builder().create().map_err(ipc_err(sub))?,
             descriptor: transport::publisher(&s.descriptor, "descriptor publisher")?,
             answers: transport::publisher(&s.answers, "answers publisher")?,
-            rankings: transport::slice_publisher(&s.rankings, (2 * top_k).max(256), true, 2, "rankings publisher")?,
+            // top K of each kind and a changed window of each matrix (a full ranking grows it)
+            rankings: transport::slice_publisher(
+                &s.rankings,
+                (2 * top_k).max(256) + 2 * wire::window_entries(window_cells),
+                true,
+                2,
+                "rankings publisher",
+            )?,
             keyframes: [
                 transport::slice_publisher(&s.executed, cells, false, 1, "executed publisher")?,
                 transport::slice_publisher(&s.pending, cells, false, 1, "pending publisher")?,
             ],
-            windows: transport::slice_publisher(&s.windows, window_cells, false, 1, "windows publisher")?,
             notifier: s
                 .wake_host
                 .notifier_builder()
@@ -274,8 +278,9 @@ enum DueRanking {
     /// of the state as it is: filled in when sent (after the batch's coverage, which the host
     /// then copies while the service fills in the ranking)
     Later,
-    /// filled in already (the state changes before it is sent: a canonical rebuild is due)
-    Filled(RankingSample),
+    /// filled in already (the state changes before it is sent: a canonical rebuild is due): the
+    /// header and the ranked entries
+    Filled(Box<(wire::RankingHeader, Vec<wire::RankEntry>)>),
 }
 
 /// Everything but the listener (which the WaitSet borrows while the core is mutated).
@@ -284,7 +289,7 @@ struct Core<E> {
     /// the answer to the last message handled (and, for an applied event or grid, its ranking),
     /// sent after the batch's coverage
     deferred: Option<Deferred>,
-    /// a ranking and a window sample loaned ahead
+    /// a ranking sample loaned ahead
     spares: Spares,
     engine: E,
     config: ServiceConfig,
@@ -307,10 +312,10 @@ struct Core<E> {
     keyframe_version: [Option<u64>; 2],
     last_keyframe: Instant,
     dirty: [Dirty; 2],
+    /// changed windows the next ranking carries (set at the end of a batch)
+    due_windows: [Option<DueWindow>; 2],
     descriptor: wire::Descriptor,
     scratch: Vec<wire::RankEntry>,
-    /// the changed window's values, row by row, before they go into a fresh loan
-    window_values: Vec<f32>,
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
     handled: u64,
@@ -416,10 +421,10 @@ impl<E: RankingEngine> CoverageService<E> {
             keyframe_version: [None, None],
             last_keyframe: Instant::now(),
             dirty: [Dirty::Clean; 2],
+            due_windows: [None, None],
             descriptor,
             scratch: Vec::with_capacity(2 * top_k),
             deferred: None,
-            window_values: Vec::with_capacity(config.window_cells),
             spares: Spares::default(),
             suggestion: (None, None),
             handled: 0,
@@ -436,6 +441,7 @@ impl<E: RankingEngine> CoverageService<E> {
         service.core.publish_descriptor();
         service.core.publish_ranking(false);
         service.core.publish_coverage();
+        service.core.publish_due_windows();
         service.core.notify();
         service.core.spares.refill(&service.core.ports);
         tracing::info!(instance = %service.core.config.instance, epoch, cells, "covrank service up");
@@ -673,8 +679,7 @@ impl<E: RankingEngine> Core<E> {
             }
         }
         if n > 0 {
-            self.publish_coverage();
-            self.flush_answer();
+            self.end_batch();
             self.notify();
             self.spares.refill(&self.ports);
         }
@@ -751,7 +756,8 @@ impl<E: RankingEngine> Core<E> {
             Ok(Some(_)) => {
                 self.refresh_suggestions();
                 ranking = if self.rebuild_due() {
-                    self.ranking_sample(false).map_or(DueRanking::No, DueRanking::Filled)
+                    let header = self.fill_ranking(false);
+                    DueRanking::Filled(Box::new((header, self.scratch.clone())))
                 } else {
                     DueRanking::Later
                 };
@@ -830,7 +836,11 @@ impl<E: RankingEngine> Core<E> {
         let ranking = match ranking {
             DueRanking::No => None,
             DueRanking::Later => self.ranking_sample(false),
-            DueRanking::Filled(sample) => Some(sample),
+            DueRanking::Filled(filled) => {
+                let (header, entries) = *filled;
+                self.scratch = entries;
+                self.loan_ranking(header, false)
+            }
         };
         // (the engine's part of filling in a ranking just now)
         let filling = self.engine_clock.saturating_sub(clock);
@@ -845,10 +855,7 @@ impl<E: RankingEngine> Core<E> {
                 header.engine_ns = engine_ns + filling;
                 header.service_ns = elapsed_ns(taken).max(header.engine_ns);
             }
-            match sample.send() {
-                Ok(_) => folded = fold,
-                Err(e) => tracing::warn!(error = ?e, "ranking not sent"),
-            }
+            folded = self.send_ranking(sample) && fold;
         }
         if !folded {
             self.put_answer(&answer);
@@ -882,7 +889,40 @@ impl<E: RankingEngine> Core<E> {
         self.publish_descriptor();
         self.published = [None, None];
         self.publish_coverage();
+        self.publish_due_windows();
         self.notify();
+    }
+
+    /// The end of a batch: the full grids due, then the answer to its last message (its ranking
+    /// carrying the changed windows; a ranking that answers nothing carries them when that
+    /// answer is not a ranking).
+    fn end_batch(&mut self) {
+        self.publish_coverage();
+        if !self.deferred.as_ref().is_some_and(|d| !matches!(d.ranking, DueRanking::No)) {
+            self.publish_due_windows();
+        }
+        self.flush_answer();
+    }
+
+    /// Sends a ranking now when changed windows wait for one.
+    fn publish_due_windows(&mut self) {
+        if self.windows_due() {
+            self.publish_ranking(false);
+        }
+    }
+
+    /// Sends a ranking; a ranking not sent takes the windows it carried back (their matrices go
+    /// out in full next). True when sent.
+    fn send_ranking(&mut self, sample: RankingSample) -> bool {
+        let header = *sample.user_header();
+        match sample.send() {
+            Ok(_) => true,
+            Err(e) => {
+                tracing::warn!(error = ?e, "ranking not sent");
+                self.ranking_not_sent(&header);
+                false
+            }
+        }
     }
 
     fn ranking_header(&self, full: bool) -> wire::RankingHeader {
@@ -917,20 +957,25 @@ impl<E: RankingEngine> Core<E> {
             flags,
             service_ns: 0,
             engine_ns: 0,
+            windows: Default::default(),
         }
     }
 
     /// Publishes a ranking: top K requested and bottom K pending, or everything when `full`.
     fn publish_ranking(&mut self, full: bool) {
-        if let Some(sample) = self.ranking_sample(full)
-            && let Err(e) = sample.send()
-        {
-            tracing::warn!(error = ?e, "ranking not sent");
+        if let Some(sample) = self.ranking_sample(full) {
+            self.send_ranking(sample);
         }
     }
 
     /// The next ranking, loaned and filled in (`None` when the loan failed).
     fn ranking_sample(&mut self, full: bool) -> Option<RankingSample> {
+        let header = self.fill_ranking(full);
+        self.loan_ranking(header, full)
+    }
+
+    /// The next ranking's header, its ranked entries in `scratch`.
+    fn fill_ranking(&mut self, full: bool) -> wire::RankingHeader {
         self.ranking_number += 1;
         let k = if full { usize::MAX } else { self.config.top_k };
         let started = Instant::now();
@@ -942,25 +987,35 @@ impl<E: RankingEngine> Core<E> {
         self.engine_clock += elapsed_ns(started);
         header.n_requested = c32(n_req);
         header.n_pending = c32(self.scratch.len() - n_req);
+        header
+    }
+
+    /// Loans the ranking of `header` with the entries in `scratch` and the due changed windows
+    /// after them (`None` when the loan failed: the windows then go out in full next).
+    fn loan_ranking(&mut self, mut header: wire::RankingHeader, full: bool) -> Option<RankingSample> {
+        let n = self.scratch.len();
+        let len = n + self.due_window_entries();
         let spare = if full {
             self.spares.release_ranking();
             None
         } else {
-            self.spares.ranking(self.scratch.len())
+            self.spares.ranking(len)
         };
         let mut sample = match spare {
-            Some(mut s) => {
-                s.payload_mut().copy_from_slice(&self.scratch);
-                s
-            }
-            None => match self.ports.rankings.loan_slice_uninit(self.scratch.len()) {
-                Ok(s) => s.write_from_slice(&self.scratch),
+            Some(s) => s,
+            None => match self.ports.rankings.loan_slice_uninit(len) {
+                Ok(s) => s.write_from_fn(|_| wire::RankEntry::default()),
                 Err(e) => {
                     tracing::warn!(error = ?e, "ranking not published");
+                    self.due_windows = [None, None];
+                    self.published = [None, None];
                     return None;
                 }
             },
         };
+        let payload = sample.payload_mut();
+        payload[..n].copy_from_slice(&self.scratch);
+        self.attach_windows(&mut header, payload);
         *sample.user_header_mut() = header;
         Some(sample)
     }
@@ -972,7 +1027,6 @@ impl<E: RankingEngine> Core<E> {
             ("rankings", self.ports.rankings.update_connections()),
             ("executed", self.ports.keyframes[0].update_connections()),
             ("pending", self.ports.keyframes[1].update_connections()),
-            ("windows", self.ports.windows.update_connections()),
         ] {
             if let Err(e) = r {
                 tracing::warn!(publisher = name, error = ?e, "update_connections failed");

@@ -377,6 +377,33 @@ fn a_skipped_sequence_number_is_never_taken_as_applied() -> Result<(), Box<dyn s
 }
 
 #[test]
+fn a_batch_that_ends_in_a_refusal_still_delivers_its_windows() -> Result<(), Box<dyn std::error::Error>> {
+    let svc = Running::start("refusedlast");
+    let mut c = svc.client();
+    for id in 1..=3u32 {
+        c.apply(|c| c.add(&obs(id, f64::from(id) + 0.5)), T)?;
+    }
+    // each schedule (which moves P) followed at once by a refused one: a batch that holds both
+    // ends in a refusal, and its ranking that answers nothing carries P's window
+    let mut sent = Vec::new();
+    for id in 1..=3u32 {
+        sent.push(c.schedule(id)?);
+        sent.push(c.schedule(900 + id)?);
+    }
+    for (k, s) in sent.iter().enumerate() {
+        let a = c.wait_answer(*s, T)?;
+        assert_eq!(a.code, if k % 2 == 0 { wire::OK } else { wire::ERR_UNKNOWN_ID });
+    }
+    let latest = c.latest_ranking()?.ok_or("no ranking")?;
+    assert_eq!(latest.header.pending, 3);
+    c.wait_coverage(&latest.header, T)?;
+    let p = c.pending_coverage()?.ok_or("no pending grid")?;
+    assert_eq!(p.header().version, latest.header.pending_version);
+    assert_eq!(p.values().iter().sum::<f32>(), 3.0);
+    Ok(())
+}
+
+#[test]
 fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std::error::Error>> {
     let svc = Running::start("addcov");
     let mut c = svc.client();
