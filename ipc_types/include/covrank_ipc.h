@@ -537,7 +537,8 @@ typedef struct {
 // entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`]. After
 // them, when the flags say so, come the values of the changed coverage windows it carries
 // ([`Self::windows`], [`window_values`]), as `f32` in the slice's remaining elements
-// ([`VALUES_PER_ENTRY`] to an element).
+// ([`VALUES_PER_ENTRY`] to an element). The slice may end in unused elements: its contents are
+// what the header says.
 typedef struct {
   // service epoch: new for every service start (time and process id); a host that sees it change
   // resynchronises

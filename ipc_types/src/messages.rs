@@ -260,7 +260,8 @@ impl CoverageWindow {
 /// entries (lowest first): O(top-K), never O(observations), unless [`RANKING_FLAG_FULL`]. After
 /// them, when the flags say so, come the values of the changed coverage windows it carries
 /// ([`Self::windows`], [`window_values`]), as `f32` in the slice's remaining elements
-/// ([`VALUES_PER_ENTRY`] to an element).
+/// ([`VALUES_PER_ENTRY`] to an element). The slice may end in unused elements: its contents are
+/// what the header says.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, FromBytes, IntoBytes, KnownLayout, Immutable)]
 #[type_name("covrank::v5::RankingHeader")]

@@ -232,7 +232,7 @@ impl Ports {
             // top K of each kind and a changed window of each matrix (a full ranking grows it)
             rankings: transport::slice_publisher(
                 &s.rankings,
-                (2 * top_k).max(256) + 2 * wire::window_entries(window_cells),
+                ranking_slice_limit(top_k, window_cells),
                 true,
                 2,
                 "rankings publisher",
@@ -249,6 +249,12 @@ impl Ports {
                 .map_err(ipc_err("host notifier"))?,
         })
     }
+}
+
+/// The rankings publisher's slice limit: top K of each kind (at least 256 entries) and a changed
+/// window of `window_cells` of each matrix.
+fn ranking_slice_limit(top_k: usize, window_cells: usize) -> usize {
+    (2 * top_k).max(256) + 2 * wire::window_entries(window_cells)
 }
 
 /// A loaned ranking, filled in and ready to send.
@@ -425,7 +431,7 @@ impl<E: RankingEngine> CoverageService<E> {
             descriptor,
             scratch: Vec::with_capacity(2 * top_k),
             deferred: None,
-            spares: Spares::default(),
+            spares: Spares::new(ranking_slice_limit(top_k, config.window_cells)),
             suggestion: (None, None),
             handled: 0,
             version_offset: [0, 0],

@@ -1,27 +1,35 @@
-//! The ranking sample loaned ahead. After a batch the service loans a ranking of the length it
-//! sent last (ranked entries and the changed windows' values) and writes it once (so its cache
-//! lines are the service core's, not the host's that read the chunk last); the next batch's
-//! ranking of that length is written into it, so the loan (the publisher reclaiming the chunks
-//! hosts returned) and the first touch of the chunk happen between batches instead of between
-//! an event and its answer. A ranking of another length is loaned when needed.
+//! The ranking sample loaned ahead. After a batch the service loans a ranking sample and writes it
+//! once (so its cache lines are the service core's, not the host's that read the chunk last); the
+//! next batch's ranking (ranked entries and the changed windows' values) is written into it when
+//! it fits, so the loan (the publisher reclaiming the chunks hosts returned) and the first touch
+//! of the chunk happen between batches instead of between an event and its answer. The spare is
+//! the power of two at or above the last ranking's length (within the publisher's slice limit):
+//! windows of changing size still fit, and the slice a host gets may end in unused elements. A
+//! ranking that does not fit is loaned when needed.
 
 use covrank_ipc_types as wire;
 
 use super::{Ports, RankingSample};
 
 /// The ranking sample loaned ahead and the length to loan next.
-#[derive(Default)]
 pub(super) struct Spares {
     ranking: Option<RankingSample>,
-    ranking_len: usize,
+    next_len: usize,
+    /// the rankings publisher's slice limit (a longer loan would grow its segment)
+    max_len: usize,
 }
 
 impl Spares {
-    /// The ranking sample loaned ahead when it has `len` elements (another one is given back);
-    /// `len` is what the next one will have.
+    /// No spare yet; spares of at most `max_len` elements.
+    pub(super) fn new(max_len: usize) -> Self {
+        Self { ranking: None, next_len: 0, max_len }
+    }
+
+    /// The ranking sample loaned ahead when `len` elements fit in it (a smaller one is given
+    /// back); the next spare fits `len`.
     pub(super) fn ranking(&mut self, len: usize) -> Option<RankingSample> {
-        self.ranking_len = len;
-        self.ranking.take().filter(|s| s.payload().len() == len)
+        self.next_len = spare_len(len, self.max_len);
+        self.ranking.take().filter(|s| s.payload().len() >= len)
     }
 
     /// Gives the ranking sample back (before a full ranking, which may need a larger segment).
@@ -31,12 +39,32 @@ impl Spares {
 
     /// Loans what is missing (after a batch, off the path from an event to its answer).
     pub(super) fn refill(&mut self, ports: &Ports) {
-        if self.ranking.is_none() && self.ranking_len > 0 {
+        if self.ranking.is_none() && self.next_len > 0 {
             self.ranking = ports
                 .rankings
-                .loan_slice_uninit(self.ranking_len)
+                .loan_slice_uninit(self.next_len)
                 .ok()
                 .map(|s| s.write_from_fn(|_| wire::RankEntry::default()));
         }
+    }
+}
+
+/// The spare's length for a ranking of `len` elements: the power of two at or above it, within
+/// `max_len` (and never below `len`).
+fn spare_len(len: usize, max_len: usize) -> usize {
+    len.checked_next_power_of_two().unwrap_or(len).min(max_len).max(len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spare_len;
+
+    #[test]
+    fn a_spare_fits_the_ranking_and_stays_within_the_limit() {
+        assert_eq!(spare_len(64, 1000), 64);
+        assert_eq!(spare_len(65, 1000), 128);
+        assert_eq!(spare_len(600, 1000), 1000);
+        assert_eq!(spare_len(1500, 1000), 1500);
+        assert_eq!(spare_len(0, 1000), 1);
     }
 }
