@@ -186,10 +186,10 @@ impl<E: RankingEngine> Core<E> {
     }
 
     /// A ranking carrying windows was not sent: those matrices go out in full next.
-    pub(super) fn ranking_not_sent(&mut self, header: &wire::RankingHeader) {
+    pub(super) fn ranking_not_sent(&mut self, flags: u32) {
         for (i, flag) in [wire::RANKING_FLAG_WINDOW_EXECUTED, wire::RANKING_FLAG_WINDOW_PENDING].into_iter().enumerate()
         {
-            if header.flags & flag != 0 {
+            if flags & flag != 0 {
                 self.published[i] = None;
             }
         }

@@ -41,9 +41,10 @@
 //! | `descriptor`, `events`, `answers`, `requests` | fixed messages | < 1 MB |
 //!
 //! About 96 x cells + 184 x w + 2 MB by default (w = min(65 536, cells)): 39 MB for a 512 x 512
-//! working grid, 417 MB for 2048 x 2048 (iceoryx2 maps it all; pages are touched as samples are used). A container's
-//! default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails with SIGBUS on first
-//! touch): give it room (`--shm-size`), fewer monitors, or downsample the DEM.
+//! working grid, 417 MB for 2048 x 2048 (iceoryx2 maps it all; pages are touched as samples are
+//! used). A container's default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails
+//! with SIGBUS on first touch): give it room (`--shm-size`), fewer monitors, or downsample the
+//! DEM.
 //!
 //! [`Answer`]: covrank_ipc_types::Answer
 
@@ -281,8 +282,8 @@ struct Deferred {
 enum DueRanking {
     /// none (a refused message or a request)
     No,
-    /// of the state as it is: filled in when sent (after the batch's coverage, which the host
-    /// then copies while the service fills in the ranking)
+    /// of the state as it is: filled in when sent (after the batch's full grids, carrying its
+    /// changed windows when it is the batch's last)
     Later,
     /// filled in already (the state changes before it is sent: a canonical rebuild is due): the
     /// header and the ranked entries
@@ -920,12 +921,12 @@ impl<E: RankingEngine> Core<E> {
     /// Sends a ranking; a ranking not sent takes the windows it carried back (their matrices go
     /// out in full next). True when sent.
     fn send_ranking(&mut self, sample: RankingSample) -> bool {
-        let header = *sample.user_header();
+        let flags = sample.user_header().flags;
         match sample.send() {
             Ok(_) => true,
             Err(e) => {
                 tracing::warn!(error = ?e, "ranking not sent");
-                self.ranking_not_sent(&header);
+                self.ranking_not_sent(flags);
                 false
             }
         }
