@@ -726,7 +726,14 @@ fn a_host_attaches_from_the_c_header_alone() {
     let _grids = open!("SERVICE_GRIDS", [f32], wire::GridHeader, "GRID_BUFFER", 0, true);
     let requests = open!("SERVICE_REQUESTS", wire::Request, (), "REQUEST_BUFFER", 0, true);
     let answers = open!("SERVICE_ANSWERS", wire::Answer, (), "ANSWER_BUFFER", 0, false);
-    let _rankings = open!("SERVICE_RANKINGS", [wire::RankEntry], wire::RankingHeader, "RANKING_BUFFER", history, false);
+    let _rankings = open!(
+        "SERVICE_RANKINGS",
+        [wire::RankEntry],
+        wire::RankingHeader,
+        "RANKING_BUFFER",
+        num("RANKING_HISTORY"),
+        false
+    );
     let _e = open!("SERVICE_EXECUTED", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
     let _p = open!("SERVICE_PENDING", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
     for stream in ["SERVICE_WAKE_SERVICE", "SERVICE_WAKE_HOST"] {

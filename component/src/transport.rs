@@ -451,7 +451,7 @@ impl Services {
                 &n.rankings,
                 [wire::RankEntry],
                 wire::RankingHeader,
-                to_hosts(wire::RANKING_BUFFER, 1),
+                to_hosts(wire::RANKING_BUFFER, wire::RANKING_HISTORY),
                 side,
                 "rankings service"
             )?,

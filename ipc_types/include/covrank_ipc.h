@@ -341,8 +341,9 @@
 // Event id iceoryx2 emits when the other side's notifier died (`notifier_dead_event`).
 #define COVRANK_WAKE_DEAD 2
 
-// Event id a host notifies on `wake/service` to have the descriptor and both full coverage
-// grids published again (a monitor whose view fell behind; needs no control).
+// Event id a host notifies on `wake/service` to have the descriptor, a ranking and both full
+// coverage grids published again (a monitor that attaches, or whose view fell behind; needs no
+// control).
 #define COVRANK_WAKE_RESEND 3
 
 // `event_id_max_value` of both event services.
@@ -369,9 +370,13 @@
 // Subscriber buffer of `descriptor`, safe overflow.
 #define COVRANK_DESCRIPTOR_BUFFER 1
 
-// History of `rankings`, `coverage/executed`, `coverage/pending` and `descriptor` (the other
-// streams keep none).
+// History of `coverage/executed`, `coverage/pending` and `descriptor` (the other streams keep
+// none).
 #define COVRANK_STREAM_HISTORY 1
+
+// History of `rankings`: none (a history sample makes every send dearer). A host that attaches
+// gets a ranking by asking: a controlling host by its claim, a monitor by [`WAKE_RESEND`].
+#define COVRANK_RANKING_HISTORY 0
 
 // Borrowed samples per subscriber (every stream).
 #define COVRANK_MAX_BORROWED_SAMPLES 1

@@ -31,7 +31,7 @@
 //! | `grids` | `[f32]` (type name `f32`) | [`GridHeader`] | host -> service | 0 | [`GRID_BUFFER`] |
 //! | `requests` | [`Request`] | — | host -> service | 0 | [`REQUEST_BUFFER`] |
 //! | `answers` | [`Answer`] | — | service -> hosts | 0 | [`ANSWER_BUFFER`] |
-//! | `rankings` | `[RankEntry]` (+ window values) | [`RankingHeader`] | service -> hosts | 1 | [`RANKING_BUFFER`] |
+//! | `rankings` | `[RankEntry]` (+ window values) | [`RankingHeader`] | service -> hosts | 0 | [`RANKING_BUFFER`] |
 //! | `coverage/executed`, `coverage/pending` | `[f32]` | [`CoverageHeader`] | service -> hosts | 1 | [`KEYFRAME_BUFFER`] |
 //! | `wake/service` (event) | — | — | hosts notify | — | — |
 //! | `wake/host` (event) | — | — | service notifies | — | — |
@@ -41,7 +41,8 @@
 //! `max_monitors`, [`DEFAULT_MAX_MONITORS`] unless the service was configured otherwise); every
 //! service takes [`SERVICE_NODES`] + [`HOST_SLOTS`] + `max_monitors` nodes. Event ids:
 //! [`WAKE_DATA`] after each send, [`WAKE_DEAD`] when the other side's notifier died,
-//! [`WAKE_RESEND`] (host -> service) asks for the descriptor and both full coverage grids again.
+//! [`WAKE_RESEND`] (host -> service) asks for the descriptor, a ranking and both full coverage
+//! grids again (a monitor sends it when it attaches: `rankings` keeps no history).
 //!
 //! # One host in control, any number of monitors
 //!

@@ -4,8 +4,9 @@
 pub const WAKE_DATA: usize = 1;
 /// Event id iceoryx2 emits when the other side's notifier died (`notifier_dead_event`).
 pub const WAKE_DEAD: usize = 2;
-/// Event id a host notifies on `wake/service` to have the descriptor and both full coverage
-/// grids published again (a monitor whose view fell behind; needs no control).
+/// Event id a host notifies on `wake/service` to have the descriptor, a ranking and both full
+/// coverage grids published again (a monitor that attaches, or whose view fell behind; needs no
+/// control).
 pub const WAKE_RESEND: usize = 3;
 /// `event_id_max_value` of both event services.
 pub const WAKE_MAX_EVENT_ID: usize = 4;
@@ -24,9 +25,12 @@ pub const RANKING_BUFFER: usize = 4;
 pub const KEYFRAME_BUFFER: usize = 1;
 /// Subscriber buffer of `descriptor`, safe overflow.
 pub const DESCRIPTOR_BUFFER: usize = 1;
-/// History of `rankings`, `coverage/executed`, `coverage/pending` and `descriptor` (the other
-/// streams keep none).
+/// History of `coverage/executed`, `coverage/pending` and `descriptor` (the other streams keep
+/// none).
 pub const STREAM_HISTORY: usize = 1;
+/// History of `rankings`: none (a history sample makes every send dearer). A host that attaches
+/// gets a ranking by asking: a controlling host by its claim, a monitor by [`WAKE_RESEND`].
+pub const RANKING_HISTORY: usize = 0;
 /// Borrowed samples per subscriber (every stream).
 pub const MAX_BORROWED_SAMPLES: usize = 1;
 /// Publishers of each host -> service stream, and the subscribers of each service -> host stream

@@ -191,6 +191,7 @@ impl Client {
             node,
             config,
         };
+        let mut claimed = false;
         if control {
             // a durable service restarted with this host's claim restored waits for the host to
             // acknowledge its epoch (client::recovery); claiming again would skip that
@@ -198,11 +199,16 @@ impl Client {
             if !restored {
                 let timeout = client.config.connect_timeout;
                 client.claim(timeout)?;
+                claimed = true;
             }
             let cells = client.descriptor.rows as usize * client.descriptor.cols as usize;
             let s = &client._services;
             client.ports.events = Some(transport::publisher(&s.events, "events publisher")?);
             client.ports.grids = Some(transport::slice_publisher(&s.grids, cells, false, 1, "grids publisher")?);
+        }
+        if !claimed {
+            // `rankings` keeps no history: a host that does not claim asks for a ranking
+            client.ask_resend();
         }
         Ok(client)
     }

@@ -46,7 +46,7 @@ pub const MAX_TOP_K: usize = 10_000;
 
 /// Bytes of /dev/shm the rankings stream maps for a K and a monitor count: (2 K or at least
 /// 256) entries of 24 bytes in each of the publisher's samples (every subscriber's buffer and
-/// borrowed sample, the history, two loans).
+/// borrowed sample, one more, two loans).
 pub fn ranking_shm_bytes(top_k: usize, max_monitors: usize) -> u128 {
     let subscribers = covrank_ipc_types::host_subscribers(max_monitors) as u128;
     let samples = subscribers * (covrank_ipc_types::RANKING_BUFFER as u128 + 1) + 1 + 2;

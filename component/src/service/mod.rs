@@ -392,7 +392,8 @@ impl<E: DurableEngine> CoverageService<E> {
 
 impl<E: RankingEngine> CoverageService<E> {
     /// Creates the node, the services and the ports, and publishes the descriptor, the initial
-    /// coverage grids and ranking (so a host that attaches learns everything from history).
+    /// coverage grids and ranking (a host that attaches learns the descriptor and grids from
+    /// history, and asks for a ranking).
     /// A state directory needs [`CoverageService::open`].
     pub fn new(engine: E, config: ServiceConfig) -> Result<Self, ServiceError> {
         if config.state.is_some() {
@@ -891,12 +892,14 @@ impl<E: RankingEngine> Core<E> {
         }
     }
 
-    /// The descriptor and both full grids again (a host whose view fell behind asked).
+    /// The descriptor, both full grids and a ranking again (a monitor attached, or a host whose
+    /// view fell behind asked).
     fn resend(&mut self) {
         self.publish_descriptor();
         self.published = [None, None];
         self.publish_coverage();
-        self.publish_due_windows();
+        self.flush_answer();
+        self.publish_ranking(false);
         self.notify();
     }
 
