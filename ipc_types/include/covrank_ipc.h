@@ -341,8 +341,8 @@
 // Event id iceoryx2 emits when the other side's notifier died (`notifier_dead_event`).
 #define COVRANK_WAKE_DEAD 2
 
-// Event id a host notifies on `wake/service` to have the descriptor, a ranking and both full
-// coverage grids published again (a monitor that attaches, or whose view fell behind; needs no
+// Event id a host notifies on `wake/service` to have the descriptor, the full ranking and both
+// full coverage grids published again (a monitor that attaches, or whose view fell behind; needs no
 // control).
 #define COVRANK_WAKE_RESEND 3
 

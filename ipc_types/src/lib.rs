@@ -41,8 +41,8 @@
 //! `max_monitors`, [`DEFAULT_MAX_MONITORS`] unless the service was configured otherwise); every
 //! service takes [`SERVICE_NODES`] + [`HOST_SLOTS`] + `max_monitors` nodes. Event ids:
 //! [`WAKE_DATA`] after each send, [`WAKE_DEAD`] when the other side's notifier died,
-//! [`WAKE_RESEND`] (host -> service) asks for the descriptor, a ranking and both full coverage
-//! grids again (a monitor sends it when it attaches: `rankings` keeps no history).
+//! [`WAKE_RESEND`] (host -> service) asks for the descriptor, the full ranking and both full
+//! coverage grids again (a monitor sends it when it attaches: `rankings` keeps no history).
 //!
 //! # One host in control, any number of monitors
 //!

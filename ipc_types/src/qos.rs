@@ -4,8 +4,8 @@
 pub const WAKE_DATA: usize = 1;
 /// Event id iceoryx2 emits when the other side's notifier died (`notifier_dead_event`).
 pub const WAKE_DEAD: usize = 2;
-/// Event id a host notifies on `wake/service` to have the descriptor, a ranking and both full
-/// coverage grids published again (a monitor that attaches, or whose view fell behind; needs no
+/// Event id a host notifies on `wake/service` to have the descriptor, the full ranking and both
+/// full coverage grids published again (a monitor that attaches, or whose view fell behind; needs no
 /// control).
 pub const WAKE_RESEND: usize = 3;
 /// `event_id_max_value` of both event services.

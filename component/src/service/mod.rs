@@ -892,14 +892,15 @@ impl<E: RankingEngine> Core<E> {
         }
     }
 
-    /// The descriptor, both full grids and a ranking again (a monitor attached, or a host whose
-    /// view fell behind asked).
+    /// The descriptor, both full grids and the full ranking again (a monitor attached, or a host
+    /// whose view fell behind asked). The ranking is full so that it also serves a host waiting
+    /// for the full ranking it requested just before.
     fn resend(&mut self) {
         self.publish_descriptor();
         self.published = [None, None];
         self.publish_coverage();
         self.flush_answer();
-        self.publish_ranking(false);
+        self.publish_ranking(true);
         self.notify();
     }
 
