@@ -40,7 +40,7 @@ fn an_add_beyond_the_observation_cap_is_refused_and_changes_nothing() {
     assert!(r.is_none());
     let now = c.full_ranking(T).expect("full");
     assert_eq!(live(&now.header), 10);
-    assert_eq!((now.requested, now.pending), (full.requested, full.pending), "nothing changed");
+    assert_eq!((&now.requested, &now.pending), (&full.requested, &full.pending), "nothing changed");
     // a withdrawal makes room again
     let (a, _) = c.call(|c| c.withdraw(500), T).expect("answered");
     assert_eq!(a.code, wire::OK);

@@ -140,7 +140,7 @@ impl Ranker for OverIpc {
         View {
             code: answer.code,
             field: answer.field_name_str().to_owned(),
-            ranking: ranking.as_ref().map(ranking_view),
+            ranking: ranking.as_deref().map(ranking_view),
         }
     }
     fn full(&mut self) -> RankingView {

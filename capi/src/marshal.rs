@@ -3,6 +3,7 @@
 //! kept and a failed wait is reported.
 
 use core::ffi::{CStr, c_char};
+use std::sync::Arc;
 use std::time::Duration;
 
 use covrank_component::client::{ClientError, Ranking};
@@ -85,7 +86,7 @@ pub(crate) fn grid_kind(kind: u16, scope: u16) -> Result<(GridKind, GridScope), 
 ///
 /// # Safety
 /// `out` is NULL or valid for a write.
-pub(crate) unsafe fn keep(h: &mut covrank_client, r: Ranking, out: *mut wire::RankingHeader) {
+pub(crate) unsafe fn keep(h: &mut covrank_client, r: Arc<Ranking>, out: *mut wire::RankingHeader) {
     // SAFETY: the caller's guarantee.
     unsafe { put(out, r.header) };
     h.ranking = Some(r);

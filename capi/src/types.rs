@@ -3,6 +3,7 @@
 
 use covrank_component::client::{Client, GridLoan, Ranking};
 use covrank_ipc_types as wire;
+use std::sync::Arc;
 
 /// [`covrank_connect_options::role`]: claims the instance (sends events, grids and requests).
 pub const COVRANK_ROLE_CONTROL: u32 = 0;
@@ -119,7 +120,7 @@ pub struct covrank_coverage_view {
 pub struct covrank_client {
     pub(crate) client: Client,
     /// the ranking of the last wait
-    pub(crate) ranking: Option<Ranking>,
+    pub(crate) ranking: Option<Arc<Ranking>>,
     /// acquired coverage views, [executed, pending]
     pub(crate) held: [bool; 2],
 }

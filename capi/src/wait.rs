@@ -3,6 +3,7 @@
 
 use covrank_component::client::{Client, ClientError, Ranking};
 use covrank_ipc_types as wire;
+use std::sync::Arc;
 
 use crate::marshal::{client, keep, ms, put, waited};
 use crate::result::{Fail, covrank_result, guard};
@@ -206,7 +207,7 @@ unsafe fn keep_ranking(
     client: *mut covrank_client,
     timeout_ms: u32,
     header: *mut wire::RankingHeader,
-    wait: fn(&mut Client, std::time::Duration) -> Result<Ranking, ClientError>,
+    wait: fn(&mut Client, std::time::Duration) -> Result<Arc<Ranking>, ClientError>,
 ) -> covrank_result {
     guard(|| {
         // SAFETY: registry-checked.

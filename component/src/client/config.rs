@@ -137,7 +137,9 @@ impl ClientConfig {
 
 pub use crate::observation::Observation;
 
-/// A received ranking (copied out of shared memory; O(top-K)).
+/// A received ranking (copied out of shared memory; O(top-K)). The client hands it out as an
+/// [`Arc`](std::sync::Arc) it shares with its own latest ranking: taking one copies nothing, and
+/// the client writes the next ranking into the same buffers once no one else holds it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ranking {
     /// scores, counts, suggestions, sequence and epoch

@@ -25,6 +25,17 @@ impl MatrixView {
 /// Windows held while the view waits for the one before them (or a full grid).
 pub(super) const MAX_HELD_WINDOWS: usize = 64;
 
+/// A changed window a ranking carried, held until the view reaches its base version.
+#[derive(Debug)]
+pub(super) struct HeldWindow {
+    /// 0: E, 1: P (the index of the view)
+    pub(super) matrix: usize,
+    pub(super) window: wire::CoverageWindow,
+    /// the carrying ranking's `last_sequence`
+    pub(super) last_sequence: u64,
+    pub(super) values: Vec<f32>,
+}
+
 impl Client {
     /// Takes the full grids that arrived (before the rankings: a ranking's windows may build on
     /// them).
@@ -60,40 +71,25 @@ impl Client {
             return;
         }
         for (i, matrix) in [wire::Matrix::Executed, wire::Matrix::Pending].into_iter().enumerate() {
-            let (Some(w), Some(values)) = (ranking.window(matrix), wire::window_values(ranking, slice, matrix)) else {
+            let (Some(&window), Some(values)) = (ranking.window(matrix), wire::window_values(ranking, slice, matrix))
+            else {
                 continue;
             };
             let (rows, cols) = (self.descriptor.rows, self.descriptor.cols);
-            if w.row0 as usize + w.rows as usize > rows as usize || w.col0 as usize + w.cols as usize > cols as usize {
+            if u64::from(window.row0) + u64::from(window.rows) > u64::from(rows)
+                || u64::from(window.col0) + u64::from(window.cols) > u64::from(cols)
+            {
                 continue;
             }
-            let h = wire::CoverageHeader {
-                epoch: ranking.epoch,
-                version: w.version,
-                base_version: w.base_version,
-                last_sequence: ranking.last_sequence,
-                score: w.score,
-                cell_size: self.descriptor.cell_size,
-                origin_x: self.descriptor.origin_x,
-                origin_y: self.descriptor.origin_y,
-                rows,
-                cols,
-                row0: w.row0,
-                col0: w.col0,
-                win_rows: w.rows,
-                win_cols: w.cols,
-                matrix: matrix.code(),
-                flags: 0,
-                _pad: 0,
-            };
+            let last_sequence = ranking.last_sequence;
             match self.views[i].version(self.epoch) {
-                Some(v) if v == h.base_version => apply_window(&mut self.views[i], &h, values),
-                Some(v) if v >= h.version => {}
+                Some(v) if v == window.base_version => apply_window(&mut self.views[i], &window, last_sequence, values),
+                Some(v) if v >= window.version => {}
                 _ => {
                     if self.held.len() == MAX_HELD_WINDOWS {
                         self.held.remove(0);
                     }
-                    self.held.push((h, values.to_vec()));
+                    self.held.push(HeldWindow { matrix: i, window, last_sequence, values: values.to_vec() });
                 }
             }
         }
@@ -108,22 +104,16 @@ impl Client {
         loop {
             let epoch = self.epoch;
             let views = &self.views;
-            let Some(k) = self.held.iter().position(|(h, _)| {
-                let i = usize::from(h.matrix == wire::MATRIX_PENDING);
-                views[i].version(epoch) == Some(h.base_version)
-            }) else {
+            let Some(k) = self.held.iter().position(|h| views[h.matrix].version(epoch) == Some(h.window.base_version))
+            else {
                 break;
             };
-            let (h, values) = self.held.swap_remove(k);
-            let i = usize::from(h.matrix == wire::MATRIX_PENDING);
-            apply_window(&mut self.views[i], &h, &values);
+            let h = self.held.swap_remove(k);
+            apply_window(&mut self.views[h.matrix], &h.window, h.last_sequence, &h.values);
         }
         let views = &self.views;
         let epoch = self.epoch;
-        self.held.retain(|(h, _)| {
-            let i = usize::from(h.matrix == wire::MATRIX_PENDING);
-            views[i].version(epoch).is_none_or(|v| v < h.version)
-        });
+        self.held.retain(|h| views[h.matrix].version(epoch).is_none_or(|v| v < h.window.version));
         if !self.held.is_empty() {
             self.ask_resend();
         }
@@ -191,24 +181,24 @@ impl Client {
     }
 }
 
-/// Writes a changed window into a view and moves it to the window's version.
-fn apply_window(view: &mut MatrixView, h: &wire::CoverageHeader, values: &[f32]) {
+/// Writes a changed window into a view and moves it to the window's version (the ranking that
+/// carried it reflects messages up to `last_sequence`).
+fn apply_window(view: &mut MatrixView, w: &wire::CoverageWindow, last_sequence: u64, values: &[f32]) {
     let Some(state) = view.header.as_mut() else { return };
-    if (state.rows, state.cols) != (h.rows, h.cols) || view.values.len() != h.rows as usize * h.cols as usize {
+    let (rows, cols) = (state.rows as usize, state.cols as usize);
+    let (r0, c0, wr, wc) = (w.row0 as usize, w.col0 as usize, w.rows as usize, w.cols as usize);
+    if view.values.len() != rows * cols || r0 + wr > rows || c0 + wc > cols || values.len() != wr * wc {
         return;
     }
-    let cols = state.cols as usize;
-    let w = h.window();
-    let (r0, c0, wc) = (w.row0 as usize, w.col0 as usize, w.cols as usize);
     if wc > 0 {
         for (r, src) in values.chunks_exact(wc).enumerate() {
             let start = (r0 + r) * cols + c0;
             view.values[start..start + wc].copy_from_slice(src);
         }
     }
-    state.version = h.version;
-    state.score = h.score;
-    state.last_sequence = h.last_sequence;
+    state.version = w.version;
+    state.score = w.score;
+    state.last_sequence = last_sequence;
 }
 
 /// A read-only view of the host's copy of a coverage matrix.

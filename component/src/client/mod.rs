@@ -22,6 +22,7 @@
 //! ([`Client::epoch_changed`]; call [`Client::resync`]).
 #![forbid(unsafe_code)]
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use covrank_ipc_types::{self as wire, ErrorCode, ServiceNames, Window};
@@ -81,11 +82,13 @@ pub struct Client {
     /// consumed, or a gap skipped them, or they precede the claim or the acknowledged epoch, or
     /// their refusal may have been lost in a full `answers` buffer)
     ranking_answer_floor: u64,
-    latest_ranking: Option<Ranking>,
+    latest_ranking: Option<Arc<Ranking>>,
     rankings_missed: u64,
     views: [MatrixView; 2],
-    held: Vec<(wire::CoverageHeader, Vec<f32>)>,
+    held: Vec<coverage::HeldWindow>,
     resend_asked: Option<Instant>,
+    /// spinning wait rounds so far (the clock is read every few: [`Client::wait_step`])
+    spins: u32,
     liveness: Liveness,
     ports: HostPorts,
     _services: Services,
@@ -185,6 +188,7 @@ impl Client {
             views: [MatrixView::default(), MatrixView::default()],
             held: Vec::new(),
             resend_asked: None,
+            spins: 0,
             liveness: Liveness::new(config.liveness_interval),
             ports,
             _services: services,

@@ -26,6 +26,7 @@
 //! on the wire).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use covrank_ipc_types::{self as wire, ErrorCode, GridKind, GridScope, RequestKind, Window};
@@ -118,7 +119,11 @@ impl RecoveringClient {
     }
 
     /// Sends, waits for the answer and, when applied, for the ranking after it.
-    pub fn call(&mut self, msg: Message, timeout: Duration) -> Result<(wire::Answer, Option<Ranking>), ClientError> {
+    pub fn call(
+        &mut self,
+        msg: Message,
+        timeout: Duration,
+    ) -> Result<(wire::Answer, Option<Arc<Ranking>>), ClientError> {
         let sequence = self.send(msg)?;
         let answer = self.wait_answer(sequence, timeout)?;
         if answer.code != wire::OK {

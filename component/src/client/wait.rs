@@ -1,12 +1,17 @@
 //! Receiving and waiting: the descriptor, this host's answers and the rankings drained from
 //! their streams, the waits on them, and the calls built on the waits.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use covrank_ipc_types::{self as wire, RequestKind};
 
 use super::{Client, ClientError, Ranking, Role, WaitMode};
 use crate::transport::{self, ipc_err};
+
+/// Spinning rounds of a wait between two looks at the clock (a round takes well under a
+/// microsecond, so a deadline is seen within tens of microseconds).
+const SPIN_CLOCK_ROUNDS: u32 = 32;
 
 impl Client {
     pub(super) fn note_epoch(&mut self, epoch: u64) {
@@ -48,17 +53,21 @@ impl Client {
                     let entries = s.payload();
                     let nr = (header.n_requested as usize).min(entries.len());
                     let np = (header.n_pending as usize).min(entries.len() - nr);
-                    // the previous ranking's buffers are reused (the copies handed out are the host's)
-                    let r = self.latest_ranking.get_or_insert_with(|| Ranking {
-                        header,
-                        requested: Vec::with_capacity(nr),
-                        pending: Vec::with_capacity(np),
-                    });
-                    r.header = header;
-                    r.requested.clear();
-                    r.requested.extend_from_slice(&entries[..nr]);
-                    r.pending.clear();
-                    r.pending.extend_from_slice(&entries[nr..nr + np]);
+                    // the previous ranking's buffers are reused when no one holds it any more
+                    if self.latest_ranking.as_mut().and_then(Arc::get_mut).is_none() {
+                        self.latest_ranking = Some(Arc::new(Ranking {
+                            header,
+                            requested: Vec::with_capacity(nr),
+                            pending: Vec::with_capacity(np),
+                        }));
+                    }
+                    if let Some(r) = self.latest_ranking.as_mut().and_then(Arc::get_mut) {
+                        r.header = header;
+                        r.requested.clear();
+                        r.requested.extend_from_slice(&entries[..nr]);
+                        r.pending.clear();
+                        r.pending.extend_from_slice(&entries[nr..nr + np]);
+                    }
                     self.take_windows(&header, entries);
                     if header.flags & wire::RANKING_FLAG_ANSWER != 0
                         && header.host == self.host
@@ -137,11 +146,19 @@ impl Client {
         }
     }
 
-    /// One round of a wait: `false` once `deadline` has passed; otherwise sleeps until a
-    /// notification or the liveness interval ([`WaitMode::Sleep`]), or spins once
-    /// ([`WaitMode::Spin`]).
+    /// One round of a wait, after a [`pump`](Self::pump) (which looked at the service's
+    /// liveness): `false` once `deadline` has passed; otherwise sleeps until a notification or
+    /// the liveness interval ([`WaitMode::Sleep`]), or spins once ([`WaitMode::Spin`]; the clock
+    /// is read every [`SPIN_CLOCK_ROUNDS`] rounds, so a spinning round costs the pump's polls
+    /// and little more).
     pub(super) fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
-        self.check_alive()?;
+        if self.config.wait == WaitMode::Spin {
+            self.spins = self.spins.wrapping_add(1);
+            if !self.spins.is_multiple_of(SPIN_CLOCK_ROUNDS) {
+                core::hint::spin_loop();
+                return Ok(true);
+            }
+        }
         let now = Instant::now();
         if now >= deadline {
             return Ok(false);
@@ -208,7 +225,7 @@ impl Client {
     /// Waits for a ranking that reflects this host's message `sequence` (its `last_sequence` >=
     /// `sequence` under this host's control); with `full`, only a full ranking counts. A monitor
     /// takes any ranking of the current epoch whose `last_sequence` >= `sequence`.
-    pub fn wait_ranking(&mut self, sequence: u64, full: bool, timeout: Duration) -> Result<Ranking, ClientError> {
+    pub fn wait_ranking(&mut self, sequence: u64, full: bool, timeout: Duration) -> Result<Arc<Ranking>, ClientError> {
         let deadline = Instant::now() + timeout;
         loop {
             self.pump()?;
@@ -223,7 +240,7 @@ impl Client {
 
     /// The latest ranking received, when it reflects `sequence` as [`Client::wait_ranking`]
     /// requires.
-    fn ranking_for(&self, sequence: u64, full: bool) -> Option<Ranking> {
+    fn ranking_for(&self, sequence: u64, full: bool) -> Option<Arc<Ranking>> {
         let control = self.config.role == Role::Control;
         self.latest_ranking
             .as_ref()
@@ -242,14 +259,14 @@ impl Client {
         &mut self,
         after: Option<(u64, u64)>,
         timeout: Duration,
-    ) -> Result<Option<Ranking>, ClientError> {
+    ) -> Result<Option<Arc<Ranking>>, ClientError> {
         let deadline = Instant::now() + timeout;
         loop {
             self.pump()?;
             if let Some(r) = &self.latest_ranking
                 && after.is_none_or(|(epoch, n)| r.header.epoch != epoch || r.header.ranking_number > n)
             {
-                return Ok(Some(r.clone()));
+                return Ok(Some(Arc::clone(r)));
             }
             if !self.wait_step(deadline)? {
                 return Ok(None);
@@ -258,7 +275,7 @@ impl Client {
     }
 
     /// The latest ranking received so far (after draining what arrived).
-    pub fn latest_ranking(&mut self) -> Result<Option<Ranking>, ClientError> {
+    pub fn latest_ranking(&mut self) -> Result<Option<Arc<Ranking>>, ClientError> {
         self.pump()?;
         Ok(self.latest_ranking.clone())
     }
@@ -269,7 +286,7 @@ impl Client {
         &mut self,
         send: impl FnOnce(&mut Self) -> Result<u64, ClientError>,
         timeout: Duration,
-    ) -> Result<(wire::Answer, Option<Ranking>), ClientError> {
+    ) -> Result<(wire::Answer, Option<Arc<Ranking>>), ClientError> {
         let seq = send(self)?;
         let answer = self.wait_answer(seq, timeout)?;
         if answer.code != wire::OK {
@@ -288,14 +305,14 @@ impl Client {
         &mut self,
         send: impl FnOnce(&mut Self) -> Result<u64, ClientError>,
         timeout: Duration,
-    ) -> Result<Ranking, ClientError> {
+    ) -> Result<Arc<Ranking>, ClientError> {
         let (answer, ranking) = self.call(send, timeout)?;
         Self::accepted(&answer)?;
         ranking.ok_or(ClientError::Timeout(timeout, "a ranking"))
     }
 
     /// Requests and waits for the full ranking.
-    pub fn full_ranking(&mut self, timeout: Duration) -> Result<Ranking, ClientError> {
+    pub fn full_ranking(&mut self, timeout: Duration) -> Result<Arc<Ranking>, ClientError> {
         let seq = self.request(RequestKind::FullRanking)?;
         Self::accepted(&self.wait_answer(seq, timeout)?)?;
         self.wait_ranking(seq, true, timeout)
@@ -303,7 +320,7 @@ impl Client {
 
     /// Resynchronises after a new epoch: claims the instance again (a restarted service knows no
     /// controller), new sequence baseline, full ranking, fresh coverage.
-    pub fn resync(&mut self, timeout: Duration) -> Result<Ranking, ClientError> {
+    pub fn resync(&mut self, timeout: Duration) -> Result<Arc<Ranking>, ClientError> {
         let seq = self.claim(timeout)?;
         self.wait_ranking(seq, true, timeout)
     }
