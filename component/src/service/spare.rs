@@ -3,13 +3,18 @@
 //! next batch's ranking (ranked entries and the changed windows' values) is written into it when
 //! it fits, so the loan (the publisher reclaiming the chunks hosts returned) and the first touch
 //! of the chunk happen between batches instead of between an event and its answer. The spare is
-//! the power of two at or above the last ranking's length (within the publisher's slice limit):
-//! windows of changing size still fit, and the slice a host gets may end in unused elements. A
-//! ranking that does not fit is loaned when needed.
+//! the power of two at or above the longest of the recent rankings (this round of
+//! [`HIGH_WATER_ROUNDS`] and the one before; within the publisher's slice limit): windows of
+//! changing size, an observation's block clipped at the grid's edge or not, still fit, and the
+//! slice a host gets may end in unused elements. A ranking that does not fit is loaned when
+//! needed.
 
 use covrank_ipc_types as wire;
 
 use super::{Ports, RankingSample};
+
+/// Rankings per round of the spare's high-water mark.
+const HIGH_WATER_ROUNDS: u32 = 64;
 
 /// The ranking sample loaned ahead and the length to loan next.
 pub(super) struct Spares {
@@ -17,18 +22,42 @@ pub(super) struct Spares {
     next_len: usize,
     /// the rankings publisher's slice limit (a longer loan would grow its segment)
     max_len: usize,
+    recent: RecentLongest,
+}
+
+/// The longest of the recent rankings: of this round of [`HIGH_WATER_ROUNDS`] and the round
+/// before it.
+#[derive(Debug, Default)]
+struct RecentLongest {
+    before: usize,
+    this_round: usize,
+    count: u32,
+}
+
+impl RecentLongest {
+    /// Notes a ranking of `len` elements; returns the longest recent one.
+    fn note(&mut self, len: usize) -> usize {
+        self.this_round = self.this_round.max(len);
+        let longest = self.this_round.max(self.before);
+        self.count += 1;
+        if self.count == HIGH_WATER_ROUNDS {
+            self.before = std::mem::take(&mut self.this_round);
+            self.count = 0;
+        }
+        longest
+    }
 }
 
 impl Spares {
     /// No spare yet; spares of at most `max_len` elements.
     pub(super) fn new(max_len: usize) -> Self {
-        Self { ranking: None, next_len: 0, max_len }
+        Self { ranking: None, next_len: 0, max_len, recent: RecentLongest::default() }
     }
 
     /// The ranking sample loaned ahead when `len` elements fit in it (a smaller one is given
-    /// back); the next spare fits `len`.
+    /// back); the next spare fits the longest recent ranking.
     pub(super) fn ranking(&mut self, len: usize) -> Option<RankingSample> {
-        self.next_len = spare_len(len, self.max_len);
+        self.next_len = spare_len(self.recent.note(len), self.max_len);
         self.ranking.take().filter(|s| s.payload().len() >= len)
     }
 
@@ -57,7 +86,24 @@ fn spare_len(len: usize, max_len: usize) -> usize {
 
 #[cfg(test)]
 mod tests {
-    use super::spare_len;
+    use super::{HIGH_WATER_ROUNDS, RecentLongest, spare_len};
+
+    #[test]
+    fn the_spare_fits_the_longest_recent_ranking_and_forgets_old_ones() {
+        let mut recent = RecentLongest::default();
+        assert_eq!(recent.note(240), 240);
+        // a shorter ranking (a block clipped at the grid's edge) leaves room for the long one
+        assert_eq!(recent.note(100), 240);
+        // the long one is remembered through the next round, then forgotten
+        for _ in 2..HIGH_WATER_ROUNDS {
+            assert_eq!(recent.note(100), 240);
+        }
+        for _ in 0..HIGH_WATER_ROUNDS {
+            assert_eq!(recent.note(100), 240);
+        }
+        assert_eq!(recent.note(100), 100);
+        assert_eq!(recent.note(300), 300);
+    }
 
     #[test]
     fn a_spare_fits_the_ranking_and_stays_within_the_limit() {
