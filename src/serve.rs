@@ -95,7 +95,7 @@ pub enum ModeArg {
 
 /// Runs the service until a termination signal.
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
-    limits::check_top_k(args.top_k, args.max_monitors).map_err(anyhow::Error::msg)?;
+    limits::check_top_k(args.top_k, args.window_cells, args.max_monitors).map_err(anyhow::Error::msg)?;
     let scenario = Scenario::load(&args.scenario)?; // its errors name the file
     let engine = scenario
         .build_with(&EngineConfig { seed: args.seed, ..EngineConfig::default() }, Threads::count(args.threads.into()))

@@ -11,7 +11,7 @@ use covrank_ipc_types as wire;
 
 use super::adapter::RankingEngine;
 use super::{Core, c32};
-use crate::engine::grid::CellWindow;
+use crate::engine::grid::{CellWindow, Grid};
 
 /// What changed in a matrix since it was last published.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,7 +52,27 @@ fn union(a: &CellWindow, b: &CellWindow) -> CellWindow {
     CellWindow { row0: r0, col0: c0, rows: r1 - r0, cols: c1 - c0 }
 }
 
+/// The matrices in the order of the service's per-matrix state (`dirty`, `published`,
+/// `due_windows`, the keyframe publishers): E, then P.
+const MATRICES: [wire::Matrix; 2] = [wire::Matrix::Executed, wire::Matrix::Pending];
+
+/// The ranking flag that says a ranking carries a changed window of `matrix`.
+fn window_flag(matrix: wire::Matrix) -> u32 {
+    match matrix {
+        wire::Matrix::Executed => wire::RANKING_FLAG_WINDOW_EXECUTED,
+        wire::Matrix::Pending => wire::RANKING_FLAG_WINDOW_PENDING,
+    }
+}
+
 impl<E: RankingEngine> Core<E> {
+    /// Matrix `i` of [`MATRICES`]: which it is, the engine's grid of it and its score.
+    fn matrix(&self, i: usize) -> (wire::Matrix, &Grid<f32>, f64) {
+        match MATRICES[i] {
+            m @ wire::Matrix::Executed => (m, self.engine.executed_matrix(), self.engine.executed_score()),
+            m @ wire::Matrix::Pending => (m, self.engine.pending_matrix(), self.engine.pending_score()),
+        }
+    }
+
     /// The published versions of E and P (the engine's plus the offset).
     pub(super) fn versions(&self) -> [u64; 2] {
         [
@@ -82,11 +102,7 @@ impl<E: RankingEngine> Core<E> {
 
     fn coverage_header(&self, i: usize, version: u64) -> wire::CoverageHeader {
         let g = *self.engine.geometry();
-        let (matrix, score) = if i == 0 {
-            (wire::MATRIX_EXECUTED, self.engine.executed_score())
-        } else {
-            (wire::MATRIX_PENDING, self.engine.pending_score())
-        };
+        let (matrix, _, score) = self.matrix(i);
         wire::CoverageHeader {
             epoch: self.epoch,
             version,
@@ -102,7 +118,7 @@ impl<E: RankingEngine> Core<E> {
             col0: 0,
             win_rows: c32(g.rows),
             win_cols: c32(g.cols),
-            matrix,
+            matrix: matrix.code(),
             flags: wire::COVERAGE_FLAG_FULL,
             _pad: 0,
         }
@@ -150,11 +166,8 @@ impl<E: RankingEngine> Core<E> {
         for i in 0..2 {
             let Some(due) = self.due_windows[i].take() else { continue };
             let w = due.window;
-            let (flag, score, matrix) = if i == 0 {
-                (wire::RANKING_FLAG_WINDOW_EXECUTED, self.engine.executed_score(), wire::Matrix::Executed)
-            } else {
-                (wire::RANKING_FLAG_WINDOW_PENDING, self.engine.pending_score(), wire::Matrix::Pending)
-            };
+            let (matrix, grid, score) = self.matrix(i);
+            let flag = window_flag(matrix);
             header.flags |= flag;
             header.windows[i] = wire::CoverageWindow {
                 base_version: due.base,
@@ -168,28 +181,25 @@ impl<E: RankingEngine> Core<E> {
                 _pad: 0,
             };
             offset += w.len();
-            let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
-            match wire::window_values_mut(header, slice, matrix) {
-                Some(dst) => {
-                    for (dst, row) in dst.chunks_exact_mut(w.cols.max(1)).zip(grid.window_rows(&w)) {
-                        dst.copy_from_slice(row);
-                    }
-                    self.published[i] = Some(due.version);
+            let written = wire::window_values_mut(header, slice, matrix).map(|dst| {
+                for (dst, row) in dst.chunks_exact_mut(w.cols.max(1)).zip(grid.window_rows(&w)) {
+                    dst.copy_from_slice(row);
                 }
-                None => {
-                    // (the slice was loaned for these windows: not reached)
-                    header.flags &= !flag;
-                    self.published[i] = None;
-                }
+            });
+            if written.is_some() {
+                self.published[i] = Some(due.version);
+            } else {
+                // (the slice was loaned for these windows: not reached)
+                header.flags &= !flag;
+                self.published[i] = None;
             }
         }
     }
 
     /// A ranking carrying windows was not sent: those matrices go out in full next.
     pub(super) fn ranking_not_sent(&mut self, flags: u32) {
-        for (i, flag) in [wire::RANKING_FLAG_WINDOW_EXECUTED, wire::RANKING_FLAG_WINDOW_PENDING].into_iter().enumerate()
-        {
-            if flags & flag != 0 {
+        for (i, matrix) in MATRICES.into_iter().enumerate() {
+            if flags & window_flag(matrix) != 0 {
                 self.published[i] = None;
             }
         }
@@ -198,7 +208,7 @@ impl<E: RankingEngine> Core<E> {
     fn publish_full(&mut self, i: usize, version: u64) {
         self.due_windows[i] = None;
         let header = self.coverage_header(i, version);
-        let grid = if i == 0 { self.engine.executed_matrix() } else { self.engine.pending_matrix() };
+        let (_, grid, _) = self.matrix(i);
         let sample = match self.ports.keyframes[i].loan_slice_uninit(grid.data().len()) {
             Ok(mut s) => {
                 *s.user_header_mut() = header;

@@ -44,26 +44,32 @@ pub const DEFAULT_MAX_STATE_BYTES: usize = 1 << 30;
 /// maps [`ranking_shm_bytes`] of /dev/shm for it.
 pub const MAX_TOP_K: usize = 10_000;
 
-/// Bytes of /dev/shm the rankings stream maps for a K and a monitor count: (2 K or at least
-/// 256) entries of 24 bytes in each of the publisher's samples (every subscriber's buffer and
-/// borrowed sample, one more, two loans).
-pub fn ranking_shm_bytes(top_k: usize, max_monitors: usize) -> u128 {
+/// The rankings publisher's slice limit, in entries: top K of each kind (at least 256 entries)
+/// and a changed window of `window_cells` of each matrix after them.
+pub fn ranking_slice_limit(top_k: usize, window_cells: usize) -> usize {
+    (2 * top_k).max(256) + 2 * covrank_ipc_types::window_entries(window_cells)
+}
+
+/// Bytes of /dev/shm the rankings stream maps for a K, a window limit and a monitor count: a
+/// slice of [`ranking_slice_limit`] entries of 24 bytes in each of the publisher's samples
+/// (every subscriber's buffer and borrowed sample, one more, two loans).
+pub fn ranking_shm_bytes(top_k: usize, window_cells: usize, max_monitors: usize) -> u128 {
     let subscribers = covrank_ipc_types::host_subscribers(max_monitors) as u128;
     let samples = subscribers * (covrank_ipc_types::RANKING_BUFFER as u128 + 1) + 1 + 2;
-    let entries = (2 * top_k as u128).max(256);
+    let entries = ranking_slice_limit(top_k, window_cells) as u128;
     samples * entries * core::mem::size_of::<covrank_ipc_types::RankEntry>() as u128
 }
 
 /// Refuses a K above [`MAX_TOP_K`], naming the cap and the memory it would take.
-pub fn check_top_k(top_k: usize, max_monitors: usize) -> Result<(), String> {
+pub fn check_top_k(top_k: usize, window_cells: usize, max_monitors: usize) -> Result<(), String> {
     if top_k <= MAX_TOP_K {
         return Ok(());
     }
     let mb = |b: u128| b as f64 / 1e6;
     Err(format!(
         "--top-k {top_k} is above the cap of {MAX_TOP_K}: its rankings stream would map {:.0} MB of /dev/shm with {max_monitors} monitors ({:.1} MB at the cap); ask for the full ranking instead",
-        mb(ranking_shm_bytes(top_k, max_monitors)),
-        mb(ranking_shm_bytes(MAX_TOP_K, max_monitors)),
+        mb(ranking_shm_bytes(top_k, window_cells, max_monitors)),
+        mb(ranking_shm_bytes(MAX_TOP_K, window_cells, max_monitors)),
     ))
 }
 
@@ -195,11 +201,14 @@ mod tests {
 
     #[test]
     fn top_k_above_the_cap_names_the_cap_and_the_memory() {
-        assert!(check_top_k(MAX_TOP_K, 2).is_ok());
-        let e = check_top_k(1_000_000, 2).expect_err("refused");
+        assert!(check_top_k(MAX_TOP_K, 1 << 16, 2).is_ok());
+        let e = check_top_k(1_000_000, 1 << 16, 2).expect_err("refused");
         assert!(e.contains("cap of 10000") && e.contains("MB of /dev/shm"), "{e}");
-        // 4 subscribers x 5 + 3 samples of 2 000 000 x 24 B
-        assert_eq!(ranking_shm_bytes(1_000_000, 2), 23 * 2_000_000 * 24);
+        // 4 subscribers x 5 + 3 samples of 2 000 000 entries and two windows of 1 000 cells
+        // (167 entries of 6 values each) x 24 B
+        assert_eq!(ranking_shm_bytes(1_000_000, 1000, 2), 23 * (2_000_000 + 2 * 167) * 24);
+        // a small K still has room for 256 entries
+        assert_eq!(ranking_slice_limit(32, 0), 256);
     }
 
     #[test]

@@ -81,6 +81,7 @@ pub use durable::{Restored, StateConfig};
 use edge::EdgeContext;
 use journal::{Entry, EventRecord};
 use limits::Limits;
+use limits::ranking_slice_limit;
 use snapshot::DurableEngine;
 use spare::Spares;
 
@@ -252,12 +253,6 @@ impl Ports {
     }
 }
 
-/// The rankings publisher's slice limit: top K of each kind (at least 256 entries) and a changed
-/// window of `window_cells` of each matrix.
-fn ranking_slice_limit(top_k: usize, window_cells: usize) -> usize {
-    (2 * top_k).max(256) + 2 * wire::window_entries(window_cells)
-}
-
 /// A loaned ranking, filled in and ready to send.
 type RankingSample = SampleMut<ipc::Service, [wire::RankEntry], wire::RankingHeader>;
 
@@ -403,7 +398,7 @@ impl<E: RankingEngine> CoverageService<E> {
     }
 
     fn start(engine: E, config: ServiceConfig, durable: Option<Durable<E>>) -> Result<Self, ServiceError> {
-        limits::check_top_k(config.top_k, config.max_monitors).map_err(ServiceError::Limit)?;
+        limits::check_top_k(config.top_k, config.window_cells, config.max_monitors).map_err(ServiceError::Limit)?;
         let names = ServiceNames::new(&config.instance).map_err(TransportError::from)?;
         let node = transport::node(&names, "covrank-service", config.handle_signals)?;
         let services = Services::new(&node, &names, Side::Service { max_monitors: config.max_monitors })?;
@@ -909,10 +904,25 @@ impl<E: RankingEngine> Core<E> {
     /// answer is not a ranking).
     fn end_batch(&mut self) {
         self.publish_coverage();
-        if !self.deferred.as_ref().is_some_and(|d| !matches!(d.ranking, DueRanking::No)) {
+        if !self.answer_has_ranking() {
             self.publish_due_windows();
         }
         self.flush_answer();
+    }
+
+    /// Does the answer held back come with a ranking (which will carry the due windows)?
+    fn answer_has_ranking(&self) -> bool {
+        self.deferred.as_ref().is_some_and(|d| !matches!(d.ranking, DueRanking::No))
+    }
+
+    /// The due windows will not go out (their ranking was not loaned): those matrices go out in
+    /// full next; the others stay as published.
+    fn drop_due_windows(&mut self) {
+        for i in 0..2 {
+            if self.due_windows[i].take().is_some() {
+                self.published[i] = None;
+            }
+        }
     }
 
     /// Sends a ranking now when changed windows wait for one.
@@ -1018,8 +1028,7 @@ impl<E: RankingEngine> Core<E> {
                 Ok(s) => s.write_from_fn(|_| wire::RankEntry::default()),
                 Err(e) => {
                     tracing::warn!(error = ?e, "ranking not published");
-                    self.due_windows = [None, None];
-                    self.published = [None, None];
+                    self.drop_due_windows();
                     return None;
                 }
             },
