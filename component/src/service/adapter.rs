@@ -47,6 +47,10 @@ pub struct Rejection {
 pub trait RankingEngine {
     /// Applies one event atomically: on `Err` nothing changed.
     fn apply(&mut self, event: &Event) -> Result<(), Rejection>;
+    /// After an observation event applied: its observation's block (a withdrawn one's as it
+    /// was), the only window where the event may have changed E and P; `None` after a patch
+    /// (it may change them anywhere).
+    fn last_event_block(&self) -> Option<CellWindow>;
     /// score(E)
     fn executed_score(&self) -> f64;
     /// score(P)
@@ -91,6 +95,9 @@ impl RankingEngine for CoverageEngine {
     }
     fn executed_score(&self) -> f64 {
         CoverageEngine::executed_score(self)
+    }
+    fn last_event_block(&self) -> Option<CellWindow> {
+        CoverageEngine::last_event_block(self)
     }
     fn executed_version(&self) -> u64 {
         CoverageEngine::executed_version(self)

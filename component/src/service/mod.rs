@@ -787,29 +787,17 @@ impl<E: RankingEngine> Core<E> {
     }
 
     /// Applies an engine event and notes where E and P may have changed: an observation event
-    /// changes them only inside that observation's block; a patch may change them anywhere.
+    /// changes them only inside that observation's block (the engine says which); a patch may
+    /// change them anywhere.
     fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
-        let id = match event {
-            Event::Add(s) => Some(s.id),
-            Event::Schedule(id)
-            | Event::Unschedule(id)
-            | Event::Commit(id)
-            | Event::Execute(id)
-            | Event::Rescind(id)
-            | Event::Withdraw(id) => Some(*id),
-            Event::TerrainPatch(_) | Event::PriorityPatch(_) => None,
-        };
-        let before = id.and_then(|i| self.engine.block(i));
         let versions = self.versions();
         timed(&mut self.engine_clock, || self.engine.apply(event))?;
-        let window = before.or_else(|| id.and_then(|i| self.engine.block(i)));
-        let window = if id.is_some() { window } else { None };
+        let window = self.engine.last_event_block();
         let after = self.versions();
-        if after[0] != versions[0] {
-            self.dirty[0].add(window);
-        }
-        if after[1] != versions[1] {
-            self.dirty[1].add(window);
+        for i in 0..2 {
+            if after[i] != versions[i] {
+                self.dirty[i].add(window);
+            }
         }
         Ok(())
     }

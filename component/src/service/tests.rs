@@ -25,6 +25,8 @@ struct CellEngine {
     /// how many recomputations changed E, and P
     versions: (u64, u64),
     instruments: Vec<Instrument>,
+    /// the cell of the observation the last event was about
+    last_block: Option<CellWindow>,
 }
 
 impl CellEngine {
@@ -37,6 +39,7 @@ impl CellEngine {
             pending: Grid::filled(g, 0.0),
             obs: BTreeMap::new(),
             versions: (0, 0),
+            last_block: None,
             instruments: ["navcam", "pancam"]
                 .map(|name| Instrument {
                     name: name.to_owned(),
@@ -103,6 +106,19 @@ fn rej(code: u16, field: &'static str) -> Rejection {
 impl RankingEngine for CellEngine {
     fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
         use ObsState::*;
+        self.last_block = None;
+        let id = match event {
+            Event::Add(spec) => Some(spec.id),
+            Event::Schedule(id)
+            | Event::Unschedule(id)
+            | Event::Commit(id)
+            | Event::Execute(id)
+            | Event::Rescind(id)
+            | Event::Withdraw(id) => Some(*id),
+            Event::TerrainPatch(_) | Event::PriorityPatch(_) => None,
+        };
+        // (a withdrawn observation's cell is the one it had)
+        let before = id.and_then(|i| self.block(i));
         let transition = |obs: &mut BTreeMap<ObsId, (ObservationSpec, ObsState)>, id: ObsId, from: &[ObsState], to| {
             let (_, s) = obs.get_mut(&id).ok_or(rej(2, "id"))?;
             if !from.contains(s) {
@@ -138,7 +154,11 @@ impl RankingEngine for CellEngine {
             Event::PriorityPatch(p) => self.priority.write_patch(p).map_err(|_| rej(7, "row0"))?,
         }
         self.recompute();
+        self.last_block = before.or_else(|| id.and_then(|i| self.block(i)));
         Ok(())
+    }
+    fn last_event_block(&self) -> Option<CellWindow> {
+        self.last_block
     }
     fn executed_score(&self) -> f64 {
         self.executed.data().iter().map(|v| f64::from(*v)).sum()

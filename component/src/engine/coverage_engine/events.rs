@@ -143,6 +143,7 @@ impl CoverageEngine {
             self.work.cells += block.len() as u64;
         }
         tracing::trace!(id = spec.id, "observation added");
+        self.last_block = Some(block);
         Ok(())
     }
 
@@ -151,6 +152,7 @@ impl CoverageEngine {
         let from = self.store.hot[s].state;
         let to = t.apply(from).map_err(|()| EventError::InvalidTransition { id, state: from, event: t.name() })?;
         let block = self.store.hot[s].window();
+        self.last_block = Some(block);
         let removal = self.config.shed_mode == ShedMode::RemovalLoss;
         let ahead = std::mem::size_of_val(self.store.arena()) >= self.prefetch_above;
         if ahead && (from, to) == (ObsState::Requested, Some(ObsState::Pending)) {

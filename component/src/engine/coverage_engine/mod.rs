@@ -52,7 +52,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::error::BuildError;
-use super::grid::{Grid, GridGeometry};
+use super::grid::{CellWindow, Grid, GridGeometry};
 use super::instrument::Instrument;
 use super::lifecycle::{ObsState, Transition};
 use super::math::Real;
@@ -167,6 +167,8 @@ pub struct CoverageEngine {
     /// adds per segment of a pipelined batch (`batch::SEGMENT_ADDS`; tests set small ones to
     /// put segment boundaries everywhere)
     segment_adds: usize,
+    /// the block of the observation the last event was about ([`Self::last_event_block`])
+    last_block: Option<CellWindow>,
 }
 
 /// Arena size (bytes of overlay values) from which a schedule first prefetches what it will
@@ -263,6 +265,7 @@ impl CoverageEngine {
             workers: Workers::default(),
             parallel_from: (batch::PARALLEL_OVERLAYS_FROM, rescore::PARALLEL_RESCORE_CELLS),
             segment_adds: batch::SEGMENT_ADDS,
+            last_block: None,
             terrain: Arc::new(terrain),
             priority: Arc::new(priority),
             instruments: instruments.into(),
@@ -297,6 +300,7 @@ impl CoverageEngine {
 
     /// Applies one event. Atomic: on `Err` nothing changed.
     pub fn apply(&mut self, event: &Event) -> Result<(), EventError> {
+        self.last_block = None;
         match event {
             Event::Add(spec) => self.add(spec),
             Event::Schedule(id) => self.transition(*id, Transition::Schedule),
@@ -318,6 +322,13 @@ impl CoverageEngine {
     }
 
     // ----- queries -----
+
+    /// After an observation event applied: the block of that observation (for a withdraw, the
+    /// block it had), the only window where the event may have changed E and P. `None` after a
+    /// patch (which may change them anywhere) or an event that was refused.
+    pub fn last_event_block(&self) -> Option<CellWindow> {
+        self.last_block
+    }
 
     /// The version of E: how many of the engine's writes have changed E (at least one cell's
     /// bits) since it was made. It moves on with every event that changes E and with no other,

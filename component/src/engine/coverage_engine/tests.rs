@@ -78,6 +78,19 @@ fn the_matrix_versions_move_exactly_when_the_matrices_change() {
         assert_eq!(now.0 > last.0, e_changed, "E version after {ev:?}");
         assert_eq!(now.1 > last.1, p_changed, "P version after {ev:?}");
         assert!(now.0 >= last.0 && now.1 >= last.1, "versions never fall");
+        // every cell the event changed lies in the block it reports (none after a patch)
+        let block = e.last_event_block();
+        assert_eq!(block.is_none(), matches!(ev, Event::TerrainPatch(_) | Event::PriorityPatch(_)), "{ev:?}");
+        if let Some(b) = block {
+            let g = *e.geometry();
+            for (before, after) in [(&last_e, e.executed_matrix()), (&last_p, e.pending_matrix())] {
+                for (k, (x, y)) in before.data().iter().zip(after.data()).enumerate() {
+                    let (row, col) = (k / g.cols, k % g.cols);
+                    let inside = (b.row0..b.row0 + b.rows).contains(&row) && (b.col0..b.col0 + b.cols).contains(&col);
+                    assert!(inside || x.to_bits() == y.to_bits(), "{ev:?} changed ({row}, {col}) outside {b:?}");
+                }
+            }
+        }
         moved = (moved.0 + usize::from(e_changed), moved.1 + usize::from(p_changed));
         (last_e, last_p, last) = (e.executed_matrix().clone(), e.pending_matrix().clone(), now);
     }
