@@ -10,7 +10,9 @@
 //! * service: `covrank serve` on that scenario as a child pinned to core 0, the host pinned to
 //!   core 1; the host schedules and unschedules requested observations in turn (cycling through
 //!   them, each event applied by the engine) and waits for its answer, the ranking that reflects
-//!   it and its view of E and P at the ranking's versions (changed windows applied). Modes: spin
+//!   it and its view of E and P at the ranking's versions (the changed windows taken out of
+//!   shared memory; the client writes them into its grids in the host's next wait, while the
+//!   service works, or when the host reads a view: `taken -> grid` below). Modes: spin
 //!   (both sides busy-poll, no notifications; every size), spin-sleep and sleep (the smallest
 //!   site only).
 //!
@@ -30,12 +32,14 @@
 //! (median); the overhead (median over events, µs); its split into the service's time beyond
 //! its engine (validation, journal, coverage windows, filling in the ranking) and the time
 //! outside the service (the transport both ways and the host's own work: taking the ranking,
-//! applying the windows to its view); the floor of the row's blocks (median); overhead / floor,
+//! taking the windows); the floor of the row's blocks (median); overhead / floor,
 //! the median over blocks of (the block's median overhead / its floor block's median) with the
 //! lowest and highest block; and, against the in-process engine, the median over events of
 //! (round trip of event k - in-process time of event k) over the row's floor (both runs apply the
 //! same events in the same order from the same state, but two processes' engines differ by more
-//! than the overhead at many observations).
+//! than the overhead at many observations); last, what the host's read of P right after an
+//! event costs (every 8th event): the client writing the window it took into its grid, which a
+//! host that does not read at once has done in its next wait.
 //!
 //! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
@@ -277,7 +281,7 @@ fn median(d: impl Iterator<Item = i64>) -> f64 {
 
 /// A table row: the round trip's percentiles (µs), then `cells` as they are.
 fn row(name: &str, h: &Histogram<u64>, cells: &[String]) {
-    let mut all = [const { String::new() }; 7];
+    let mut all = [const { String::new() }; 8];
     for (cell, x) in all.iter_mut().zip(cells) {
         cell.clone_from(x);
     }
@@ -311,9 +315,10 @@ fn main() {
         "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | the service's engine, median µs | \
          overhead µs: median of (round trip - the service's engine) | of which in the service beyond its engine | \
          of which outside the service | floor p50 µs (blocks alternated with the row's) | \
-         overhead / floor: median over blocks (min - max) | (round trip - in-process engine) / floor, median |"
+         overhead / floor: median over blocks (min - max) | (round trip - in-process engine) / floor, median | \
+         taken -> grid: the host's read of P right after an event, median µs |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, &[]);
     for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
         for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
@@ -346,6 +351,7 @@ fn main() {
                 let inside = median(trips().map(|t| t.service as i64 - t.engine as i64)) / 1e3;
                 let outside = median(trips().map(|t| t.total as i64 - t.service as i64)) / 1e3;
                 let row_floor = median(run.floor.iter().map(|&x| x as i64)) / 1e3;
+                let view_read = median(trips().filter_map(|t| t.view_read.map(|v| v as i64))) / 1e3;
                 let vs_in_process = median(run.trips.iter().map(|(k, t)| t.total as i64 - engine[*k] as i64)) / 1e3;
                 run.ratios.sort_by(f64::total_cmp);
                 let ratio = format!(
@@ -365,6 +371,7 @@ fn main() {
                         format!("{row_floor:.2}"),
                         ratio,
                         format!("{:.2}", vs_in_process / row_floor),
+                        format!("{view_read:.2}"),
                     ],
                 );
             }

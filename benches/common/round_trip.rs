@@ -54,7 +54,13 @@ pub struct RoundTrip {
     pub service: u64,
     /// [`wire::RankingHeader::engine_ns`]: the engine's part of `service`
     pub engine: u64,
+    /// the host's read of its view of P right after (every [`VIEW_READ_EVERY`]th event):
+    /// writing the window taken into the grid, ns
+    pub view_read: Option<u64>,
 }
+
+/// Every how many events the host reads its view of P right after the round trip.
+pub const VIEW_READ_EVERY: usize = 8;
 
 /// How long a bench host waits for any one answer, ranking or view before it fails.
 const WAIT: Duration = Duration::from_secs(30);
@@ -113,8 +119,21 @@ impl HostLoop {
             client.wait_coverage(&ranking.header, t).expect("coverage");
             let dt = t0.elapsed();
             assert_eq!(answer.code, wire::OK, "{answer:?}");
+            // every 8th event the host reads P at once: the client writes the window it took
+            // into its grid then (otherwise in the host's next wait), timed apart
+            let view_read = self.next.is_multiple_of(VIEW_READ_EVERY).then(|| {
+                let t = Instant::now();
+                let seen = client.coverage_view(wire::Matrix::Pending).map(|v| v.header().version);
+                assert!(seen >= Some(ranking.header.pending_version), "the view is at the ranking's version");
+                t.elapsed().as_nanos() as u64
+            });
             let h = &ranking.header;
-            times.push(RoundTrip { total: dt.as_nanos() as u64, service: h.service_ns, engine: h.engine_ns });
+            times.push(RoundTrip {
+                total: dt.as_nanos() as u64,
+                service: h.service_ns,
+                engine: h.engine_ns,
+                view_read,
+            });
         }
         times
     }

@@ -9,16 +9,85 @@ use super::{Client, ClientError};
 use crate::transport::ipc_err;
 
 /// The host's copy of one coverage matrix.
+///
+/// A changed window taken from a ranking moves the view's header (version, score, last
+/// sequence) at once, and its values are copied out of shared memory into `taken` (one
+/// contiguous copy); they are written into `values` (rows scattered over the grid, the costly
+/// part on a large grid) before anyone reads them ([`Client::coverage_view`] and the calls that
+/// hand out views) or in the host's next wait ([`Client::wait_step`]), while the service works
+/// on the host's next message.
 #[derive(Debug, Default)]
 pub(super) struct MatrixView {
     /// the state of the view (window fields = the whole grid), `None` before the first full grid
     pub(super) header: Option<wire::CoverageHeader>,
     pub(super) values: Vec<f32>,
+    /// windows taken and not yet written into `values`, oldest first
+    taken: Vec<wire::CoverageWindow>,
+    /// their values, one after the other
+    taken_values: Vec<f32>,
 }
+
+/// Values of taken windows a view holds at most before it writes them into its grid.
+const MAX_TAKEN_VALUES: usize = 1 << 20;
 
 impl MatrixView {
     pub(super) fn version(&self, epoch: u64) -> Option<u64> {
         self.header.filter(|h| h.epoch == epoch).map(|h| h.version)
+    }
+
+    /// Replaces the view by a full grid (newer than every window taken).
+    fn replace(&mut self, header: wire::CoverageHeader, values: &[f32]) {
+        self.taken.clear();
+        self.taken_values.clear();
+        self.values.clear();
+        self.values.extend_from_slice(values);
+        self.header = Some(header);
+    }
+
+    /// Takes a changed window that applies to the view's version: the view moves to the
+    /// window's version now, its values are written into the grid later ([`Self::write_taken`]).
+    fn take(&mut self, w: &wire::CoverageWindow, last_sequence: u64, values: &[f32]) {
+        let Some(state) = self.header.as_mut() else { return };
+        let (rows, cols) = (state.rows as usize, state.cols as usize);
+        let (r0, c0, wr, wc) = (w.row0 as usize, w.col0 as usize, w.rows as usize, w.cols as usize);
+        if self.values.len() != rows * cols || r0 + wr > rows || c0 + wc > cols || values.len() != wr * wc {
+            return;
+        }
+        state.version = w.version;
+        state.score = w.score;
+        state.last_sequence = last_sequence;
+        if self.taken_values.len() + values.len() > MAX_TAKEN_VALUES {
+            self.write_taken();
+        }
+        self.taken.push(*w);
+        self.taken_values.extend_from_slice(values);
+    }
+
+    /// Writes the windows taken into the grid, oldest first.
+    pub(super) fn write_taken(&mut self) {
+        let cols = self.header.map_or(0, |h| h.cols as usize);
+        let mut offset = 0;
+        for w in &self.taken {
+            let (r0, c0, wr, wc) = (w.row0 as usize, w.col0 as usize, w.rows as usize, w.cols as usize);
+            let Some(window) = self.taken_values.get(offset..offset + wr * wc) else { break };
+            offset += wr * wc;
+            if wc == 0 {
+                continue;
+            }
+            for (r, src) in window.chunks_exact(wc).enumerate() {
+                let start = (r0 + r) * cols + c0;
+                if let Some(dst) = self.values.get_mut(start..start + wc) {
+                    dst.copy_from_slice(src);
+                }
+            }
+        }
+        self.taken.clear();
+        self.taken_values.clear();
+    }
+
+    /// Has the view windows taken that are not in its grid yet?
+    pub(super) fn has_taken(&self) -> bool {
+        !self.taken.is_empty()
     }
 }
 
@@ -55,9 +124,7 @@ impl Client {
                     && h.window().cells() == sample.payload().len()
                     && view.version(self.epoch).is_none_or(|v| h.version >= v)
                 {
-                    view.values.clear();
-                    view.values.extend_from_slice(sample.payload());
-                    view.header = Some(h);
+                    view.replace(h, sample.payload());
                 }
             }
         }
@@ -83,7 +150,7 @@ impl Client {
             }
             let last_sequence = ranking.last_sequence;
             match self.views[i].version(self.epoch) {
-                Some(v) if v == window.base_version => apply_window(&mut self.views[i], &window, last_sequence, values),
+                Some(v) if v == window.base_version => self.views[i].take(&window, last_sequence, values),
                 Some(v) if v >= window.version => {}
                 _ => {
                     if self.held.len() == MAX_HELD_WINDOWS {
@@ -109,7 +176,7 @@ impl Client {
                 break;
             };
             let h = self.held.swap_remove(k);
-            apply_window(&mut self.views[h.matrix], &h.window, h.last_sequence, &h.values);
+            self.views[h.matrix].take(&h.window, h.last_sequence, &h.values);
         }
         let views = &self.views;
         let epoch = self.epoch;
@@ -138,11 +205,23 @@ impl Client {
     /// The host's current view of `matrix` (E or P) without receiving anything first (`None`
     /// before the first full grid of this epoch); [`Client::executed_coverage`] and
     /// [`Client::pending_coverage`] receive first.
-    pub fn coverage_view(&self, matrix: wire::Matrix) -> Option<CoverageView<'_>> {
+    pub fn coverage_view(&mut self, matrix: wire::Matrix) -> Option<CoverageView<'_>> {
         self.view_of(usize::from(matrix == wire::Matrix::Pending))
     }
 
-    fn view_of(&self, i: usize) -> Option<CoverageView<'_>> {
+    /// Writes the changed windows taken into the views' grids (a waiting host does it while the
+    /// service works on its message).
+    pub(super) fn write_taken_windows(&mut self) {
+        for view in &mut self.views {
+            if view.has_taken() {
+                view.write_taken();
+            }
+        }
+    }
+
+    fn view_of(&mut self, i: usize) -> Option<CoverageView<'_>> {
+        let view = &mut self.views[i];
+        view.write_taken();
         let view = &self.views[i];
         view.header
             .as_ref()
@@ -181,26 +260,6 @@ impl Client {
     }
 }
 
-/// Writes a changed window into a view and moves it to the window's version (the ranking that
-/// carried it reflects messages up to `last_sequence`).
-fn apply_window(view: &mut MatrixView, w: &wire::CoverageWindow, last_sequence: u64, values: &[f32]) {
-    let Some(state) = view.header.as_mut() else { return };
-    let (rows, cols) = (state.rows as usize, state.cols as usize);
-    let (r0, c0, wr, wc) = (w.row0 as usize, w.col0 as usize, w.rows as usize, w.cols as usize);
-    if view.values.len() != rows * cols || r0 + wr > rows || c0 + wc > cols || values.len() != wr * wc {
-        return;
-    }
-    if wc > 0 {
-        for (r, src) in values.chunks_exact(wc).enumerate() {
-            let start = (r0 + r) * cols + c0;
-            view.values[start..start + wc].copy_from_slice(src);
-        }
-    }
-    state.version = w.version;
-    state.score = w.score;
-    state.last_sequence = last_sequence;
-}
-
 /// A read-only view of the host's copy of a coverage matrix.
 #[derive(Debug, Clone, Copy)]
 pub struct CoverageView<'a> {
@@ -216,5 +275,65 @@ impl CoverageView<'_> {
     /// Row-major values of the working grid.
     pub fn values(&self) -> &[f32] {
         self.values
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(rows: u32, cols: u32) -> MatrixView {
+        let header =
+            wire::CoverageHeader { rows, cols, win_rows: rows, win_cols: cols, version: 1, ..Default::default() };
+        let mut v = MatrixView::default();
+        v.replace(header, &vec![0.0; (rows * cols) as usize]);
+        v
+    }
+
+    fn window(base: u64, row0: u32, col0: u32, rows: u32, cols: u32) -> wire::CoverageWindow {
+        wire::CoverageWindow {
+            base_version: base,
+            version: base + 1,
+            score: base as f64,
+            row0,
+            col0,
+            rows,
+            cols,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn taken_windows_move_the_version_at_once_and_reach_the_grid_in_their_order() {
+        let mut v = view(4, 5);
+        v.take(&window(1, 0, 0, 2, 3), 7, &[1.0; 6]);
+        // the second overlaps the first: written after it
+        v.take(&window(2, 1, 1, 2, 2), 8, &[2.0; 4]);
+        let h = v.header.expect("a view");
+        assert_eq!((h.version, h.score, h.last_sequence), (3, 2.0, 8));
+        assert!(v.has_taken());
+        v.write_taken();
+        assert!(!v.has_taken());
+        #[rustfmt::skip]
+        let expected = [
+            1.0, 1.0, 1.0, 0.0, 0.0,
+            1.0, 2.0, 2.0, 0.0, 0.0,
+            0.0, 2.0, 2.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0,
+        ];
+        assert_eq!(v.values, expected);
+    }
+
+    #[test]
+    fn a_window_outside_the_grid_is_not_taken_and_a_full_grid_drops_what_was_taken() {
+        let mut v = view(4, 5);
+        v.take(&window(1, 3, 3, 2, 2), 7, &[1.0; 4]);
+        assert_eq!(v.header.expect("a view").version, 1, "not taken");
+        v.take(&window(1, 0, 0, 1, 1), 7, &[1.0]);
+        let full = wire::CoverageHeader { rows: 4, cols: 5, version: 9, ..Default::default() };
+        v.replace(full, &[3.0; 20]);
+        assert!(!v.has_taken());
+        v.write_taken();
+        assert_eq!(v.values, [3.0; 20]);
     }
 }

@@ -152,6 +152,8 @@ impl Client {
     /// is read every [`SPIN_CLOCK_ROUNDS`] rounds, so a spinning round costs the pump's polls
     /// and little more).
     pub(super) fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
+        // (nothing to take yet: the windows taken go into the views' grids now)
+        self.write_taken_windows();
         if self.config.wait == WaitMode::Spin {
             self.spins = self.spins.wrapping_add(1);
             if !self.spins.is_multiple_of(SPIN_CLOCK_ROUNDS) {
