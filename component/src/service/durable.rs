@@ -213,7 +213,7 @@ impl<E: RankingEngine> Core<E> {
         match &entry {
             Entry::Applied { sequence, event } => {
                 match event.event().map(|e| self.apply(&e)) {
-                    Some(Ok(())) => self.refresh_suggestions(),
+                    Some(Ok(())) => {} // (the suggestions are drawn by the apply, as live)
                     other => tracing::error!(sequence, ?other, "a journaled event does not apply again"),
                 }
                 (self.next_expected, self.last_sequence) = (Some(sequence + 1), *sequence);

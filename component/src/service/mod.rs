@@ -757,7 +757,6 @@ impl<E: RankingEngine> Core<E> {
         let mut timing = None;
         match result {
             Ok(Some(_)) => {
-                self.refresh_suggestions();
                 ranking = if self.rebuild_due() {
                     let header = self.fill_ranking(false);
                     DueRanking::Filled(Box::new((header, self.scratch.clone())))
@@ -786,12 +785,16 @@ impl<E: RankingEngine> Core<E> {
         Ok(Some(event))
     }
 
-    /// Applies an engine event and notes where E and P may have changed: an observation event
-    /// changes them only inside that observation's block (the engine says which); a patch may
-    /// change them anywhere.
+    /// Applies an engine event, draws the seeded suggestions after it, and notes where E and P
+    /// may have changed: an observation event changes them only inside that observation's block
+    /// (the engine says which); a patch may change them anywhere.
     fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
         let versions = self.versions();
-        timed(&mut self.engine_clock, || self.engine.apply(event))?;
+        let engine = &mut self.engine;
+        self.suggestion = timed(&mut self.engine_clock, || {
+            engine.apply(event)?;
+            Ok::<_, Rejection>((engine.suggest_add(), engine.suggest_shed()))
+        })?;
         let window = self.engine.last_event_block();
         let after = self.versions();
         for i in 0..2 {
