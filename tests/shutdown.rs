@@ -1,5 +1,5 @@
-//! `covrank serve` stops promptly and cleanly on SIGTERM (idle, under a flood of events, in spin
-//! mode), leaving nothing of its prefix in /dev/shm; a second service on a served prefix is
+//! `covrank serve` stops promptly and cleanly on SIGTERM (idle, during start-up, under a flood of
+//! events, in spin mode), leaving nothing of its prefix in /dev/shm; a second service on a served prefix is
 //! refused with a message naming the cause. The exit times are measured and printed; the test
 //! only bounds them generously (a hang, not a performance figure).
 
@@ -89,6 +89,23 @@ fn sigterm_stops_an_idle_service_promptly() {
         drop(connect(&prefix)); // up and serving
         std::thread::sleep(Duration::from_millis(200));
         check_stop(&format!("idle, {mode} mode"), &prefix, &mut child);
+    }
+}
+
+#[test]
+fn sigterm_during_start_up_stops_cleanly() {
+    // the termination handler is in place before the instance's first file exists: a SIGTERM
+    // as soon as it appears (the service still creating its streams, publishing its first
+    // ranking) stops it with success and nothing left behind, never the default kill
+    for round in 0..5 {
+        let prefix = common::unique_prefix(&format!("term-start-{round}"));
+        let mut child = serve(&prefix, "sleep");
+        let start = Instant::now();
+        while common::shm_files(&prefix).is_empty() {
+            assert!(start.elapsed() < Duration::from_secs(60), "the instance never appeared");
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        check_stop(&format!("during start-up, round {round}"), &prefix, &mut child);
     }
 }
 

@@ -400,6 +400,13 @@ impl<E: RankingEngine> CoverageService<E> {
     fn start(engine: E, config: ServiceConfig, durable: Option<Durable<E>>) -> Result<Self, ServiceError> {
         limits::check_top_k(config.top_k, config.window_cells, config.max_monitors).map_err(ServiceError::Limit)?;
         let names = ServiceNames::new(&config.instance).map_err(TransportError::from)?;
+        if config.handle_signals {
+            // iceoryx2 installs its SIGINT/SIGTERM handler at the first look for a termination
+            // request: look before anything of the instance exists, so that a request during
+            // start-up (a host may already hold the first ranking) stops the loop cleanly
+            // instead of killing the process and leaving its files behind
+            let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+        }
         let node = transport::node(&names, "covrank-service", config.handle_signals)?;
         let services = Services::new(&node, &names, Side::Service { max_monitors: config.max_monitors })?;
         let cells = engine.geometry().len();
