@@ -372,6 +372,12 @@ fn timed<R>(clock: &mut u64, f: impl FnOnce() -> R) -> R {
     r
 }
 
+/// The seeded suggestions to add and to shed, drawn once per applied message (and after a
+/// restore or rebuild), so they depend only on the event sequence.
+fn draw_suggestions<E: RankingEngine>(engine: &mut E) -> (Option<ObsId>, Option<ObsId>) {
+    (engine.suggest_add(), engine.suggest_shed())
+}
+
 fn c32(n: usize) -> u32 {
     u32::try_from(n).unwrap_or(u32::MAX)
 }
@@ -800,7 +806,7 @@ impl<E: RankingEngine> Core<E> {
         let engine = &mut self.engine;
         self.suggestion = timed(&mut self.engine_clock, || {
             engine.apply(event)?;
-            Ok::<_, Rejection>((engine.suggest_add(), engine.suggest_shed()))
+            Ok::<_, Rejection>(draw_suggestions(engine))
         })?;
         let window = self.engine.last_event_block();
         let after = self.versions();
@@ -813,7 +819,8 @@ impl<E: RankingEngine> Core<E> {
     }
 
     fn refresh_suggestions(&mut self) {
-        self.suggestion = timed(&mut self.engine_clock, || (self.engine.suggest_add(), self.engine.suggest_shed()));
+        let engine = &mut self.engine;
+        self.suggestion = timed(&mut self.engine_clock, || draw_suggestions(engine));
     }
 
     /// Sends an answer now (after the one held back, so answers keep their order).
