@@ -321,6 +321,9 @@ struct Core<E> {
     suggestion: (Option<ObsId>, Option<ObsId>),
     /// counts host messages handled (for tests and logs)
     handled: u64,
+    /// a round of the event loop found nothing since the last batch: the host waits for each
+    /// answer, and the next batch ends after its first message (see [`Core::drain`])
+    idle_since_batch: bool,
     /// added to the engine's versions when published (they keep increasing across rebuilds)
     version_offset: [u64; 2],
     limits: Limits,
@@ -444,6 +447,7 @@ impl<E: RankingEngine> CoverageService<E> {
             spares: Spares::new(ranking_slice_limit(top_k, config.window_cells)),
             suggestion: (None, None),
             handled: 0,
+            idle_since_batch: false,
             version_offset: [0, 0],
             limits: Limits::new(config.max_observations, config.max_state_bytes, &engine),
             durable,
@@ -654,8 +658,16 @@ impl<E: RankingEngine> Core<E> {
 
     /// Handles the messages available (up to [`DRAIN_LIMIT`]), the controller's in its sequence
     /// order. Returns how many. (Kept out of line: profiles count a batch's work under its name.)
+    ///
+    /// A batch looks for more messages after each one it handled only when messages queue up:
+    /// when this round of the event loop came right after the last batch, with no empty round
+    /// between them (a host sending ahead of its answers, or a sleeping loop woken). A host that
+    /// waits for each answer leaves empty rounds between its messages: its message is answered
+    /// without one more look at an empty stream, and a host that then starts sending ahead has
+    /// its messages batched from the next round on.
     #[inline(never)]
     fn drain(&mut self) -> usize {
+        let queued = !self.idle_since_batch;
         let mut n = 0;
         loop {
             let first_look = n == 0;
@@ -693,12 +705,16 @@ impl<E: RankingEngine> Core<E> {
             if n >= DRAIN_LIMIT {
                 break; // back to the loop (signals, ticks) before the rest
             }
+            if !queued {
+                break; // (the next message comes after this one's answer)
+            }
         }
         if n > 0 {
             self.end_batch();
             self.notify();
             self.spares.refill(&self.ports);
         }
+        self.idle_since_batch = n == 0;
         n
     }
 

@@ -3,11 +3,13 @@
 //! next batch's ranking (ranked entries and the changed windows' values) is written into it when
 //! it fits, so the loan (the publisher reclaiming the chunks hosts returned) and the first touch
 //! of the chunk happen between batches instead of between an event and its answer. The spare is
-//! the power of two at or above the longest of the recent rankings (this round of
-//! [`HIGH_WATER_ROUNDS`] and the one before; within the publisher's slice limit): windows of
-//! changing size, an observation's block clipped at the grid's edge or not, still fit, and the
-//! slice a host gets may end in unused elements. A ranking that does not fit is loaned when
-//! needed.
+//! as long as the longest of the recent rankings (this round of [`HIGH_WATER_ROUNDS`] and the
+//! one before), rounded up to [`SPARE_STEP`] elements, within the publisher's slice limit:
+//! windows of changing size, an observation's block clipped at the grid's edge or not, still fit,
+//! and the slice a host gets may end in unused elements. No longer than that: writing the spare
+//! moves each of its cache lines from the host's core (which read the chunk last) to the
+//! service's, and the host's next message waits while it does. A ranking that does not fit is
+//! loaned when needed.
 
 use covrank_ipc_types as wire;
 
@@ -15,6 +17,8 @@ use super::{Ports, RankingSample};
 
 /// Rankings per round of the spare's high-water mark.
 const HIGH_WATER_ROUNDS: u32 = 64;
+/// The spare's length is a multiple of this many elements (8 x 24 B: three cache lines).
+const SPARE_STEP: usize = 8;
 
 /// The ranking sample loaned ahead and the length to loan next.
 pub(super) struct Spares {
@@ -78,10 +82,10 @@ impl Spares {
     }
 }
 
-/// The spare's length for a ranking of `len` elements: the power of two at or above it, within
-/// `max_len` (and never below `len`).
+/// The spare's length for a ranking of `len` elements: `len` rounded up to [`SPARE_STEP`], within
+/// `max_len` (never below `len`).
 fn spare_len(len: usize, max_len: usize) -> usize {
-    len.checked_next_power_of_two().unwrap_or(len).min(max_len).max(len)
+    len.max(1).checked_next_multiple_of(SPARE_STEP).unwrap_or(len).min(max_len).max(len)
 }
 
 #[cfg(test)]
@@ -108,9 +112,10 @@ mod tests {
     #[test]
     fn a_spare_fits_the_ranking_and_stays_within_the_limit() {
         assert_eq!(spare_len(64, 1000), 64);
-        assert_eq!(spare_len(65, 1000), 128);
-        assert_eq!(spare_len(600, 1000), 1000);
+        assert_eq!(spare_len(65, 1000), 72);
+        assert_eq!(spare_len(293, 1000), 296);
+        assert_eq!(spare_len(998, 1000), 1000);
         assert_eq!(spare_len(1500, 1000), 1500);
-        assert_eq!(spare_len(0, 1000), 1);
+        assert_eq!(spare_len(0, 1000), 8);
     }
 }
