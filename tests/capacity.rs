@@ -152,7 +152,7 @@ fn top_k_above_its_cap_is_one_clear_error_naming_the_cap_and_the_memory() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1), "{stderr}");
         assert_eq!(stderr.matches("--top-k 1000000 is above the cap of 10000").count(), 1, "{stderr}");
-        assert!(stderr.contains("1116 MB of /dev/shm"), "{stderr}");
+        assert!(stderr.contains("1310 MB of /dev/shm"), "{stderr}");
         assert!(common::shm_files(&prefix).is_empty(), "nothing created in /dev/shm");
     }
     let out = common::covrank(&["serve", "--help"]);

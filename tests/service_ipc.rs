@@ -697,7 +697,8 @@ fn a_host_attaches_from_the_c_header_alone() {
     let to_host_overflow = num("SERVICE_STREAMS_SAFE_OVERFLOW") == 1;
     let nodes = num("SERVICE_NODES") + slots + monitors;
     macro_rules! open {
-        ($stream:literal, $p:ty, $h:ty, $buffer:literal, $history:expr, $to_service:expr) => {{
+        ($stream:literal, $p:ty, $h:ty, $buffer:literal, $history:expr, $to_service:expr) => {{ open!($stream, $p, $h, $buffer, $history, $to_service, borrowed) }};
+        ($stream:literal, $p:ty, $h:ty, $buffer:literal, $history:expr, $to_service:expr, $borrowed:expr) => {{
             let (publishers, subscribers, overflow) =
                 if $to_service { (slots, 1, to_service_overflow) } else { (1, slots + monitors, to_host_overflow) };
             node.service_builder(&name($stream))
@@ -708,7 +709,7 @@ fn a_host_attaches_from_the_c_header_alone() {
                 .max_nodes(nodes)
                 .history_size($history)
                 .subscriber_max_buffer_size(num($buffer))
-                .subscriber_max_borrowed_samples(borrowed)
+                .subscriber_max_borrowed_samples($borrowed)
                 .enable_safe_overflow(overflow)
                 .open()
                 .unwrap_or_else(|e| panic!("{}: {e:?}", $stream))
@@ -732,7 +733,8 @@ fn a_host_attaches_from_the_c_header_alone() {
         wire::RankingHeader,
         "RANKING_BUFFER",
         num("RANKING_HISTORY"),
-        false
+        false,
+        num("RANKING_BORROWED_SAMPLES")
     );
     let _e = open!("SERVICE_EXECUTED", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);
     let _p = open!("SERVICE_PENDING", [f32], wire::CoverageHeader, "KEYFRAME_BUFFER", history, false);

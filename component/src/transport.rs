@@ -271,14 +271,15 @@ struct StreamQos {
     to_service: bool,
     history: usize,
     buffer: usize,
+    borrowed: usize,
 }
 
 const fn to_service(buffer: usize) -> StreamQos {
-    StreamQos { to_service: true, history: 0, buffer }
+    StreamQos { to_service: true, history: 0, buffer, borrowed: wire::MAX_BORROWED_SAMPLES }
 }
 
 const fn to_hosts(buffer: usize, history: usize) -> StreamQos {
-    StreamQos { to_service: false, history, buffer }
+    StreamQos { to_service: false, history, buffer, borrowed: wire::MAX_BORROWED_SAMPLES }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
@@ -303,7 +304,7 @@ macro_rules! pubsub {
                     .max_nodes(wire::max_nodes(max_monitors))
                     .history_size(qos.history)
                     .subscriber_max_buffer_size(qos.buffer)
-                    .subscriber_max_borrowed_samples(wire::MAX_BORROWED_SAMPLES)
+                    .subscriber_max_borrowed_samples(qos.borrowed)
                     .enable_safe_overflow(!qos.to_service)
                     .open_or_create()
                     .map_err(|e| match e {
@@ -451,7 +452,10 @@ impl Services {
                 &n.rankings,
                 [wire::RankEntry],
                 wire::RankingHeader,
-                to_hosts(wire::RANKING_BUFFER, wire::RANKING_HISTORY),
+                StreamQos {
+                    borrowed: wire::RANKING_BORROWED_SAMPLES,
+                    ..to_hosts(wire::RANKING_BUFFER, wire::RANKING_HISTORY)
+                },
                 side,
                 "rankings service"
             )?,

@@ -378,8 +378,13 @@
 // gets a ranking by asking: a controlling host by its claim, a monitor by [`WAKE_RESEND`].
 #define COVRANK_RANKING_HISTORY 0
 
-// Borrowed samples per subscriber (every stream).
+// Borrowed samples per subscriber (every stream but `rankings`).
 #define COVRANK_MAX_BORROWED_SAMPLES 1
+
+// Borrowed samples per subscriber of `rankings`: a host may keep the latest ranking's sample
+// while it receives the next (the covrank client writes the windows' values into its grids
+// straight from shared memory after it has handed out the ranking).
+#define COVRANK_RANKING_BORROWED_SAMPLES 2
 
 // Publishers of each host -> service stream, and the subscribers of each service -> host stream
 // reserved for hosts that may take control: the controller plus one claiming or replacing it.

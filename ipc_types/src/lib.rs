@@ -18,7 +18,8 @@
 //! named `covrank/P/<stream>` ([`SERVICE_ROOT`] `/` `P` `/` one of the `SERVICE_*` suffixes).
 //! The service creates every service with the QoS below; hosts *open* them (they need not, and
 //! should not, create them) and must stay within the limits: at most
-//! [`MAX_BORROWED_SAMPLES`] borrowed sample per subscriber, publishers with
+//! [`MAX_BORROWED_SAMPLES`] borrowed sample per subscriber ([`RANKING_BORROWED_SAMPLES`] on
+//! `rankings`), publishers with
 //! `BackpressureStrategy::DiscardData` (a full service buffer makes `send` deliver to 0
 //! subscribers: the message was not delivered, never a blocked host).
 //!

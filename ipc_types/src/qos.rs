@@ -31,8 +31,12 @@ pub const STREAM_HISTORY: usize = 1;
 /// History of `rankings`: none (a history sample makes every send dearer). A host that attaches
 /// gets a ranking by asking: a controlling host by its claim, a monitor by [`WAKE_RESEND`].
 pub const RANKING_HISTORY: usize = 0;
-/// Borrowed samples per subscriber (every stream).
+/// Borrowed samples per subscriber (every stream but `rankings`).
 pub const MAX_BORROWED_SAMPLES: usize = 1;
+/// Borrowed samples per subscriber of `rankings`: a host may keep the latest ranking's sample
+/// while it receives the next (the covrank client writes the windows' values into its grids
+/// straight from shared memory after it has handed out the ranking).
+pub const RANKING_BORROWED_SAMPLES: usize = 2;
 /// Publishers of each host -> service stream, and the subscribers of each service -> host stream
 /// reserved for hosts that may take control: the controller plus one claiming or replacing it.
 pub const HOST_SLOTS: usize = 2;

@@ -4,6 +4,8 @@
 use std::time::{Duration, Instant};
 
 use covrank_ipc_types as wire;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
 
 use super::{Client, ClientError};
 use crate::transport::ipc_err;
@@ -11,11 +13,13 @@ use crate::transport::ipc_err;
 /// The host's copy of one coverage matrix.
 ///
 /// A changed window taken from a ranking moves the view's header (version, score, last
-/// sequence) at once, and its values are copied out of shared memory into `taken` (one
-/// contiguous copy); they are written into `values` (rows scattered over the grid, the costly
-/// part on a large grid) before anyone reads them ([`Client::coverage_view`] and the calls that
-/// hand out views) or in the host's next wait ([`Client::wait_step`]), while the service works
-/// on the host's next message.
+/// sequence) at once; its values stay in the ranking's sample, which the client keeps
+/// ([`KeptRanking`]), and are written into `values` straight from shared memory before anyone
+/// reads them ([`Client::coverage_view`] and the calls that hand out views) or in the host's next
+/// wait ([`Client::wait_step`]), while the service works on the host's next message. A window
+/// that waited for its base ([`HeldWindow`]) was copied out already: it is taken into `taken`
+/// (values one after the other) and written the same way; those of `taken` are older than the
+/// kept sample's (the kept windows are written before a held one is taken).
 #[derive(Debug, Default)]
 pub(super) struct MatrixView {
     /// the state of the view (window fields = the whole grid), `None` before the first full grid
@@ -44,18 +48,28 @@ impl MatrixView {
         self.header = Some(header);
     }
 
-    /// Takes a changed window that applies to the view's version: the view moves to the
-    /// window's version now, its values are written into the grid later ([`Self::write_taken`]).
-    fn take(&mut self, w: &wire::CoverageWindow, last_sequence: u64, values: &[f32]) {
-        let Some(state) = self.header.as_mut() else { return };
+    /// Moves the view to a changed window that applies to its version (the caller writes the
+    /// values into the grid later): false when the window does not fit the grid or `values`.
+    fn accept(&mut self, w: &wire::CoverageWindow, last_sequence: u64, values: usize) -> bool {
+        let Some(state) = self.header.as_mut() else { return false };
         let (rows, cols) = (state.rows as usize, state.cols as usize);
         let (r0, c0, wr, wc) = (w.row0 as usize, w.col0 as usize, w.rows as usize, w.cols as usize);
-        if self.values.len() != rows * cols || r0 + wr > rows || c0 + wc > cols || values.len() != wr * wc {
-            return;
+        if self.values.len() != rows * cols || r0 + wr > rows || c0 + wc > cols || values != wr * wc {
+            return false;
         }
         state.version = w.version;
         state.score = w.score;
         state.last_sequence = last_sequence;
+        true
+    }
+
+    /// Takes a changed window that applies to the view's version: the view moves to the
+    /// window's version now, its values (copied into `taken`) are written into the grid later
+    /// ([`Self::write_taken`]).
+    fn take(&mut self, w: &wire::CoverageWindow, last_sequence: u64, values: &[f32]) {
+        if !self.accept(w, last_sequence, values.len()) {
+            return;
+        }
         if self.taken_values.len() + values.len() > MAX_TAKEN_VALUES {
             self.write_taken();
         }
@@ -63,25 +77,36 @@ impl MatrixView {
         self.taken_values.extend_from_slice(values);
     }
 
-    /// Writes the windows taken into the grid, oldest first.
-    pub(super) fn write_taken(&mut self) {
+    /// Writes a window's values (row-major, `w.rows` x `w.cols`) into the grid.
+    fn write_window(&mut self, w: &wire::CoverageWindow, values: &[f32]) {
         let cols = self.header.map_or(0, |h| h.cols as usize);
-        let mut offset = 0;
-        for w in &self.taken {
-            let (r0, c0, wr, wc) = (w.row0 as usize, w.col0 as usize, w.rows as usize, w.cols as usize);
-            let Some(window) = self.taken_values.get(offset..offset + wr * wc) else { break };
-            offset += wr * wc;
-            if wc == 0 {
-                continue;
-            }
-            for (r, src) in window.chunks_exact(wc).enumerate() {
-                let start = (r0 + r) * cols + c0;
-                if let Some(dst) = self.values.get_mut(start..start + wc) {
-                    dst.copy_from_slice(src);
-                }
+        let (r0, c0, wc) = (w.row0 as usize, w.col0 as usize, w.cols as usize);
+        if wc == 0 {
+            return;
+        }
+        for (r, src) in values.chunks_exact(wc).enumerate() {
+            let start = (r0 + r) * cols + c0;
+            if let Some(dst) = self.values.get_mut(start..start + wc) {
+                dst.copy_from_slice(src);
             }
         }
+    }
+
+    /// Writes the windows taken into the grid, oldest first.
+    pub(super) fn write_taken(&mut self) {
+        let taken = core::mem::take(&mut self.taken);
+        let values = core::mem::take(&mut self.taken_values);
+        let mut offset = 0;
+        for w in &taken {
+            let n = w.rows as usize * w.cols as usize;
+            let Some(window) = values.get(offset..offset + n) else { break };
+            offset += n;
+            self.write_window(w, window);
+        }
+        // (the buffers are kept for the next windows)
+        self.taken = taken;
         self.taken.clear();
+        self.taken_values = values;
         self.taken_values.clear();
     }
 
@@ -93,6 +118,17 @@ impl MatrixView {
 
 /// Windows held while the view waits for the one before them (or a full grid).
 pub(super) const MAX_HELD_WINDOWS: usize = 64;
+
+/// A ranking as it arrives on `rankings`.
+pub(super) type RankingSample = Sample<ipc::Service, [wire::RankEntry], wire::RankingHeader>;
+
+/// The latest ranking's sample, kept (a borrowed sample, [`wire::RANKING_BORROWED_SAMPLES`])
+/// while the views' grids wait for the values of the windows it carries.
+pub(super) struct KeptRanking {
+    sample: RankingSample,
+    /// per view (E, P): the window the view was moved to, whose values are in the sample
+    windows: [Option<wire::CoverageWindow>; 2],
+}
 
 /// A changed window a ranking carried, held until the view reaches its base version.
 #[derive(Debug)]
@@ -107,7 +143,7 @@ pub(super) struct HeldWindow {
 
 impl Client {
     /// Takes the full grids that arrived (before the rankings: a ranking's windows may build on
-    /// them).
+    /// them). A full grid replaces a view with everything taken into it.
     pub(super) fn pump_keyframes(&mut self) -> Result<(), ClientError> {
         for i in 0..2 {
             loop {
@@ -125,6 +161,9 @@ impl Client {
                     && view.version(self.epoch).is_none_or(|v| h.version >= v)
                 {
                     view.replace(h, sample.payload());
+                    if let Some(kept) = self.kept.as_mut() {
+                        kept.windows[i] = None;
+                    }
                 }
             }
         }
@@ -132,25 +171,36 @@ impl Client {
     }
 
     /// Applies the changed windows a ranking carries (of the current epoch; the ranking's epoch
-    /// was noted), or holds those whose base the view has not reached.
-    pub(super) fn take_windows(&mut self, ranking: &wire::RankingHeader, slice: &[wire::RankEntry]) {
-        if ranking.epoch != self.epoch {
-            return;
+    /// was noted): the views move to them now and the sample is kept for their values; those
+    /// whose base a view has not reached (after a look at the full grids, when this pump has not
+    /// looked yet) are copied and held.
+    pub(super) fn take_windows(&mut self, sample: RankingSample) -> Result<(), ClientError> {
+        let ranking = *sample.user_header();
+        if ranking.epoch != self.epoch
+            || ranking.flags & (wire::RANKING_FLAG_WINDOW_EXECUTED | wire::RANKING_FLAG_WINDOW_PENDING) == 0
+        {
+            return Ok(());
         }
+        // the windows kept before are older: into the grids before the sample goes
+        self.write_taken_windows();
+        let slice = sample.payload();
+        let mut kept = [None, None];
         for (i, matrix) in [wire::Matrix::Executed, wire::Matrix::Pending].into_iter().enumerate() {
-            let (Some(&window), Some(values)) = (ranking.window(matrix), wire::window_values(ranking, slice, matrix))
+            let (Some(&window), Some(values)) = (ranking.window(matrix), wire::window_values(&ranking, slice, matrix))
             else {
                 continue;
             };
-            let (rows, cols) = (self.descriptor.rows, self.descriptor.cols);
-            if u64::from(window.row0) + u64::from(window.rows) > u64::from(rows)
-                || u64::from(window.col0) + u64::from(window.cols) > u64::from(cols)
-            {
-                continue;
-            }
             let last_sequence = ranking.last_sequence;
+            if !self.keyframes_pumped && self.views[i].version(self.epoch) != Some(window.base_version) {
+                self.keyframes_pumped = true;
+                self.pump_keyframes()?;
+            }
             match self.views[i].version(self.epoch) {
-                Some(v) if v == window.base_version => self.views[i].take(&window, last_sequence, values),
+                Some(v) if v == window.base_version => {
+                    if self.views[i].accept(&window, last_sequence, values.len()) {
+                        kept[i] = Some(window);
+                    }
+                }
                 Some(v) if v >= window.version => {}
                 _ => {
                     if self.held.len() == MAX_HELD_WINDOWS {
@@ -160,6 +210,10 @@ impl Client {
                 }
             }
         }
+        if kept.iter().any(Option::is_some) {
+            self.kept = Some(KeptRanking { sample, windows: kept });
+        }
+        Ok(())
     }
 
     /// Applies the held windows whose base the views reached (after the full grids and rankings
@@ -176,6 +230,8 @@ impl Client {
                 break;
             };
             let h = self.held.swap_remove(k);
+            // (after the kept sample's windows, which are older)
+            self.write_kept();
             self.views[h.matrix].take(&h.window, h.last_sequence, &h.values);
         }
         let views = &self.views;
@@ -209,19 +265,37 @@ impl Client {
         self.view_of(usize::from(matrix == wire::Matrix::Pending))
     }
 
-    /// Writes the changed windows taken into the views' grids (a waiting host does it while the
-    /// service works on its message).
+    /// Writes the changed windows taken into the views' grids, each view's in their order (a
+    /// waiting host does it while the service works on its message): the copied ones, then the
+    /// kept sample's (and lets the sample go).
     pub(super) fn write_taken_windows(&mut self) {
         for view in &mut self.views {
             if view.has_taken() {
                 view.write_taken();
             }
         }
+        self.write_kept();
+    }
+
+    /// Writes the kept sample's windows into the views' grids and lets the sample go (the
+    /// views' copied windows are older, or written already).
+    fn write_kept(&mut self) {
+        let Some(kept) = self.kept.take() else { return };
+        let header = kept.sample.user_header();
+        for (i, matrix) in [wire::Matrix::Executed, wire::Matrix::Pending].into_iter().enumerate() {
+            if let Some(w) = &kept.windows[i]
+                && let Some(values) = wire::window_values(header, kept.sample.payload(), matrix)
+            {
+                if self.views[i].has_taken() {
+                    self.views[i].write_taken();
+                }
+                self.views[i].write_window(w, values);
+            }
+        }
     }
 
     fn view_of(&mut self, i: usize) -> Option<CoverageView<'_>> {
-        let view = &mut self.views[i];
-        view.write_taken();
+        self.write_taken_windows();
         let view = &self.views[i];
         view.header
             .as_ref()

@@ -89,7 +89,16 @@ pub struct Client {
     resend_asked: Option<Instant>,
     /// spinning wait rounds so far (the clock is read every few: [`Client::wait_step`])
     spins: u32,
+    /// the next pump is a spinning wait's round between two looks at the clock: it polls the
+    /// streams that answer (answers, rankings) and leaves the descriptor and the full grids
+    /// for the rounds that look at the clock (or for a ranking whose windows need a full grid)
+    light_pump: bool,
+    /// this pump looked at the full grids already
+    keyframes_pumped: bool,
     liveness: Liveness,
+    /// the latest ranking's sample while its windows' values wait to be written into the views
+    /// (before `ports`: a sample goes before the subscriber it came from)
+    kept: Option<coverage::KeptRanking>,
     ports: HostPorts,
     _services: Services,
     node: transport::InstanceNode,
@@ -189,6 +198,9 @@ impl Client {
             held: Vec::new(),
             resend_asked: None,
             spins: 0,
+            light_pump: false,
+            keyframes_pumped: false,
+            kept: None,
             liveness: Liveness::new(config.liveness_interval),
             ports,
             _services: services,

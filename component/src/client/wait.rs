@@ -23,22 +23,24 @@ impl Client {
         }
     }
 
+    /// Drains what arrived: the descriptor, this host's answers, the full grids and the
+    /// rankings (with the windows they carry). In a spinning wait's rounds between two looks at
+    /// the clock only answers and at most one ranking (see [`Self::wait_step`]; the next round
+    /// takes the next).
     pub(super) fn pump(&mut self) -> Result<(), ClientError> {
         self.check_alive()?;
-        loop {
-            match self.ports.descriptor.receive() {
-                Ok(Some(s)) => {
-                    let d = *s.payload();
-                    self.note_epoch(d.epoch);
-                    self.descriptor = d;
-                }
-                Ok(None) => break,
-                Err(e) => return Err(ipc_err("descriptor receive")(e).into()),
-            }
+        let light = std::mem::take(&mut self.light_pump);
+        if !light {
+            self.pump_descriptor()?;
         }
         self.pump_answers()?;
-        self.pump_keyframes()?;
-        let mut answered = false;
+        // (a light round looks at the full grids only when a ranking's windows build on one)
+        self.keyframes_pumped = !light;
+        if !light {
+            self.pump_keyframes()?;
+        }
+        // a ranking answered a message whose predecessors' answers may not all have been seen
+        let mut look_again = false;
         loop {
             match self.ports.rankings.receive() {
                 Ok(Some(s)) => {
@@ -68,25 +70,43 @@ impl Client {
                         r.pending.clear();
                         r.pending.extend_from_slice(&entries[nr..nr + np]);
                     }
-                    self.take_windows(&header, entries);
+                    self.take_windows(s)?;
                     if header.flags & wire::RANKING_FLAG_ANSWER != 0
                         && header.host == self.host
                         && self.config.role == Role::Control
                     {
-                        answered = true;
+                        // (below the floor no ranking vouches for a message: nothing to look for)
+                        look_again |= header.last_sequence > self.ranking_answer_floor;
                         self.answered_by_ranking = Some((header.epoch, header.last_sequence));
+                    }
+                    if light {
+                        break;
                     }
                 }
                 Ok(None) => break,
                 Err(e) => return Err(ipc_err("rankings receive")(e).into()),
             }
         }
-        if answered {
+        if look_again {
             // every Answer the service sent before that ranking is visible now
             self.pump_answers()?;
         }
         self.apply_held_windows();
         Ok(())
+    }
+
+    fn pump_descriptor(&mut self) -> Result<(), ClientError> {
+        loop {
+            match self.ports.descriptor.receive() {
+                Ok(Some(s)) => {
+                    let d = *s.payload();
+                    self.note_epoch(d.epoch);
+                    self.descriptor = d;
+                }
+                Ok(None) => return Ok(()),
+                Err(e) => return Err(ipc_err("descriptor receive")(e).into()),
+            }
+        }
     }
 
     /// Drains `answers`, keeping this host's in sequence order.
@@ -149,14 +169,15 @@ impl Client {
     /// One round of a wait, after a [`pump`](Self::pump) (which looked at the service's
     /// liveness): `false` once `deadline` has passed; otherwise sleeps until a notification or
     /// the liveness interval ([`WaitMode::Sleep`]), or spins once ([`WaitMode::Spin`]; the clock
-    /// is read every [`SPIN_CLOCK_ROUNDS`] rounds, so a spinning round costs the pump's polls
-    /// and little more).
+    /// is read every [`SPIN_CLOCK_ROUNDS`] rounds, and the pumps of the rounds between poll only
+    /// the answers and the rankings, so a spinning round costs two polls and little more).
     pub(super) fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
         // (nothing to take yet: the windows taken go into the views' grids now)
         self.write_taken_windows();
         if self.config.wait == WaitMode::Spin {
             self.spins = self.spins.wrapping_add(1);
             if !self.spins.is_multiple_of(SPIN_CLOCK_ROUNDS) {
+                self.light_pump = true;
                 core::hint::spin_loop();
                 return Ok(true);
             }

@@ -52,10 +52,11 @@ pub fn ranking_slice_limit(top_k: usize, window_cells: usize) -> usize {
 
 /// Bytes of /dev/shm the rankings stream maps for a K, a window limit and a monitor count: a
 /// slice of [`ranking_slice_limit`] entries of 24 bytes in each of the publisher's samples
-/// (every subscriber's buffer and borrowed sample, one more, two loans).
+/// (every subscriber's buffer and borrowed samples, one more, two loans).
 pub fn ranking_shm_bytes(top_k: usize, window_cells: usize, max_monitors: usize) -> u128 {
+    use covrank_ipc_types::{RANKING_BORROWED_SAMPLES, RANKING_BUFFER};
     let subscribers = covrank_ipc_types::host_subscribers(max_monitors) as u128;
-    let samples = subscribers * (covrank_ipc_types::RANKING_BUFFER as u128 + 1) + 1 + 2;
+    let samples = subscribers * (RANKING_BUFFER + RANKING_BORROWED_SAMPLES) as u128 + 1 + 2;
     let entries = ranking_slice_limit(top_k, window_cells) as u128;
     samples * entries * core::mem::size_of::<covrank_ipc_types::RankEntry>() as u128
 }
@@ -206,7 +207,7 @@ mod tests {
         assert!(e.contains("cap of 10000") && e.contains("MB of /dev/shm"), "{e}");
         // 4 subscribers x 5 + 3 samples of 2 000 000 entries and two windows of 1 000 cells
         // (167 entries of 6 values each) x 24 B
-        assert_eq!(ranking_shm_bytes(1_000_000, 1000, 2), 23 * (2_000_000 + 2 * 167) * 24);
+        assert_eq!(ranking_shm_bytes(1_000_000, 1000, 2), 27 * (2_000_000 + 2 * 167) * 24);
         // a small K still has room for 256 entries
         assert_eq!(ranking_slice_limit(32, 0), 256);
     }

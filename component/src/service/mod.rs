@@ -37,11 +37,11 @@
 //! |---|---|---|
 //! | `grids` (controlling host's publisher) | 1 x (2 + 1) + 1 loaned | 16 x cells |
 //! | `coverage/executed`, `coverage/pending` | s x (1 + 1) + 1 history + 1 loaned, each | 2 x 4 x (2 s + 2) x cells |
-//! | `rankings` | s x (4 + 1) + 1 + 2, each (2 K or all observations) x 24 B + 2 x 4 x w | 8 x (5 s + 3) x w + < 1 MB for K = 32 |
+//! | `rankings` | s x (4 + 2) + 1 + 2, each (2 K or all observations) x 24 B + 2 x 4 x w | 8 x (6 s + 3) x w + < 1 MB for K = 32 |
 //! | `descriptor`, `events`, `answers`, `requests` | fixed messages | < 1 MB |
 //!
-//! About 96 x cells + 184 x w bytes by default (w = min(65 536, cells)): 38 MB for a 512 x 512
-//! working grid, 415 MB for 2048 x 2048 (measured: 33 MB and 348 MB before a host attaches and
+//! About 96 x cells + 216 x w bytes by default (w = min(65 536, cells)): 39 MB for a 512 x 512
+//! working grid, 417 MB for 2048 x 2048 (measured: 35 MB and 350 MB before a host attaches and
 //! creates its `grids` publisher; iceoryx2 maps it all, pages are touched as samples are used). A container's default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails
 //! with SIGBUS on first touch): give it room (`--shm-size`), fewer monitors, or downsample the
 //! DEM.
