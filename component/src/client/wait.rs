@@ -24,13 +24,14 @@ impl Client {
     }
 
     /// Drains what arrived: the descriptor, this host's answers, the full grids and the
-    /// rankings (with the windows they carry). In a spinning wait's rounds between two looks at
-    /// the clock only answers and at most one ranking (see [`Self::wait_step`]; the next round
-    /// takes the next).
+    /// rankings (with the windows they carry), after a look at the service's liveness. In a
+    /// spinning wait's rounds between two looks at the clock only answers and at most one
+    /// ranking (see [`Self::wait_step`]; the next round takes the next).
     pub(super) fn pump(&mut self) -> Result<(), ClientError> {
-        self.check_alive()?;
         let light = std::mem::take(&mut self.light_pump);
         if !light {
+            // (a light round leaves the liveness look, a clock read, to the clock's rounds)
+            self.check_alive()?;
             self.pump_descriptor()?;
         }
         self.pump_answers()?;
@@ -167,10 +168,11 @@ impl Client {
     }
 
     /// One round of a wait, after a [`pump`](Self::pump) (which looked at the service's
-    /// liveness): `false` once `deadline` has passed; otherwise sleeps until a notification or
-    /// the liveness interval ([`WaitMode::Sleep`]), or spins once ([`WaitMode::Spin`]; the clock
-    /// is read every [`SPIN_CLOCK_ROUNDS`] rounds, and the pumps of the rounds between poll only
-    /// the answers and the rankings, so a spinning round costs two polls and little more).
+    /// liveness, unless it was a light one): `false` once `deadline` has passed; otherwise
+    /// sleeps until a notification or the liveness interval ([`WaitMode::Sleep`]), or spins once
+    /// ([`WaitMode::Spin`]; the clock is read every [`SPIN_CLOCK_ROUNDS`] rounds, and the pumps
+    /// of the rounds between are light: they poll only the answers and the rankings and look at
+    /// neither the clock nor the liveness, so a spinning round costs two polls and little more).
     pub(super) fn wait_step(&mut self, deadline: Instant) -> Result<bool, ClientError> {
         // (nothing to take yet: the windows taken go into the views' grids now)
         self.write_taken_windows();
