@@ -350,6 +350,10 @@ impl<E: RankingEngine> core::fmt::Debug for CoverageService<E> {
 /// host that floods the service cannot keep it from stopping).
 const DRAIN_LIMIT: usize = 256;
 
+/// Empty rounds of a spinning event loop between two looks at the clock (a round takes well
+/// under a microsecond: the ticks and signal checks below are seen within microseconds).
+const IDLE_CLOCK_ROUNDS: u32 = 16;
+
 /// How often a spinning event loop looks for a termination request.
 const SIGNAL_CHECK: Duration = Duration::from_millis(10);
 
@@ -509,6 +513,7 @@ impl<E: RankingEngine> CoverageService<E> {
         // messages were left for the next round: look at the WaitSet (signals) without sleeping
         let mut backlog = false;
         let mut ticks: u64 = 0;
+        let mut idle_rounds: u32 = 0;
         loop {
             let sleep = match core.config.mode {
                 Mode::Sleep => true,
@@ -536,7 +541,15 @@ impl<E: RankingEngine> CoverageService<E> {
             if let Some(why) = core.durable_failure() {
                 return Err(ServiceError::State(why.to_owned()));
             }
-            // one clock read a round (a spinning loop's poll period is what a host waits for)
+            // a spinning loop's empty rounds read the clock every IDLE_CLOCK_ROUNDS (its poll
+            // period is what a host waits for); every other round once
+            if n == 0 && !sleep {
+                idle_rounds = idle_rounds.wrapping_add(1);
+                if !idle_rounds.is_multiple_of(IDLE_CLOCK_ROUNDS) {
+                    core::hint::spin_loop();
+                    continue;
+                }
+            }
             let now = Instant::now();
             if n > 0 {
                 last_activity = now;
