@@ -704,84 +704,109 @@ enum Drive {
     Stop,
 }
 
+/// A service in a thread whose event loop the test drives ([`Drive`]); dropping it stops the
+/// thread and removes the instance's files (also when the test fails).
+struct Driven {
+    instance: String,
+    commands: std::sync::mpsc::Sender<Drive>,
+    reports: std::sync::mpsc::Receiver<usize>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Driven {
+    fn start(name: &str) -> Result<Self, Box<dyn std::error::Error>> {
+        let instance = format!("t{}-{}-{name}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+        let (commands, to_loop) = std::sync::mpsc::channel::<Drive>();
+        let (report, reports) = std::sync::mpsc::channel::<usize>();
+        let inst = instance.clone();
+        let thread = std::thread::spawn(move || {
+            let mut cfg = ServiceConfig::new(&inst);
+            cfg.top_k = 3;
+            cfg.handle_signals = false;
+            let mut service = CoverageService::new(CellEngine::new(), cfg).expect("service starts");
+            let _ = report.send(0);
+            let mut running = true;
+            let (mut last_tick, mut ticks) = (std::time::Instant::now(), 0);
+            loop {
+                match to_loop.try_recv() {
+                    Ok(Drive::Run) => running = true,
+                    Ok(Drive::Pause) => {
+                        running = false;
+                        let _ = report.send(0);
+                    }
+                    Ok(Drive::DrainOnce(idle)) => {
+                        service.core.idle_since_batch = idle;
+                        let _ = report.send(service.core.drain());
+                    }
+                    Ok(Drive::Stop) | Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+                    Err(std::sync::mpsc::TryRecvError::Empty) => {}
+                }
+                if running {
+                    service.core.drain();
+                    // (the housekeeping tick connects late subscribers to the descriptor's history)
+                    if last_tick.elapsed() >= Duration::from_millis(2) {
+                        last_tick = std::time::Instant::now();
+                        ticks += 1;
+                        service.core.housekeeping(ticks);
+                    }
+                }
+                std::thread::yield_now();
+            }
+        });
+        let driven = Self { instance, commands, reports, thread: Some(thread) };
+        driven.reports.recv_timeout(T)?;
+        Ok(driven)
+    }
+
+    /// Sends `command`; waits for the loop's report when it gives one.
+    fn tell(&self, command: Drive) -> Result<usize, Box<dyn std::error::Error>> {
+        let reports = matches!(command, Drive::Pause | Drive::DrainOnce(_));
+        self.commands.send(command)?;
+        Ok(if reports { self.reports.recv_timeout(T)? } else { 0 })
+    }
+}
+
+impl Drop for Driven {
+    fn drop(&mut self) {
+        let _ = self.commands.send(Drive::Stop);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        remove_shm_files(&self.instance);
+    }
+}
+
 #[test]
 fn messages_that_queued_up_are_one_batch_and_a_waiting_hosts_message_is_answered_alone()
 -> Result<(), Box<dyn std::error::Error>> {
-    let instance = format!("t{}-{}-drive", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
-    let (to_service, commands) = std::sync::mpsc::channel::<Drive>();
-    let (report, handled) = std::sync::mpsc::channel::<usize>();
-    let inst = instance.clone();
-    let thread = std::thread::spawn(move || {
-        let mut cfg = ServiceConfig::new(&inst);
-        cfg.top_k = 3;
-        cfg.handle_signals = false;
-        let mut service = CoverageService::new(CellEngine::new(), cfg).expect("service starts");
-        let _ = report.send(0);
-        let mut running = true;
-        let (mut last_tick, mut ticks) = (std::time::Instant::now(), 0);
-        loop {
-            match commands.try_recv() {
-                Ok(Drive::Run) => running = true,
-                Ok(Drive::Pause) => {
-                    running = false;
-                    let _ = report.send(0);
-                }
-                Ok(Drive::DrainOnce(idle)) => {
-                    service.core.idle_since_batch = idle;
-                    let _ = report.send(service.core.drain());
-                }
-                Ok(Drive::Stop) | Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
-                Err(std::sync::mpsc::TryRecvError::Empty) => {}
-            }
-            if running {
-                service.core.drain();
-                // (the housekeeping tick connects late subscribers to the descriptor's history)
-                if last_tick.elapsed() >= Duration::from_millis(2) {
-                    last_tick = std::time::Instant::now();
-                    ticks += 1;
-                    service.core.housekeeping(ticks);
-                }
-            }
-            std::thread::yield_now();
-        }
-    });
-    handled.recv_timeout(T)?;
-    let result = (|| -> Result<(), Box<dyn std::error::Error>> {
-        let mut c = Client::connect(ClientConfig::new(&instance))?;
-        for id in 1..=2u32 {
-            c.apply(|c| c.add(&obs(id, f64::from(id) + 0.5)), T)?;
-        }
-        let before = c.latest_ranking()?.ok_or("no ranking")?.header.ranking_number;
-        to_service.send(Drive::Pause)?;
-        handled.recv_timeout(T)?;
-        // ten messages wait on the events stream
-        let mut sent = Vec::new();
-        for k in 0..10 {
-            sent.push(if k % 2 == 0 { c.schedule(1)? } else { c.unschedule(1)? });
-        }
-        // after an empty round (a host that waits for each answer): the first message alone
-        to_service.send(Drive::DrainOnce(true))?;
-        assert_eq!(handled.recv_timeout(T)?, 1);
-        // right after that batch: everything that queued up, in one batch
-        to_service.send(Drive::DrainOnce(false))?;
-        assert_eq!(handled.recv_timeout(T)?, 9);
-        to_service.send(Drive::Run)?;
-        for s in &sent {
-            assert_eq!(c.wait_answer(*s, T)?.code, wire::OK);
-        }
-        // every applied event is answered by its own ranking; the batch's last carries the
-        // batch's changed window of P
-        let r = c.wait_ranking(sent[9], false, T)?;
-        assert_eq!(r.header.ranking_number, before + 10);
-        assert_eq!(r.header.pending, 0, "the tenth unscheduled again");
-        c.wait_coverage(&r.header, T)?;
-        let p = c.pending_coverage()?.ok_or("no pending grid")?;
-        assert_eq!(p.header().version, r.header.pending_version);
-        assert_eq!(p.values().iter().sum::<f32>(), 0.0);
-        Ok(())
-    })();
-    let _ = to_service.send(Drive::Stop);
-    let _ = thread.join();
-    remove_shm_files(&instance);
-    result
+    let svc = Driven::start("drive")?;
+    let mut c = Client::connect(ClientConfig::new(&svc.instance))?;
+    for id in 1..=2u32 {
+        c.apply(|c| c.add(&obs(id, f64::from(id) + 0.5)), T)?;
+    }
+    let before = c.latest_ranking()?.ok_or("no ranking")?.header.ranking_number;
+    svc.tell(Drive::Pause)?;
+    // ten messages wait on the events stream
+    let mut sent = Vec::new();
+    for k in 0..10 {
+        sent.push(if k % 2 == 0 { c.schedule(1)? } else { c.unschedule(1)? });
+    }
+    // after an empty round (a host that waits for each answer): the first message alone
+    assert_eq!(svc.tell(Drive::DrainOnce(true))?, 1);
+    // right after that batch: everything that queued up, in one batch
+    assert_eq!(svc.tell(Drive::DrainOnce(false))?, 9);
+    svc.tell(Drive::Run)?;
+    for s in &sent {
+        assert_eq!(c.wait_answer(*s, T)?.code, wire::OK);
+    }
+    // every applied event is answered by its own ranking; the batch's last carries the batch's
+    // changed window of P
+    let r = c.wait_ranking(sent[9], false, T)?;
+    assert_eq!(r.header.ranking_number, before + 10);
+    assert_eq!(r.header.pending, 0, "the tenth unscheduled again");
+    c.wait_coverage(&r.header, T)?;
+    let p = c.pending_coverage()?.ok_or("no pending grid")?;
+    assert_eq!(p.header().version, r.header.pending_version);
+    assert_eq!(p.values().iter().sum::<f32>(), 0.0);
+    Ok(())
 }
