@@ -80,39 +80,40 @@ impl MatrixView {
     /// Writes a window's values (row-major, `w.rows` x `w.cols`) into the grid.
     fn write_window(&mut self, w: &wire::CoverageWindow, values: &[f32]) {
         let cols = self.header.map_or(0, |h| h.cols as usize);
-        let (r0, c0, wc) = (w.row0 as usize, w.col0 as usize, w.cols as usize);
-        if wc == 0 {
-            return;
-        }
-        for (r, src) in values.chunks_exact(wc).enumerate() {
-            let start = (r0 + r) * cols + c0;
-            if let Some(dst) = self.values.get_mut(start..start + wc) {
-                dst.copy_from_slice(src);
-            }
-        }
+        write_rows(&mut self.values, cols, w, values);
     }
 
     /// Writes the windows taken into the grid, oldest first.
     pub(super) fn write_taken(&mut self) {
-        let taken = core::mem::take(&mut self.taken);
-        let values = core::mem::take(&mut self.taken_values);
+        let cols = self.header.map_or(0, |h| h.cols as usize);
         let mut offset = 0;
-        for w in &taken {
+        for w in &self.taken {
             let n = w.rows as usize * w.cols as usize;
-            let Some(window) = values.get(offset..offset + n) else { break };
+            let Some(window) = self.taken_values.get(offset..offset + n) else { break };
             offset += n;
-            self.write_window(w, window);
+            write_rows(&mut self.values, cols, w, window);
         }
-        // (the buffers are kept for the next windows)
-        self.taken = taken;
         self.taken.clear();
-        self.taken_values = values;
         self.taken_values.clear();
     }
 
     /// Has the view windows taken that are not in its grid yet?
     pub(super) fn has_taken(&self) -> bool {
         !self.taken.is_empty()
+    }
+}
+
+/// Writes a window's row-major values into a grid of `cols` columns (rows outside it are left).
+fn write_rows(grid: &mut [f32], cols: usize, w: &wire::CoverageWindow, values: &[f32]) {
+    let (r0, c0, wc) = (w.row0 as usize, w.col0 as usize, w.cols as usize);
+    if wc == 0 {
+        return;
+    }
+    for (r, src) in values.chunks_exact(wc).enumerate() {
+        let start = (r0 + r) * cols + c0;
+        if let Some(dst) = grid.get_mut(start..start + wc) {
+            dst.copy_from_slice(src);
+        }
     }
 }
 
@@ -173,8 +174,12 @@ impl Client {
     /// Applies the changed windows a ranking carries (of the current epoch; the ranking's epoch
     /// was noted): the views move to them now and the sample is kept for their values; those
     /// whose base a view has not reached (after a look at the full grids, when this pump has not
-    /// looked yet) are copied and held.
-    pub(super) fn take_windows(&mut self, sample: RankingSample) -> Result<(), ClientError> {
+    /// looked yet: `keyframes_pumped`) are copied and held.
+    pub(super) fn take_windows(
+        &mut self,
+        sample: RankingSample,
+        keyframes_pumped: &mut bool,
+    ) -> Result<(), ClientError> {
         let ranking = *sample.user_header();
         if ranking.epoch != self.epoch
             || ranking.flags & (wire::RANKING_FLAG_WINDOW_EXECUTED | wire::RANKING_FLAG_WINDOW_PENDING) == 0
@@ -191,8 +196,8 @@ impl Client {
                 continue;
             };
             let last_sequence = ranking.last_sequence;
-            if !self.keyframes_pumped && self.views[i].version(self.epoch) != Some(window.base_version) {
-                self.keyframes_pumped = true;
+            if !*keyframes_pumped && self.views[i].version(self.epoch) != Some(window.base_version) {
+                *keyframes_pumped = true;
                 self.pump_keyframes()?;
             }
             match self.views[i].version(self.epoch) {

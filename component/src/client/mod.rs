@@ -93,8 +93,6 @@ pub struct Client {
     /// streams that answer (answers, rankings) and leaves the descriptor and the full grids
     /// for the rounds that look at the clock (or for a ranking whose windows need a full grid)
     light_pump: bool,
-    /// this pump looked at the full grids already
-    keyframes_pumped: bool,
     liveness: Liveness,
     /// the latest ranking's sample while its windows' values wait to be written into the views
     /// (before `ports`: a sample goes before the subscriber it came from)
@@ -199,7 +197,6 @@ impl Client {
             resend_asked: None,
             spins: 0,
             light_pump: false,
-            keyframes_pumped: false,
             kept: None,
             liveness: Liveness::new(config.liveness_interval),
             ports,

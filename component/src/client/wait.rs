@@ -30,16 +30,14 @@ impl Client {
     pub(super) fn pump(&mut self) -> Result<(), ClientError> {
         let light = std::mem::take(&mut self.light_pump);
         if !light {
-            // (a light round leaves the liveness look, a clock read, to the clock's rounds)
+            // (a light round leaves the liveness look, a clock read, to the clock's rounds, and
+            // looks at the full grids only when a ranking's windows build on one)
             self.check_alive()?;
             self.pump_descriptor()?;
-        }
-        self.pump_answers()?;
-        // (a light round looks at the full grids only when a ranking's windows build on one)
-        self.keyframes_pumped = !light;
-        if !light {
             self.pump_keyframes()?;
         }
+        let mut keyframes_pumped = !light;
+        self.pump_answers()?;
         // a ranking answered a message whose predecessors' answers may not all have been seen
         let mut look_again = false;
         loop {
@@ -71,7 +69,7 @@ impl Client {
                         r.pending.clear();
                         r.pending.extend_from_slice(&entries[nr..nr + np]);
                     }
-                    self.take_windows(s)?;
+                    self.take_windows(s, &mut keyframes_pumped)?;
                     if header.flags & wire::RANKING_FLAG_ANSWER != 0
                         && header.host == self.host
                         && self.config.role == Role::Control

@@ -230,17 +230,28 @@ struct Running {
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
+/// A test instance's unique name.
+fn instance_name(name: &str) -> String {
+    format!("t{}-{}-{name}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed))
+}
+
+/// The configuration of a test service: top K = 3, no signal handling.
+fn test_config(instance: &str) -> ServiceConfig {
+    let mut cfg = ServiceConfig::new(instance);
+    cfg.top_k = 3;
+    cfg.handle_signals = false;
+    cfg
+}
+
 impl Running {
     fn start(name: &str) -> Self {
-        let instance = format!("t{}-{}-{name}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+        let instance = instance_name(name);
         let stop = Arc::new(AtomicBool::new(false));
         let (stop2, inst2) = (stop.clone(), instance.clone());
         let (tx, rx) = std::sync::mpsc::channel();
         let thread = std::thread::spawn(move || {
-            let mut cfg = ServiceConfig::new(&inst2);
-            cfg.top_k = 3;
+            let mut cfg = test_config(&inst2);
             cfg.tick = Duration::from_millis(20);
-            cfg.handle_signals = false;
             let service = CoverageService::new(CellEngine::new(), cfg).expect("service starts");
             tx.send(()).expect("report start");
             service.run(|| stop2.load(Ordering::Relaxed)).expect("loop runs");
@@ -660,7 +671,7 @@ struct OtherVersionEvent {
 fn a_peer_of_another_wire_version_is_refused_by_name() -> Result<(), Box<dyn std::error::Error>> {
     use iceoryx2::prelude::*;
     assert_eq!(size_of::<OtherVersionEvent>(), size_of::<wire::ObservationEvent>());
-    let instance = format!("t{}-{}-wire", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+    let instance = instance_name("wire");
     let names = wire::ServiceNames::new(&instance)?;
     {
         let config = crate::transport::config_for(&names)?;
@@ -709,22 +720,25 @@ enum Drive {
 struct Driven {
     instance: String,
     commands: std::sync::mpsc::Sender<Drive>,
-    reports: std::sync::mpsc::Receiver<usize>,
+    reports: std::sync::mpsc::Receiver<Result<usize, String>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Driven {
     fn start(name: &str) -> Result<Self, Box<dyn std::error::Error>> {
-        let instance = format!("t{}-{}-{name}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+        let instance = instance_name(name);
         let (commands, to_loop) = std::sync::mpsc::channel::<Drive>();
-        let (report, reports) = std::sync::mpsc::channel::<usize>();
+        let (report, reports) = std::sync::mpsc::channel::<Result<usize, String>>();
         let inst = instance.clone();
         let thread = std::thread::spawn(move || {
-            let mut cfg = ServiceConfig::new(&inst);
-            cfg.top_k = 3;
-            cfg.handle_signals = false;
-            let mut service = CoverageService::new(CellEngine::new(), cfg).expect("service starts");
-            let _ = report.send(0);
+            let mut service = match CoverageService::new(CellEngine::new(), test_config(&inst)) {
+                Ok(s) => s,
+                Err(e) => {
+                    let _ = report.send(Err(format!("the service did not start: {e}")));
+                    return;
+                }
+            };
+            let _ = report.send(Ok(0));
             let mut running = true;
             let (mut last_tick, mut ticks) = (std::time::Instant::now(), 0);
             loop {
@@ -732,11 +746,11 @@ impl Driven {
                     Ok(Drive::Run) => running = true,
                     Ok(Drive::Pause) => {
                         running = false;
-                        let _ = report.send(0);
+                        let _ = report.send(Ok(0));
                     }
                     Ok(Drive::DrainOnce(idle)) => {
                         service.core.idle_since_batch = idle;
-                        let _ = report.send(service.core.drain());
+                        let _ = report.send(Ok(service.core.drain()));
                     }
                     Ok(Drive::Stop) | Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
                     Err(std::sync::mpsc::TryRecvError::Empty) => {}
@@ -754,7 +768,7 @@ impl Driven {
             }
         });
         let driven = Self { instance, commands, reports, thread: Some(thread) };
-        driven.reports.recv_timeout(T)?;
+        driven.reports.recv_timeout(T)??;
         Ok(driven)
     }
 
@@ -762,7 +776,7 @@ impl Driven {
     fn tell(&self, command: Drive) -> Result<usize, Box<dyn std::error::Error>> {
         let reports = matches!(command, Drive::Pause | Drive::DrainOnce(_));
         self.commands.send(command)?;
-        Ok(if reports { self.reports.recv_timeout(T)? } else { 0 })
+        Ok(if reports { self.reports.recv_timeout(T)?? } else { 0 })
     }
 }
 
