@@ -5,6 +5,11 @@
 //!
 //! * floor: a thread pinned to core 1 and a partner pinned to core 0, busy-spinning, a 56-byte
 //!   event out and a 64-byte answer back over plain iceoryx2 publish-subscribe (no covrank code).
+//! * engine floor: the same, but the partner runs the row's engine events on its own engine
+//!   between each event and its answer, timed: the round trip beyond that engine time is what
+//!   raw iceoryx2 costs a host whose answers come from this engine (after a long event the
+//!   transport's state on both sides, and the host's, are out of cache; the floor, taken back to
+//!   back, never sees that).
 //! * engine: the same scenario built in process; per event what the service does besides the
 //!   transport: apply, suggestions, top-K rankings, upper bound.
 //! * service: `covrank serve` on that scenario as a child pinned to core 0, the host pinned to
@@ -21,9 +26,9 @@
 //! put its large re-scores on the idle second core would do work the service cannot.
 //!
 //! A guest's vCPU placement, and the floor with it, moves by up to 3x within a run, so each
-//! service row is measured in 10 blocks, each right after a block of 2 000 floor round trips
-//! taken with the service paused (SIGSTOP: core 0 is the floor partner's) and a few untimed
-//! events after it resumes. The service's overhead is taken against its own engine: each
+//! service row is measured in 10 blocks, each right after a block of 2 000 floor round trips and
+//! one of the engine floor (as many round trips as the service's block) taken with the service
+//! paused (SIGSTOP: core 0 is the floors' partners') and a few untimed events after it resumes. The service's overhead is taken against its own engine: each
 //! ranking carries the service's time on the event it answers and the engine's part of it
 //! ([`service_ns`](covrank_ipc_types::RankingHeader::service_ns),
 //! [`engine_ns`](covrank_ipc_types::RankingHeader::engine_ns)), so the overhead of an event is
@@ -34,7 +39,8 @@
 //! outside the service (the transport both ways and the host's own work: taking the ranking,
 //! taking the windows); the floor of the row's blocks (median); overhead / floor,
 //! the median over blocks of (the block's median overhead / its floor block's median) with the
-//! lowest and highest block; and, against the in-process engine, the median over events of
+//! lowest and highest block; the engine floor (median beyond its engine) and overhead / engine
+//! floor likewise; and, against the in-process engine, the median over events of
 //! (round trip of event k - in-process time of event k) over the row's floor (both runs apply the
 //! same events in the same order from the same state, but two processes' engines differ by more
 //! than the overhead at many observations); last, what the host's read of P right after an
@@ -88,12 +94,23 @@ fn floor_services(node: &Node<ipc::Service>) -> (FloorService<wire::ObservationE
     (ping, pong)
 }
 
+/// What the floor's partner does between a ping and its pong.
+enum PartnerWork {
+    /// nothing: the transport alone (the floor)
+    Nothing,
+    /// the next event of [`nth_event`]'s order on its own engine of the row's scenario, as
+    /// [`engine_event`] (the service's engine work, with raw iceoryx2 around it)
+    Engine { scenario: std::path::PathBuf, ids: Vec<u32> },
+}
+
 /// Raw iceoryx2 pub-sub ping-pong, busy-spin: the host side on the calling thread (core 1) and
 /// a partner thread pinned to core 0 that answers a block of pings when asked and sleeps in
-/// between (leaving core 0 to the service, which is paused while the floor runs).
+/// between (leaving core 0 to the service, which is paused while the floor runs). The partner
+/// does its [`PartnerWork`] between each ping and its pong and reports how long that took.
 struct Floor {
     blocks: std::sync::mpsc::Sender<usize>,
-    done: std::sync::mpsc::Receiver<()>,
+    /// the partner's work per round trip of the block it finished (nanoseconds)
+    done: std::sync::mpsc::Receiver<Vec<u64>>,
     partner: Option<std::thread::JoinHandle<()>>,
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, wire::ObservationEvent, ()>,
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, wire::Answer, ()>,
@@ -102,7 +119,7 @@ struct Floor {
 }
 
 impl Floor {
-    fn new(instance: &str) -> Self {
+    fn new(instance: &str, work: PartnerWork) -> Self {
         let (blocks, block_rx) = std::sync::mpsc::channel::<usize>();
         let (done_tx, done) = std::sync::mpsc::channel();
         let ready = Arc::new(Barrier::new(2));
@@ -110,6 +127,10 @@ impl Floor {
         let inst = instance.to_owned();
         let partner = std::thread::spawn(move || {
             pin(0);
+            let mut engine = match &work {
+                PartnerWork::Nothing => None,
+                PartnerWork::Engine { scenario, ids } => Some((one_thread_engine(scenario), ids.clone(), 0)),
+            };
             let node = node(&inst);
             let (ping, pong) = floor_services(&node);
             let sub = ping.subscriber_builder().create().expect("subscriber");
@@ -119,18 +140,21 @@ impl Floor {
                 if n == 0 {
                     break;
                 }
-                let mut answered = 0;
-                while answered < n {
+                let mut work_ns = Vec::with_capacity(n);
+                while work_ns.len() < n {
                     if let Ok(Some(s)) = sub.receive() {
                         let sequence = s.payload().sequence;
                         drop(s);
+                        work_ns.push(engine.as_mut().map_or(0, |(engine, ids, k)| {
+                            *k += 1;
+                            engine_event(engine, ids, *k - 1)
+                        }));
                         let _ = publisher.send_copy(wire::Answer { sequence, ..Default::default() });
-                        answered += 1;
                     } else {
                         core::hint::spin_loop();
                     }
                 }
-                let _ = done_tx.send(());
+                let _ = done_tx.send(work_ns);
             }
         });
         let node = node(instance);
@@ -143,12 +167,13 @@ impl Floor {
         Self { blocks, done, partner: Some(partner), publisher, subscriber, _node: node, sequence: 0 }
     }
 
-    /// `warmup` untimed round trips, then `n` timed ones (nanoseconds).
+    /// `warmup` untimed round trips, then `n` timed ones: each one's nanoseconds beyond the
+    /// partner's work (the round trip itself when the partner does nothing).
     fn block(&mut self, n: usize, warmup: usize) -> Vec<u64> {
         pin(1);
         self.blocks.send(n + warmup).expect("the floor's partner runs");
         let mut times = Vec::with_capacity(n);
-        for i in 0..n + warmup {
+        for _ in 0..n + warmup {
             self.sequence += 1;
             let ev =
                 wire::ObservationEvent { sequence: self.sequence, kind: wire::EVENT_SCHEDULE, ..Default::default() };
@@ -164,12 +189,10 @@ impl Floor {
                 }
                 core::hint::spin_loop();
             }
-            if i >= warmup {
-                times.push(t0.elapsed().as_nanos() as u64);
-            }
+            times.push(t0.elapsed().as_nanos() as u64);
         }
-        self.done.recv().expect("the floor's partner finished the block");
-        times
+        let work = self.done.recv().expect("the floor's partner finished the block");
+        times.iter().zip(&work).skip(warmup).map(|(&t, &w)| t.saturating_sub(w)).collect()
     }
 }
 
@@ -187,9 +210,9 @@ const BLOCKS: usize = 10;
 /// Round trips per floor block (after a tenth as many untimed).
 const FLOOR_BLOCK: usize = 2_000;
 
-/// A service row: round trips in [`BLOCKS`] blocks, each after a block of the floor taken with
-/// the service paused (so both see the machine of the same moment) and a few untimed events
-/// (the pause leaves caches as the floor left them).
+/// A service row: round trips in [`BLOCKS`] blocks, each after a block of the floor and one of
+/// the engine floor taken with the service paused (so all see the machine of the same moment)
+/// and a few untimed events (the pause leaves caches as the floors left them).
 struct Alternated {
     /// every timed round trip, with its event's number in [`nth_event`]'s order
     trips: Vec<(usize, RoundTrip)>,
@@ -197,18 +220,30 @@ struct Alternated {
     floor: Vec<u64>,
     /// per block: median of (round trip - the service's engine) / median of its floor block
     ratios: Vec<f64>,
+    /// every round trip of the engine floor's blocks beyond its partner's engine (nanoseconds)
+    engine_floor: Vec<u64>,
+    /// per block: median of (round trip - the service's engine) / median of its engine floor
+    /// block
+    engine_ratios: Vec<f64>,
+}
+
+/// The floors a service row's blocks alternate with.
+struct Floors<'a> {
+    /// the transport alone
+    plain: &'a mut Floor,
+    /// raw iceoryx2 round trips whose partner runs the row's engine events
+    engine: &'a mut Floor,
 }
 
 /// event -> ranking -> coverage round trips through `covrank serve` in `mode`, alternated with the
-/// floor: `warmup` untimed events first, then `iters` timed in [`BLOCKS`] blocks.
+/// `floors`: `warmup` untimed events first, then `iters` timed in [`BLOCKS`] blocks.
 fn service(
     scenario: &std::path::Path,
     ids: &[u32],
     instance: &str,
     mode: &str,
-    iters: usize,
-    warmup: usize,
-    floor: &mut Floor,
+    (iters, warmup): (usize, usize),
+    floors: Floors<'_>,
 ) -> Alternated {
     let spin_host = mode != "sleep";
     // (one thread: the service has core 0, the host spins on core 1)
@@ -218,17 +253,26 @@ fn service(
     let mut host = HostLoop::connect(instance, wait, mode != "spin", ids);
     host.run(warmup);
     let (per_block, rewarm) = block_plan(iters);
-    let mut out = Alternated { trips: Vec::new(), floor: Vec::new(), ratios: Vec::new() };
+    let mut out = Alternated {
+        trips: Vec::new(),
+        floor: Vec::new(),
+        ratios: Vec::new(),
+        engine_floor: Vec::new(),
+        engine_ratios: Vec::new(),
+    };
     for _ in 0..BLOCKS {
         svc.pause();
-        let f = floor.block(FLOOR_BLOCK, FLOOR_BLOCK / 10);
+        let f = floors.plain.block(FLOOR_BLOCK, FLOOR_BLOCK / 10);
+        let ef = floors.engine.block(per_block, rewarm.max(5));
         svc.resume();
         host.run(rewarm);
         let first = host.next_event();
         let trips = host.run(per_block);
         let overhead = median(trips.iter().map(|t| t.total as i64 - t.engine as i64));
         out.ratios.push(overhead / median(f.iter().map(|&x| x as i64)));
+        out.engine_ratios.push(overhead / median(ef.iter().map(|&x| x as i64)));
         out.floor.extend(f);
+        out.engine_floor.extend(ef);
         out.trips.extend(trips.into_iter().enumerate().map(|(k, t)| (first + k, t)));
     }
     out
@@ -247,29 +291,33 @@ fn events_of_run(iters: usize, warmup: usize) -> usize {
     warmup + BLOCKS * (per_block + rewarm)
 }
 
-/// The same work without IPC: engine apply + suggestions + top-K rankings + upper bound (what the
-/// service does per event, minus transport and coverage publication): the nanoseconds of each
-/// of the first `n` events of [`nth_event`]'s order.
+/// The row's engine built in process, on one thread (the service's `--threads 1`).
+fn one_thread_engine(scenario: &std::path::Path) -> covrank_component::engine::CoverageEngine {
+    Scenario::load(scenario).expect("scenario").build_with(&EngineConfig::default(), Threads::count(1)).expect("engine")
+}
+
+/// Event `k` of [`nth_event`]'s order on `engine` with what the service does after it besides
+/// the transport: apply, suggestions, top-K rankings, upper bound. Its nanoseconds.
+fn engine_event(engine: &mut covrank_component::engine::CoverageEngine, ids: &[u32], k: usize) -> u64 {
+    let e = nth_event(ids, k);
+    let t0 = Instant::now();
+    engine.apply(&e).expect("applies");
+    let _ = (engine.suggest_add(), engine.suggest_shed());
+    let mut sink = engine.requested_ranking().take(32).map(|e| e.contribution).sum::<f64>();
+    sink += engine.pending_ranking().take(32).map(|e| e.contribution).sum::<f64>();
+    sink += engine.upper_bound(32) + engine.executed_score() + engine.pending_score();
+    let ns = t0.elapsed().as_nanos() as u64;
+    assert!(std::hint::black_box(sink).is_finite());
+    ns
+}
+
+/// The same work without IPC (what the service does per event, minus transport and coverage
+/// publication, [`engine_event`]): the nanoseconds of each of the first `n` events of
+/// [`nth_event`]'s order.
 fn engine_only(scenario: &std::path::Path, ids: &[u32], n: usize) -> Vec<u64> {
-    let mut engine = Scenario::load(scenario)
-        .expect("scenario")
-        .build_with(&EngineConfig::default(), Threads::count(1))
-        .expect("engine");
+    let mut engine = one_thread_engine(scenario);
     pin(1);
-    let mut times = Vec::with_capacity(n);
-    let mut sink = 0.0;
-    for i in 0..n {
-        let e = nth_event(ids, i);
-        let t0 = Instant::now();
-        engine.apply(&e).expect("applies");
-        let _ = (engine.suggest_add(), engine.suggest_shed());
-        sink += engine.requested_ranking().take(32).map(|e| e.contribution).sum::<f64>();
-        sink += engine.pending_ranking().take(32).map(|e| e.contribution).sum::<f64>();
-        sink += engine.upper_bound(32) + engine.executed_score() + engine.pending_score();
-        times.push(t0.elapsed().as_nanos() as u64);
-    }
-    assert!(sink.is_finite());
-    times
+    (0..n).map(|k| engine_event(&mut engine, ids, k)).collect()
 }
 
 /// The median of nanosecond values (NaN when there are none).
@@ -279,9 +327,18 @@ fn median(d: impl Iterator<Item = i64>) -> f64 {
     d.get(d.len() / 2).map_or(f64::NAN, |&x| x as f64)
 }
 
+/// The median of `ratios` with the lowest and highest, as a table cell (sorts `ratios`).
+fn median_and_range(ratios: &mut [f64]) -> String {
+    ratios.sort_by(f64::total_cmp);
+    match (ratios.first(), ratios.get(ratios.len() / 2), ratios.last()) {
+        (Some(lo), Some(mid), Some(hi)) => format!("{mid:.2} ({lo:.2} - {hi:.2})"),
+        _ => String::new(),
+    }
+}
+
 /// A table row: the round trip's percentiles (µs), then `cells` as they are.
 fn row(name: &str, h: &Histogram<u64>, cells: &[String]) {
-    let mut all = [const { String::new() }; 8];
+    let mut all = [const { String::new() }; 10];
     for (cell, x) in all.iter_mut().zip(cells) {
         cell.clone_from(x);
     }
@@ -309,16 +366,18 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("covrank-latency-{pid}"));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let floor_instance = format!("bench-floor-{pid}");
-    let mut floor = Floor::new(&floor_instance);
+    let mut floor = Floor::new(&floor_instance, PartnerWork::Nothing);
     let f = to_histogram(&floor.block(100_000 * scale, 10_000));
     println!(
         "| round trip | samples | p50 µs | p99 µs | p99.9 µs | max µs | the service's engine, median µs | \
          overhead µs: median of (round trip - the service's engine) | of which in the service beyond its engine | \
          of which outside the service | floor p50 µs (blocks alternated with the row's) | \
-         overhead / floor: median over blocks (min - max) | (round trip - in-process engine) / floor, median | \
+         overhead / floor: median over blocks (min - max) | \
+         engine floor µs: raw iceoryx2 round trip whose partner runs the same engine events, beyond that engine | \
+         overhead / engine floor: median over blocks (min - max) | (round trip - in-process engine) / floor, median | \
          taken -> grid: the host's read of P right after an event, median µs |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, &[]);
     for size in list("COVRANK_LATENCY_SIZES", &[96, 512, 2048]) {
         for n in list("COVRANK_LATENCY_OBS", &[8, 1000, 10_000]) {
@@ -339,9 +398,15 @@ fn main() {
             let engine = engine_only(&scenario, &ids, events_of_run(longest, warmup));
             let e = to_histogram(&engine[warmup..]);
             row(&format!("{size}^2, {n} obs: engine in process"), &e, &[]);
+            let engine_floor_instance = format!("bench-engine-floor-{size}-{n}-{pid}");
+            let mut engine_floor = Floor::new(
+                &engine_floor_instance,
+                PartnerWork::Engine { scenario: scenario.clone(), ids: ids.clone() },
+            );
             for &(mode, iters) in modes {
                 let instance = format!("bench-{mode}-{size}-{n}-{pid}");
-                let mut run = service(&scenario, &ids, &instance, mode, iters * scale, warmup, &mut floor);
+                let floors = Floors { plain: &mut floor, engine: &mut engine_floor };
+                let mut run = service(&scenario, &ids, &instance, mode, (iters * scale, warmup), floors);
                 remove_shm_files(&instance);
                 let times: Vec<u64> = run.trips.iter().map(|(_, t)| t.total).collect();
                 let h = to_histogram(&times);
@@ -353,13 +418,9 @@ fn main() {
                 let row_floor = median(run.floor.iter().map(|&x| x as i64)) / 1e3;
                 let view_read = median(trips().filter_map(|t| t.view_read.map(|v| v as i64))) / 1e3;
                 let vs_in_process = median(run.trips.iter().map(|(k, t)| t.total as i64 - engine[*k] as i64)) / 1e3;
-                run.ratios.sort_by(f64::total_cmp);
-                let ratio = format!(
-                    "{:.2} ({:.2} - {:.2})",
-                    run.ratios[run.ratios.len() / 2],
-                    run.ratios[0],
-                    run.ratios[run.ratios.len() - 1]
-                );
+                let ratio = median_and_range(&mut run.ratios);
+                let engine_floor_us = median(run.engine_floor.iter().map(|&x| x as i64)) / 1e3;
+                let engine_ratio = median_and_range(&mut run.engine_ratios);
                 row(
                     &format!("{size}^2, {n} obs: covrank event -> ranking + coverage, {mode}"),
                     &h,
@@ -370,11 +431,15 @@ fn main() {
                         format!("{outside:.2}"),
                         format!("{row_floor:.2}"),
                         ratio,
+                        format!("{engine_floor_us:.2}"),
+                        engine_ratio,
                         format!("{:.2}", vs_in_process / row_floor),
                         format!("{view_read:.2}"),
                     ],
                 );
             }
+            drop(engine_floor);
+            remove_shm_files(&engine_floor_instance);
         }
     }
     drop(floor);
