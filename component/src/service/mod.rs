@@ -357,8 +357,11 @@ const IDLE_CLOCK_ROUNDS: u32 = 16;
 /// How often a spinning event loop looks for a termination request.
 const SIGNAL_CHECK: Duration = Duration::from_millis(10);
 
-/// How often a spinning event loop that handles messages reads the hosts' notifications.
-const LISTENER_CHECK: Duration = Duration::from_millis(1);
+/// How often a spinning event loop that handles messages reads the hosts' notifications (an idle
+/// one reads them at each tick). Reading them is a system call of about a microsecond, taken
+/// between a ranking and the host's next message: at 1 ms it delayed every other answer to a
+/// host whose events take half a millisecond each.
+const LISTENER_CHECK: Duration = Duration::from_millis(10);
 
 /// A fresh service epoch: wall-clock nanoseconds mixed with the process id (never 0).
 pub fn new_epoch() -> u64 {
