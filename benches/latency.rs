@@ -28,8 +28,9 @@
 //! A guest's vCPU placement, and the floor with it, moves by up to 3x within a run, so each
 //! service row is measured in 10 blocks, each right after a block of 2 000 floor round trips and
 //! one of the engine floor (as many round trips as the service's block) taken with the service
-//! paused (SIGSTOP: core 0 is the floors' partners') and a few untimed events after it resumes. The service's overhead is taken against its own engine: each
-//! ranking carries the service's time on the event it answers and the engine's part of it
+//! paused (SIGSTOP: core 0 is the floors' partners') and a few untimed events after it resumes.
+//! The service's overhead is taken against its own engine: each ranking carries the service's
+//! time on the event it answers and the engine's part of it
 //! ([`service_ns`](covrank_ipc_types::RankingHeader::service_ns),
 //! [`engine_ns`](covrank_ipc_types::RankingHeader::engine_ns)), so the overhead of an event is
 //! (round trip - the service's engine time on it): no difference between two processes' engines
