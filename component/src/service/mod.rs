@@ -42,9 +42,9 @@
 //!
 //! About 96 x cells + 216 x w bytes by default (w = min(65 536, cells)): 39 MB for a 512 x 512
 //! working grid, 417 MB for 2048 x 2048 (measured: 35 MB and 350 MB before a host attaches and
-//! creates its `grids` publisher; iceoryx2 maps it all, pages are touched as samples are used). A container's default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails
-//! with SIGBUS on first touch): give it room (`--shm-size`), fewer monitors, or downsample the
-//! DEM.
+//! creates its `grids` publisher; iceoryx2 maps it all, pages are touched as samples are used).
+//! A container's default 64 MB /dev/shm is too small for large grids (iceoryx2 then fails with
+//! SIGBUS on first touch): give it room (`--shm-size`), fewer monitors, or downsample the DEM.
 //!
 //! [`Answer`]: covrank_ipc_types::Answer
 
