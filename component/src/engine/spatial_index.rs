@@ -13,6 +13,11 @@
 //! grids over `u32::MAX` rows or columns.
 
 use super::grid::{CellWindow, GridGeometry};
+use super::instrument::Instrument;
+use super::math::Real;
+
+/// Largest bucket side, cells.
+const MAX_BUCKET: usize = 256;
 
 /// One indexed block: the id and its window's bounds as u32 (20 bytes, against 40 for an id
 /// and a `CellWindow`: a query reads every entry of the buckets it spans, so their size is the
@@ -49,6 +54,20 @@ impl BucketIndex {
         let brows = g.rows.div_ceil(bucket);
         let bcols = g.cols.div_ceil(bucket);
         Self { bucket, brows, bcols, buckets: vec![Vec::new(); brows * bcols], len: 0 }
+    }
+
+    /// An empty index over grid `g` with buckets about as wide as the mean block of
+    /// `instruments` (the bounding box of its range disc), clamped to 8..=256 cells; 32 without
+    /// instruments.
+    pub fn for_instruments(g: &GridGeometry, instruments: &[Instrument]) -> Self {
+        let bucket = if instruments.is_empty() {
+            32
+        } else {
+            let mean: Real = instruments.iter().map(|i| 2.0 * i.max_range() / g.cell_size + 1.0).sum::<Real>()
+                / instruments.len() as Real;
+            (mean.ceil() as usize).clamp(8, MAX_BUCKET)
+        };
+        Self::new(g, bucket)
     }
 
     /// The bucket side in cells.

@@ -17,10 +17,12 @@
 //! * fixed: the hot record (64 B), the kept and cold records (spec, overlay and terrain
 //!   dependency headers), the id map and both ranking indexes: [`BYTES_PER_OBSERVATION`] = 512.
 //!
-//! The service keeps the blocks of the live observations and the running sum of these costs; a
-//! new observation's block is known before it is added (the field-of-view sector's window,
-//! which depends on geometry only), so the check is exact with respect to the estimate and
-//! costs one pass over the live blocks.
+//! The service keeps the blocks of the live observations, in a bucket index like the engine's,
+//! and the running sum of these costs; a new observation's block is known before it is added
+//! (the field-of-view sector's window, which depends on geometry only), so the check is exact
+//! with respect to the estimate and costs one index query: the buckets the block spans, not a
+//! pass over every live block (at the default cap of 100 000 observations that pass made each
+//! add, and a start over a large scenario each of its observations, look at every other).
 
 use std::collections::HashMap;
 
@@ -29,6 +31,7 @@ use covrank_ipc_types::ErrorCode;
 use super::adapter::{Event, ObsId, ObservationSpec, RankingEngine, Rejection};
 use crate::engine::grid::CellWindow;
 use crate::engine::overlay::Overlay;
+use crate::engine::spatial_index::BucketIndex;
 
 /// Estimated engine bytes per cell of an observation's block.
 pub const BYTES_PER_BLOCK_CELL: usize = 16;
@@ -75,13 +78,15 @@ pub fn check_top_k(top_k: usize, window_cells: usize, max_monitors: usize) -> Re
 }
 
 /// The observation limits of a service and what its live observations take by the estimate.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Limits {
     /// cap on live observations
     pub max_observations: usize,
     /// budget of the estimate, bytes (`usize::MAX`: none, and no blocks are kept)
     pub max_state_bytes: usize,
     blocks: HashMap<ObsId, CellWindow>,
+    /// the same blocks by place
+    index: BucketIndex,
     bytes: usize,
 }
 
@@ -96,7 +101,8 @@ fn cost(block: &CellWindow, overlaps: usize) -> usize {
 impl Limits {
     /// Limits over the observations an engine holds already.
     pub fn new<E: RankingEngine>(max_observations: usize, max_state_bytes: usize, engine: &E) -> Self {
-        let mut l = Self { max_observations, max_state_bytes, blocks: HashMap::new(), bytes: 0 };
+        let index = BucketIndex::for_instruments(engine.geometry(), engine.instruments());
+        let mut l = Self { max_observations, max_state_bytes, blocks: HashMap::new(), index, bytes: 0 };
         l.reset(engine);
         l
     }
@@ -104,6 +110,7 @@ impl Limits {
     /// Recounts from the engine (after it was replaced).
     pub fn reset<E: RankingEngine>(&mut self, engine: &E) {
         self.blocks.clear();
+        self.index = BucketIndex::for_instruments(engine.geometry(), engine.instruments());
         self.bytes = 0;
         if self.max_state_bytes == usize::MAX {
             return;
@@ -120,13 +127,32 @@ impl Limits {
         self.bytes
     }
 
+    /// How many kept blocks share a cell with `block`.
     fn overlaps(&self, block: &CellWindow) -> usize {
-        self.blocks.values().filter(|b| b.overlaps(block)).count()
+        let mut found = Vec::new();
+        self.index.query(block, &mut found);
+        found.len()
     }
 
     fn insert(&mut self, id: ObsId, block: CellWindow) {
+        self.remove(id);
         self.bytes += cost(&block, self.overlaps(&block));
         self.blocks.insert(id, block);
+        self.index.insert(id, block);
+    }
+
+    /// Forgets a withdrawn observation's block and what it was estimated to take.
+    fn withdraw(&mut self, id: ObsId) {
+        if let Some(b) = self.remove(id) {
+            self.bytes = self.bytes.saturating_sub(cost(&b, self.overlaps(&b)));
+        }
+    }
+
+    /// Forgets `id`'s block; its block, if it was kept.
+    fn remove(&mut self, id: ObsId) -> Option<CellWindow> {
+        let b = self.blocks.remove(&id)?;
+        self.index.remove(id, b);
+        Some(b)
     }
 
     /// Refuses an add beyond the cap or the budget.
@@ -178,11 +204,7 @@ impl Limits {
                     self.insert(s.id, b);
                 }
             }
-            Event::Withdraw(id) => {
-                if let Some(b) = self.blocks.remove(id) {
-                    self.bytes = self.bytes.saturating_sub(cost(&b, self.overlaps(&b)));
-                }
-            }
+            Event::Withdraw(id) => self.withdraw(*id),
             _ => {}
         }
     }
@@ -210,6 +232,51 @@ mod tests {
         assert_eq!(ranking_shm_bytes(1_000_000, 1000, 2), 27 * (2_000_000 + 2 * 167) * 24);
         // a small K still has room for 256 entries
         assert_eq!(ranking_slice_limit(32, 0), 256);
+    }
+
+    /// How many of `blocks` share a cell with `block`, by a pass over all of them: the
+    /// reference the index query must match.
+    fn overlaps_by_scan(blocks: &HashMap<ObsId, CellWindow>, block: &CellWindow) -> usize {
+        blocks.values().filter(|b| b.overlaps(block)).count()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Adds (of absent ids) and withdrawals (of present ones) in any order: the estimate and
+        /// every overlap count equal a pass over the kept blocks.
+        #[test]
+        fn the_estimate_equals_the_one_a_pass_over_every_block_gives(
+            bucket in 1usize..40,
+            ops in proptest::collection::vec((0u32..30, 0usize..60, 0usize..50, 0usize..25, 1usize..25), 0..120),
+            queries in proptest::collection::vec((0usize..60, 0usize..50, 0usize..30, 1usize..30), 1..8),
+        ) {
+            let g = crate::engine::grid::GridGeometry::new(60, 50, 1.0, 0.0, 0.0).expect("valid");
+            let clip = |r: usize, c: usize, h: usize, w: usize| CellWindow { row0: r, col0: c, rows: h.min(60 - r), cols: w.min(50 - c) };
+            let mut limits = Limits {
+                max_observations: usize::MAX,
+                max_state_bytes: usize::MAX - 1,
+                blocks: HashMap::new(),
+                index: BucketIndex::new(&g, bucket),
+                bytes: 0,
+            };
+            let (mut blocks, mut bytes) = (HashMap::new(), 0usize);
+            for (id, r, c, h, w) in ops {
+                if let Some(b) = blocks.remove(&id) {
+                    bytes = bytes.saturating_sub(cost(&b, overlaps_by_scan(&blocks, &b)));
+                    limits.withdraw(id);
+                } else {
+                    let b = clip(r, c, h, w);
+                    bytes += cost(&b, overlaps_by_scan(&blocks, &b));
+                    blocks.insert(id, b);
+                    limits.insert(id, b);
+                }
+                proptest::prop_assert_eq!(limits.bytes, bytes);
+                for &(r, c, h, w) in &queries {
+                    let q = clip(r, c, h, w);
+                    proptest::prop_assert_eq!(limits.overlaps(&q), overlaps_by_scan(&blocks, &q));
+                }
+            }
+        }
     }
 
     #[test]

@@ -178,9 +178,6 @@ pub struct CoverageEngine {
 /// lines are requested.
 const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
 
-/// Largest block side a bucket of the spatial index may take, cells.
-const MAX_BUCKET: usize = 256;
-
 impl CoverageEngine {
     /// A new engine over a working grid's terrain and priority (same geometry) and instruments.
     pub fn new(
@@ -227,13 +224,6 @@ impl CoverageEngine {
                 return Err(BuildError::BadInstrument { name: ins.name.clone() });
             }
         }
-        let bucket = if instruments.is_empty() {
-            32
-        } else {
-            let mean: Real = instruments.iter().map(|i| 2.0 * i.max_range() / g.cell_size + 1.0).sum::<Real>()
-                / instruments.len() as Real;
-            (mean.ceil() as usize).clamp(8, MAX_BUCKET)
-        };
         // The priority takes the terrain's origin (the geometry is the working grid's).
         let (rows, cols, cell) = (pg.rows, pg.cols, pg.cell_size);
         let priority = Grid::from_vec(g, priority.into_vec()).map_err(|_| BuildError::PriorityGeometry {
@@ -252,7 +242,7 @@ impl CoverageEngine {
             executed_version: 0,
             pending_version: 0,
             store: SlotStore::default(),
-            index: BucketIndex::new(&g, bucket),
+            index: BucketIndex::for_instruments(&g, &instruments),
             rankings: Rankings::new(config.rank_by),
             counts: StateCounts::default(),
             builder: OverlayBuilder::new(EngineViewshed::Sweep(Box::default())),
