@@ -174,7 +174,8 @@ impl Limits {
             return Ok(());
         }
         let block = prospective_block(spec, engine);
-        let need = cost(&block, self.overlaps(&block));
+        let overlaps = self.overlaps(&block);
+        let need = cost(&block, overlaps);
         if self.bytes.saturating_add(need) > self.max_state_bytes {
             return Err(Rejection {
                 code: ErrorCode::Capacity,
@@ -184,7 +185,7 @@ impl Limits {
                     spec.id,
                     mib(need),
                     block.len(),
-                    self.overlaps(&block),
+                    overlaps,
                     mib(self.bytes),
                     mib(self.max_state_bytes)
                 ),
@@ -250,7 +251,8 @@ mod tests {
             ops in proptest::collection::vec((0u32..30, 0usize..60, 0usize..50, 0usize..25, 1usize..25), 0..120),
             queries in proptest::collection::vec((0usize..60, 0usize..50, 0usize..30, 1usize..30), 1..8),
         ) {
-            let g = crate::engine::grid::GridGeometry::new(60, 50, 1.0, 0.0, 0.0).expect("valid");
+            let g = crate::engine::grid::GridGeometry::new(60, 50, 1.0, 0.0, 0.0)
+                .map_err(|e| proptest::test_runner::TestCaseError::fail(format!("geometry: {e:?}")))?;
             let clip = |r: usize, c: usize, h: usize, w: usize| CellWindow { row0: r, col0: c, rows: h.min(60 - r), cols: w.min(50 - c) };
             let mut limits = Limits {
                 max_observations: usize::MAX,
