@@ -18,7 +18,8 @@
 //! `cargo bench --bench wait_modes` prints a markdown table. `COVRANK_WAIT_RATE_HZ` (100),
 //! `COVRANK_WAIT_SECONDS` (3, the length of the idle and rate phases), `COVRANK_WAIT_SIZE` (96)
 //! and `COVRANK_WAIT_OBS` (8) pick the load; `COVRANK_WAIT_SPIN_US` sets the spin-sleep budget
-//! passed as `--spin-window-us`.
+//! passed as `--spin-window-us`; `COVRANK_WAIT_KEYFRAME_MS` the keyframe interval passed as
+//! `--keyframe-ms` (0: none).
 #![allow(clippy::print_stdout)]
 
 use std::time::{Duration, Instant};
@@ -92,10 +93,14 @@ fn measure(
     rate_hz: f64,
 ) -> Figures {
     let spin = spin_us.map(|us| us.to_string());
-    let extra: Vec<&str> = match (&spin, mode) {
+    let mut extra: Vec<&str> = match (&spin, mode) {
         (Some(us), "spin-sleep") => vec!["--spin-window-us", us],
         _ => vec![],
     };
+    let keyframe_ms = std::env::var("COVRANK_WAIT_KEYFRAME_MS").ok();
+    if let Some(ms) = &keyframe_ms {
+        extra.extend(["--keyframe-ms", ms]);
+    }
     let service = start_service(scenario, instance, mode, &extra);
     pin(1);
     let service_dir = format!("/proc/{}", service.child.id());

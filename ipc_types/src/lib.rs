@@ -82,7 +82,8 @@
 //! is not answered by a ranking (a refusal, a request) and that changed a matrix ends with a
 //! ranking that answers nothing and carries the windows. A host keeps its view of a matrix
 //! current by reading the full grids before the rankings and applying a window only when its
-//! view is at the window's `base_version` (otherwise it waits for, or asks for, a full grid).
+//! view is at the window's `base_version` (otherwise it waits for, or asks for, a full grid); a
+//! full grid at the version its view holds has the view's values already.
 //!
 //! The only `unsafe` in this crate is what `#[derive(ZeroCopySend)]` expands to (an
 //! `unsafe impl` whose obligations — `#[repr(C)]`, self-contained, no `Drop` — every type here

@@ -39,6 +39,26 @@ impl MatrixView {
         self.header.filter(|h| h.epoch == epoch).map(|h| h.version)
     }
 
+    /// Takes a full grid: a newer one (or the first) replaces the view; one at the view's version
+    /// only moves its header on (its score and last sequence: the values are the view's already,
+    /// written or waiting in a kept sample or `taken`), so that a host whose view kept up never
+    /// copies a whole grid; an older one is left.
+    fn take_full(&mut self, epoch: u64, header: wire::CoverageHeader, values: &[f32]) -> bool {
+        match self.header.filter(|h| h.epoch == epoch) {
+            Some(h) if header.version < h.version => false,
+            Some(h) if header.version == h.version => {
+                if header.last_sequence >= h.last_sequence {
+                    self.header = Some(header);
+                }
+                false
+            }
+            _ => {
+                self.replace(header, values);
+                true
+            }
+        }
+    }
+
     /// Replaces the view by a full grid (newer than every window taken).
     fn replace(&mut self, header: wire::CoverageHeader, values: &[f32]) {
         self.taken.clear();
@@ -120,6 +140,9 @@ fn write_rows(grid: &mut [f32], cols: usize, w: &wire::CoverageWindow, values: &
 /// Windows held while the view waits for the one before them (or a full grid).
 pub(super) const MAX_HELD_WINDOWS: usize = 64;
 
+/// A full grid as it arrives on `coverage/executed` or `coverage/pending`.
+pub(super) type FullSample = Sample<ipc::Service, [f32], wire::CoverageHeader>;
+
 /// A ranking as it arrives on `rankings`.
 pub(super) type RankingSample = Sample<ipc::Service, [wire::RankEntry], wire::RankingHeader>;
 
@@ -144,10 +167,14 @@ pub(super) struct HeldWindow {
 
 impl Client {
     /// Takes the full grids that arrived (before the rankings: a ranking's windows may build on
-    /// them). A full grid replaces a view with everything taken into it.
+    /// them). One at or below a view's version moves at most its header
+    /// ([`MatrixView::take_full`]); a newer one is held ([`Client::settle_full`] takes it after
+    /// the pump's rankings), so that a view the rankings' windows bring to the same version never
+    /// copies a whole grid because the grid arrived first.
     pub(super) fn pump_keyframes(&mut self) -> Result<(), ClientError> {
         for i in 0..2 {
-            loop {
+            // (one borrowed sample per subscriber: a held grid is taken before the next)
+            while self.arrived_full[i].is_none() {
                 let sample = match self.ports.keyframes[i].receive() {
                     Ok(Some(s)) => s,
                     Ok(None) => break,
@@ -155,20 +182,32 @@ impl Client {
                 };
                 let h = *sample.user_header();
                 self.note_epoch(h.epoch);
-                let view = &mut self.views[i];
-                if h.epoch == self.epoch
-                    && h.is_full()
-                    && h.window().cells() == sample.payload().len()
-                    && view.version(self.epoch).is_none_or(|v| h.version >= v)
-                {
-                    view.replace(h, sample.payload());
-                    if let Some(kept) = self.kept.as_mut() {
-                        kept.windows[i] = None;
-                    }
+                if h.epoch != self.epoch || !h.is_full() || h.window().cells() != sample.payload().len() {
+                    continue;
+                }
+                if self.views[i].version(self.epoch).is_some_and(|v| h.version <= v) {
+                    self.views[i].take_full(self.epoch, h, sample.payload());
+                } else {
+                    self.arrived_full[i] = Some(sample);
                 }
             }
         }
         Ok(())
+    }
+
+    /// Takes the full grids [`Client::pump_keyframes`] held: one a view reached meanwhile moves
+    /// only its header, a newer one replaces the view with everything taken into it.
+    pub(super) fn settle_full(&mut self) {
+        for i in 0..2 {
+            let Some(sample) = self.arrived_full[i].take() else { continue };
+            let h = *sample.user_header();
+            if h.epoch == self.epoch
+                && self.views[i].take_full(self.epoch, h, sample.payload())
+                && let Some(kept) = self.kept.as_mut()
+            {
+                kept.windows[i] = None;
+            }
+        }
     }
 
     /// Applies the changed windows a ranking carries (of the current epoch; the ranking's epoch
@@ -199,6 +238,8 @@ impl Client {
             if !*keyframes_pumped && self.views[i].version(self.epoch) != Some(window.base_version) {
                 *keyframes_pumped = true;
                 self.pump_keyframes()?;
+                // (the view is behind this window: a newer full grid is wanted now)
+                self.settle_full();
             }
             match self.views[i].version(self.epoch) {
                 Some(v) if v == window.base_version => {
@@ -414,5 +455,37 @@ mod tests {
         assert!(!v.has_taken());
         v.write_taken();
         assert_eq!(v.values, [3.0; 20]);
+    }
+
+    #[test]
+    fn a_full_grid_at_the_views_version_moves_only_its_header() {
+        let mut v = view(4, 5);
+        v.take(&window(1, 0, 0, 1, 2), 7, &[1.0; 2]);
+        let full = |version, last_sequence, value: f32| {
+            (
+                wire::CoverageHeader { rows: 4, cols: 5, version, last_sequence, score: 5.0, ..Default::default() },
+                [value; 20],
+            )
+        };
+        // at the view's version (2): the values are the view's (the taken window stays), the header moves on
+        let (h, values) = full(2, 9, 4.0);
+        assert!(!v.take_full(0, h, &values));
+        assert!(v.has_taken());
+        assert_eq!(v.header.map(|h| (h.version, h.last_sequence, h.score)), Some((2, 9, 5.0)));
+        // ... but never back to an older last sequence; an older grid is left
+        let (h, values) = full(2, 8, 4.0);
+        assert!(!v.take_full(0, h, &values));
+        let (h, values) = full(1, 10, 4.0);
+        assert!(!v.take_full(0, h, &values));
+        assert_eq!(v.header.map(|h| (h.version, h.last_sequence)), Some((2, 9)));
+        v.write_taken();
+        assert_eq!(&v.values[..3], &[1.0, 1.0, 0.0]);
+        // a newer one replaces the view; so does any one of another epoch
+        let (h, values) = full(3, 11, 4.0);
+        assert!(v.take_full(0, h, &values));
+        assert_eq!(v.values, [4.0; 20]);
+        let (h, values) = full(1, 1, 6.0);
+        assert!(v.take_full(1, wire::CoverageHeader { epoch: 1, ..h }, &values));
+        assert_eq!(v.values, [6.0; 20]);
     }
 }

@@ -97,6 +97,9 @@ pub struct Client {
     /// the latest ranking's sample while its windows' values wait to be written into the views
     /// (before `ports`: a sample goes before the subscriber it came from)
     kept: Option<coverage::KeptRanking>,
+    /// per view (E, P): a full grid newer than the view, held until the pump's rankings have
+    /// moved the views (before `ports`, like `kept`)
+    arrived_full: [Option<coverage::FullSample>; 2],
     ports: HostPorts,
     _services: Services,
     node: transport::InstanceNode,
@@ -198,6 +201,7 @@ impl Client {
             spins: 0,
             light_pump: false,
             kept: None,
+            arrived_full: [None, None],
             liveness: Liveness::new(config.liveness_interval),
             ports,
             _services: services,

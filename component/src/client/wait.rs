@@ -90,6 +90,7 @@ impl Client {
             // every Answer the service sent before that ranking is visible now
             self.pump_answers()?;
         }
+        self.settle_full();
         self.apply_held_windows();
         Ok(())
     }

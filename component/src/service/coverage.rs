@@ -2,12 +2,22 @@
 //! the batch's last ranking), or the full grid (a keyframe) when it is due; what changed is
 //! tracked as a [`Dirty`] per matrix.
 //!
+//! A full grid on demand (start, claim, resync, resend, a change too large for a window) goes out
+//! at once. The keyframe of the interval is written into its sample a step of
+//! [`ServiceConfig::keyframe_step_cells`](super::ServiceConfig::keyframe_step_cells) at a time in
+//! the loop's idle rounds ([`KeyframeCopy`]), so that a message never waits for a whole grid's
+//! copy (16 MiB at 2048^2, milliseconds): what changes meanwhile is written again over the cells
+//! already copied before the next step, and the keyframe goes out at the version its cells hold.
+//!
 //! Published versions are the engine's versions plus an offset that keeps them increasing when
 //! the engine is replaced by one rebuilt from a snapshot (see `snapshot`).
 
+use std::mem::MaybeUninit;
 use std::time::Instant;
 
 use covrank_ipc_types as wire;
+use iceoryx2::prelude::ipc;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use super::adapter::RankingEngine;
 use super::{Core, c32};
@@ -28,6 +38,34 @@ impl Dirty {
             (Dirty::Clean, Some(w)) => Dirty::Window(w),
             (Dirty::Window(a), Some(b)) => Dirty::Window(union(&a, &b)),
         };
+    }
+
+    /// Adds what changed in `other`.
+    fn merge(&mut self, other: Dirty) {
+        match other {
+            Dirty::Clean => {}
+            Dirty::Window(w) => self.add(Some(w)),
+            Dirty::Anywhere => self.add(None),
+        }
+    }
+}
+
+/// An interval keyframe being written into its loaned sample between messages.
+///
+/// Invariant (at the end of every [`Core::keyframe_step`]): cells `0..written` of the sample
+/// (row-major) equal the matrix at the published version `version`; `stale` covers every cell
+/// that changed since.
+pub(super) struct KeyframeCopy {
+    sample: SampleMutUninit<ipc::Service, [MaybeUninit<f32>], wire::CoverageHeader>,
+    version: u64,
+    written: usize,
+    stale: Dirty,
+}
+
+/// Writes `src` into `dst` (equal lengths).
+fn write_cells(dst: &mut [MaybeUninit<f32>], src: &[f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        d.write(*s);
     }
 }
 
@@ -81,22 +119,94 @@ impl<E: RankingEngine> Core<E> {
         ]
     }
 
-    /// Full grids of a changed matrix at the keyframe interval.
+    /// Starts a keyframe of each matrix that changed since its last full grid, at the keyframe
+    /// interval (written by [`Core::keyframe_step`]).
     pub(super) fn keyframe_tick(&mut self) {
         let interval = self.config.keyframe_interval;
         if !interval.is_zero() && self.last_keyframe.elapsed() >= interval {
             self.last_keyframe = Instant::now();
             let versions = self.versions();
-            let mut sent = false;
             for (i, version) in versions.into_iter().enumerate() {
-                if self.keyframe_version[i] != Some(version) && self.published[i] == Some(version) {
-                    self.publish_full(i, version);
-                    sent = true;
+                if self.keyframe_version[i] != Some(version)
+                    && self.published[i] == Some(version)
+                    && self.keyframe_copies[i].is_none()
+                {
+                    let cells = self.matrix(i).1.data().len();
+                    match self.ports.keyframes[i].loan_slice_uninit(cells) {
+                        Ok(sample) => {
+                            self.keyframe_copies[i] =
+                                Some(KeyframeCopy { sample, version, written: 0, stale: Dirty::Clean })
+                        }
+                        Err(e) => tracing::warn!(error = ?e, matrix = MATRICES[i].code(), "keyframe not published"),
+                    }
                 }
             }
-            if sent {
+        }
+    }
+
+    /// Is a keyframe being written? (The loop then does not sleep between its steps.)
+    pub(super) fn keyframe_copying(&self) -> bool {
+        self.keyframe_copies.iter().any(Option::is_some)
+    }
+
+    /// One step of a keyframe being written: the cells that changed since its version are
+    /// written again, then up to `keyframe_step_cells` more; once every cell is written it is
+    /// sent when the published view is at its version (its window went out), and dropped
+    /// otherwise. A matrix whose last change was not yet handed to [`Core::publish_coverage`]
+    /// waits.
+    pub(super) fn keyframe_step(&mut self) {
+        let Some(i) = (0..2).find(|&i| self.keyframe_copies[i].is_some() && self.dirty[i] == Dirty::Clean) else {
+            return;
+        };
+        let Some(mut copy) = self.keyframe_copies[i].take() else { return };
+        let version = self.versions()[i];
+        let step = self.config.keyframe_step_cells.max(1);
+        let (_, grid, _) = self.matrix(i);
+        let (src, cols) = (grid.data(), grid.cols());
+        let dst = copy.sample.payload_mut();
+        if dst.len() != src.len() {
+            // (the grid's geometry is the service's for its life: not reached)
+            return;
+        }
+        match core::mem::replace(&mut copy.stale, Dirty::Clean) {
+            Dirty::Clean => {}
+            Dirty::Window(w) => {
+                for r in w.row0..w.row0 + w.rows {
+                    let a = r * cols + w.col0;
+                    if a >= copy.written {
+                        break;
+                    }
+                    let b = (a + w.cols).min(copy.written);
+                    write_cells(&mut dst[a..b], &src[a..b]);
+                }
+            }
+            Dirty::Anywhere => copy.written = 0,
+        }
+        copy.version = version;
+        let end = (copy.written + step).min(src.len());
+        write_cells(&mut dst[copy.written..end], &src[copy.written..end]);
+        copy.written = end;
+        if copy.written < src.len() {
+            self.keyframe_copies[i] = Some(copy);
+            return;
+        }
+        if self.published[i] != Some(version) {
+            // the view went out of step (a ranking not sent): a full grid goes out with the next
+            // publication, and the next interval starts a keyframe again
+            return;
+        }
+        let mut sample = copy.sample;
+        *sample.user_header_mut() = self.coverage_header(i, version);
+        // SAFETY: every element of the payload is initialised: the cells 0..written were written
+        // in steps (`write_cells`, each step from where the last one ended, from 0 again after a
+        // change anywhere), and written == src.len() == the payload's length (checked above).
+        let sample = unsafe { sample.assume_init() };
+        match sample.send() {
+            Ok(_) => {
+                self.keyframe_version[i] = Some(version);
                 self.notify();
             }
+            Err(e) => tracing::warn!(error = ?e, matrix = MATRICES[i].code(), "keyframe not sent"),
         }
     }
 
@@ -132,6 +242,9 @@ impl<E: RankingEngine> Core<E> {
         for i in 0..2 {
             let version = self.versions()[i];
             let dirty = core::mem::replace(&mut self.dirty[i], Dirty::Clean);
+            if let Some(copy) = self.keyframe_copies[i].as_mut() {
+                copy.stale.merge(dirty);
+            }
             let Some(base) = self.published[i] else {
                 self.publish_full(i, version);
                 continue;
@@ -207,6 +320,8 @@ impl<E: RankingEngine> Core<E> {
 
     fn publish_full(&mut self, i: usize, version: u64) {
         self.due_windows[i] = None;
+        // (a keyframe being written is not needed any more)
+        self.keyframe_copies[i] = None;
         let header = self.coverage_header(i, version);
         let (_, grid, _) = self.matrix(i);
         let sample = match self.ports.keyframes[i].loan_slice_uninit(grid.data().len()) {

@@ -138,6 +138,9 @@ pub struct ServiceConfig {
     pub window_cells: usize,
     /// a changed matrix is also published in full at least this often (`ZERO`: only on demand)
     pub keyframe_interval: Duration,
+    /// cells of such a keyframe written per idle round of the loop: a message that arrives
+    /// while one is being written waits for one step, not for the whole grid
+    pub keyframe_step_cells: usize,
     /// the state directory (journal and snapshots; `None`: nothing survives a restart)
     pub state: Option<StateConfig>,
     /// cap on live observations (an add beyond it is refused with `ERR_CAPACITY`)
@@ -148,7 +151,8 @@ pub struct ServiceConfig {
 
 impl ServiceConfig {
     /// Defaults for an instance: sleep mode, K = 32, 100 ms tick, 1 ms spin window, 2 monitors,
-    /// 65 536-cell windows, a full grid every second at most.
+    /// 65 536-cell windows, a full grid every second at most, written 65 536 cells (256 KiB) a
+    /// step.
     pub fn new(instance: &str) -> Self {
         Self {
             instance: instance.to_owned(),
@@ -161,6 +165,7 @@ impl ServiceConfig {
             max_monitors: wire::DEFAULT_MAX_MONITORS,
             window_cells: wire::DEFAULT_WINDOW_CELLS,
             keyframe_interval: Duration::from_secs(1),
+            keyframe_step_cells: 1 << 16,
             state: None,
             max_observations: limits::DEFAULT_MAX_OBSERVATIONS,
             max_state_bytes: limits::DEFAULT_MAX_STATE_BYTES,
@@ -313,6 +318,8 @@ struct Core<E> {
     /// the version of each matrix's last full grid, and when the last full grids went out
     keyframe_version: [Option<u64>; 2],
     last_keyframe: Instant,
+    /// interval keyframes being written between messages
+    keyframe_copies: [Option<coverage::KeyframeCopy>; 2],
     dirty: [Dirty; 2],
     /// changed windows the next ranking carries (set at the end of a batch)
     due_windows: [Option<DueWindow>; 2],
@@ -446,6 +453,7 @@ impl<E: RankingEngine> CoverageService<E> {
             published: [None, None],
             keyframe_version: [None, None],
             last_keyframe: Instant::now(),
+            keyframe_copies: [None, None],
             dirty: [Dirty::Clean; 2],
             due_windows: [None, None],
             descriptor,
@@ -531,7 +539,7 @@ impl<E: RankingEngine> CoverageService<E> {
                         }
                         CallbackProgression::Continue
                     },
-                    if backlog { Duration::ZERO } else { tick },
+                    if backlog || core.keyframe_copying() { Duration::ZERO } else { tick },
                 );
                 match result {
                     Ok(WaitSetRunResult::TerminationRequest) => return Ok(Stop::TerminationRequest),
@@ -543,6 +551,9 @@ impl<E: RankingEngine> CoverageService<E> {
             backlog = n >= DRAIN_LIMIT;
             if let Some(why) = core.durable_failure() {
                 return Err(ServiceError::State(why.to_owned()));
+            }
+            if n == 0 && core.keyframe_copying() {
+                core.keyframe_step();
             }
             // a spinning loop's empty rounds read the clock every IDLE_CLOCK_ROUNDS (its poll
             // period is what a host waits for); every other round once

@@ -245,6 +245,10 @@ fn test_config(instance: &str) -> ServiceConfig {
 
 impl Running {
     fn start(name: &str) -> Self {
+        Self::start_with(name, |_| {})
+    }
+    /// [`Running::start`] with the configuration changed by `tweak`.
+    fn start_with(name: &str, tweak: impl FnOnce(&mut ServiceConfig) + Send + 'static) -> Self {
         let instance = instance_name(name);
         let stop = Arc::new(AtomicBool::new(false));
         let (stop2, inst2) = (stop.clone(), instance.clone());
@@ -252,6 +256,7 @@ impl Running {
         let thread = std::thread::spawn(move || {
             let mut cfg = test_config(&inst2);
             cfg.tick = Duration::from_millis(20);
+            tweak(&mut cfg);
             let service = CoverageService::new(CellEngine::new(), cfg).expect("service starts");
             tx.send(()).expect("report start");
             service.run(|| stop2.load(Ordering::Relaxed)).expect("loop runs");
@@ -493,6 +498,93 @@ fn each_grid_is_published_again_only_when_it_changes() -> Result<(), Box<dyn std
         assert!(std::time::Instant::now() < deadline, "a resync publishes both grids");
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
+    Ok(())
+}
+
+/// A message the test host sends about an observation.
+type HostMessage = fn(&mut Client, u32) -> Result<u64, ClientError>;
+
+#[test]
+fn keyframes_written_between_messages_hold_the_grid_at_their_version() -> Result<(), Box<dyn std::error::Error>> {
+    // a keyframe of each changed matrix at every 1 ms tick, written 3 of the 64 cells a step:
+    // events arrive while keyframes are partly written
+    let svc = Running::start_with("kfsteps", |cfg| {
+        cfg.tick = Duration::from_millis(1);
+        cfg.keyframe_interval = Duration::from_millis(1);
+        cfg.keyframe_step_cells = 3;
+    });
+    let names = wire::ServiceNames::new(&svc.instance)?;
+    let node = transport::node(&names, "keyframe-reader", false)?;
+    let services = transport::Services::new(&node, &names, transport::Side::Host)?;
+    let keyframes = [
+        services.executed.subscriber_builder().create().map_err(|e| format!("{e:?}"))?,
+        services.pending.subscriber_builder().create().map_err(|e| format!("{e:?}"))?,
+    ];
+    let mut c = svc.client();
+    // observation id on cell (0, id - 1); the test's own account of each one's state
+    let mut state = [ObsState::Requested; 8];
+    for id in 1..=8u32 {
+        c.apply(|c| c.add(&obs(id, f64::from(id) - 0.5)), T)?;
+    }
+    // E and P at every version a ranking reported (CellEngine: priority 1 on the cells of the
+    // executed observations, and of those not requested)
+    let grid = |state: &[ObsState; 8], of: fn(ObsState) -> bool| -> Vec<f32> {
+        let mut g = vec![0.0; 64];
+        for (k, s) in state.iter().enumerate() {
+            if of(*s) {
+                g[k] = 1.0;
+            }
+        }
+        g
+    };
+    let executed = |s: ObsState| s == ObsState::Executed;
+    let pending = |s: ObsState| s != ObsState::Requested;
+    let mut expected: [BTreeMap<u64, Vec<f32>>; 2] = [BTreeMap::new(), BTreeMap::new()];
+    let note = |expected: &mut [BTreeMap<u64, Vec<f32>>; 2], h: &wire::RankingHeader, state: &[ObsState; 8]| {
+        expected[0].insert(h.executed_version, grid(state, executed));
+        expected[1].insert(h.pending_version, grid(state, pending));
+    };
+    note(&mut expected, &c.latest_ranking()?.ok_or("no ranking")?.header, &state);
+    let mut compared = [0usize; 2];
+    let mut read_keyframes = |expected: &[BTreeMap<u64, Vec<f32>>; 2]| -> Result<(), Box<dyn std::error::Error>> {
+        for i in 0..2 {
+            while let Some(sample) = keyframes[i].receive().map_err(|e| format!("{e:?}"))? {
+                let h = *sample.user_header();
+                assert!(h.is_full());
+                let want = expected[i].get(&h.version).ok_or("a keyframe at a version no ranking reported")?;
+                assert_eq!(sample.payload(), &want[..], "keyframe of matrix {i} at version {}", h.version);
+                compared[i] += 1;
+            }
+        }
+        Ok(())
+    };
+    for k in 0..3000usize {
+        let i = k * 3 % 8;
+        let id = i as u32 + 1;
+        let (send, to): (HostMessage, ObsState) = match state[i] {
+            ObsState::Requested => (Client::schedule, ObsState::Pending),
+            // now and then one goes on to be executed (E changes); the others go back
+            ObsState::Pending if k % 500 == 499 => (Client::commit, ObsState::Committed),
+            ObsState::Pending => (Client::unschedule, ObsState::Requested),
+            ObsState::Committed => (Client::execute, ObsState::Executed),
+            _ => continue,
+        };
+        let (answer, ranking) = c.call(|c| send(c, id), T)?;
+        assert_eq!(answer.code, wire::OK);
+        state[i] = to;
+        note(&mut expected, &ranking.ok_or("no ranking")?.header, &state);
+        read_keyframes(&expected)?;
+        // the host's own views (full grids and windows in whatever order they came) likewise
+        for (i, expected) in expected.iter().enumerate() {
+            let view = if i == 0 { c.executed_coverage()? } else { c.pending_coverage()? };
+            let view = view.ok_or("no view")?;
+            let want = expected.get(&view.header().version).ok_or("a view at a version no ranking reported")?;
+            assert_eq!(view.values(), &want[..], "view of matrix {i} at version {}", view.header().version);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    read_keyframes(&expected)?;
+    assert!(compared[0] >= 1 && compared[1] >= 20, "keyframes compared: {compared:?}");
     Ok(())
 }
 
@@ -756,7 +848,9 @@ impl Driven {
                     Err(std::sync::mpsc::TryRecvError::Empty) => {}
                 }
                 if running {
-                    service.core.drain();
+                    if service.core.drain() == 0 && service.core.keyframe_copying() {
+                        service.core.keyframe_step();
+                    }
                     // (the housekeeping tick connects late subscribers to the descriptor's history)
                     if last_tick.elapsed() >= Duration::from_millis(2) {
                         last_tick = std::time::Instant::now();
