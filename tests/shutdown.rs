@@ -18,9 +18,39 @@ fn log_path(prefix: &str) -> std::path::PathBuf {
     std::env::temp_dir().join(format!("covrank-shutdown-{prefix}.log"))
 }
 
-fn serve(prefix: &str, mode: &str) -> Child {
+/// A `covrank serve` child that a failing test does not leave running: dropped while it still
+/// runs, it is killed and reaped and its prefix's files are removed.
+struct Served {
+    child: Child,
+    prefix: String,
+}
+
+impl std::ops::Deref for Served {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.child
+    }
+}
+
+impl std::ops::DerefMut for Served {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.child
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+            common::remove_shm_files(&self.prefix);
+        }
+    }
+}
+
+fn serve(prefix: &str, mode: &str) -> Served {
     let log = std::fs::File::create(log_path(prefix)).expect("log file");
-    common::covrank_command()
+    let child = common::covrank_command()
         .arg("serve")
         .arg("--scenario")
         .arg(common::scenario())
@@ -30,7 +60,8 @@ fn serve(prefix: &str, mode: &str) -> Child {
         .stdout(Stdio::null())
         .stderr(log)
         .spawn()
-        .expect("spawn covrank serve")
+        .expect("spawn covrank serve");
+    Served { child, prefix: prefix.to_owned() }
 }
 
 fn connect(prefix: &str) -> Client {
