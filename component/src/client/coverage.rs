@@ -44,19 +44,23 @@ impl MatrixView {
     /// written or waiting in a kept sample or `taken`), so that a host whose view kept up never
     /// copies a whole grid; an older one is left.
     fn take_full(&mut self, epoch: u64, header: wire::CoverageHeader, values: &[f32]) -> bool {
-        match self.header.filter(|h| h.epoch == epoch) {
-            Some(h) if header.version < h.version => false,
-            Some(h) if header.version == h.version => {
-                if header.last_sequence >= h.last_sequence {
-                    self.header = Some(header);
-                }
-                false
-            }
-            _ => {
-                self.replace(header, values);
-                true
-            }
+        if self.is_behind(epoch, header.version) {
+            self.replace(header, values);
+            return true;
         }
+        if let Some(h) = self.header.as_mut()
+            && h.version == header.version
+            && header.last_sequence >= h.last_sequence
+        {
+            *h = header;
+        }
+        false
+    }
+
+    /// Is the view older than `version` of `epoch` (or of another epoch, or empty)? A full grid
+    /// at such a version replaces it; one at or behind its version moves at most its header.
+    fn is_behind(&self, epoch: u64, version: u64) -> bool {
+        self.version(epoch).is_none_or(|v| v < version)
     }
 
     /// Replaces the view by a full grid (newer than every window taken).
@@ -185,10 +189,10 @@ impl Client {
                 if h.epoch != self.epoch || !h.is_full() || h.window().cells() != sample.payload().len() {
                     continue;
                 }
-                if self.views[i].version(self.epoch).is_some_and(|v| h.version <= v) {
-                    self.views[i].take_full(self.epoch, h, sample.payload());
-                } else {
+                if self.views[i].is_behind(self.epoch, h.version) {
                     self.arrived_full[i] = Some(sample);
+                } else {
+                    self.views[i].take_full(self.epoch, h, sample.payload());
                 }
             }
         }
@@ -229,7 +233,7 @@ impl Client {
         self.write_taken_windows();
         let slice = sample.payload();
         let mut kept = [None, None];
-        for (i, matrix) in [wire::Matrix::Executed, wire::Matrix::Pending].into_iter().enumerate() {
+        for (i, matrix) in wire::Matrix::ALL.iter().copied().enumerate() {
             let (Some(&window), Some(values)) = (ranking.window(matrix), wire::window_values(&ranking, slice, matrix))
             else {
                 continue;
@@ -328,7 +332,7 @@ impl Client {
     fn write_kept(&mut self) {
         let Some(kept) = self.kept.take() else { return };
         let header = kept.sample.user_header();
-        for (i, matrix) in [wire::Matrix::Executed, wire::Matrix::Pending].into_iter().enumerate() {
+        for (i, matrix) in wire::Matrix::ALL.iter().copied().enumerate() {
             if let Some(w) = &kept.windows[i]
                 && let Some(values) = wire::window_values(header, kept.sample.payload(), matrix)
             {
