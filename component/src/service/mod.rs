@@ -377,6 +377,14 @@ pub fn new_epoch() -> u64 {
 }
 
 /// Nanoseconds since `t` (saturating).
+/// Reads every pending notification of the hosts (or a WaitSet attached to `listener` wakes
+/// again at once); true when one of them asked for a resend ([`transport::WAKE_RESEND`]).
+fn take_notifications(listener: &Listener<ipc::Service>) -> bool {
+    let mut resend = false;
+    let _ = listener.try_wait(|id| resend |= id.id == transport::WAKE_RESEND);
+    resend
+}
+
 fn elapsed_ns(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX)
 }
@@ -509,12 +517,9 @@ impl<E: RankingEngine> CoverageService<E> {
         let guard = waitset.attach_notification(&listener).map_err(ipc_err("waitset attach"))?;
         let resend = Cell::new(false);
         let drain_listener = || {
-            // Drain every pending notification, or the WaitSet wakes again at once.
-            let _ = listener.try_wait(|id| {
-                if id.id == transport::WAKE_RESEND {
-                    resend.set(true);
-                }
-            });
+            if take_notifications(&listener) {
+                resend.set(true);
+            }
         };
         let tick = core.config.tick;
         let mut last_tick = Instant::now();

@@ -823,7 +823,11 @@ impl Driven {
         let (report, reports) = std::sync::mpsc::channel::<Result<usize, String>>();
         let inst = instance.clone();
         let thread = std::thread::spawn(move || {
-            let mut service = match CoverageService::new(CellEngine::new(), test_config(&inst)) {
+            let mut cfg = test_config(&inst);
+            // (no interval's full grid: a host whose view fell behind is brought back by the
+            // resend it asks for, as the loop answers it)
+            cfg.keyframe_interval = Duration::from_secs(3600);
+            let mut service = match CoverageService::new(CellEngine::new(), cfg) {
                 Ok(s) => s,
                 Err(e) => {
                     let _ = report.send(Err(format!("the service did not start: {e}")));
@@ -850,6 +854,9 @@ impl Driven {
                 if running {
                     if service.core.drain() == 0 && service.core.keyframe_copying() {
                         service.core.keyframe_step();
+                    }
+                    if super::take_notifications(&service.listener) {
+                        service.core.resend();
                     }
                     // (the housekeeping tick connects late subscribers to the descriptor's history)
                     if last_tick.elapsed() >= Duration::from_millis(2) {
@@ -908,9 +915,11 @@ fn messages_that_queued_up_are_one_batch_and_a_waiting_hosts_message_is_answered
         assert_eq!(c.wait_answer(*s, T)?.code, wire::OK);
     }
     // every applied event is answered by its own ranking; the batch's last carries the batch's
-    // changed window of P
+    // changed window of P. (Ten rankings overflow the host's buffer: the first window is lost,
+    // the host asks for a resend, and its full ranking may be the latest.)
     let r = c.wait_ranking(sent[9], false, T)?;
-    assert_eq!(r.header.ranking_number, before + 10);
+    let resent = u64::from(r.header.flags & wire::RANKING_FLAG_FULL != 0);
+    assert_eq!(r.header.ranking_number, before + 10 + resent);
     assert_eq!(r.header.pending, 0, "the tenth unscheduled again");
     c.wait_coverage(&r.header, T)?;
     let p = c.pending_coverage()?.ok_or("no pending grid")?;
