@@ -120,7 +120,8 @@ pub fn key_of(rank_by: RankBy, contribution: f64, cost: f64) -> f64 {
     }
 }
 
-/// The add pick: index into `keys` (in ranking order) for a uniform draw `u` in [0, 1).
+/// The add pick, as defined: index into `keys` (in ranking order) for a uniform draw `u` in
+/// [0, 1). The reference of [`pick_add_among`], which the engine uses.
 pub fn pick_add(keys: &[f64], u: f64) -> Option<usize> {
     if keys.is_empty() {
         return None;
@@ -132,7 +133,8 @@ pub fn pick_add(keys: &[f64], u: f64) -> Option<usize> {
     Some(pick_weighted(keys.iter().copied(), total, u, keys.len()))
 }
 
-/// The shed pick: index into `keys` (in ranking order) for a uniform draw `u` in [0, 1).
+/// The shed pick, as defined: index into `keys` (in ranking order) for a uniform draw `u` in
+/// [0, 1). The reference of [`pick_shed_among`].
 pub fn pick_shed(keys: &[f64], u: f64) -> Option<usize> {
     if keys.is_empty() {
         return None;
@@ -165,9 +167,78 @@ fn pick_weighted(weights: impl Iterator<Item = f64>, total: f64, u: f64, n: usiz
     last_positive.min(n - 1)
 }
 
+/// [`pick_add`] among `(key, candidate)` pairs in ranking order: the candidate picked. The
+/// pairs are read twice (the sum, then the walk to the pick) and never copied, so that the
+/// engine passes its ranking's own iterator instead of a list of every key; the arithmetic is
+/// [`pick_add`]'s, in the same order (equal to the bit, tested).
+pub fn pick_add_among<T: Copy>(candidates: impl Iterator<Item = (f64, T)> + Clone, u: f64) -> Option<T> {
+    let (_, first) = candidates.clone().next()?;
+    let total: f64 = candidates.clone().map(|(k, _)| k).sum();
+    if total.is_nan() || total <= 0.0 {
+        return Some(first);
+    }
+    pick_weighted_among(candidates, total, u)
+}
+
+/// [`pick_shed`] among the `n` `(key, candidate)` pairs in ranking order: the candidate picked
+/// (read three times, never copied; see [`pick_add_among`]).
+pub fn pick_shed_among<T: Copy>(candidates: impl Iterator<Item = (f64, T)> + Clone, n: usize, u: f64) -> Option<T> {
+    if n == 0 {
+        return None;
+    }
+    let mean = candidates.clone().map(|(k, _)| k).sum::<f64>() / n as f64;
+    if mean.is_nan() || mean <= 0.0 {
+        return candidates.map(|(_, c)| c).nth(((u * n as f64) as usize).min(n - 1));
+    }
+    let eps = 1e-6 * mean;
+    let w = move |k: f64| 1.0 / (k.max(0.0) + eps);
+    let total: f64 = candidates.clone().map(|(k, _)| w(k)).sum();
+    pick_weighted_among(candidates.map(|(k, c)| (w(k), c)), total, u)
+}
+
+/// [`pick_weighted`] among candidates: the first at which the running sum of the weights passes
+/// `u * total`; when rounding pushed the target past the sum, the last with weight (the first
+/// when none has any).
+fn pick_weighted_among<T: Copy>(weighted: impl Iterator<Item = (f64, T)>, total: f64, u: f64) -> Option<T> {
+    let target = u * total;
+    let mut acc = 0.0;
+    let (mut first, mut last_positive) = (None, None);
+    for (w, c) in weighted {
+        first.get_or_insert(c);
+        if w > 0.0 {
+            last_positive = Some(c);
+            acc += w;
+            if target < acc {
+                return Some(c);
+            }
+        }
+    }
+    last_positive.or(first)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::Just;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(512))]
+        /// The picks among candidates equal the definitions' over a list of the keys, to the
+        /// candidate: zeros, ties, a single candidate, tiny and huge keys.
+        #[test]
+        fn picks_among_candidates_equal_the_definitions(
+            keys in proptest::collection::vec(
+                proptest::prop_oneof![Just(0.0), 0.0..1.0f64, 0.0..1e6f64, 1e-300..1e-290f64, Just(f64::NAN)],
+                0..300,
+            ),
+            u in 0.0..1.0f64,
+        ) {
+            let candidates = keys.iter().copied().zip(100u32..);
+            let id = |i: Option<usize>| i.map(|i| 100 + i as u32);
+            proptest::prop_assert_eq!(pick_add_among(candidates.clone(), u), id(pick_add(&keys, u)));
+            proptest::prop_assert_eq!(pick_shed_among(candidates, keys.len(), u), id(pick_shed(&keys, u)));
+        }
+    }
 
     #[test]
     fn keys_order_totally_and_zero_is_one_value() {

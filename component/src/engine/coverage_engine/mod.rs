@@ -59,7 +59,7 @@ use super::math::Real;
 use super::overlay::{Overlay, OverlayBuilder};
 use super::parallel::{Threads, Workers};
 use super::priority::first_bad_weight;
-use super::ranking::{EngineConfig, RankEntry, pick_add, pick_shed};
+use super::ranking::{EngineConfig, RankEntry, pick_add_among, pick_shed_among};
 use super::spatial_index::BucketIndex;
 use super::visibility::{ProductionViewshed, ReferenceR3, Viewshed, ViewshedRequest, VisibilityError};
 
@@ -366,10 +366,8 @@ impl CoverageEngine {
         if self.rankings.no_requested() {
             return None;
         }
-        let keys: Vec<f64> = self.rankings.requested_keys().collect();
         let u: f64 = self.rng.random();
-        let i = pick_add(&keys, u)?;
-        self.rankings.requested_ids().nth(i)
+        pick_add_among(self.rankings.requested_candidates(), u)
     }
 
     /// A seeded probabilistic pick among the pending (not committed) observations, favouring
@@ -378,10 +376,8 @@ impl CoverageEngine {
         if self.rankings.no_pending() {
             return None;
         }
-        let keys: Vec<f64> = self.rankings.pending_keys().collect();
         let u: f64 = self.rng.random();
-        let i = pick_shed(&keys, u)?;
-        self.rankings.pending_ids().nth(i)
+        pick_shed_among(self.rankings.pending_candidates(), self.rankings.pending_len(), u)
     }
 
     /// E.

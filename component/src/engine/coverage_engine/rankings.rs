@@ -131,14 +131,20 @@ impl Rankings {
         self.pending.iter().map(|(_, id)| *id)
     }
 
-    /// The requested keys in ranking order.
-    pub(super) fn requested_keys(&self) -> impl Iterator<Item = f64> + '_ {
-        self.requested.iter().map(|(Reverse(k), _)| k.0)
+    /// The requested observations as (key, id), in ranking order (an iterator that can be
+    /// cloned: a pick reads the ranking more than once and copies nothing).
+    pub(super) fn requested_candidates(&self) -> impl Iterator<Item = (f64, ObsId)> + Clone + '_ {
+        self.requested.iter().map(|&(Reverse(k), id)| (k.0, id))
     }
 
-    /// The pending keys in ranking order.
-    pub(super) fn pending_keys(&self) -> impl Iterator<Item = f64> + '_ {
-        self.pending.iter().map(|(k, _)| k.0)
+    /// The pending observations as (key, id), in ranking order.
+    pub(super) fn pending_candidates(&self) -> impl Iterator<Item = (f64, ObsId)> + Clone + '_ {
+        self.pending.iter().map(|&(k, id)| (k.0, id))
+    }
+
+    /// How many pending observations are ranked.
+    pub(super) fn pending_len(&self) -> usize {
+        self.pending.len()
     }
 
     /// The sum of the `k` largest raw requested contributions.

@@ -8,7 +8,7 @@ use crate::engine::coverage::{contribution, contribution_of};
 use crate::engine::event::same_bits;
 use crate::engine::grid::{CellWindow, GridPatch};
 use crate::engine::math::Point2;
-use crate::engine::ranking::ShedMode;
+use crate::engine::ranking::{RankBy, ShedMode};
 
 fn flat(n: usize) -> CoverageEngine {
     let g = GridGeometry::new(n, n, 0.5, 0.0, n as Real * 0.5).expect("valid");
@@ -389,4 +389,68 @@ fn ties_rank_lower_ids_first_and_picks_replay_from_the_seed() {
     }
     // The smallest key contributes a quarter of the largest: w = 1 / c gives it 4x the odds.
     assert!(lo > 2 * hi, "shed weight decreases with contribution: {lo} vs {hi}");
+}
+
+/// The pick the formulas of [`crate::engine::ranking`] make over a ranking read out in full (the
+/// keys copied into a list, the candidate found by its index), for the draw `u`.
+fn reference_pick(entries: &[RankEntry], rank_by: RankBy, u: f64, shed: bool) -> Option<ObsId> {
+    use crate::engine::ranking::{Key, key_of, pick_add, pick_shed};
+    let keys: Vec<f64> = entries.iter().map(|e| Key::new(key_of(rank_by, e.contribution, e.cost)).0).collect();
+    let i = if shed { pick_shed(&keys, u) } else { pick_add(&keys, u) }?;
+    entries.get(i).map(|e| e.id)
+}
+
+#[test]
+fn suggestions_are_the_formulas_picks_over_the_rankings_read_out_in_full() {
+    let mut events = ChaCha8Rng::seed_from_u64(11);
+    for (rank_by, shed_mode) in [
+        (RankBy::Contribution, ShedMode::Contribution),
+        (RankBy::PerUnitCost, ShedMode::Contribution),
+        (RankBy::Contribution, ShedMode::RemovalLoss),
+    ] {
+        let g = GridGeometry::new(64, 64, 0.5, 0.0, 32.0).expect("valid");
+        let config = EngineConfig { rank_by, shed_mode, seed: 5 };
+        let mut e = CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config)
+            .expect("engine");
+        let mut picks = [0usize; 2];
+        for step in 0..600u32 {
+            let id = events.random_range(1..=60u32);
+            let ev = match events.random_range(0..8u32) {
+                // copies of one place among them: contributions of exactly 0
+                0 | 1 => Event::Add(ObservationSpec {
+                    id,
+                    instrument: 0,
+                    position: if id % 5 == 0 {
+                        Point2::new(16.1, 16.1)
+                    } else {
+                        Point2::new(events.random_range(0.3..31.7), events.random_range(0.3..31.7))
+                    },
+                    azimuth_deg: events.random_range(0.0..360.0),
+                    cost: events.random_range(0.5..4.0),
+                }),
+                2 | 3 => Event::Schedule(id),
+                4 => Event::Unschedule(id),
+                5 => Event::Commit(id),
+                6 => Event::Execute(id),
+                _ => Event::Withdraw(id),
+            };
+            let _ = e.apply(&ev);
+            let requested: Vec<RankEntry> = e.requested_ranking().collect();
+            let pending: Vec<RankEntry> = e.pending_ranking().collect();
+            // the draws the engine makes next: one for the add pick (when there are candidates),
+            // then one for the shed pick
+            let mut rng = e.rng.clone();
+            let want_add = (!requested.is_empty()).then(|| rng.random::<f64>());
+            let want_shed = (!pending.is_empty()).then(|| rng.random::<f64>());
+            let want = (
+                want_add.and_then(|u| reference_pick(&requested, rank_by, u, false)),
+                want_shed.and_then(|u| reference_pick(&pending, rank_by, u, true)),
+            );
+            let got = (e.suggest_add(), e.suggest_shed());
+            assert_eq!(got, want, "step {step}, {rank_by:?} / {shed_mode:?}, after {ev:?}");
+            picks[0] += usize::from(got.0.is_some_and(|id| Some(&id) != requested.first().map(|r| &r.id)));
+            picks[1] += usize::from(got.1.is_some_and(|id| Some(&id) != pending.first().map(|r| &r.id)));
+        }
+        assert!(picks.iter().all(|&n| n > 50), "picks other than the first candidate ({picks:?})");
+    }
 }
