@@ -376,7 +376,6 @@ pub fn new_epoch() -> u64 {
     (nanos ^ u64::from(std::process::id()).rotate_left(48)).max(1)
 }
 
-/// Nanoseconds since `t` (saturating).
 /// Reads every pending notification of the hosts (or a WaitSet attached to `listener` wakes
 /// again at once); true when one of them asked for a resend ([`transport::WAKE_RESEND`]).
 fn take_notifications(listener: &Listener<ipc::Service>) -> bool {
@@ -385,6 +384,7 @@ fn take_notifications(listener: &Listener<ipc::Service>) -> bool {
     resend
 }
 
+/// Nanoseconds since `t` (saturating).
 fn elapsed_ns(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX)
 }
