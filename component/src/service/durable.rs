@@ -254,12 +254,7 @@ impl<E: RankingEngine> Core<E> {
     }
 
     /// After a message: the canonical rebuild and snapshot when `snapshot_every` applied events
-    /// have passed.
-    /// Will [`Core::after_message`] replace the engine by its canonical rebuild?
-    pub(super) fn rebuild_due(&self) -> bool {
-        self.durable.as_ref().is_some_and(|d| d.due)
-    }
-
+    /// have passed (after the message's ranking was filled in, which shows the state before it).
     pub(super) fn after_message(&mut self) {
         self.rebuild_if_due(true);
     }

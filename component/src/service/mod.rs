@@ -271,23 +271,15 @@ struct Head {
 
 struct Deferred {
     answer: wire::Answer,
-    ranking: DueRanking,
+    /// the header of the message's ranking, when it has one (an applied event or grid): filled
+    /// in right after the engine applied it, its ranked entries waiting in [`Core::scratch`]
+    /// (no other ranking is filled before this one is sent); loaned and sent after the batch's
+    /// full grids, carrying the changed windows when it is the batch's last
+    ranking: Option<wire::RankingHeader>,
     /// when the message was taken off its stream, and the engine's nanoseconds on it so far
     /// (the ranking's [`service_ns`](wire::RankingHeader::service_ns) and
     /// [`engine_ns`](wire::RankingHeader::engine_ns))
     timing: Option<(Instant, u64)>,
-}
-
-/// The ranking of the message a [`Deferred`] answers.
-enum DueRanking {
-    /// none (a refused message or a request)
-    No,
-    /// of the state as it is: filled in when sent (after the batch's full grids, carrying its
-    /// changed windows when it is the batch's last)
-    Later,
-    /// filled in already (the state changes before it is sent: a canonical rebuild is due): the
-    /// header and the ranked entries
-    Filled(Box<(wire::RankingHeader, Vec<wire::RankEntry>)>),
 }
 
 /// Everything but the listener (which the WaitSet borrows while the core is mutated).
@@ -783,14 +775,14 @@ impl<E: RankingEngine> Core<E> {
         let result = match msg {
             Incoming::Event(ev) => {
                 tracing::debug!(kind = ev.kind, id = ev.id, "event");
-                edge::decode_event(&ev, &self.edge).and_then(|e| self.apply_checked(e))
+                edge::decode_event(&ev, &self.edge).and_then(|e| self.apply_checked(e)).map(Some)
             }
             Incoming::Grid(sample) => {
                 let h = *sample.user_header();
                 tracing::debug!(kind = h.kind, scope = h.scope, rows = h.rows, cols = h.cols, "grid");
                 let decoded = edge::decode_grid(&h, sample.payload(), &self.edge);
                 drop(sample);
-                decoded.and_then(|e| self.apply_checked(e))
+                decoded.and_then(|e| self.apply_checked(e)).map(Some)
             }
             Incoming::Request(r, _) => edge::decode_request(&r).map(|kind| {
                 tracing::debug!(?kind, "request");
@@ -808,22 +800,17 @@ impl<E: RankingEngine> Core<E> {
             }),
         };
         let entry = match &result {
-            Ok(Some(event)) => Entry::Applied { sequence, event: EventRecord::of(event) },
+            Ok(Some((event, _))) => Entry::Applied { sequence, event: EventRecord::of(event) },
             _ => Entry::Passed { sequence },
         };
         if !self.journal(entry) {
             return; // the service stops; a restart recovers what was journaled
         }
-        let mut ranking = DueRanking::No;
+        let mut ranking = None;
         let mut timing = None;
         match result {
-            Ok(Some(_)) => {
-                ranking = if self.rebuild_due() {
-                    let header = self.fill_ranking(false);
-                    DueRanking::Filled(Box::new((header, self.scratch.clone())))
-                } else {
-                    DueRanking::Later
-                };
+            Ok(Some((_, header))) => {
+                ranking = Some(header);
                 timing = Some((taken, self.engine_clock));
             }
             Ok(None) => {}
@@ -838,24 +825,36 @@ impl<E: RankingEngine> Core<E> {
         self.after_message();
     }
 
-    /// Applies an event within the limits; returns it when applied (for the journal).
-    fn apply_checked(&mut self, event: Event) -> Result<Option<Event>, Rejection> {
+    /// Applies an event within the limits; returns it when applied (for the journal) with the
+    /// header of the ranking of the state after it (its entries in `scratch`).
+    fn apply_checked(&mut self, event: Event) -> Result<(Event, wire::RankingHeader), Rejection> {
         self.limits.check(&event, &self.engine)?;
-        self.apply(&event)?;
+        // (the ranking is filled in right after the engine, whose rankings are then in cache, in
+        // the same stretch of the engine's clock)
+        let header = self.apply_then(&event, |core| core.fill_entries(false))?;
         self.limits.note(&event, &self.engine);
-        Ok(Some(event))
+        Ok((event, header))
     }
 
-    /// Applies an engine event, draws the seeded suggestions after it, and notes where E and P
-    /// may have changed: an observation event changes them only inside that observation's block
-    /// (the engine says which); a patch may change them anywhere.
+    /// Applies an engine event and draws the seeded suggestions after it (a journaled event
+    /// replayed), as [`Core::apply_then`].
     fn apply(&mut self, event: &Event) -> Result<(), Rejection> {
+        self.apply_then(event, |_| ())
+    }
+
+    /// Applies an engine event, draws the seeded suggestions after it, then runs `after` (all of
+    /// it on the engine's clock), and notes where E and P may have changed: an observation event
+    /// changes them only inside that observation's block (the engine says which); a patch may
+    /// change them anywhere.
+    fn apply_then<R>(&mut self, event: &Event, after: impl FnOnce(&mut Self) -> R) -> Result<R, Rejection> {
         let versions = self.versions();
-        let engine = &mut self.engine;
-        self.suggestion = timed(&mut self.engine_clock, || {
-            engine.apply(event)?;
-            Ok::<_, Rejection>(draw_suggestions(engine))
-        })?;
+        let started = Instant::now();
+        let applied = self.engine.apply(event).map(|()| {
+            self.suggestion = draw_suggestions(&mut self.engine);
+            after(self)
+        });
+        self.engine_clock += elapsed_ns(started);
+        let r = applied?;
         let window = self.engine.last_event_block();
         let after = self.versions();
         for i in 0..2 {
@@ -863,7 +862,7 @@ impl<E: RankingEngine> Core<E> {
                 self.dirty[i].add(window);
             }
         }
-        Ok(())
+        Ok(r)
     }
 
     fn refresh_suggestions(&mut self) {
@@ -880,7 +879,7 @@ impl<E: RankingEngine> Core<E> {
     /// Holds an answer back until the batch's coverage is out (or the next answer is sent).
     fn defer_answer(&mut self, answer: wire::Answer) {
         self.flush_answer();
-        self.deferred = Some(Deferred { answer, ranking: DueRanking::No, timing: None });
+        self.deferred = Some(Deferred { answer, ranking: None, timing: None });
     }
 
     /// Sends the answer held back, if any: an applied message's ranking carries its answer
@@ -888,18 +887,7 @@ impl<E: RankingEngine> Core<E> {
     /// or one whose ranking was not sent, goes on `answers` after the ranking.
     fn flush_answer(&mut self) {
         let Some(Deferred { answer, ranking, timing }) = self.deferred.take() else { return };
-        let clock = self.engine_clock;
-        let ranking = match ranking {
-            DueRanking::No => None,
-            DueRanking::Later => self.ranking_sample(false),
-            DueRanking::Filled(filled) => {
-                let (header, entries) = *filled;
-                self.scratch = entries;
-                self.loan_ranking(header, false)
-            }
-        };
-        // (the engine's part of filling in a ranking just now)
-        let filling = self.engine_clock.saturating_sub(clock);
+        let ranking = ranking.and_then(|header| self.loan_ranking(header, false));
         let mut folded = false;
         if let Some(mut sample) = ranking {
             let fold = answer.code == wire::OK && answer.flags == 0 && answer.host == sample.user_header().host;
@@ -908,7 +896,7 @@ impl<E: RankingEngine> Core<E> {
                 header.flags |= wire::RANKING_FLAG_ANSWER;
             }
             if let Some((taken, engine_ns)) = timing {
-                header.engine_ns = engine_ns + filling;
+                header.engine_ns = engine_ns;
                 header.service_ns = elapsed_ns(taken).max(header.engine_ns);
             }
             folded = self.send_ranking(sample) && fold;
@@ -965,7 +953,7 @@ impl<E: RankingEngine> Core<E> {
 
     /// Does the answer held back come with a ranking (which will carry the due windows)?
     fn answer_has_ranking(&self) -> bool {
-        self.deferred.as_ref().is_some_and(|d| !matches!(d.ranking, DueRanking::No))
+        self.deferred.as_ref().is_some_and(|d| d.ranking.is_some())
     }
 
     /// The due windows will not go out (their ranking was not loaned): those matrices go out in
@@ -1048,17 +1036,25 @@ impl<E: RankingEngine> Core<E> {
         self.loan_ranking(header, full)
     }
 
-    /// The next ranking's header, its ranked entries in `scratch`.
+    /// The next ranking's header, its ranked entries in `scratch` (the engine's part, timed).
     fn fill_ranking(&mut self, full: bool) -> wire::RankingHeader {
+        let started = Instant::now();
+        let header = self.fill_entries(full);
+        self.engine_clock += elapsed_ns(started);
+        header
+    }
+
+    /// The next ranking's header, its ranked entries in `scratch` (over the entries of a
+    /// ranking held back: callers send that one first).
+    fn fill_entries(&mut self, full: bool) -> wire::RankingHeader {
+        debug_assert!(!self.answer_has_ranking(), "a held-back ranking's entries are in scratch");
         self.ranking_number += 1;
         let k = if full { usize::MAX } else { self.config.top_k };
-        let started = Instant::now();
         let mut header = self.ranking_header(full);
         self.scratch.clear();
         self.scratch.extend(self.engine.requested_ranking().take(k).map(|e| edge::wire_entry(&e)));
         let n_req = self.scratch.len();
         self.scratch.extend(self.engine.pending_ranking().take(k).map(|e| edge::wire_entry(&e)));
-        self.engine_clock += elapsed_ns(started);
         header.n_requested = c32(n_req);
         header.n_pending = c32(self.scratch.len() - n_req);
         header
