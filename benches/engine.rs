@@ -1,7 +1,7 @@
-//! Engine kernels (criterion): overlay initialisation, one contribution, a full ranking and one
-//! incremental event (schedule, unschedule, terrain patch) at 100, 1 000 and 10 000
-//! observations with the SAME overlap density (the site grows with the count), at several
-//! resolutions; and the engine's build (10 000 observations' overlays and contributions on a
+//! Engine kernels (criterion): overlay initialisation, one contribution, a full ranking, the
+//! service's read-out of the top 32 after an event and one incremental event (schedule,
+//! unschedule, terrain patch) at 100, 1 000 and 10 000 observations with the SAME overlap
+//! density (the site grows with the count), at several resolutions; and the engine's build (10 000 observations' overlays and contributions on a
 //! 2048^2 site, `apply_batch`) on 1 and 2 threads. `cargo bench --bench engine`; the Engine
 //! section of BENCHMARKS.md reports a run.
 
@@ -88,6 +88,38 @@ fn kernels(c: &mut Criterion) {
                     black_box(v)
                 })
             });
+            // The service's read-out of a ranking (top 32 requested, bottom 32 pending) right
+            // after an event, as the iterators give it and in prefetched batches (what the
+            // service uses); the event (a schedule and its suggestions) and the unschedule that
+            // restores the state are not timed.
+            for batched in [false, true] {
+                let name = if batched { "top_32_after_event_batched" } else { "top_32_after_event_iterators" };
+                group.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+                    let mut k = 0usize;
+                    let mut out = Vec::with_capacity(64);
+                    b.iter_custom(|iters| {
+                        let mut total = Duration::ZERO;
+                        for _ in 0..iters {
+                            let id = s.requested[k % s.requested.len()];
+                            k += 7;
+                            s.engine.apply(&Event::Schedule(id)).expect("schedule");
+                            black_box((s.engine.suggest_add(), s.engine.suggest_shed()));
+                            out.clear();
+                            let t = Instant::now();
+                            if batched {
+                                s.engine.ranked_entries(32, |e| out.push(e));
+                            } else {
+                                out.extend(s.engine.requested_ranking().take(32));
+                                out.extend(s.engine.pending_ranking().take(32));
+                            }
+                            total += t.elapsed();
+                            black_box(&out);
+                            s.engine.apply(&Event::Unschedule(id)).expect("unschedule");
+                        }
+                        total
+                    })
+                });
+            }
             // Schedule alone is timed; the untimed unschedule restores the state.
             group.bench_with_input(BenchmarkId::new("event_schedule", n), &n, |b, _| {
                 let mut k = 0usize;

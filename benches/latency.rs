@@ -304,8 +304,8 @@ fn engine_event(engine: &mut covrank_component::engine::CoverageEngine, ids: &[u
     let t0 = Instant::now();
     engine.apply(&e).expect("applies");
     let _ = (engine.suggest_add(), engine.suggest_shed());
-    let mut sink = engine.requested_ranking().take(32).map(|e| e.contribution).sum::<f64>();
-    sink += engine.pending_ranking().take(32).map(|e| e.contribution).sum::<f64>();
+    let mut sink = 0.0;
+    engine.ranked_entries(32, |e| sink += e.contribution);
     sink += engine.upper_bound(32) + engine.executed_score() + engine.pending_score();
     let ns = t0.elapsed().as_nanos() as u64;
     assert!(std::hint::black_box(sink).is_finite());

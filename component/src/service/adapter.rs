@@ -63,6 +63,13 @@ pub trait RankingEngine {
     fn requested_ranking(&self) -> impl Iterator<Item = RankEntry> + '_;
     /// Pending observations, first to shed first.
     fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_;
+    /// The first `k` of each ranking (requested, then pending), each given to `put`; returns
+    /// how many are requested.
+    fn ranked_entries(&self, k: usize, mut put: impl FnMut(RankEntry)) -> usize {
+        let requested = self.requested_ranking().take(k).map(&mut put).count();
+        self.pending_ranking().take(k).for_each(put);
+        requested
+    }
     /// pending score + the k largest requested contributions
     fn upper_bound(&self, k: usize) -> f64;
     /// seeded probabilistic pick to add
@@ -113,6 +120,9 @@ impl RankingEngine for CoverageEngine {
     }
     fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
         CoverageEngine::pending_ranking(self)
+    }
+    fn ranked_entries(&self, k: usize, put: impl FnMut(RankEntry)) -> usize {
+        CoverageEngine::ranked_entries(self, k, put)
     }
     fn upper_bound(&self, k: usize) -> f64 {
         CoverageEngine::upper_bound(self, k)

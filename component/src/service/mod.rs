@@ -15,10 +15,11 @@
 //! changed, the full grid when it is due (the change larger than [`ServiceConfig::window_cells`],
 //! after a patch, whose effect may reach anywhere, after a claim or a resync, on
 //! [`WAKE_RESEND`](covrank_ipc_types::WAKE_RESEND) and at [`ServiceConfig::keyframe_interval`]);
-//! then it fills in and sends the ranking of the batch's last message carrying the changed windows
-//! (the union of the blocks of the observations whose events changed a matrix), or a ranking
-//! that answers nothing and carries them followed by the answer, and notifies the hosts. So a
-//! host that has a message's answer has its ranking and coverage too, in one sample.
+//! then it sends the ranking of the batch's last message (filled in right after the engine
+//! applied it) carrying the changed windows (the union of the blocks of the observations whose
+//! events changed a matrix), or a ranking that answers nothing and carries them followed by the
+//! answer, and notifies the hosts. So a host that has a message's answer has its ranking and
+//! coverage too, in one sample.
 //! The housekeeping tick runs `update_connections` (so late subscribers get the history),
 //! `try_cleanup_dead_nodes` (stale resources of a dead host) and releases the claim of a
 //! controlling host whose node is gone.
@@ -1051,10 +1052,9 @@ impl<E: RankingEngine> Core<E> {
         self.ranking_number += 1;
         let k = if full { usize::MAX } else { self.config.top_k };
         let mut header = self.ranking_header(full);
-        self.scratch.clear();
-        self.scratch.extend(self.engine.requested_ranking().take(k).map(|e| edge::wire_entry(&e)));
-        let n_req = self.scratch.len();
-        self.scratch.extend(self.engine.pending_ranking().take(k).map(|e| edge::wire_entry(&e)));
+        let scratch = &mut self.scratch;
+        scratch.clear();
+        let n_req = self.engine.ranked_entries(k, |e| scratch.push(edge::wire_entry(&e)));
         header.n_requested = c32(n_req);
         header.n_pending = c32(self.scratch.len() - n_req);
         header

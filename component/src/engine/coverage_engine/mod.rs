@@ -58,6 +58,7 @@ use super::lifecycle::{ObsState, Transition};
 use super::math::Real;
 use super::overlay::{Overlay, OverlayBuilder};
 use super::parallel::{Threads, Workers};
+use super::prefetch::prefetch;
 use super::priority::first_bad_weight;
 use super::ranking::{EngineConfig, RankEntry, pick_add_among, pick_shed_among};
 use super::spatial_index::BucketIndex;
@@ -352,6 +353,49 @@ impl CoverageEngine {
     /// lower id first); per unit cost under [`super::RankBy::PerUnitCost`].
     pub fn pending_ranking(&self) -> impl Iterator<Item = RankEntry> + '_ {
         self.rankings.pending_ids().filter_map(|id| self.entry(id))
+    }
+
+    /// The first `k` entries of [`Self::requested_ranking`], then the first `k` of
+    /// [`Self::pending_ranking`], each given to `put`; returns how many are requested. The same
+    /// entries as those iterators give (tested), read in batches: a batch's records are asked
+    /// for (prefetched) before any is read, so that when an event has pushed them out of the
+    /// caches their misses overlap instead of following one another (about half the time of the
+    /// iterators' reading at 1 000 observations).
+    pub fn ranked_entries(&self, k: usize, mut put: impl FnMut(RankEntry)) -> usize {
+        let requested = self.entries_of(self.rankings.requested_ids(), k, &mut put);
+        self.entries_of(self.rankings.pending_ids(), k, &mut put);
+        requested
+    }
+
+    /// The records of the first `k` of `ids` that have one, to `put` (see
+    /// [`Self::ranked_entries`]); returns how many.
+    fn entries_of(&self, mut ids: impl Iterator<Item = ObsId>, k: usize, put: &mut impl FnMut(RankEntry)) -> usize {
+        const BATCH: usize = 16;
+        let mut batch = [(0, 0); BATCH];
+        let mut taken = 0;
+        while taken < k {
+            let want = BATCH.min(k - taken);
+            let mut n = 0;
+            for id in ids.by_ref() {
+                let Some(s) = self.store.slot(id) else { continue };
+                prefetch(&self.store.hot[s]);
+                prefetch(&self.store.kept[s]);
+                batch[n] = (id, s);
+                n += 1;
+                if n == want {
+                    break;
+                }
+            }
+            for &(id, s) in &batch[..n] {
+                let h = &self.store.hot[s];
+                put(RankEntry { id, contribution: h.contribution, state: h.state, cost: self.store.kept[s].cost });
+            }
+            taken += n;
+            if n < want {
+                break; // (the ids ran out)
+            }
+        }
+        taken
     }
 
     /// pending_score + the sum of the k largest requested contributions c(o, P): no set of k

@@ -400,6 +400,56 @@ fn reference_pick(entries: &[RankEntry], rank_by: RankBy, u: f64, shed: bool) ->
     entries.get(i).map(|e| e.id)
 }
 
+/// A random event on a 32 m x 32 m site for ids 1..=`ids` (a fifth of the adds at one place,
+/// whose copies contribute exactly 0).
+fn random_event(events: &mut ChaCha8Rng, ids: u32) -> Event {
+    let id = events.random_range(1..=ids);
+    match events.random_range(0..8u32) {
+        0 | 1 => Event::Add(ObservationSpec {
+            id,
+            instrument: 0,
+            position: if id % 5 == 0 {
+                Point2::new(16.1, 16.1)
+            } else {
+                Point2::new(events.random_range(0.3..31.7), events.random_range(0.3..31.7))
+            },
+            azimuth_deg: events.random_range(0.0..360.0),
+            cost: events.random_range(0.5..4.0),
+        }),
+        2 | 3 => Event::Schedule(id),
+        4 => Event::Unschedule(id),
+        5 => Event::Commit(id),
+        6 => Event::Execute(id),
+        _ => Event::Withdraw(id),
+    }
+}
+
+#[test]
+fn ranked_entries_are_the_first_k_of_each_ranking() {
+    let mut events = ChaCha8Rng::seed_from_u64(12);
+    let g = GridGeometry::new(64, 64, 0.5, 0.0, 32.0).expect("valid");
+    let config = EngineConfig { rank_by: RankBy::PerUnitCost, ..EngineConfig::default() };
+    let mut e = CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config)
+        .expect("engine");
+    let mut longest = [0usize; 2];
+    for step in 0..1200u32 {
+        let ev = random_event(&mut events, 160);
+        let _ = e.apply(&ev);
+        // (k around the batches of 16 the records are read in)
+        for k in [0, 1, 15, 16, 17, 32, 33, 47, usize::MAX] {
+            let mut want: Vec<RankEntry> = e.requested_ranking().take(k).collect();
+            let requested = want.len();
+            want.extend(e.pending_ranking().take(k));
+            let mut got = vec![RankEntry { id: 0, contribution: 0.0, state: ObsState::Requested, cost: 0.0 }];
+            let n = e.ranked_entries(k, |entry| got.push(entry));
+            assert_eq!((n, &got[1..]), (requested, &want[..]), "step {step}, k = {k}, after {ev:?}");
+        }
+        longest[0] = longest[0].max(e.requested_ranking().count());
+        longest[1] = longest[1].max(e.pending_ranking().count());
+    }
+    assert!(longest.iter().all(|&n| n > 33), "rankings longer than two batches ({longest:?})");
+}
+
 #[test]
 fn suggestions_are_the_formulas_picks_over_the_rankings_read_out_in_full() {
     let mut events = ChaCha8Rng::seed_from_u64(11);
@@ -414,26 +464,7 @@ fn suggestions_are_the_formulas_picks_over_the_rankings_read_out_in_full() {
             .expect("engine");
         let mut picks = [0usize; 2];
         for step in 0..600u32 {
-            let id = events.random_range(1..=60u32);
-            let ev = match events.random_range(0..8u32) {
-                // copies of one place among them: contributions of exactly 0
-                0 | 1 => Event::Add(ObservationSpec {
-                    id,
-                    instrument: 0,
-                    position: if id % 5 == 0 {
-                        Point2::new(16.1, 16.1)
-                    } else {
-                        Point2::new(events.random_range(0.3..31.7), events.random_range(0.3..31.7))
-                    },
-                    azimuth_deg: events.random_range(0.0..360.0),
-                    cost: events.random_range(0.5..4.0),
-                }),
-                2 | 3 => Event::Schedule(id),
-                4 => Event::Unschedule(id),
-                5 => Event::Commit(id),
-                6 => Event::Execute(id),
-                _ => Event::Withdraw(id),
-            };
+            let ev = random_event(&mut events, 60);
             let _ = e.apply(&ev);
             let requested: Vec<RankEntry> = e.requested_ranking().collect();
             let pending: Vec<RankEntry> = e.pending_ranking().collect();
