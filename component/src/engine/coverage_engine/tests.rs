@@ -424,13 +424,16 @@ fn random_event(events: &mut ChaCha8Rng, ids: u32) -> Event {
     }
 }
 
+/// An engine of [`random_event`]'s site: flat, priority 1, one navcam.
+fn random_events_site(config: EngineConfig) -> CoverageEngine {
+    let g = GridGeometry::new(64, 64, 0.5, 0.0, 32.0).expect("valid");
+    CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config).expect("engine")
+}
+
 #[test]
 fn ranked_entries_are_the_first_k_of_each_ranking() {
     let mut events = ChaCha8Rng::seed_from_u64(12);
-    let g = GridGeometry::new(64, 64, 0.5, 0.0, 32.0).expect("valid");
-    let config = EngineConfig { rank_by: RankBy::PerUnitCost, ..EngineConfig::default() };
-    let mut e = CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config)
-        .expect("engine");
+    let mut e = random_events_site(EngineConfig { rank_by: RankBy::PerUnitCost, ..EngineConfig::default() });
     let mut longest = [0usize; 2];
     for step in 0..1200u32 {
         let ev = random_event(&mut events, 160);
@@ -440,9 +443,9 @@ fn ranked_entries_are_the_first_k_of_each_ranking() {
             let mut want: Vec<RankEntry> = e.requested_ranking().take(k).collect();
             let requested = want.len();
             want.extend(e.pending_ranking().take(k));
-            let mut got = vec![RankEntry { id: 0, contribution: 0.0, state: ObsState::Requested, cost: 0.0 }];
+            let mut got = Vec::new();
             let n = e.ranked_entries(k, |entry| got.push(entry));
-            assert_eq!((n, &got[1..]), (requested, &want[..]), "step {step}, k = {k}, after {ev:?}");
+            assert_eq!((n, got), (requested, want), "step {step}, k = {k}, after {ev:?}");
         }
         longest[0] = longest[0].max(e.requested_ranking().count());
         longest[1] = longest[1].max(e.pending_ranking().count());
@@ -458,10 +461,7 @@ fn suggestions_are_the_formulas_picks_over_the_rankings_read_out_in_full() {
         (RankBy::PerUnitCost, ShedMode::Contribution),
         (RankBy::Contribution, ShedMode::RemovalLoss),
     ] {
-        let g = GridGeometry::new(64, 64, 0.5, 0.0, 32.0).expect("valid");
-        let config = EngineConfig { rank_by, shed_mode, seed: 5 };
-        let mut e = CoverageEngine::new(Grid::filled(g, 0.0), Grid::filled(g, 1.0), vec![Instrument::navcam()], config)
-            .expect("engine");
+        let mut e = random_events_site(EngineConfig { rank_by, shed_mode, seed: 5 });
         let mut picks = [0usize; 2];
         for step in 0..600u32 {
             let ev = random_event(&mut events, 60);
