@@ -294,6 +294,11 @@ impl<T: Ord + Copy> RankIndex<T> {
     pub fn iter(&self) -> impl DoubleEndedIterator<Item = &T> + Clone + '_ {
         self.chunks.iter().flatten()
     }
+
+    /// The entries in order, as the consecutive runs the index keeps them in (none empty).
+    pub fn runs(&self) -> impl Iterator<Item = &[T]> + Clone + '_ {
+        self.chunks.iter().map(Vec::as_slice)
+    }
 }
 
 #[cfg(test)]

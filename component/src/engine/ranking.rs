@@ -121,7 +121,7 @@ pub fn key_of(rank_by: RankBy, contribution: f64, cost: f64) -> f64 {
 }
 
 /// The add pick, as defined: index into `keys` (in ranking order) for a uniform draw `u` in
-/// [0, 1). The reference of [`pick_add_among`], which the engine uses.
+/// [0, 1). The reference of [`pick_add_in_runs`], which the engine uses.
 pub fn pick_add(keys: &[f64], u: f64) -> Option<usize> {
     if keys.is_empty() {
         return None;
@@ -134,7 +134,7 @@ pub fn pick_add(keys: &[f64], u: f64) -> Option<usize> {
 }
 
 /// The shed pick, as defined: index into `keys` (in ranking order) for a uniform draw `u` in
-/// [0, 1). The reference of [`pick_shed_among`].
+/// [0, 1). The reference of [`pick_shed_in_runs`].
 pub fn pick_shed(keys: &[f64], u: f64) -> Option<usize> {
     if keys.is_empty() {
         return None;
@@ -167,33 +167,115 @@ fn pick_weighted(weights: impl Iterator<Item = f64>, total: f64, u: f64, n: usiz
     last_positive.min(n - 1)
 }
 
-/// [`pick_add`] among `(key, candidate)` pairs in ranking order: the candidate picked. The
-/// pairs are read twice (the sum, then the walk to the pick) and never copied, so that the
-/// engine passes its ranking's own iterator instead of a list of every key; the arithmetic is
-/// [`pick_add`]'s, in the same order (equal to the bit, tested).
-pub fn pick_add_among<T: Copy>(candidates: impl Iterator<Item = (f64, T)> + Clone, u: f64) -> Option<T> {
-    let (_, first) = candidates.clone().next()?;
-    let total: f64 = candidates.clone().map(|(k, _)| k).sum();
+/// [`pick_add`] among candidates held in consecutive runs (a ranking's chunks, in ranking
+/// order), `key` giving a candidate's key: the candidate picked. One pass sums the keys and
+/// notes the running sum at each run's end in `ends`; the walk then reads only the run where the
+/// draw falls. When a key is negative the walk's running sum is not the total's (the walk skips
+/// such keys), and every candidate is walked as [`pick_add`] walks them. Equal to [`pick_add`]
+/// to the candidate (tested).
+pub fn pick_add_in_runs<'a, E>(
+    runs: impl Iterator<Item = &'a [E]> + Clone,
+    key: impl Fn(&E) -> f64 + Copy,
+    u: f64,
+    ends: &mut Vec<f64>,
+) -> Option<&'a E> {
+    let first = runs.clone().flatten().next()?;
+    let (total, walkable) = sum_runs(runs.clone(), key, ends);
     if total.is_nan() || total <= 0.0 {
         return Some(first);
     }
-    pick_weighted_among(candidates, total, u)
+    if !walkable {
+        return pick_weighted_among(runs.flatten().map(|e| (key(e), e)), total, u);
+    }
+    pick_in_runs(runs, key, total, u, ends)
 }
 
-/// [`pick_shed`] among the `n` `(key, candidate)` pairs in ranking order: the candidate picked
-/// (read three times, never copied; see [`pick_add_among`]).
-pub fn pick_shed_among<T: Copy>(candidates: impl Iterator<Item = (f64, T)> + Clone, n: usize, u: f64) -> Option<T> {
+/// [`pick_shed`] among the `n` candidates held in consecutive runs, as [`pick_add_in_runs`]:
+/// the mean, then the weights' sum with the running sum at each run's end, then a walk of the
+/// one run where the draw falls. Its weights are never negative or NaN (so the walk of every
+/// candidate is never needed; it stays for any weights). Equal to [`pick_shed`] to the
+/// candidate (tested).
+pub fn pick_shed_in_runs<'a, E>(
+    runs: impl Iterator<Item = &'a [E]> + Clone,
+    key: impl Fn(&E) -> f64 + Copy,
+    n: usize,
+    u: f64,
+    ends: &mut Vec<f64>,
+) -> Option<&'a E> {
     if n == 0 {
         return None;
     }
-    let mean = candidates.clone().map(|(k, _)| k).sum::<f64>() / n as f64;
+    let mean = runs.clone().flatten().map(key).sum::<f64>() / n as f64;
     if mean.is_nan() || mean <= 0.0 {
-        return candidates.map(|(_, c)| c).nth(((u * n as f64) as usize).min(n - 1));
+        return runs.flatten().nth(((u * n as f64) as usize).min(n - 1));
     }
     let eps = 1e-6 * mean;
-    let w = move |k: f64| 1.0 / (k.max(0.0) + eps);
-    let total: f64 = candidates.clone().map(|(k, _)| w(k)).sum();
-    pick_weighted_among(candidates.map(|(k, c)| (w(k), c)), total, u)
+    let w = move |e: &E| 1.0 / (key(e).max(0.0) + eps);
+    let (total, walkable) = sum_runs(runs.clone(), w, ends);
+    if !walkable {
+        return pick_weighted_among(runs.flatten().map(|e| (w(e), e)), total, u);
+    }
+    pick_in_runs(runs, w, total, u, ends)
+}
+
+/// The sum of the weights over the runs in order (the fold of [`Iterator::sum`]), the running
+/// sum at each run's end in `ends`; and whether every weight is >= 0 (none NaN): then
+/// [`pick_weighted`]'s running sum, which skips the weights that are not positive, takes the
+/// same values (adding a zero changes no sum's value), so a run's walk can start from the end
+/// of the run before.
+fn sum_runs<'a, E: 'a>(
+    runs: impl Iterator<Item = &'a [E]>,
+    weight: impl Fn(&E) -> f64,
+    ends: &mut Vec<f64>,
+) -> (f64, bool) {
+    ends.clear();
+    let mut total = -0.0;
+    let mut walkable = true;
+    for run in runs {
+        for e in run {
+            let w = weight(e);
+            walkable &= w >= 0.0;
+            total += w;
+        }
+        ends.push(total);
+    }
+    (total, walkable)
+}
+
+/// [`pick_weighted`] over runs whose running sums at their ends are `ends` (from [`sum_runs`],
+/// every weight >= 0): the first run whose end passes `u * total`, walked from the end of the
+/// run before; when rounding pushed the target past the sum, the last candidate with weight
+/// (the first when none has any).
+fn pick_in_runs<'a, E>(
+    runs: impl Iterator<Item = &'a [E]> + Clone,
+    weight: impl Fn(&E) -> f64,
+    total: f64,
+    u: f64,
+    ends: &[f64],
+) -> Option<&'a E> {
+    let target = u * total;
+    // (the ends do not decrease: the runs before the pick's end at or below the target)
+    let j = ends.partition_point(|&end| end <= target);
+    if let Some(run) = runs.clone().nth(j) {
+        let mut acc = if j == 0 { 0.0 } else { ends[j - 1] };
+        for e in run {
+            let w = weight(e);
+            if w > 0.0 {
+                acc += w;
+                if target < acc {
+                    return Some(e);
+                }
+            }
+        }
+    }
+    let (mut first, mut last_positive) = (None, None);
+    for e in runs.flatten() {
+        first.get_or_insert(e);
+        if weight(e) > 0.0 {
+            last_positive = Some(e);
+        }
+    }
+    last_positive.or(first)
 }
 
 /// [`pick_weighted`] among candidates: the first at which the running sum of the weights passes
@@ -223,21 +305,79 @@ mod tests {
 
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(512))]
-        /// The picks among candidates equal the definitions' over a list of the keys, to the
-        /// candidate: zeros, ties, a single candidate, tiny and huge keys.
+        /// The picks among candidates in runs equal the definitions' over the list of the keys:
+        /// random cuts into runs (empty ones among them); zeros and negative keys among keys of
+        /// one scale (1, huge or tiny), and at times one NaN or infinite key.
         #[test]
-        fn picks_among_candidates_equal_the_definitions(
-            keys in proptest::collection::vec(
-                proptest::prop_oneof![Just(0.0), 0.0..1.0f64, 0.0..1e6f64, 1e-300..1e-290f64, Just(f64::NAN)],
+        fn picks_in_runs_equal_the_definitions(
+            unit in proptest::collection::vec(
+                proptest::prop_oneof![2 => Just(0.0), 1 => Just(-0.0), 8 => 0.0..1.0f64, 2 => -1.0..0.0f64],
                 0..300,
             ),
+            scale in proptest::prop_oneof![Just(1.0), Just(1e6), Just(1e-295)],
+            odd in proptest::option::of((0usize..300, proptest::prop_oneof![Just(f64::NAN), Just(f64::INFINITY)])),
+            cuts in proptest::collection::vec(0usize..60, 0..40),
             u in 0.0..1.0f64,
         ) {
-            let candidates = keys.iter().copied().zip(100u32..);
-            let id = |i: Option<usize>| i.map(|i| 100 + i as u32);
-            proptest::prop_assert_eq!(pick_add_among(candidates.clone(), u), id(pick_add(&keys, u)));
-            proptest::prop_assert_eq!(pick_shed_among(candidates, keys.len(), u), id(pick_shed(&keys, u)));
+            let mut keys: Vec<f64> = unit.iter().map(|k| k * scale).collect();
+            if let Some((at, k)) = odd {
+                keys.insert(at.min(keys.len()), k);
+            }
+            assert_picks_in_runs(&keys, &cuts, u)?;
         }
+
+        /// The same where the draw falls exactly on a run's end: small integer keys whose sum
+        /// is a power of two and a draw of a whole number over it (every sum exact).
+        #[test]
+        fn picks_in_runs_equal_the_definitions_on_run_ends(
+            small in proptest::collection::vec(0u8..4, 1..200),
+            cuts in proptest::collection::vec(0usize..30, 1..40),
+            at_end in 0usize..40,
+            whole in 0u32..1024,
+        ) {
+            let mut keys: Vec<f64> = small.iter().map(|&k| f64::from(k)).collect();
+            let sum: f64 = keys.iter().sum();
+            let total = (sum + 1.0).log2().ceil().exp2();
+            keys.push(total - sum);
+            // the draw: the running sum at the end of one of the runs, or any whole number
+            let mut end = 0.0;
+            let mut at = 0;
+            for &c in cuts.iter().take(at_end % cuts.len() + 1) {
+                let next = (at + c).min(keys.len());
+                end += keys[at..next].iter().sum::<f64>();
+                at = next;
+            }
+            let draw = if whole % 2 == 0 { end } else { f64::from(whole) % total };
+            assert_picks_in_runs(&keys, &cuts, draw / total)?;
+        }
+    }
+
+    /// [`pick_add_in_runs`] and [`pick_shed_in_runs`] over `keys` cut into runs of the lengths
+    /// `cuts` (and the rest) pick what [`pick_add`] and [`pick_shed`] pick over `keys`.
+    fn assert_picks_in_runs(keys: &[f64], cuts: &[usize], u: f64) -> Result<(), proptest::test_runner::TestCaseError> {
+        let entries: Vec<(f64, usize)> = keys.iter().copied().zip(0..).collect();
+        let mut runs = Vec::new();
+        let mut at = 0;
+        for &c in cuts {
+            let end = (at + c).min(entries.len());
+            runs.push(&entries[at..end]);
+            at = end;
+        }
+        runs.push(&entries[at..]);
+        let mut ends = Vec::new();
+        let key = |e: &(f64, usize)| e.0;
+        let add = pick_add_in_runs(runs.iter().copied(), key, u, &mut ends).map(|e| e.1);
+        proptest::prop_assert_eq!(add, pick_add(keys, u), "add, u = {}", u);
+        let shed = pick_shed_in_runs(runs.iter().copied(), key, keys.len(), u, &mut ends).map(|e| e.1);
+        proptest::prop_assert_eq!(shed, pick_shed(keys, u), "shed, u = {}", u);
+        Ok(())
+    }
+
+    #[test]
+    fn a_negative_key_before_the_run_of_the_pick_is_skipped_as_the_definition_skips_it() {
+        let keys = [-0.5, 1.0, 1.0];
+        assert_eq!(pick_add(&keys, 0.5), Some(1));
+        assert_picks_in_runs(&keys, &[1], 0.5).expect("the definition's picks");
     }
 
     #[test]

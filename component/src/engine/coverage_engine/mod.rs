@@ -46,6 +46,7 @@
 //!   patch), bit-identical to the serial path on any thread count and segment size;
 //! * `prefetch_pass`: the passes that start fetching what a schedule or a rebuild reads.
 
+use std::cmp::Reverse;
 use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
@@ -60,7 +61,7 @@ use super::overlay::{Overlay, OverlayBuilder};
 use super::parallel::{Threads, Workers};
 use super::prefetch::prefetch;
 use super::priority::first_bad_weight;
-use super::ranking::{EngineConfig, RankEntry, pick_add_among, pick_shed_among};
+use super::ranking::{EngineConfig, Key, RankEntry, pick_add_in_runs, pick_shed_in_runs};
 use super::spatial_index::BucketIndex;
 use super::visibility::{ProductionViewshed, ReferenceR3, Viewshed, ViewshedRequest, VisibilityError};
 
@@ -123,6 +124,8 @@ struct Scratch {
     old: Vec<f32>,
     /// per row of the window of the last matrix change: the changed columns [lo, hi)
     spans: Vec<(usize, usize)>,
+    /// a pick's running sums at the ends of the ranking's runs
+    pick_ends: Vec<f64>,
 }
 
 /// The coverage engine.
@@ -411,7 +414,8 @@ impl CoverageEngine {
             return None;
         }
         let u: f64 = self.rng.random();
-        pick_add_among(self.rankings.requested_candidates(), u)
+        let key = |&(Reverse(k), _): &(Reverse<Key>, ObsId)| k.0;
+        pick_add_in_runs(self.rankings.requested_runs(), key, u, &mut self.scratch.pick_ends).map(|&(_, id)| id)
     }
 
     /// A seeded probabilistic pick among the pending (not committed) observations, favouring
@@ -421,7 +425,8 @@ impl CoverageEngine {
             return None;
         }
         let u: f64 = self.rng.random();
-        pick_shed_among(self.rankings.pending_candidates(), self.rankings.pending_len(), u)
+        let (n, ends) = (self.rankings.pending_len(), &mut self.scratch.pick_ends);
+        pick_shed_in_runs(self.rankings.pending_runs(), |&(k, _): &(Key, ObsId)| k.0, n, u, ends).map(|&(_, id)| id)
     }
 
     /// E.

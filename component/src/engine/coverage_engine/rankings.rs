@@ -131,15 +131,15 @@ impl Rankings {
         self.pending.iter().map(|(_, id)| *id)
     }
 
-    /// The requested observations as (key, id), in ranking order (an iterator that can be
-    /// cloned: a pick reads the ranking more than once and copies nothing).
-    pub(super) fn requested_candidates(&self) -> impl Iterator<Item = (f64, ObsId)> + Clone + '_ {
-        self.requested.iter().map(|&(Reverse(k), id)| (k.0, id))
+    /// The requested (key, id) in ranking order, in the runs the ranking keeps them in (a pick
+    /// reads them more than once and copies nothing).
+    pub(super) fn requested_runs(&self) -> impl Iterator<Item = &[(Reverse<Key>, ObsId)]> + Clone + '_ {
+        self.requested.runs()
     }
 
-    /// The pending observations as (key, id), in ranking order.
-    pub(super) fn pending_candidates(&self) -> impl Iterator<Item = (f64, ObsId)> + Clone + '_ {
-        self.pending.iter().map(|&(k, id)| (k.0, id))
+    /// The pending (key, id) in ranking order, in runs.
+    pub(super) fn pending_runs(&self) -> impl Iterator<Item = &[(Key, ObsId)]> + Clone + '_ {
+        self.pending.runs()
     }
 
     /// How many pending observations are ranked.
