@@ -268,14 +268,8 @@ fn pick_in_runs<'a, E>(
             }
         }
     }
-    let (mut first, mut last_positive) = (None, None);
-    for e in runs.flatten() {
-        first.get_or_insert(e);
-        if weight(e) > 0.0 {
-            last_positive = Some(e);
-        }
-    }
-    last_positive.or(first)
+    // (rare: the walk of every candidate passes no target either, and ends at its answer)
+    pick_weighted_among(runs.flatten().map(|e| (weight(e), e)), total, u)
 }
 
 /// [`pick_weighted`] among candidates: the first at which the running sum of the weights passes

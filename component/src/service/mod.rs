@@ -382,14 +382,6 @@ fn elapsed_ns(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX)
 }
 
-/// `f()`, its nanoseconds added to `clock`.
-fn timed<R>(clock: &mut u64, f: impl FnOnce() -> R) -> R {
-    let started = Instant::now();
-    let r = f();
-    *clock += elapsed_ns(started);
-    r
-}
-
 /// The seeded suggestions to add and to shed, drawn once per applied message (and after a
 /// restore or rebuild), so they depend only on the event sequence.
 fn draw_suggestions<E: RankingEngine>(engine: &mut E) -> (Option<ObsId>, Option<ObsId>) {
@@ -849,13 +841,11 @@ impl<E: RankingEngine> Core<E> {
     /// change them anywhere.
     fn apply_then<R>(&mut self, event: &Event, after: impl FnOnce(&mut Self) -> R) -> Result<R, Rejection> {
         let versions = self.versions();
-        let started = Instant::now();
-        let applied = self.engine.apply(event).map(|()| {
-            self.suggestion = draw_suggestions(&mut self.engine);
-            after(self)
-        });
-        self.engine_clock += elapsed_ns(started);
-        let r = applied?;
+        let r = self.on_engine_clock(|core| {
+            core.engine.apply(event)?;
+            core.suggestion = draw_suggestions(&mut core.engine);
+            Ok::<_, Rejection>(after(core))
+        })?;
         let window = self.engine.last_event_block();
         let after = self.versions();
         for i in 0..2 {
@@ -867,8 +857,15 @@ impl<E: RankingEngine> Core<E> {
     }
 
     fn refresh_suggestions(&mut self) {
-        let engine = &mut self.engine;
-        self.suggestion = timed(&mut self.engine_clock, || draw_suggestions(engine));
+        self.on_engine_clock(|core| core.suggestion = draw_suggestions(&mut core.engine));
+    }
+
+    /// `f(self)`, its nanoseconds added to the engine's clock.
+    fn on_engine_clock<R>(&mut self, f: impl FnOnce(&mut Self) -> R) -> R {
+        let started = Instant::now();
+        let r = f(self);
+        self.engine_clock += elapsed_ns(started);
+        r
     }
 
     /// Sends an answer now (after the one held back, so answers keep their order).
@@ -1039,10 +1036,7 @@ impl<E: RankingEngine> Core<E> {
 
     /// The next ranking's header, its ranked entries in `scratch` (the engine's part, timed).
     fn fill_ranking(&mut self, full: bool) -> wire::RankingHeader {
-        let started = Instant::now();
-        let header = self.fill_entries(full);
-        self.engine_clock += elapsed_ns(started);
-        header
+        self.on_engine_clock(|core| core.fill_entries(full))
     }
 
     /// The next ranking's header, its ranked entries in `scratch` (over the entries of a
