@@ -46,7 +46,8 @@
 //! same events in the same order from the same state, but two processes' engines differ by more
 //! than the overhead at many observations); last, what the host's read of P right after an
 //! event costs (every 8th event): the client writing the window it took into its grid, which a
-//! host that does not read at once has done in its next wait.
+//! host that does not read at once has done in its next wait; and the size of the changed window
+//! of P the ranking carried (median, cells: the bounding box of the cells the event changed).
 //!
 //! `cargo bench --bench latency` prints a markdown table; `COVRANK_LATENCY_ITERS` scales the
 //! sample counts, `COVRANK_LATENCY_SIZES=96,512` and `COVRANK_LATENCY_OBS=8,1000` pick rows.
@@ -339,7 +340,7 @@ fn median_and_range(ratios: &mut [f64]) -> String {
 
 /// A table row: the round trip's percentiles (µs), then `cells` as they are.
 fn row(name: &str, h: &Histogram<u64>, cells: &[String]) {
-    let mut all = [const { String::new() }; 10];
+    let mut all = [const { String::new() }; 11];
     for (cell, x) in all.iter_mut().zip(cells) {
         cell.clone_from(x);
     }
@@ -376,7 +377,8 @@ fn main() {
          overhead / floor: median over blocks (min - max) | \
          engine floor µs: raw iceoryx2 round trip whose partner runs the same engine events, beyond that engine | \
          overhead / engine floor: median over blocks (min - max) | (round trip - in-process engine) / floor, median | \
-         taken -> grid: the host's read of P right after an event, median µs |"
+         taken -> grid: the host's read of P right after an event, median µs | \
+         changed window of P the ranking carries, cells, median |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     row("raw iceoryx2 ping-pong, busy-spin (floor)", &f, &[]);
@@ -418,6 +420,7 @@ fn main() {
                 let outside = median(trips().map(|t| t.total as i64 - t.service as i64)) / 1e3;
                 let row_floor = median(run.floor.iter().map(|&x| x as i64)) / 1e3;
                 let view_read = median(trips().filter_map(|t| t.view_read.map(|v| v as i64))) / 1e3;
+                let window_cells = median(trips().map(|t| t.pending_window_cells as i64));
                 let vs_in_process = median(run.trips.iter().map(|(k, t)| t.total as i64 - engine[*k] as i64)) / 1e3;
                 let ratio = median_and_range(&mut run.ratios);
                 let engine_floor_us = median(run.engine_floor.iter().map(|&x| x as i64)) / 1e3;
@@ -436,6 +439,7 @@ fn main() {
                         engine_ratio,
                         format!("{:.2}", vs_in_process / row_floor),
                         format!("{view_read:.2}"),
+                        format!("{window_cells:.0}"),
                     ],
                 );
             }

@@ -57,6 +57,8 @@ pub struct RoundTrip {
     /// the host's read of its view of P right after (every [`VIEW_READ_EVERY`]th event):
     /// writing the window taken into the grid, ns
     pub view_read: Option<u64>,
+    /// cells of the changed window of P the ranking carried (0: none)
+    pub pending_window_cells: u64,
 }
 
 /// Every how many events the host reads its view of P right after the round trip.
@@ -133,6 +135,9 @@ impl HostLoop {
                 service: h.service_ns,
                 engine: h.engine_ns,
                 view_read,
+                pending_window_cells: h
+                    .window(wire::Matrix::Pending)
+                    .map_or(0, |w| u64::from(w.rows) * u64::from(w.cols)),
             });
         }
         times

@@ -47,10 +47,10 @@ pub struct Rejection {
 pub trait RankingEngine {
     /// Applies one event atomically: on `Err` nothing changed.
     fn apply(&mut self, event: &Event) -> Result<(), Rejection>;
-    /// After an observation event applied: its observation's block (a withdrawn one's as it
-    /// was), the only window where the event may have changed E and P; `None` after a patch
-    /// (it may change them anywhere).
-    fn last_event_block(&self) -> Option<CellWindow>;
+    /// After an observation event applied: for E and for P, a window holding every cell of it
+    /// the event changed (at most its observation's block, a withdrawn one's as it was); `None`
+    /// after a patch (it may change them anywhere).
+    fn last_event_windows(&self) -> [Option<CellWindow>; 2];
     /// score(E)
     fn executed_score(&self) -> f64;
     /// score(P)
@@ -103,8 +103,8 @@ impl RankingEngine for CoverageEngine {
     fn executed_score(&self) -> f64 {
         CoverageEngine::executed_score(self)
     }
-    fn last_event_block(&self) -> Option<CellWindow> {
-        CoverageEngine::last_event_block(self)
+    fn last_event_windows(&self) -> [Option<CellWindow>; 2] {
+        CoverageEngine::last_event_windows(self)
     }
     fn executed_version(&self) -> u64 {
         CoverageEngine::executed_version(self)

@@ -837,8 +837,8 @@ impl<E: RankingEngine> Core<E> {
 
     /// Applies an engine event, draws the seeded suggestions after it, then runs `after` (all of
     /// it on the engine's clock), and notes where E and P may have changed: an observation event
-    /// changes them only inside that observation's block (the engine says which); a patch may
-    /// change them anywhere.
+    /// changes them only inside a window of that observation's block (the engine says which);
+    /// a patch may change them anywhere.
     fn apply_then<R>(&mut self, event: &Event, after: impl FnOnce(&mut Self) -> R) -> Result<R, Rejection> {
         let versions = self.versions();
         let r = self.on_engine_clock(|core| {
@@ -846,11 +846,11 @@ impl<E: RankingEngine> Core<E> {
             core.suggestion = draw_suggestions(&mut core.engine);
             Ok::<_, Rejection>(after(core))
         })?;
-        let window = self.engine.last_event_block();
+        let windows = self.engine.last_event_windows();
         let after = self.versions();
         for i in 0..2 {
             if after[i] != versions[i] {
-                self.dirty[i].add(window);
+                self.dirty[i].add(windows[i]);
             }
         }
         Ok(r)

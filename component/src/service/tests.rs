@@ -157,8 +157,8 @@ impl RankingEngine for CellEngine {
         self.last_block = before.or_else(|| id.and_then(|i| self.block(i)));
         Ok(())
     }
-    fn last_event_block(&self) -> Option<CellWindow> {
-        self.last_block
+    fn last_event_windows(&self) -> [Option<CellWindow>; 2] {
+        [self.last_block; 2]
     }
     fn executed_score(&self) -> f64 {
         self.executed.data().iter().map(|v| f64::from(*v)).sum()

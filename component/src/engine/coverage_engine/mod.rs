@@ -173,6 +173,9 @@ pub struct CoverageEngine {
     segment_adds: usize,
     /// the block of the observation the last event was about ([`Self::last_event_block`])
     last_block: Option<CellWindow>,
+    /// E's and P's changed cells' bounding box after the last event, where the engine compared
+    /// the cells ([`Self::last_event_windows`])
+    last_changed: [Option<CellWindow>; 2],
 }
 
 /// Arena size (bytes of overlay values) from which a schedule first prefetches what it will
@@ -260,6 +263,7 @@ impl CoverageEngine {
             parallel_from: (batch::PARALLEL_OVERLAYS_FROM, rescore::PARALLEL_RESCORE_CELLS),
             segment_adds: batch::SEGMENT_ADDS,
             last_block: None,
+            last_changed: [None; 2],
             terrain: Arc::new(terrain),
             priority: Arc::new(priority),
             instruments: instruments.into(),
@@ -295,6 +299,7 @@ impl CoverageEngine {
     /// Applies one event. Atomic: on `Err` nothing changed.
     pub fn apply(&mut self, event: &Event) -> Result<(), EventError> {
         self.last_block = None;
+        self.last_changed = [None; 2];
         match event {
             Event::Add(spec) => self.add(spec),
             Event::Schedule(id) => self.transition(*id, Transition::Schedule),
@@ -322,6 +327,16 @@ impl CoverageEngine {
     /// patch (which may change them anywhere) or an event that was refused.
     pub fn last_event_block(&self) -> Option<CellWindow> {
         self.last_block
+    }
+
+    /// After an observation event applied: for E and for P, a window that holds every cell of
+    /// the matrix whose bits the event changed. Where the event rewrote a matrix cell by cell
+    /// (P on a schedule, an unschedule, a rescind or a withdraw from the plan; E on an execute
+    /// in the contribution shed mode) it is the smallest one, the bounding box of the changed
+    /// cells; otherwise it is the observation's block ([`Self::last_event_block`]). `None`
+    /// after a patch or a refused event, as the block.
+    pub fn last_event_windows(&self) -> [Option<CellWindow>; 2] {
+        self.last_changed.map(|w| w.or(self.last_block))
     }
 
     /// The version of E: how many of the engine's writes have changed E (at least one cell's

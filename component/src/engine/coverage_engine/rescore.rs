@@ -45,6 +45,14 @@ impl Matrix {
             Matrix::Executed => ObsState::Pending,
         }
     }
+
+    /// Its place in [`CoverageEngine::last_event_windows`] (E first).
+    fn index(self) -> usize {
+        match self {
+            Matrix::Executed => 0,
+            Matrix::Pending => 1,
+        }
+    }
 }
 
 /// Which observations an update visits.
@@ -158,7 +166,10 @@ impl CoverageEngine {
     /// Only the cells that changed can move a contribution, so each row of `w` first gets its
     /// span of changed columns, and a block reads its values over the spans only. The sum
     /// visits the changed cells in the same order as a sweep over the whole intersection that
-    /// skips unchanged cells, so the result is the same to the bit.
+    /// skips unchanged cells, so the result is the same to the bit. A cell changes when its
+    /// bits do: one that went from 0 to -0 (equal values) adds an exact +0 to a sum that starts
+    /// at +0, which changes no sum's bits. The spans' bounding box is the matrix's changed
+    /// window of the event ([`CoverageEngine::last_event_windows`]).
     pub(super) fn delta_rescore(&mut self, w: &CellWindow, skip: usize, which: Matrix, ahead: bool) {
         let mut slots = std::mem::take(&mut self.scratch.slots);
         let start = slots.len();
@@ -176,10 +187,11 @@ impl CoverageEngine {
         let (mut col_lo, mut col_hi) = (w.col_end(), w.col0);
         for (i, (r, news)) in (w.row0..).zip(self.matrix(which).window_rows(w)).enumerate() {
             let olds = &old[i * w.cols..(i + 1) * w.cols];
-            let lo = news.iter().zip(olds).position(|(n, o)| n != o);
+            let differs = |(n, o): (&f32, &f32)| n.to_bits() != o.to_bits();
+            let lo = news.iter().zip(olds).position(differs);
             let span = match lo {
                 Some(lo) => {
-                    let hi = news.iter().zip(olds).rposition(|(n, o)| n != o).map_or(lo, |h| h + 1);
+                    let hi = news.iter().zip(olds).rposition(differs).map_or(lo, |h| h + 1);
                     first = first.min(r);
                     last = r + 1;
                     col_lo = col_lo.min(w.col0 + lo);
@@ -190,11 +202,15 @@ impl CoverageEngine {
             };
             spans.push(span);
         }
-        if ahead && first < last {
-            // What the loop below reads: each neighbour's values over the changed rows and
-            // columns (prefetched here, once the changes are known, so no line outside them).
+        if first < last {
             let changed = CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo };
-            self.prefetch_delta(&slots[start..], skip, which, &changed, keeps_executed);
+            self.last_changed[which.index()] = Some(changed);
+            if ahead {
+                // What the loop below reads: each neighbour's values over the changed rows and
+                // columns (prefetched here, once the changes are known, so no line outside
+                // them).
+                self.prefetch_delta(&slots[start..], skip, which, &changed, keeps_executed);
+            }
         }
         for &s in &slots[start..] {
             let s = s as usize;

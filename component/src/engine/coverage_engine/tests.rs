@@ -485,3 +485,64 @@ fn suggestions_are_the_formulas_picks_over_the_rankings_read_out_in_full() {
         assert!(picks.iter().all(|&n| n > 50), "picks other than the first candidate ({picks:?})");
     }
 }
+
+/// The bounding box of the cells whose bits differ between `before` and `after` (`None`: none).
+fn changed_cells_box(before: &Grid<f32>, after: &Grid<f32>) -> Option<CellWindow> {
+    let cols = before.geometry().cols;
+    let mut bounds: Option<(usize, usize, usize, usize)> = None;
+    for (k, (x, y)) in before.data().iter().zip(after.data()).enumerate() {
+        if x.to_bits() != y.to_bits() {
+            let (r, c) = (k / cols, k % cols);
+            bounds = Some(bounds.map_or((r, r, c, c), |(r0, r1, c0, c1)| (r0.min(r), r1.max(r), c0.min(c), c1.max(c))));
+        }
+    }
+    bounds.map(|(r0, r1, c0, c1)| CellWindow { row0: r0, col0: c0, rows: r1 + 1 - r0, cols: c1 + 1 - c0 })
+}
+
+fn holds(outer: &CellWindow, inner: &CellWindow) -> bool {
+    outer.row0 <= inner.row0
+        && outer.col0 <= inner.col0
+        && inner.row_end() <= outer.row_end()
+        && inner.col_end() <= outer.col_end()
+}
+
+#[test]
+fn event_windows_hold_every_changed_cell_and_are_the_changed_box_where_cells_were_compared() {
+    for shed_mode in [ShedMode::Contribution, ShedMode::RemovalLoss] {
+        let mut events = ChaCha8Rng::seed_from_u64(29);
+        let mut e = random_events_site(EngineConfig { shed_mode, ..EngineConfig::default() });
+        let mut smaller = [0usize; 2];
+        let mut exact = [0usize; 2];
+        for step in 0..1500u32 {
+            let ev = random_event(&mut events, 120);
+            let before = [e.executed_matrix().clone(), e.pending_matrix().clone()];
+            if e.apply(&ev).is_err() {
+                assert_eq!(e.last_event_windows(), [None; 2], "refused {ev:?}");
+                continue;
+            }
+            let block = e.last_event_block().expect("an observation event");
+            let after = [e.executed_matrix(), e.pending_matrix()];
+            for (i, window) in e.last_event_windows().into_iter().enumerate() {
+                let window = window.expect("an observation event's windows");
+                assert!(holds(&block, &window), "step {step}: {window:?} outside the block {block:?} ({ev:?})");
+                let Some(changed) = changed_cells_box(&before[i], after[i]) else { continue };
+                assert!(holds(&window, &changed), "step {step}: matrix {i} changed {changed:?} outside {window:?}");
+                // the cell-by-cell rewrites report the changed box itself
+                let compared = match ev {
+                    Event::Schedule(_) | Event::Unschedule(_) | Event::Withdraw(_) => i == 1,
+                    Event::Execute(_) => i == 0 && shed_mode == ShedMode::Contribution,
+                    _ => false,
+                };
+                if compared {
+                    assert_eq!(window, changed, "step {step}: matrix {i} after {ev:?}");
+                    exact[i] += 1;
+                }
+                smaller[i] += usize::from(window.len() < block.len());
+            }
+        }
+        assert!(exact[1] > 100 && smaller[1] > 50, "{shed_mode:?}: P's boxes {exact:?}, smaller {smaller:?}");
+        if shed_mode == ShedMode::Contribution {
+            assert!(exact[0] > 10, "E's boxes {exact:?}");
+        }
+    }
+}
