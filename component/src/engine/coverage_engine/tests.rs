@@ -499,11 +499,9 @@ fn changed_cells_box(before: &Grid<f32>, after: &Grid<f32>) -> Option<CellWindow
     bounds.map(|(r0, r1, c0, c1)| CellWindow { row0: r0, col0: c0, rows: r1 + 1 - r0, cols: c1 + 1 - c0 })
 }
 
+/// Does `outer` hold all of `inner`?
 fn holds(outer: &CellWindow, inner: &CellWindow) -> bool {
-    outer.row0 <= inner.row0
-        && outer.col0 <= inner.col0
-        && inner.row_end() <= outer.row_end()
-        && inner.col_end() <= outer.col_end()
+    outer.intersection(inner) == Some(*inner)
 }
 
 #[test]
