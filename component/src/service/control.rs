@@ -47,7 +47,7 @@ impl<E: RankingEngine> Core<E> {
         }
         self.next_expected = Some(r.sequence + 1);
         self.last_sequence = r.sequence;
-        if !self.journal(Entry::Claim { host: r.host, sequence: r.sequence }) {
+        if !self.journal(|| Entry::Claim { host: r.host, sequence: r.sequence }) {
             return;
         }
         if previous.is_none_or(|p| p.host != r.host) {
@@ -67,7 +67,7 @@ impl<E: RankingEngine> Core<E> {
             tracing::info!(host = h.host, "control released");
             self.next_expected = None;
             let _ = self.acknowledge(h.host);
-            self.journal(Entry::Release);
+            self.journal(|| Entry::Release);
             self.publish_descriptor();
         }
     }

@@ -235,14 +235,16 @@ impl<E: RankingEngine> Core<E> {
         self.rebuild_if_due(false);
     }
 
-    /// Journals one record (before the message's answer). `false` when it could not be written:
-    /// the service then sends no answer and stops (a restart recovers what was written).
-    pub(super) fn journal(&mut self, entry: Entry) -> bool {
+    /// Journals one record (before the message's answer), built by `entry` only when a journal
+    /// is written (a patch's record holds a copy of its values). `false` when it could not be
+    /// written: the service then sends no answer and stops (a restart recovers what was written).
+    pub(super) fn journal(&mut self, entry: impl FnOnce() -> Entry) -> bool {
         let Some(d) = self.durable.as_mut() else { return true };
         if d.failure.is_some() {
             return false;
         }
         let Some(w) = d.writer.as_mut() else { return true };
+        let entry = entry();
         if let Err(e) = w.append(&entry) {
             let why = format!("writing the journal {}: {e}", w.path.display());
             tracing::error!(%why, "the journal cannot be written: stopping");

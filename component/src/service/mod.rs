@@ -792,7 +792,7 @@ impl<E: RankingEngine> Core<E> {
                 None
             }),
         };
-        let entry = match &result {
+        let entry = || match &result {
             Ok(Some((event, _))) => Entry::Applied { sequence, event: EventRecord::of(event) },
             _ => Entry::Passed { sequence },
         };
