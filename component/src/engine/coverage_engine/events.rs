@@ -201,12 +201,17 @@ impl CoverageEngine {
             (ObsState::Requested, None) => {}
             // Leaving the plan: pending/committed -> requested or gone.
             _ => {
-                if ahead {
-                    self.prefetch_rebuild(s);
+                // P can fall only where it held P's value (elsewhere P is another planned
+                // overlay's or E's value, which stays): P is rebuilt over the box of those cells.
+                let held = if self.rebuild_whole_block { Some(block) } else { self.held_window(s, &block) };
+                if ahead && let Some(h) = &held {
+                    self.prefetch_rebuild(s, h);
                 }
                 self.save_old(&block, Matrix::Pending);
-                // The planned overlays over the block are its neighbours' (it left the plan).
-                self.rebuild(&block, Near::BlockNeighbours(s));
+                if let Some(h) = held {
+                    // The planned overlays there are its neighbours' (it left the plan).
+                    self.rebuild(&h, Near::BlockNeighbours(s));
+                }
                 self.delta_rescore(&block, s, Matrix::Pending, ahead);
                 if removal {
                     self.rescore_pending_over(&block);

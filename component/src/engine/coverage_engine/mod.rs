@@ -158,6 +158,9 @@ pub struct CoverageEngine {
     /// arena bytes from which a schedule runs the prefetch pass (`PREFETCH_ABOVE_BYTES`; tests
     /// set 0 or `usize::MAX`)
     prefetch_above: usize,
+    /// rebuild P over the whole block of an observation leaving the plan, not only where it held
+    /// P's value (the reference the held window is tested against; false)
+    rebuild_whole_block: bool,
     work: WorkCounters,
     /// the farthest any observation's terrain dependency window has reached beyond its block,
     /// cells (never decreases; the margin of the index query of a terrain patch)
@@ -257,6 +260,7 @@ impl CoverageEngine {
             scratch: Scratch::default(),
             prefetch_passes: 0,
             prefetch_above: PREFETCH_ABOVE_BYTES,
+            rebuild_whole_block: false,
             work: WorkCounters::default(),
             dep_reach: 0,
             workers: Workers::default(),

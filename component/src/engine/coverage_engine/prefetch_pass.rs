@@ -100,21 +100,20 @@ impl CoverageEngine {
         }
     }
 
-    /// Prefetches what the rebuild of slot `s`'s block reads when it leaves the plan: the hot
-    /// records of all its block neighbours, E and P over the block, and the values of the
-    /// planned and executed neighbours over it.
-    pub(super) fn prefetch_rebuild(&self, s: usize) {
-        let w = self.store.hot[s].window();
+    /// Prefetches what the rebuild of window `w` (inside slot `s`'s block) reads when `s`
+    /// leaves the plan: the hot records of all its block neighbours, E and P over `w`, and the
+    /// values of the planned and executed neighbours over it.
+    pub(super) fn prefetch_rebuild(&self, s: usize, w: &CellWindow) {
         for x in self.store.neighbours(s) {
             prefetch(&self.store.hot[x.slot() as usize]);
         }
         for m in [&self.pending, &self.executed] {
-            prefetch_window(m, &w);
+            prefetch_window(m, w);
         }
         for x in self.store.neighbours(s) {
             let h = &self.store.hot[x.slot() as usize];
             if h.state != ObsState::Requested {
-                self.prefetch_values(x.slot() as usize, &w);
+                self.prefetch_values(x.slot() as usize, w);
             }
         }
     }

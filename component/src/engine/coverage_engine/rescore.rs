@@ -146,6 +146,25 @@ impl CoverageEngine {
         self.scratch.pending = p;
     }
 
+    /// The bounding box of the cells of `block` (slot `s`'s, which is planned) where P holds
+    /// `s`'s value (a positive one, bit for bit); `None` when there is none. P is the maximum of
+    /// E and the planned overlays, so elsewhere in the block P is above `s`'s value, held by
+    /// another overlay or by E: `s` leaving the plan leaves P there as it is, bit for bit.
+    pub(super) fn held_window(&self, s: usize, block: &CellWindow) -> Option<CellWindow> {
+        let value = self.store.values(s);
+        let (mut first, mut last) = (block.row_end(), block.row0);
+        let (mut col_lo, mut col_hi) = (block.col_end(), block.col0);
+        for (i, (r, p)) in (block.row0..).zip(self.pending.window_rows(block)).enumerate() {
+            let v = &value[i * block.cols..(i + 1) * block.cols];
+            let held = |(v, p): (&f32, &f32)| *v > 0.0 && v.to_bits() == p.to_bits();
+            let Some(lo) = v.iter().zip(p).position(held) else { continue };
+            let hi = v.iter().zip(p).rposition(held).map_or(lo, |h| h + 1);
+            (first, last) = (first.min(r), r + 1);
+            (col_lo, col_hi) = (col_lo.min(block.col0 + lo), col_hi.max(block.col0 + hi));
+        }
+        (first < last).then(|| CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo })
+    }
+
     /// Copies E or P over `w` into the scratch's old values (before the matrix changes there).
     pub(super) fn save_old(&mut self, w: &CellWindow, which: Matrix) {
         let m = match which {

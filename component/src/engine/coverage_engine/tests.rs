@@ -354,6 +354,55 @@ fn loading_ahead_of_a_schedule_changes_nothing() {
 }
 
 #[test]
+fn leaving_the_plan_rebuilds_where_it_held_p_to_the_bit_of_the_whole_block_rebuild() {
+    // The same random events on an engine that rebuilds P over the whole block of an
+    // observation leaving the plan and on one that rebuilds only the box of the cells where it
+    // held P's value: the states, versions and changed windows are equal to the bit after every
+    // event, in both shed modes.
+    for shed_mode in [ShedMode::Contribution, ShedMode::RemovalLoss] {
+        let config = EngineConfig { shed_mode, ..EngineConfig::default() };
+        let (mut held, mut whole) = (random_events_site(config), random_events_site(config));
+        whole.rebuild_whole_block = true;
+        let mut events = ChaCha8Rng::seed_from_u64(31);
+        let (mut leaving, mut smaller, mut none) = (0u32, 0u32, 0u32);
+        for step in 0..1500u32 {
+            let ev = match random_event(&mut events, 120) {
+                Event::Commit(id) if events.random_bool(0.4) => Event::Rescind(id),
+                ev => ev,
+            };
+            let planned = match ev {
+                Event::Unschedule(id) | Event::Withdraw(id) | Event::Rescind(id) => held
+                    .store
+                    .slot(id)
+                    .filter(|&s| matches!(held.store.hot[s].state, ObsState::Pending | ObsState::Committed)),
+                _ => None,
+            };
+            let box_of = planned.map(|s| {
+                let block = held.store.hot[s].window();
+                (block, held.held_window(s, &block))
+            });
+            let ok = held.apply(&ev).is_ok();
+            assert_eq!(ok, whole.apply(&ev).is_ok(), "step {step}: {ev:?}");
+            if let (true, Some((block, window))) = (ok, box_of) {
+                leaving += 1;
+                match window {
+                    Some(w) => smaller += u32::from(w.len() < block.len()),
+                    None => none += 1,
+                }
+            }
+            assert!(held.snapshot() == whole.snapshot(), "step {step}: after {ev:?}");
+            assert_eq!(
+                (held.executed_version(), held.pending_version(), held.last_event_windows()),
+                (whole.executed_version(), whole.pending_version(), whole.last_event_windows()),
+                "step {step}: after {ev:?}"
+            );
+        }
+        // most observations leaving the plan held P's value in part of their block only
+        assert!(leaving > 50 && smaller > leaving / 2, "{shed_mode:?}: {leaving} left, {smaller} smaller, {none} none");
+    }
+}
+
+#[test]
 fn ties_rank_lower_ids_first_and_picks_replay_from_the_seed() {
     let mut e = flat(64);
     for (id, x, y) in [(5, 10.1, 10.1), (3, 10.1, 10.1), (9, 0.6, 0.6), (7, 25.3, 25.3)] {
