@@ -55,6 +55,31 @@ impl Matrix {
     }
 }
 
+/// The bounding box of the cells of window `w` where `marked` holds for the pair of values,
+/// `rows` giving `w`'s rows of the two (row by row); `span` is told each row's marked columns
+/// [lo, hi) (empty, at `w.col0`, in a row without any).
+fn marked_box<'a>(
+    w: &CellWindow,
+    rows: impl Iterator<Item = (&'a [f32], &'a [f32])>,
+    marked: impl Fn(&f32, &f32) -> bool,
+    mut span: impl FnMut((usize, usize)),
+) -> Option<CellWindow> {
+    let (mut first, mut last) = (w.row_end(), w.row0);
+    let (mut col_lo, mut col_hi) = (w.col_end(), w.col0);
+    let at = |(a, b): (&f32, &f32)| marked(a, b);
+    for (r, (a, b)) in (w.row0..).zip(rows) {
+        let Some(lo) = a.iter().zip(b).position(at) else {
+            span((w.col0, w.col0));
+            continue;
+        };
+        let hi = a.iter().zip(b).rposition(at).map_or(lo, |h| h + 1);
+        (first, last) = (first.min(r), r + 1);
+        (col_lo, col_hi) = (col_lo.min(w.col0 + lo), col_hi.max(w.col0 + hi));
+        span((w.col0 + lo, w.col0 + hi));
+    }
+    (first < last).then(|| CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo })
+}
+
 /// Which observations an update visits.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum Near {
@@ -152,17 +177,9 @@ impl CoverageEngine {
     /// another overlay or by E: `s` leaving the plan leaves P there as it is, bit for bit.
     pub(super) fn held_window(&self, s: usize, block: &CellWindow) -> Option<CellWindow> {
         let value = self.store.values(s);
-        let (mut first, mut last) = (block.row_end(), block.row0);
-        let (mut col_lo, mut col_hi) = (block.col_end(), block.col0);
-        for (i, (r, p)) in (block.row0..).zip(self.pending.window_rows(block)).enumerate() {
-            let v = &value[i * block.cols..(i + 1) * block.cols];
-            let held = |(v, p): (&f32, &f32)| *v > 0.0 && v.to_bits() == p.to_bits();
-            let Some(lo) = v.iter().zip(p).position(held) else { continue };
-            let hi = v.iter().zip(p).rposition(held).map_or(lo, |h| h + 1);
-            (first, last) = (first.min(r), r + 1);
-            (col_lo, col_hi) = (col_lo.min(block.col0 + lo), col_hi.max(block.col0 + hi));
-        }
-        (first < last).then(|| CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo })
+        let rows =
+            self.pending.window_rows(block).enumerate().map(|(i, p)| (&value[i * block.cols..][..block.cols], p));
+        marked_box(block, rows, |v, p| *v > 0.0 && v.to_bits() == p.to_bits(), |_| ())
     }
 
     /// Copies E or P over `w` into the scratch's old values (before the matrix changes there).
@@ -200,29 +217,13 @@ impl CoverageEngine {
         let want = which.moves_state();
         // E rising also moves the kept c(o, E) of the observations that keep one.
         let keeps_executed = which == Matrix::Executed && self.config.shed_mode == ShedMode::Contribution;
-        // Changed columns per row of w, and the rows [first, last) holding any.
+        // Changed columns per row of w, and their bounding box.
         spans.clear();
-        let (mut first, mut last) = (w.row_end(), w.row0);
-        let (mut col_lo, mut col_hi) = (w.col_end(), w.col0);
-        for (i, (r, news)) in (w.row0..).zip(self.matrix(which).window_rows(w)).enumerate() {
-            let olds = &old[i * w.cols..(i + 1) * w.cols];
-            let differs = |(n, o): (&f32, &f32)| n.to_bits() != o.to_bits();
-            let lo = news.iter().zip(olds).position(differs);
-            let span = match lo {
-                Some(lo) => {
-                    let hi = news.iter().zip(olds).rposition(differs).map_or(lo, |h| h + 1);
-                    first = first.min(r);
-                    last = r + 1;
-                    col_lo = col_lo.min(w.col0 + lo);
-                    col_hi = col_hi.max(w.col0 + hi);
-                    (w.col0 + lo, w.col0 + hi)
-                }
-                None => (w.col0, w.col0),
-            };
-            spans.push(span);
-        }
-        if first < last {
-            let changed = CellWindow { row0: first, col0: col_lo, rows: last - first, cols: col_hi - col_lo };
+        let rows = self.matrix(which).window_rows(w).enumerate().map(|(i, news)| (news, &old[i * w.cols..][..w.cols]));
+        let changed = marked_box(w, rows, |n, o| n.to_bits() != o.to_bits(), |span| spans.push(span));
+        // the rows [first, last) holding a change
+        let (first, last) = changed.map_or((0, 0), |c| (c.row0, c.row_end()));
+        if let Some(changed) = changed {
             self.last_changed[which.index()] = Some(changed);
             if ahead {
                 // What the loop below reads: each neighbour's values over the changed rows and
